@@ -1,0 +1,119 @@
+cmake_minimum_required(VERSION 3.18)
+project(grpo VERSION 0.1.0 LANGUAGES CXX
+        DESCRIPTION "Online GRPO emotion manager for human-robot dialogue")
+
+# Tests, apps and benchmarks are on by default only when grpo is the top-level project.
+set(GRPO_STANDALONE OFF)
+if(CMAKE_SOURCE_DIR STREQUAL PROJECT_SOURCE_DIR)
+  set(GRPO_STANDALONE ON)
+endif()
+option(GRPO_BUILD_TESTS "Build the grpo test suite" ${GRPO_STANDALONE})
+option(GRPO_BUILD_APPS "Build the grpo command-line tool" ${GRPO_STANDALONE})
+option(GRPO_BUILD_BENCHMARKS "Build the grpo benchmarks" OFF)
+option(GRPO_WARNINGS_AS_ERRORS "Treat compiler warnings as errors" OFF)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+
+find_package(Torch REQUIRED)
+find_package(nlohmann_json 3.10 REQUIRED)
+find_package(Threads REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(SPM REQUIRED IMPORTED_TARGET sentencepiece)
+
+function(grpo_set_warnings target)
+  target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic)
+  if(GRPO_WARNINGS_AS_ERRORS)
+    target_compile_options(${target} PRIVATE -Werror)
+  endif()
+endfunction()
+
+# ---------------------------------------------------------------------------------------------
+# grpo_spm: the only code that links Debian's libsentencepiece. It is a MODULE with a C interface
+# that grpo_core loads at run time with RTLD_DEEPBIND, because libsentencepiece's bundled
+# protobuf-lite clashes with the one libtorch loads (see docs/architecture.md).
+add_library(grpo_spm MODULE src/text/spm_module.cpp)
+target_compile_features(grpo_spm PRIVATE cxx_std_17)
+target_include_directories(grpo_spm PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_link_libraries(grpo_spm PRIVATE PkgConfig::SPM)
+set_target_properties(grpo_spm PROPERTIES CXX_VISIBILITY_PRESET hidden PREFIX "lib")
+grpo_set_warnings(grpo_spm)
+
+set(GRPO_SPM_INSTALL_PATH "${CMAKE_INSTALL_FULL_LIBDIR}/grpo/$<TARGET_FILE_NAME:grpo_spm>")
+
+# ---------------------------------------------------------------------------------------------
+# grpo_core (grpo::core): everything that does not need libtorch: file formats, configs, the
+# tokenizer. Parsers live here so that fuzzers and small tools do not pay for libtorch.
+add_library(grpo_core STATIC
+  src/io/safetensors.cpp
+  src/io/json_util.cpp
+  src/model/config.cpp
+  src/model/model_dir.cpp
+)
+# The tokenizer sources (everything under src/text except the sentencepiece module).
+file(GLOB GRPO_TEXT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/text/*.cpp)
+list(FILTER GRPO_TEXT_SOURCES EXCLUDE REGEX "spm_module\\.cpp$")
+target_sources(grpo_core PRIVATE ${GRPO_TEXT_SOURCES})
+add_library(grpo::core ALIAS grpo_core)
+target_compile_features(grpo_core PUBLIC cxx_std_17)
+target_include_directories(grpo_core
+  PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
+  PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_link_libraries(grpo_core PRIVATE nlohmann_json::nlohmann_json ${CMAKE_DL_LIBS})
+target_compile_definitions(grpo_core PRIVATE
+  GRPO_SPM_BUILD_PATH="$<TARGET_FILE:grpo_spm>"
+  GRPO_SPM_INSTALL_PATH="${GRPO_SPM_INSTALL_PATH}")
+add_dependencies(grpo_core grpo_spm)
+set_target_properties(grpo_core PROPERTIES POSITION_INDEPENDENT_CODE ON EXPORT_NAME core)
+grpo_set_warnings(grpo_core)
+
+# ---------------------------------------------------------------------------------------------
+# grpo (grpo::grpo): the torch-level library (modules, tensors) and the torch-free facade.
+add_library(grpo STATIC
+  src/io/tensor_io.cpp
+  src/model/deberta.cpp
+  src/model/weights.cpp
+  src/runtime.cpp
+  src/encoder.cpp
+)
+add_library(grpo::grpo ALIAS grpo)
+target_compile_features(grpo PUBLIC cxx_std_17)
+target_include_directories(grpo
+  PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
+  PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_link_libraries(grpo PUBLIC grpo_core ${TORCH_LIBRARIES} Threads::Threads
+                           PRIVATE nlohmann_json::nlohmann_json)
+set_target_properties(grpo PROPERTIES POSITION_INDEPENDENT_CODE ON EXPORT_NAME grpo)
+grpo_set_warnings(grpo)
+
+# ---------------------------------------------------------------------------------------------
+if(GRPO_BUILD_APPS)
+  find_package(CLI11 REQUIRED)
+  add_subdirectory(apps)
+endif()
+if(GRPO_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(GRPO_BUILD_BENCHMARKS)
+  add_subdirectory(benchmarks)
+endif()
+
+# ---------------------------------------------------------------------------------------------
+# Install and export: find_package(grpo) then target_link_libraries(app PRIVATE grpo::grpo).
+install(DIRECTORY include/grpo DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(TARGETS grpo_core grpo EXPORT grpoTargets
+        ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+        INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(TARGETS grpo_spm LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}/grpo)
+install(EXPORT grpoTargets NAMESPACE grpo:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/grpo)
+configure_package_config_file(cmake/grpoConfig.cmake.in ${CMAKE_CURRENT_BINARY_DIR}/grpoConfig.cmake
+                              INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/grpo)
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/grpoConfigVersion.cmake
+                                 COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/grpoConfig.cmake ${CMAKE_CURRENT_BINARY_DIR}/grpoConfigVersion.cmake
+        DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/grpo)

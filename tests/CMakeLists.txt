@@ -1,0 +1,36 @@
+find_package(doctest REQUIRED)
+
+# Fixtures live in the repository (tests/fixtures) so that a fresh clone's tests have them.
+set(GRPO_FIXTURES_DIR ${CMAKE_CURRENT_SOURCE_DIR}/fixtures)
+
+# One process per test binary (not one per doctest case): every process linked to libtorch pays
+# about 0.6 s at start. `ctest --output-on-failure` shows doctest's own report on failure.
+function(grpo_add_test_binary name)
+  file(GLOB sources CONFIGURE_DEPENDS ${ARGN})
+  add_executable(${name} ${CMAKE_CURRENT_SOURCE_DIR}/doctest_main.cpp ${sources})
+  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/src)
+  target_compile_definitions(${name} PRIVATE GRPO_FIXTURES_DIR="${GRPO_FIXTURES_DIR}")
+  target_link_libraries(${name} PRIVATE doctest::doctest nlohmann_json::nlohmann_json)
+  grpo_set_warnings(${name})
+  add_test(NAME ${name} COMMAND ${name} --no-intro --force-colors=0)
+endfunction()
+
+# Torch-free tests: file formats, configs, tokenizer (starts in milliseconds).
+grpo_add_test_binary(grpo_core_tests ${CMAKE_CURRENT_SOURCE_DIR}/core/*.cpp)
+target_link_libraries(grpo_core_tests PRIVATE grpo_core)
+
+# Torch-level tests: encoder parity, weights, the facade.
+grpo_add_test_binary(grpo_tests ${CMAKE_CURRENT_SOURCE_DIR}/torch/*.cpp)
+target_link_libraries(grpo_tests PRIVATE grpo)
+set_tests_properties(grpo_tests PROPERTIES ENVIRONMENT "GRPO_CLI=$<TARGET_FILE:grpo_cli>")
+
+# An external CMake project, configured against the install tree of this build, links grpo::grpo,
+# loads the fixture model and tokenizes a sentence through the installed library.
+add_test(NAME consumer_project
+  COMMAND ${CMAKE_COMMAND}
+    -DGRPO_BINARY_DIR=${PROJECT_BINARY_DIR}
+    -DCONSUMER_SOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/consumer
+    -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/consumer_work
+    -DFIXTURES_DIR=${GRPO_FIXTURES_DIR}
+    -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer_test.cmake)
+set_tests_properties(consumer_project PROPERTIES TIMEOUT 900)
