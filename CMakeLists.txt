@@ -50,7 +50,8 @@ set(GRPO_SPM_INSTALL_PATH "${CMAKE_INSTALL_FULL_LIBDIR}/grpo/$<TARGET_FILE_NAME:
 # tokenizer. Parsers live here so that fuzzers and small tools do not pay for libtorch.
 add_library(grpo_core STATIC
   src/io/safetensors.cpp
-  src/io/json_util.cpp
+  src/io/file_util.cpp
+  src/io/token_batch_json.cpp
   src/model/config.cpp
   src/model/model_dir.cpp
 )

@@ -1,0 +1,10 @@
+# The `grpo` command line: one binary, one thin file per subcommand.
+add_executable(grpo_cli
+  main.cpp
+  encode_command.cpp
+  info_command.cpp
+)
+set_target_properties(grpo_cli PROPERTIES OUTPUT_NAME grpo)
+target_link_libraries(grpo_cli PRIVATE grpo CLI11::CLI11 nlohmann_json::nlohmann_json)
+grpo_set_warnings(grpo_cli)
+install(TARGETS grpo_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

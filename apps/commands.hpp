@@ -1,0 +1,11 @@
+#pragma once
+// Each subcommand registers itself on the top-level app; its callback does the work.
+
+#include <CLI/CLI.hpp>
+
+namespace grpo::apps {
+
+void add_encode_command(CLI::App& app);
+void add_info_command(CLI::App& app);
+
+}  // namespace grpo::apps

@@ -1,0 +1,21 @@
+// grpo: the command line of the grpo-emotion library.
+
+#include "commands.hpp"
+
+#include <iostream>
+
+int main(int argc, char** argv) {
+  CLI::App app{"grpo: a DeBERTa-v3 emotion manager that learns online with GRPO"};
+  app.require_subcommand(1);
+  grpo::apps::add_encode_command(app);
+  grpo::apps::add_info_command(app);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  } catch (const std::exception& e) {
+    std::cerr << "grpo: error: " << e.what() << "\n";
+    return 1;
+  }
+  return 0;
+}

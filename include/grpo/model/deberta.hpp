@@ -1,0 +1,215 @@
+#pragma once
+/// \file
+/// The DeBERTa-v3 encoder as libtorch modules (torch-level API).
+///
+/// The modules mirror Hugging Face's `DebertaV2Model` (transformers 4.27.1) so that
+/// `named_parameters()` equals the checkpoint keys without the `deberta.` prefix
+/// (`encoder.layer.0.attention.self.query_proj.weight`, ...): loading a checkpoint is a lookup.
+/// The numerics follow the same order of operations, so outputs match Hugging Face's to float32
+/// rounding (see tests/torch/test_deberta_parity.cpp and docs/architecture.md).
+///
+/// Dimensions: B batch, L tokens, H hidden, E embedding width, I intermediate width, nh heads,
+/// d head width, S attention span (rows of relative embeddings used: 2S).
+///
+/// Example:
+///
+///     auto config = grpo::model::load_deberta_config("model/config.json");
+///     grpo::model::DebertaModel model(config);
+///     grpo::model::load_encoder_weights(*model, grpo::io::SafetensorsFile::open("model/model.safetensors"));
+///     model->eval();
+///     auto out = model->forward(input_ids, attention_mask);             // [B, L] int64 each
+///     auto pooled = grpo::model::mean_pool(out.last_hidden_state, attention_mask);  // [B, H]
+
+#include "grpo/model/config.hpp"
+
+#include <torch/nn/module.h>
+#include <torch/nn/modules/container/modulelist.h>
+#include <torch/nn/modules/embedding.h>
+#include <torch/nn/modules/linear.h>
+#include <torch/nn/modules/normalization.h>
+
+#include <string>
+#include <vector>
+
+namespace grpo::io {
+class SafetensorsFile;
+}
+
+namespace grpo::model {
+
+// ---------------------------------------------------------------------------------------------
+// Relative positions (pure functions)
+
+/// bucket(r) of DeBERTa's log-bucketed relative positions for one distance r:
+/// r when |r| <= bucket_size / 2, else sign(r) * (ceil(log(|r| / mid) / log((max_position - 1) / mid) * (mid - 1)) + mid).
+std::int64_t log_bucket_position(std::int64_t relative, std::int64_t bucket_size, std::int64_t max_position);
+
+/// rel[i, j] = bucket(i - j) for 0 <= i < query_len, 0 <= j < key_len: [query_len, key_len] int64.
+/// No bucketing when bucket_size <= 0 or max_position <= 0.
+torch::Tensor build_relative_position(std::int64_t query_len, std::int64_t key_len, std::int64_t bucket_size,
+                                      std::int64_t max_position);
+
+/// Mean over real tokens: sum_t m[t] x[t] / max(sum_t m[t], 1e-9). hidden [B, L, H], mask [B, L] -> [B, H].
+torch::Tensor mean_pool(const torch::Tensor& hidden, const torch::Tensor& mask);
+
+/// What every layer of one forward pass shares, computed once per input shape.
+struct AttentionContext {
+  torch::Tensor mask;            ///< [B, 1, L, L] bool: m[b,i] && m[b,j].
+  torch::Tensor rel_index;       ///< [L, L] int64: clamp(bucket(i - j) + S, 0, 2S - 1) (undefined without relative attention).
+  torch::Tensor rel_embeddings;  ///< [2S, H]: the (layer-normed) relative embeddings (undefined without relative attention).
+};
+
+// ---------------------------------------------------------------------------------------------
+// Modules
+
+/// `embeddings.*`: word (+ position, + token type) embeddings, projection, LayerNorm, mask.
+class DebertaEmbeddingsImpl : public torch::nn::Module {
+ public:
+  explicit DebertaEmbeddingsImpl(const DebertaConfig& config);
+  /// input_ids [B, L] int64, mask [B, L] (0/1), token_type_ids [B, L] or undefined -> [B, L, H].
+  torch::Tensor forward(const torch::Tensor& input_ids, const torch::Tensor& mask,
+                        const torch::Tensor& token_type_ids = {});
+
+  torch::nn::Embedding word_embeddings{nullptr};        ///< [V, E]
+  torch::nn::Embedding position_embeddings{nullptr};    ///< [max_position_embeddings, E], only if position_biased_input
+  torch::nn::Embedding token_type_embeddings{nullptr};  ///< [type_vocab_size, E], only if type_vocab_size > 0
+  torch::nn::Linear embed_proj{nullptr};                ///< [H, E] no bias, only if E != H
+  torch::nn::LayerNorm LayerNorm{nullptr};              ///< [H]
+
+ private:
+  DebertaConfig config_;
+};
+TORCH_MODULE(DebertaEmbeddings);
+
+/// `attention.self.*`: disentangled self-attention (content, c2p and p2c terms).
+class DebertaSelfAttentionImpl : public torch::nn::Module {
+ public:
+  explicit DebertaSelfAttentionImpl(const DebertaConfig& config);
+  /// x [B, L, H] -> context [B, L, nh*d]. When `probs` is given, the attention probabilities
+  /// [B, nh, L, L] are stored there.
+  torch::Tensor forward(const torch::Tensor& x, const AttentionContext& ctx, torch::Tensor* probs = nullptr);
+
+  torch::nn::Linear query_proj{nullptr}, key_proj{nullptr}, value_proj{nullptr};  ///< [nh*d, H]
+  torch::nn::Linear pos_key_proj{nullptr};    ///< only if !share_att_key and c2p
+  torch::nn::Linear pos_query_proj{nullptr};  ///< only if !share_att_key and p2c
+
+ private:
+  /// [B, L, nh*d] -> [B, nh, L, d]
+  torch::Tensor split_heads(const torch::Tensor& x) const;
+  DebertaConfig config_;
+};
+TORCH_MODULE(DebertaSelfAttention);
+
+/// `attention.output.*` and `output.*`: LayerNorm(dense(x) + residual).
+class DebertaResidualOutputImpl : public torch::nn::Module {
+ public:
+  DebertaResidualOutputImpl(std::int64_t in_features, std::int64_t hidden, double eps);
+  /// x [B, L, in], residual [B, L, H] -> [B, L, H]
+  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& residual);
+
+  torch::nn::Linear dense{nullptr};
+  torch::nn::LayerNorm LayerNorm{nullptr};
+};
+TORCH_MODULE(DebertaResidualOutput);
+
+/// `attention.*`: self-attention followed by its output projection.
+class DebertaAttentionImpl : public torch::nn::Module {
+ public:
+  explicit DebertaAttentionImpl(const DebertaConfig& config);
+  torch::Tensor forward(const torch::Tensor& x, const AttentionContext& ctx, torch::Tensor* probs = nullptr);
+
+  DebertaSelfAttention self{nullptr};
+  DebertaResidualOutput output{nullptr};
+};
+TORCH_MODULE(DebertaAttention);
+
+/// `intermediate.*`: act(dense(x)).
+class DebertaIntermediateImpl : public torch::nn::Module {
+ public:
+  explicit DebertaIntermediateImpl(const DebertaConfig& config);
+  /// [B, L, H] -> [B, L, I]
+  torch::Tensor forward(const torch::Tensor& x);
+
+  torch::nn::Linear dense{nullptr};
+
+ private:
+  std::string act_;
+};
+TORCH_MODULE(DebertaIntermediate);
+
+/// `encoder.layer.{i}.*`: one transformer layer.
+class DebertaLayerImpl : public torch::nn::Module {
+ public:
+  explicit DebertaLayerImpl(const DebertaConfig& config);
+  /// x [B, L, H] -> [B, L, H]
+  torch::Tensor forward(const torch::Tensor& x, const AttentionContext& ctx, torch::Tensor* probs = nullptr);
+
+  DebertaAttention attention{nullptr};
+  DebertaIntermediate intermediate{nullptr};
+  DebertaResidualOutput output{nullptr};
+};
+TORCH_MODULE(DebertaLayer);
+
+/// `encoder.*`: the layers, relative embeddings and their LayerNorm.
+class DebertaEncoderImpl : public torch::nn::Module {
+ public:
+  explicit DebertaEncoderImpl(const DebertaConfig& config);
+
+  /// The mask and relative-position tensors for a batch with mask [B, L].
+  AttentionContext make_context(const torch::Tensor& mask);
+  /// Runs layers [first, last) on x [B, L, H]; appends each layer's output to `all` when given.
+  torch::Tensor forward_layers(torch::Tensor x, const AttentionContext& ctx, std::int64_t first, std::int64_t last,
+                               std::vector<torch::Tensor>* all = nullptr);
+  std::int64_t num_layers() const { return static_cast<std::int64_t>(layer->size()); }
+  DebertaLayer layer_at(std::int64_t i) const;
+
+  torch::nn::ModuleList layer{nullptr};
+  torch::nn::Embedding rel_embeddings{nullptr};  ///< [2S, H], only if relative_attention
+  torch::nn::LayerNorm LayerNorm{nullptr};       ///< only if "layer_norm" in norm_rel_ebd
+
+ private:
+  DebertaConfig config_;
+};
+TORCH_MODULE(DebertaEncoder);
+
+/// Outputs of DebertaModel::forward.
+struct DebertaOutput {
+  std::vector<torch::Tensor> hidden_states;  ///< N + 1 tensors [B, L, H]: embeddings, then each layer.
+  torch::Tensor last_hidden_state;           ///< [B, L, H] == hidden_states.back()
+};
+
+/// `DebertaV2Model`: embeddings + encoder (no pooler).
+class DebertaModelImpl : public torch::nn::Module {
+ public:
+  explicit DebertaModelImpl(const DebertaConfig& config);
+  /// input_ids [B, L] int64, attention_mask [B, L] (0/1, undefined = all ones).
+  DebertaOutput forward(const torch::Tensor& input_ids, const torch::Tensor& attention_mask = {},
+                        const torch::Tensor& token_type_ids = {});
+  const DebertaConfig& config() const { return config_; }
+
+  DebertaEmbeddings embeddings{nullptr};
+  DebertaEncoder encoder{nullptr};
+
+ private:
+  DebertaConfig config_;
+};
+TORCH_MODULE(DebertaModel);
+
+// ---------------------------------------------------------------------------------------------
+// Loading
+
+/// What load_encoder_weights found in a checkpoint.
+struct LoadReport {
+  std::string prefix;                    ///< "deberta." or "" : the prefix the checkpoint's keys carry.
+  std::size_t loaded = 0;                ///< Parameters assigned.
+  std::vector<std::string> ignored;      ///< Known-unused keys (lm_predictions.*, position_ids, ...).
+  std::vector<std::string> unexpected;   ///< Other keys that belong to no encoder parameter.
+  std::string source_dtype;              ///< dtype(s) found in the file, e.g. "F16".
+};
+
+/// Copies every parameter of `model` from `file` (keys with or without the `deberta.` prefix),
+/// converting F16/BF16/F64 to the parameter's dtype. Strict: a missing key or a wrong shape is a
+/// std::runtime_error naming the key(s) and the file.
+LoadReport load_encoder_weights(DebertaModelImpl& model, const io::SafetensorsFile& file);
+
+}  // namespace grpo::model

@@ -1,0 +1,74 @@
+#include "grpo/io/tensor_io.hpp"
+
+#include <ATen/ATen.h>
+#include <stdexcept>
+#include <vector>
+
+namespace grpo::io {
+
+c10::ScalarType to_scalar_type(DType dtype, const std::string& tensor_name) {
+  switch (dtype) {
+    case DType::BOOL: return at::kBool;
+    case DType::U8: return at::kByte;
+    case DType::I8: return at::kChar;
+    case DType::I16: return at::kShort;
+    case DType::F16: return at::kHalf;
+    case DType::BF16: return at::kBFloat16;
+    case DType::I32: return at::kInt;
+    case DType::F32: return at::kFloat;
+    case DType::F64: return at::kDouble;
+    case DType::I64: return at::kLong;
+    case DType::U16:
+    case DType::U32:
+    case DType::U64: break;
+  }
+  throw std::runtime_error("tensor '" + tensor_name + "' has dtype " + std::string(dtype_name(dtype)) +
+                           ", which libtorch cannot represent");
+}
+
+DType from_scalar_type(c10::ScalarType type) {
+  switch (type) {
+    case at::kBool: return DType::BOOL;
+    case at::kByte: return DType::U8;
+    case at::kChar: return DType::I8;
+    case at::kShort: return DType::I16;
+    case at::kHalf: return DType::F16;
+    case at::kBFloat16: return DType::BF16;
+    case at::kInt: return DType::I32;
+    case at::kFloat: return DType::F32;
+    case at::kDouble: return DType::F64;
+    case at::kLong: return DType::I64;
+    default: break;
+  }
+  throw std::invalid_argument(std::string("safetensors cannot store dtype ") + c10::toString(type));
+}
+
+at::Tensor read_tensor(const SafetensorsFile& file, const TensorInfo& info, std::optional<c10::ScalarType> float_dtype) {
+  const auto type = to_scalar_type(info.dtype, info.name);
+  // from_blob does not copy; clone() gives the tensor its own storage (the map may go away).
+  auto view = at::from_blob(const_cast<std::uint8_t*>(file.data(info)), info.shape, at::TensorOptions().dtype(type));
+  auto t = view.clone();
+  if (float_dtype && at::isFloatingType(type) && type != *float_dtype) t = t.to(*float_dtype);
+  return t;
+}
+
+TensorMap load_tensors(const std::string& path, std::optional<c10::ScalarType> float_dtype) {
+  const auto file = SafetensorsFile::open(path);
+  TensorMap out;
+  for (const auto& info : file.tensors()) out.emplace(info.name, read_tensor(file, info, float_dtype));
+  return out;
+}
+
+void save_tensors(const std::string& path, const TensorMap& tensors, std::map<std::string, std::string> metadata) {
+  std::vector<at::Tensor> keep;  // contiguous CPU copies stay alive until written
+  std::vector<TensorData> entries;
+  keep.reserve(tensors.size());
+  for (const auto& [name, tensor] : tensors) {
+    keep.push_back(tensor.detach().to(at::kCPU).contiguous());
+    const auto& t = keep.back();
+    entries.push_back({name, from_scalar_type(t.scalar_type()), t.sizes().vec(), t.data_ptr(), t.nbytes()});
+  }
+  write_safetensors(path, entries, std::move(metadata));
+}
+
+}  // namespace grpo::io

@@ -1,0 +1,259 @@
+#include "grpo/model/deberta.hpp"
+
+#include <ATen/ATen.h>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+namespace grpo::model {
+
+namespace F = torch::nn::functional;
+
+// ---------------------------------------------------------------------------------------------
+// Relative positions
+
+std::int64_t log_bucket_position(std::int64_t relative, std::int64_t bucket_size, std::int64_t max_position) {
+  const std::int64_t mid = bucket_size / 2;
+  const std::int64_t abs_pos = (relative < mid && relative > -mid) ? mid - 1 : std::llabs(relative);
+  if (abs_pos <= mid) return relative;
+  // Hugging Face evaluates this in float32; for every configuration we test (including
+  // deberta-v3-base over |r| <= 4096) double gives the same integers (docs/architecture.md).
+  const double log_pos =
+      std::ceil(std::log(static_cast<double>(abs_pos) / static_cast<double>(mid)) /
+                std::log(static_cast<double>(max_position - 1) / static_cast<double>(mid)) * static_cast<double>(mid - 1)) +
+      static_cast<double>(mid);
+  const auto bucket = static_cast<std::int64_t>(log_pos);
+  return relative < 0 ? -bucket : bucket;
+}
+
+torch::Tensor build_relative_position(std::int64_t query_len, std::int64_t key_len, std::int64_t bucket_size,
+                                      std::int64_t max_position) {
+  // Every entry depends only on i - j: fill a table over the distances once, then index it.
+  const std::int64_t lo = -(key_len - 1), hi = query_len - 1;
+  std::vector<std::int64_t> table(static_cast<std::size_t>(std::max<std::int64_t>(hi - lo + 1, 0)));
+  const bool bucketed = bucket_size > 0 && max_position > 0;
+  for (std::int64_t r = lo; r <= hi; ++r)
+    table[static_cast<std::size_t>(r - lo)] = bucketed ? log_bucket_position(r, bucket_size, max_position) : r;
+  auto out = torch::empty({query_len, key_len}, torch::kLong);
+  auto* p = out.data_ptr<std::int64_t>();
+  for (std::int64_t i = 0; i < query_len; ++i)
+    for (std::int64_t j = 0; j < key_len; ++j) p[i * key_len + j] = table[static_cast<std::size_t>(i - j - lo)];
+  return out;
+}
+
+torch::Tensor mean_pool(const torch::Tensor& hidden, const torch::Tensor& mask) {
+  auto m = mask.to(hidden.scalar_type()).unsqueeze(-1);  // [B, L, 1]
+  auto summed = (hidden * m).sum(1);                     // [B, H]
+  auto counts = m.sum(1).clamp_min(1e-9);                // [B, 1]
+  return summed / counts;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Embeddings
+
+DebertaEmbeddingsImpl::DebertaEmbeddingsImpl(const DebertaConfig& config) : config_(config) {
+  const auto E = config.embedding_dim(), H = config.hidden_size;
+  word_embeddings = register_module(
+      "word_embeddings", torch::nn::Embedding(torch::nn::EmbeddingOptions(config.vocab_size, E)));
+  if (config.position_biased_input)
+    position_embeddings = register_module(
+        "position_embeddings", torch::nn::Embedding(torch::nn::EmbeddingOptions(config.max_position_embeddings, E)));
+  if (config.type_vocab_size > 0)
+    token_type_embeddings = register_module(
+        "token_type_embeddings", torch::nn::Embedding(torch::nn::EmbeddingOptions(config.type_vocab_size, E)));
+  if (E != H) embed_proj = register_module("embed_proj", torch::nn::Linear(torch::nn::LinearOptions(E, H).bias(false)));
+  LayerNorm = register_module(
+      "LayerNorm", torch::nn::LayerNorm(torch::nn::LayerNormOptions({H}).eps(config.layer_norm_eps)));
+}
+
+torch::Tensor DebertaEmbeddingsImpl::forward(const torch::Tensor& input_ids, const torch::Tensor& mask,
+                                             const torch::Tensor& token_type_ids) {
+  auto x = word_embeddings(input_ids);  // [B, L, E]
+  if (position_embeddings) {
+    const auto L = input_ids.size(1);
+    if (L > config_.max_position_embeddings)
+      throw std::invalid_argument("sequence of " + std::to_string(L) + " tokens exceeds max_position_embeddings " +
+                                  std::to_string(config_.max_position_embeddings));
+    x = x + position_embeddings(torch::arange(L, input_ids.options().dtype(torch::kLong))).unsqueeze(0);
+  }
+  if (token_type_embeddings)
+    x = x + token_type_embeddings(token_type_ids.defined() ? token_type_ids : torch::zeros_like(input_ids));
+  if (embed_proj) x = embed_proj(x);
+  x = LayerNorm(x);
+  return x * mask.unsqueeze(2).to(x.scalar_type());
+}
+
+// ---------------------------------------------------------------------------------------------
+// Attention
+
+DebertaSelfAttentionImpl::DebertaSelfAttentionImpl(const DebertaConfig& config) : config_(config) {
+  const auto H = config.hidden_size, all = config.num_attention_heads * config.head_dim();
+  query_proj = register_module("query_proj", torch::nn::Linear(H, all));
+  key_proj = register_module("key_proj", torch::nn::Linear(H, all));
+  value_proj = register_module("value_proj", torch::nn::Linear(H, all));
+  if (config.relative_attention && !config.share_att_key) {
+    if (config.c2p) pos_key_proj = register_module("pos_key_proj", torch::nn::Linear(H, all));
+    if (config.p2c) pos_query_proj = register_module("pos_query_proj", torch::nn::Linear(H, all));
+  }
+}
+
+torch::Tensor DebertaSelfAttentionImpl::split_heads(const torch::Tensor& x) const {
+  const auto nh = config_.num_attention_heads;
+  // [N, L, nh*d] -> [N, nh, L, d]
+  return x.view({x.size(0), x.size(1), nh, -1}).permute({0, 2, 1, 3});
+}
+
+torch::Tensor DebertaSelfAttentionImpl::forward(const torch::Tensor& x, const AttentionContext& ctx,
+                                                torch::Tensor* probs_out) {
+  const auto B = x.size(0), L = x.size(1), nh = config_.num_attention_heads;
+  auto q = split_heads(query_proj(x));  // [B, nh, L, d]
+  auto k = split_heads(key_proj(x));
+  auto v = split_heads(value_proj(x));
+
+  // Same order of operations as transformers 4.27.1: Q (K^T / scale), then + c2p / scale + p2c / scale.
+  const float scale = std::sqrt(static_cast<float>(q.size(-1)) * static_cast<float>(config_.scale_factor()));
+  auto scores = torch::matmul(q, k.transpose(-1, -2) / scale);  // [B, nh, L, L]
+
+  if (config_.relative_attention && (config_.c2p || config_.p2c)) {
+    const auto& R = ctx.rel_embeddings;  // [2S, H]
+    auto R1 = R.unsqueeze(0);            // [1, 2S, H]
+    auto bias = torch::zeros_like(scores);
+    if (config_.c2p) {
+      auto pk = split_heads(config_.share_att_key ? key_proj(R1) : pos_key_proj(R1));  // [1, nh, 2S, d]
+      auto c2p = torch::matmul(q, pk.transpose(-1, -2));                            // [B, nh, L, 2S]
+      c2p = torch::gather(c2p, -1, ctx.rel_index.expand({B, nh, L, L}));            // [B, nh, L, L]
+      bias = bias + c2p / scale;
+    }
+    if (config_.p2c) {
+      auto pq = split_heads(config_.share_att_key ? query_proj(R1) : pos_query_proj(R1));  // [1, nh, 2S, d]
+      auto p2c = torch::matmul(k, pq.transpose(-1, -2));                                 // [B, nh, L(key), 2S]
+      // p2c[b, h, j, i] = K_j . PQ[clamp(-bucket(j - i) + S)], gathered with rel_index^T (bucket is odd), then
+      // transposed to [.., i, j].
+      p2c = torch::gather(p2c, -1, ctx.rel_index.t().expand({B, nh, L, L})).transpose(-1, -2);
+      bias = bias + p2c / scale;
+    }
+    scores = scores + bias;
+  }
+
+  // XSoftmax: masked positions get the lowest float before the softmax and exactly 0 after it, so a
+  // fully masked (padded) query row attends to nothing.
+  const auto masked = ctx.mask.logical_not();  // [B, 1, L, L]
+  scores = scores.masked_fill(masked, std::numeric_limits<float>::lowest());
+  auto probs = torch::softmax(scores, -1).masked_fill(masked, 0.0);
+  if (probs_out != nullptr) *probs_out = probs;
+  auto context = torch::matmul(probs, v);                   // [B, nh, L, d]
+  return context.permute({0, 2, 1, 3}).reshape({B, L, -1});  // [B, L, nh*d]
+}
+
+DebertaResidualOutputImpl::DebertaResidualOutputImpl(std::int64_t in_features, std::int64_t hidden, double eps) {
+  dense = register_module("dense", torch::nn::Linear(in_features, hidden));
+  LayerNorm = register_module("LayerNorm", torch::nn::LayerNorm(torch::nn::LayerNormOptions({hidden}).eps(eps)));
+}
+
+torch::Tensor DebertaResidualOutputImpl::forward(const torch::Tensor& x, const torch::Tensor& residual) {
+  return LayerNorm(dense(x) + residual);
+}
+
+DebertaAttentionImpl::DebertaAttentionImpl(const DebertaConfig& config) {
+  self = register_module("self", DebertaSelfAttention(config));
+  output = register_module("output",
+                           DebertaResidualOutput(config.num_attention_heads * config.head_dim(), config.hidden_size,
+                                                 config.layer_norm_eps));
+}
+
+torch::Tensor DebertaAttentionImpl::forward(const torch::Tensor& x, const AttentionContext& ctx, torch::Tensor* probs) {
+  return output(self->forward(x, ctx, probs), x);
+}
+
+DebertaIntermediateImpl::DebertaIntermediateImpl(const DebertaConfig& config) : act_(config.hidden_act) {
+  dense = register_module("dense", torch::nn::Linear(config.hidden_size, config.intermediate_size));
+}
+
+torch::Tensor DebertaIntermediateImpl::forward(const torch::Tensor& x) {
+  auto h = dense(x);
+  if (act_ == "gelu") return torch::gelu(h);
+  if (act_ == "gelu_new" || act_ == "gelu_pytorch_tanh") return torch::gelu(h, "tanh");
+  if (act_ == "relu") return torch::relu(h);
+  return torch::tanh(h);  // validated: "tanh"
+}
+
+DebertaLayerImpl::DebertaLayerImpl(const DebertaConfig& config) {
+  attention = register_module("attention", DebertaAttention(config));
+  intermediate = register_module("intermediate", DebertaIntermediate(config));
+  output = register_module("output", DebertaResidualOutput(config.intermediate_size, config.hidden_size,
+                                                           config.layer_norm_eps));
+}
+
+torch::Tensor DebertaLayerImpl::forward(const torch::Tensor& x, const AttentionContext& ctx, torch::Tensor* probs) {
+  auto a = attention->forward(x, ctx, probs);
+  return output(intermediate(a), a);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Encoder and model
+
+DebertaEncoderImpl::DebertaEncoderImpl(const DebertaConfig& config) : config_(config) {
+  layer = register_module("layer", torch::nn::ModuleList());
+  for (std::int64_t i = 0; i < config.num_hidden_layers; ++i) layer->push_back(DebertaLayer(config));
+  if (config.relative_attention) {
+    rel_embeddings = register_module(
+        "rel_embeddings", torch::nn::Embedding(torch::nn::EmbeddingOptions(2 * config.attention_span(), config.hidden_size)));
+    if (config.norm_rel_ebd_layer_norm)
+      LayerNorm = register_module("LayerNorm", torch::nn::LayerNorm(torch::nn::LayerNormOptions({config.hidden_size})
+                                                                        .eps(config.layer_norm_eps)
+                                                                        .elementwise_affine(true)));
+  }
+}
+
+AttentionContext DebertaEncoderImpl::make_context(const torch::Tensor& mask) {
+  AttentionContext ctx;
+  const auto m = mask.to(torch::kBool);              // [B, L]
+  ctx.mask = m.unsqueeze(1).unsqueeze(2).logical_and(m.unsqueeze(1).unsqueeze(3));  // [B, 1, L, L]
+  if (config_.relative_attention) {
+    const auto L = mask.size(1), S = config_.attention_span();
+    auto rel = build_relative_position(L, L, config_.position_buckets, config_.max_relative());
+    ctx.rel_index = (rel + S).clamp(0, 2 * S - 1).to(mask.device());
+    auto R = rel_embeddings->weight;
+    ctx.rel_embeddings = LayerNorm ? LayerNorm(R) : R;
+  }
+  return ctx;
+}
+
+DebertaLayer DebertaEncoderImpl::layer_at(std::int64_t i) const {
+  return layer->ptr<DebertaLayerImpl>(static_cast<std::size_t>(i));
+}
+
+torch::Tensor DebertaEncoderImpl::forward_layers(torch::Tensor x, const AttentionContext& ctx, std::int64_t first,
+                                                 std::int64_t last, std::vector<torch::Tensor>* all) {
+  if (first < 0 || last > num_layers() || first > last)
+    throw std::out_of_range("layers [" + std::to_string(first) + ", " + std::to_string(last) + ") outside [0, " +
+                            std::to_string(num_layers()) + ")");
+  for (auto i = first; i < last; ++i) {
+    x = layer_at(i)->forward(x, ctx);
+    if (all != nullptr) all->push_back(x);
+  }
+  return x;
+}
+
+DebertaModelImpl::DebertaModelImpl(const DebertaConfig& config) : config_(config) {
+  config.validate();
+  embeddings = register_module("embeddings", DebertaEmbeddings(config));
+  encoder = register_module("encoder", DebertaEncoder(config));
+}
+
+DebertaOutput DebertaModelImpl::forward(const torch::Tensor& input_ids, const torch::Tensor& attention_mask,
+                                        const torch::Tensor& token_type_ids) {
+  if (input_ids.dim() != 2)
+    throw std::invalid_argument("input_ids must be [B, L], got " + std::to_string(input_ids.dim()) + " dimensions");
+  const auto mask = attention_mask.defined() ? attention_mask : torch::ones_like(input_ids);
+  if (mask.sizes() != input_ids.sizes())
+    throw std::invalid_argument("attention_mask shape differs from input_ids shape");
+  DebertaOutput out;
+  auto x = embeddings->forward(input_ids, mask, token_type_ids);
+  out.hidden_states.push_back(x);
+  auto ctx = encoder->make_context(mask);
+  out.last_hidden_state = encoder->forward_layers(x, ctx, 0, encoder->num_layers(), &out.hidden_states);
+  return out;
+}
+
+}  // namespace grpo::model
