@@ -79,8 +79,8 @@ TEST_CASE("F16 and BF16 checkpoints are converted to float32 on load") {
     io::save_tensors(path, half);
     model::DebertaModel m(fixture_config());
     const auto report = model::load_encoder_weights(*m, io::SafetensorsFile::open(path));
-    CHECK(report.source_dtype == (dtype == at::kHalf ? "F16" : "BF16"));
-    for (const auto& p : m->parameters()) CHECK(p.scalar_type() == at::kFloat);
+    CHECK(report.source_dtype == std::string(dtype == at::kHalf ? "F16" : "BF16"));
+    for (const auto& p : m->parameters()) CHECK((p.scalar_type() == at::kFloat));
     // The loaded weights are exactly the rounded values, widened.
     const auto& w = m->named_parameters()["embeddings.word_embeddings.weight"];
     CHECK(at::equal(w, half.at("deberta.embeddings.word_embeddings.weight").to(at::kFloat)));
@@ -140,7 +140,7 @@ TEST_CASE("config options beyond DeBERTa-v3's defaults build and run") {
   CHECK(names.contains("embeddings.token_type_embeddings.weight"));
   CHECK(names["encoder.rel_embeddings.weight"].size(0) == 256);
   const auto pooled = pooled_output(m);
-  CHECK(pooled.sizes() == at::IntArrayRef({1, 32}));
+  CHECK((pooled.sizes() == at::IntArrayRef({1, 32})));
   CHECK(at::isfinite(pooled).all().item<bool>());
 
   c.relative_attention = false;  // plain attention, scale sqrt(d) only

@@ -14,7 +14,7 @@ namespace grpo::test {
 
 /// max |a - b| over all elements (a and b of the same shape).
 inline double max_abs_diff(const at::Tensor& a, const at::Tensor& b) {
-  REQUIRE(a.sizes() == b.sizes());
+  REQUIRE_MESSAGE((a.sizes() == b.sizes()), "shapes differ");
   return (a.to(at::kDouble) - b.to(at::kDouble)).abs().max().item<double>();
 }
 
