@@ -59,6 +59,9 @@ add_library(grpo_core STATIC
 file(GLOB GRPO_TEXT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/text/*.cpp)
 list(FILTER GRPO_TEXT_SOURCES EXCLUDE REGEX "spm_module\\.cpp$")
 target_sources(grpo_core PRIVATE ${GRPO_TEXT_SOURCES})
+# Labels, dialogue data sets, the synthetic generator, baselines and metrics.
+file(GLOB GRPO_DATA_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/data/*.cpp)
+target_sources(grpo_core PRIVATE ${GRPO_DATA_SOURCES})
 add_library(grpo::core ALIAS grpo_core)
 target_compile_features(grpo_core PUBLIC cxx_std_17)
 target_include_directories(grpo_core
