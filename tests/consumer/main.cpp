@@ -34,7 +34,7 @@ int main(int argc, char** argv) {
                << " yes!\n";
     }
     grpo::text::SentencePieceTrainerOptions train;
-    train.input = {(work / "corpus.txt").string()};
+    train.inputs = {(work / "corpus.txt").string()};
     train.model_prefix = (work / "spm").string();
     train.vocab_size = 120;
     grpo::text::train_sentencepiece(train);
