@@ -79,6 +79,7 @@ grpo_set_warnings(grpo_core)
 # grpo (grpo::grpo): the torch-level library (modules, tensors) and the torch-free facade.
 add_library(grpo STATIC
   src/io/tensor_io.cpp
+  src/nn/lora.cpp
   src/model/deberta.cpp
   src/model/weights.cpp
   src/runtime.cpp

@@ -61,7 +61,7 @@ DebertaEmbeddingsImpl::DebertaEmbeddingsImpl(const DebertaConfig& config) : conf
   if (config.type_vocab_size > 0)
     token_type_embeddings = register_module(
         "token_type_embeddings", torch::nn::Embedding(torch::nn::EmbeddingOptions(config.type_vocab_size, E)));
-  if (E != H) embed_proj = register_module("embed_proj", torch::nn::Linear(torch::nn::LinearOptions(E, H).bias(false)));
+  if (E != H) embed_proj = register_module("embed_proj", grpo::nn::LoraLinear(E, H, /*bias=*/false));
   LayerNorm = register_module(
       "LayerNorm", torch::nn::LayerNorm(torch::nn::LayerNormOptions({H}).eps(config.layer_norm_eps)));
 }
@@ -88,12 +88,12 @@ torch::Tensor DebertaEmbeddingsImpl::forward(const torch::Tensor& input_ids, con
 
 DebertaSelfAttentionImpl::DebertaSelfAttentionImpl(const DebertaConfig& config) : config_(config) {
   const auto H = config.hidden_size, all = config.num_attention_heads * config.head_dim();
-  query_proj = register_module("query_proj", torch::nn::Linear(H, all));
-  key_proj = register_module("key_proj", torch::nn::Linear(H, all));
-  value_proj = register_module("value_proj", torch::nn::Linear(H, all));
+  query_proj = register_module("query_proj", grpo::nn::LoraLinear(H, all));
+  key_proj = register_module("key_proj", grpo::nn::LoraLinear(H, all));
+  value_proj = register_module("value_proj", grpo::nn::LoraLinear(H, all));
   if (config.relative_attention && !config.share_att_key) {
-    if (config.c2p) pos_key_proj = register_module("pos_key_proj", torch::nn::Linear(H, all));
-    if (config.p2c) pos_query_proj = register_module("pos_query_proj", torch::nn::Linear(H, all));
+    if (config.c2p) pos_key_proj = register_module("pos_key_proj", grpo::nn::LoraLinear(H, all));
+    if (config.p2c) pos_query_proj = register_module("pos_query_proj", grpo::nn::LoraLinear(H, all));
   }
 }
 
@@ -146,7 +146,7 @@ torch::Tensor DebertaSelfAttentionImpl::forward(const torch::Tensor& x, const At
 }
 
 DebertaResidualOutputImpl::DebertaResidualOutputImpl(std::int64_t in_features, std::int64_t hidden, double eps) {
-  dense = register_module("dense", torch::nn::Linear(in_features, hidden));
+  dense = register_module("dense", grpo::nn::LoraLinear(in_features, hidden));
   LayerNorm = register_module("LayerNorm", torch::nn::LayerNorm(torch::nn::LayerNormOptions({hidden}).eps(eps)));
 }
 
@@ -166,7 +166,7 @@ torch::Tensor DebertaAttentionImpl::forward(const torch::Tensor& x, const Attent
 }
 
 DebertaIntermediateImpl::DebertaIntermediateImpl(const DebertaConfig& config) : act_(config.hidden_act) {
-  dense = register_module("dense", torch::nn::Linear(config.hidden_size, config.intermediate_size));
+  dense = register_module("dense", grpo::nn::LoraLinear(config.hidden_size, config.intermediate_size));
 }
 
 torch::Tensor DebertaIntermediateImpl::forward(const torch::Tensor& x) {

@@ -5,7 +5,8 @@
 /// The modules mirror Hugging Face's `DebertaV2Model` (transformers 4.27.1) so that
 /// `named_parameters()` equals the checkpoint keys without the `deberta.` prefix
 /// (`encoder.layer.0.attention.self.query_proj.weight`, ...): loading a checkpoint is a lookup.
-/// The numerics follow the same order of operations, so outputs match Hugging Face's to float32
+/// Every projection is a grpo::nn::LoraLinear (a linear layer that can carry a LoRA adapter, with
+/// the same parameter names). The numerics follow the same order of operations, so outputs match Hugging Face's to float32
 /// rounding (see tests/torch/test_deberta_parity.cpp and docs/architecture.md).
 ///
 /// Dimensions: B batch, L tokens, H hidden, E embedding width, I intermediate width, nh heads,
@@ -21,11 +22,11 @@
 ///     auto pooled = grpo::model::mean_pool(out.last_hidden_state, attention_mask);  // [B, H]
 
 #include "grpo/model/config.hpp"
+#include "grpo/nn/lora.hpp"
 
 #include <torch/nn/module.h>
 #include <torch/nn/modules/container/modulelist.h>
 #include <torch/nn/modules/embedding.h>
-#include <torch/nn/modules/linear.h>
 #include <torch/nn/modules/normalization.h>
 
 #include <string>
@@ -73,7 +74,7 @@ class DebertaEmbeddingsImpl : public torch::nn::Module {
   torch::nn::Embedding word_embeddings{nullptr};        ///< [V, E]
   torch::nn::Embedding position_embeddings{nullptr};    ///< [max_position_embeddings, E], only if position_biased_input
   torch::nn::Embedding token_type_embeddings{nullptr};  ///< [type_vocab_size, E], only if type_vocab_size > 0
-  torch::nn::Linear embed_proj{nullptr};                ///< [H, E] no bias, only if E != H
+  grpo::nn::LoraLinear embed_proj{nullptr};                ///< [H, E] no bias, only if E != H
   torch::nn::LayerNorm LayerNorm{nullptr};              ///< [H]
 
  private:
@@ -89,9 +90,9 @@ class DebertaSelfAttentionImpl : public torch::nn::Module {
   /// [B, nh, L, L] are stored there.
   torch::Tensor forward(const torch::Tensor& x, const AttentionContext& ctx, torch::Tensor* probs = nullptr);
 
-  torch::nn::Linear query_proj{nullptr}, key_proj{nullptr}, value_proj{nullptr};  ///< [nh*d, H]
-  torch::nn::Linear pos_key_proj{nullptr};    ///< only if !share_att_key and c2p
-  torch::nn::Linear pos_query_proj{nullptr};  ///< only if !share_att_key and p2c
+  grpo::nn::LoraLinear query_proj{nullptr}, key_proj{nullptr}, value_proj{nullptr};  ///< [nh*d, H]
+  grpo::nn::LoraLinear pos_key_proj{nullptr};    ///< only if !share_att_key and c2p
+  grpo::nn::LoraLinear pos_query_proj{nullptr};  ///< only if !share_att_key and p2c
 
  private:
   /// [B, L, nh*d] -> [B, nh, L, d]
@@ -107,7 +108,7 @@ class DebertaResidualOutputImpl : public torch::nn::Module {
   /// x [B, L, in], residual [B, L, H] -> [B, L, H]
   torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& residual);
 
-  torch::nn::Linear dense{nullptr};
+  grpo::nn::LoraLinear dense{nullptr};
   torch::nn::LayerNorm LayerNorm{nullptr};
 };
 TORCH_MODULE(DebertaResidualOutput);
@@ -130,7 +131,7 @@ class DebertaIntermediateImpl : public torch::nn::Module {
   /// [B, L, H] -> [B, L, I]
   torch::Tensor forward(const torch::Tensor& x);
 
-  torch::nn::Linear dense{nullptr};
+  grpo::nn::LoraLinear dense{nullptr};
 
  private:
   std::string act_;

@@ -1,0 +1,93 @@
+#pragma once
+/// \file
+/// A linear layer that can carry a LoRA adapter (torch-level API).
+///
+/// `LoraLinear` is a drop-in linear layer (`weight` [out, in], `bias` [out], y = x Wᵀ + b) whose
+/// parameter names equal `torch::nn::Linear`'s, so checkpoints load by name. `add_adapter()` adds
+/// the low-rank branch exactly as PEFT does:
+///
+///     y = x Wᵀ + b + lora_B(lora_A(dropout(x))) · scaling,  scaling = alpha / r  (alpha / sqrt(r) with rsLoRA)
+///
+/// with `lora_A.weight` [r, in] Kaiming-uniform (a = sqrt(5)) and `lora_B.weight` [out, r] zero, so a
+/// fresh adapter leaves the output unchanged. Adding an adapter freezes `weight` and `bias`; only
+/// the adapter trains. Switching the adapter off skips the branch and gives exactly the base layer
+/// (the reference policy of GRPO, with no second copy of the model).
+///
+/// Example:
+///
+///     grpo::nn::LoraLinear proj(768, 768);
+///     proj->add_adapter(grpo::nn::LoraOptions(8).alpha(16).dropout(0.05));
+///     auto y = proj(x);                 // base + adapter
+///     proj->set_adapter_enabled(false); // base only, bit for bit
+///     proj->merge();                    // fold B·A·scaling into weight (faster inference); unmerge() undoes it
+
+#include <torch/nn/module.h>
+#include <torch/nn/modules/linear.h>
+#include <torch/nn/pimpl.h>
+
+namespace grpo::nn {
+
+/// Settings of one LoRA adapter. `LoraOptions(8).alpha(16).dropout(0.05).use_rslora(true)`.
+struct LoraOptions {
+  explicit LoraOptions(std::int64_t r = 8) : r_(r) {}
+
+  /// alpha / r, or alpha / sqrt(r) with rsLoRA. Throws std::invalid_argument unless r > 0.
+  double scaling() const;
+
+  /// Rank of the update (PEFT default 8).
+  TORCH_ARG(std::int64_t, r);
+  /// Scale numerator (PEFT default 8).
+  TORCH_ARG(double, alpha) = 8.0;
+  /// Dropout on the LoRA branch's input only (PEFT default 0).
+  TORCH_ARG(double, dropout) = 0.0;
+  /// rsLoRA: scaling alpha / sqrt(r) instead of alpha / r.
+  TORCH_ARG(bool, use_rslora) = false;
+};
+
+class LoraLinearImpl : public torch::nn::Module {
+ public:
+  /// A plain linear layer [out, in] (+ bias), initialised as torch::nn::Linear is.
+  LoraLinearImpl(std::int64_t in_features, std::int64_t out_features, bool bias = true);
+
+  /// x [..., in] -> [..., out]
+  torch::Tensor forward(const torch::Tensor& x);
+
+  /// Adds the LoRA branch (registers lora_A and lora_B) and freezes weight and bias. Throws
+  /// std::logic_error when one is already there.
+  void add_adapter(const LoraOptions& options);
+  /// Removes the branch (unmerging first) and makes weight and bias trainable again.
+  void remove_adapter();
+  bool has_adapter() const { return static_cast<bool>(lora_A); }
+  const LoraOptions& adapter_options() const;
+
+  /// Turns the branch on or off without removing it. Throws std::logic_error when turning a
+  /// merged adapter off (unmerge first).
+  void set_adapter_enabled(bool enabled);
+  bool adapter_enabled() const { return has_adapter() && enabled_; }
+
+  /// B·A·scaling [out, in], the update the adapter adds to weight.
+  torch::Tensor delta_weight() const;
+  /// Adds delta_weight() into weight (the branch is then skipped); unmerge() restores the
+  /// weight exactly (merge() keeps a copy of it). Train with the adapter unmerged.
+  void merge();
+  void unmerge();
+  bool merged() const { return merged_; }
+
+  std::int64_t in_features() const { return in_features_; }
+  std::int64_t out_features() const { return out_features_; }
+
+  torch::Tensor weight;                       ///< [out, in]
+  torch::Tensor bias;                         ///< [out] (undefined without bias)
+  torch::nn::Linear lora_A{nullptr};          ///< weight [r, in], only with an adapter
+  torch::nn::Linear lora_B{nullptr};          ///< weight [out, r], only with an adapter
+
+ private:
+  std::int64_t in_features_, out_features_;
+  LoraOptions options_;
+  bool enabled_ = true;
+  bool merged_ = false;
+  torch::Tensor unmerged_weight_;  // weight before merge()
+};
+TORCH_MODULE(LoraLinear);
+
+}  // namespace grpo::nn
