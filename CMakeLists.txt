@@ -85,6 +85,9 @@ add_library(grpo STATIC
   src/runtime.cpp
   src/encoder.cpp
 )
+file(GLOB GRPO_TORCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/policy/*.cpp
+                                                ${CMAKE_CURRENT_SOURCE_DIR}/src/train/*.cpp)
+target_sources(grpo PRIVATE ${GRPO_TORCH_SOURCES})
 add_library(grpo::grpo ALIAS grpo)
 target_compile_features(grpo PUBLIC cxx_std_17)
 target_include_directories(grpo

@@ -3,6 +3,10 @@ add_executable(grpo_cli
   main.cpp
   encode_command.cpp
   info_command.cpp
+  synth_command.cpp
+  sft_command.cpp
+  eval_command.cpp
+  default_model_command.cpp
 )
 set_target_properties(grpo_cli PROPERTIES OUTPUT_NAME grpo)
 target_link_libraries(grpo_cli PRIVATE grpo CLI11::CLI11 nlohmann_json::nlohmann_json)

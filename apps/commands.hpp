@@ -7,5 +7,9 @@ namespace grpo::apps {
 
 void add_encode_command(CLI::App& app);
 void add_info_command(CLI::App& app);
+void add_synth_command(CLI::App& app);
+void add_sft_command(CLI::App& app);
+void add_eval_command(CLI::App& app);
+void add_default_model_command(CLI::App& app);
 
 }  // namespace grpo::apps

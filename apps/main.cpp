@@ -9,6 +9,10 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   grpo::apps::add_encode_command(app);
   grpo::apps::add_info_command(app);
+  grpo::apps::add_synth_command(app);
+  grpo::apps::add_sft_command(app);
+  grpo::apps::add_eval_command(app);
+  grpo::apps::add_default_model_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -22,7 +22,9 @@ target_link_libraries(grpo_core_tests PRIVATE grpo_core)
 # Torch-level tests: encoder parity, weights, the facade.
 grpo_add_test_binary(grpo_tests ${CMAKE_CURRENT_SOURCE_DIR}/torch/*.cpp)
 target_link_libraries(grpo_tests PRIVATE grpo)
-set_tests_properties(grpo_tests PROPERTIES ENVIRONMENT "GRPO_CLI=$<TARGET_FILE:grpo_cli>")
+if(TARGET grpo_cli)  # the CLI tests fail loudly without it
+  set_tests_properties(grpo_tests PROPERTIES ENVIRONMENT "GRPO_CLI=$<TARGET_FILE:grpo_cli>")
+endif()
 
 # An external CMake project, configured against the install tree of this build, links grpo::grpo,
 # loads the fixture model and tokenizes a sentence through the installed library.

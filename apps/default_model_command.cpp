@@ -1,0 +1,56 @@
+// grpo default-model: build (or find) the built-in default model: synthetic data, tiny tokenizer
+// and encoder, SFT.
+
+#include "commands.hpp"
+#include "progress.hpp"
+
+#include <grpo/runtime.hpp>
+#include <grpo/train/default_model.hpp>
+#include <grpo/train/presets.hpp>
+
+#include <iostream>
+#include <memory>
+
+namespace grpo::apps {
+namespace {
+
+struct DefaultArgs {
+  train::DefaultModelOptions options;
+  std::optional<int> epochs;
+  int threads = 0;
+};
+
+void run_default(DefaultArgs& a) {
+  set_num_threads(a.threads);
+  if (a.epochs) {
+    auto sft = train::preset(a.options.preset).sft;
+    sft.epochs = *a.epochs;
+    a.options.sft = sft;
+  }
+  SftProgressPrinter progress;
+  const auto m = train::build_default_model(a.options, std::ref(progress));
+  std::cout << (m.cached ? "found" : "built") << " the default model in " << m.seconds << " s\n"
+            << "  policy  " << m.policy_dir << "\n"
+            << "  data    " << m.data_dir << "\n"
+            << "  test    accuracy " << m.test_accuracy << ", macro-F1 " << m.test_macro_f1 << "\n"
+            << "  naive Bayes on the same split: accuracy " << m.naive_bayes_accuracy << ", macro-F1 "
+            << m.naive_bayes_macro_f1 << "\n";
+}
+
+}  // namespace
+
+void add_default_model_command(CLI::App& app) {
+  auto a = std::make_shared<DefaultArgs>();
+  auto* cmd = app.add_subcommand("default-model", "Build the built-in default model (cached: a second run is instant)");
+  cmd->add_option("--out", a->options.out_dir, "Output directory")->capture_default_str();
+  cmd->add_option("--count", a->options.synth.count, "Synthetic interactions")->capture_default_str();
+  cmd->add_option("--seed", a->options.synth.seed, "Synthetic data seed")->capture_default_str();
+  cmd->add_option("--label-noise", a->options.synth.label_noise, "Fraction of relabelled records")->capture_default_str();
+  cmd->add_option("--preset", a->options.preset, "Encoder preset")->capture_default_str();
+  cmd->add_option("--epochs", a->epochs, "SFT epochs (default: the preset's)");
+  cmd->add_flag("--force", a->options.force, "Rebuild even if a matching build exists");
+  cmd->add_option("--threads", a->threads, "libtorch threads (0 = one per core)")->capture_default_str();
+  cmd->callback([a] { run_default(*a); });
+}
+
+}  // namespace grpo::apps

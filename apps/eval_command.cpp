@@ -1,0 +1,75 @@
+// grpo eval: accuracy, macro-F1, per-class scores and the confusion matrix of a policy on a split,
+// beside a bag-of-words naive Bayes baseline trained on the same data directory.
+
+#include "commands.hpp"
+
+#include <grpo/data/naive_bayes.hpp>
+#include <grpo/policy/policy_io.hpp>
+#include <grpo/runtime.hpp>
+#include <grpo/train/sft.hpp>
+#include <grpo/train/sft_run.hpp>
+
+#include <filesystem>
+#include <iostream>
+#include <memory>
+#include <nlohmann/json.hpp>
+
+namespace grpo::apps {
+namespace {
+
+struct EvalArgs {
+  std::string policy_dir, data, split = "test";
+  bool json = false, baseline = true;
+  int threads = 0;
+};
+
+void run_eval(const EvalArgs& a) {
+  set_num_threads(a.threads);
+  auto loaded = policy::load_policy(a.policy_dir);
+  const bool is_dir = std::filesystem::is_directory(a.data);
+  const auto records = is_dir ? train::read_splits(a.data, {a.split}, loaded.labels)
+                              : data::read_dialogues(a.data, loaded.labels);
+  if (records.empty()) throw std::runtime_error(a.data + ": no records to evaluate");
+  const auto report = train::evaluate(*loaded.policy, loaded.tokenizer, records, loaded.labels);
+
+  std::optional<data::ClassificationReport> nb_report;
+  if (a.baseline && is_dir) {
+    data::NaiveBayes nb;
+    nb.fit(train::read_splits(a.data, {"sft", "grpo"}, loaded.labels), loaded.labels.size());
+    std::vector<int> truth;
+    for (const auto& r : records) truth.push_back(r.emotion);
+    nb_report = data::compute_report(truth, nb.predict(records), loaded.labels);
+  }
+  if (a.json) {
+    nlohmann::json j;
+    j["policy"] = a.policy_dir;
+    j["data"] = a.data;
+    j["split"] = is_dir ? a.split : "file";
+    j["policy_report"] = nlohmann::json::parse(report.to_json());
+    if (nb_report) j["naive_bayes_report"] = nlohmann::json::parse(nb_report->to_json());
+    std::cout << j.dump(2) << "\n";
+    return;
+  }
+  std::cout << "policy " << a.policy_dir << " on " << records.size() << " records of " << a.data
+            << (is_dir ? " (" + a.split + " split)" : "") << "\n"
+            << report.to_table() << "\n";
+  if (nb_report)
+    std::cout << "naive Bayes baseline (bag of words, trained on sft+grpo): accuracy " << nb_report->accuracy
+              << ", macro-F1 " << nb_report->macro_f1 << "\n";
+}
+
+}  // namespace
+
+void add_eval_command(CLI::App& app) {
+  auto a = std::make_shared<EvalArgs>();
+  auto* cmd = app.add_subcommand("eval", "Evaluate a policy on a split (accuracy, macro-F1, per class, confusion)");
+  cmd->add_option("--policy", a->policy_dir, "Policy directory")->required()->check(CLI::ExistingDirectory);
+  cmd->add_option("--data", a->data, "Data directory (with --split) or a JSONL/CSV file")->required()->check(CLI::ExistingPath);
+  cmd->add_option("--split", a->split, "sft, grpo or test")->capture_default_str();
+  cmd->add_flag("--json", a->json, "Print JSON");
+  cmd->add_flag("!--no-baseline", a->baseline, "Skip the naive Bayes baseline");
+  cmd->add_option("--threads", a->threads, "libtorch threads (0 = one per core)")->capture_default_str();
+  cmd->callback([a] { run_eval(*a); });
+}
+
+}  // namespace grpo::apps

@@ -1,0 +1,78 @@
+#pragma once
+/// \file
+/// LoRA adapters on an EmotionPolicy, and their files in PEFT's layout (torch-level).
+///
+/// On disk (a directory), as PEFT writes it so that Python users can load our adapters:
+///
+///     adapter_config.json        {"peft_type": "LORA", "task_type": "SEQ_CLS", "r": 8, "lora_alpha": 8,
+///                                 "lora_dropout": 0.0, "target_modules": [...], "layers_to_transform": [10, 11],
+///                                 "layers_pattern": "layer", "modules_to_save": ["classifier"], "use_rslora": false,
+///                                 "bias": "none", "base_model_name_or_path": "...", "grpo_head_mode": "copy",
+///                                 "grpo_fingerprint": "..."}
+///     adapter_model.safetensors  base_model.model.deberta.encoder.layer.11.attention.self.query_proj.lora_A.weight
+///                                base_model.model.deberta.encoder.layer.11.attention.self.query_proj.lora_B.weight
+///                                base_model.model.classifier.weight / .bias         (the head copy)
+///
+/// Example:
+///
+///     grpo::policy::AdapterOptions options;                 // top 2 layers, q/k/v/attention.output.dense, r = 8
+///     grpo::policy::inject_adapters(*policy, options);      // only adapter and head-copy parameters train
+///     grpo::policy::save_adapters(*policy, options, "run/adapters", "policies/sft");
+///     grpo::policy::load_adapters(*other_policy, "run/adapters");   // same base required
+
+#include "grpo/nn/lora.hpp"
+#include "grpo/policy/emotion_policy.hpp"
+
+#include <map>
+#include <string>
+#include <vector>
+
+namespace grpo::policy {
+
+/// How the head is trained alongside the LoRA adapters.
+enum class HeadMode {
+  kFullCopy,  ///< a trained copy of the head, the original kept frozen (PEFT modules_to_save; the default)
+  kLora,      ///< a LoRA branch on the head
+  kFrozen,    ///< the head stays as it is
+};
+
+/// Where adapters go.
+struct AdapterOptions {
+  nn::LoraOptions lora{8};          ///< rank, alpha, dropout, rsLoRA
+  std::vector<std::int64_t> layers; ///< encoder layer indices; empty = the top `top_layers`
+  std::int64_t top_layers = 2;      ///< the paper: the top two encoder layers
+  /// Projections, matched as suffixes of the module path inside a layer (PEFT's rule).
+  std::vector<std::string> targets = {"query_proj", "key_proj", "value_proj", "attention.output.dense"};
+  HeadMode head = HeadMode::kFullCopy;
+
+  /// The layer indices this selects for an encoder of `num_layers` layers (checked, sorted).
+  std::vector<std::int64_t> resolved_layers(std::int64_t num_layers) const;
+};
+
+/// Installs adapters and freezes everything else: afterwards exactly the LoRA matrices and the
+/// head copy (or head LoRA) require gradients. Returns the dotted names of the adapted modules.
+/// Throws std::invalid_argument when a target matches nothing or the policy already has adapters.
+std::vector<std::string> inject_adapters(EmotionPolicyImpl& policy, const AdapterOptions& options);
+
+/// The parameters that require gradients (after inject_adapters: the adapters and the head copy).
+std::vector<torch::Tensor> adapter_parameters(EmotionPolicyImpl& policy);
+
+/// The adapter tensors under PEFT's key names (see the file comment).
+std::map<std::string, torch::Tensor> adapter_state(EmotionPolicyImpl& policy);
+
+/// Writes adapter_config.json and adapter_model.safetensors into `dir` (created), each atomically.
+/// `base_model` is recorded as base_model_name_or_path; `fingerprint` (of the base policy) lets a
+/// loader refuse adapters made for another base.
+void save_adapters(EmotionPolicyImpl& policy, const AdapterOptions& options, const std::string& dir,
+                   const std::string& base_model, const std::string& fingerprint = "");
+
+/// Reads the options of an adapter directory (adapter_config.json).
+AdapterOptions read_adapter_config(const std::string& dir);
+
+/// Injects the adapters described in `dir` into a policy without adapters and loads their weights.
+/// Strict: a missing or extra key, a wrong shape, or a recorded fingerprint that differs from
+/// `expected_fingerprint` (when both are set) is a std::runtime_error naming the file and the key.
+AdapterOptions load_adapters(EmotionPolicyImpl& policy, const std::string& dir,
+                             const std::string& expected_fingerprint = "");
+
+}  // namespace grpo::policy

@@ -1,0 +1,72 @@
+#pragma once
+/// \file
+/// The emotion policy: DeBERTa-v3 encoder, masked mean pooling, dropout, linear head (torch-level).
+///
+/// pi(k | turn) = softmax(W · dropout(mean_pool(encoder(turn))) + b)_k over K emotion classes, the
+/// classifier of the paper (dropout p = 0.3). Parameter names are Hugging Face's for a
+/// `DebertaV2For*` model: `deberta.embeddings...`, `deberta.encoder...`, `classifier.weight`
+/// [K, H], `classifier.bias` [K], so the encoder part of a saved policy loads in transformers.
+///
+/// For GRPO the policy carries adapters (see grpo/policy/adapters.hpp): LoRA branches in chosen
+/// encoder projections and `trainable_classifier`, a full trained copy of the head (PEFT's
+/// `modules_to_save`). `set_adapters_enabled(false)` skips both and uses the original head: that is
+/// exactly the frozen starting policy, the reference of GRPO, with no second model in memory.
+///
+/// Example:
+///
+///     grpo::policy::EmotionPolicy policy(encoder_config, /*num_classes=*/6);
+///     auto logits = policy(input_ids, attention_mask);        // [B, K]
+///     auto logp = policy->log_probs(input_ids, attention_mask);  // [B, K]
+
+#include "grpo/model/deberta.hpp"
+#include "grpo/nn/lora.hpp"
+
+#include <torch/nn/modules/dropout.h>
+
+namespace grpo::policy {
+
+class EmotionPolicyImpl : public torch::nn::Module {
+ public:
+  EmotionPolicyImpl(const model::DebertaConfig& config, std::int64_t num_classes, double head_dropout = 0.3);
+
+  /// input_ids [B, L] int64, attention_mask [B, L] -> logits [B, K].
+  torch::Tensor forward(const torch::Tensor& input_ids, const torch::Tensor& attention_mask);
+  /// log_softmax of forward(): [B, K].
+  torch::Tensor log_probs(const torch::Tensor& input_ids, const torch::Tensor& attention_mask);
+  /// Head on pooled features: pooled [B, H] -> logits [B, K] (dropout in training mode). Uses
+  /// trainable_classifier when adapters are enabled and it exists, else classifier.
+  torch::Tensor head(const torch::Tensor& pooled);
+  /// Encoder + pooling: [B, L] -> [B, H].
+  torch::Tensor pooled(const torch::Tensor& input_ids, const torch::Tensor& attention_mask);
+
+  /// Turns every LoRA branch and the head copy on or off (off = the frozen starting policy).
+  void set_adapters_enabled(bool enabled);
+  bool adapters_enabled() const { return adapters_enabled_; }
+  /// Whether any adapter or head copy is installed.
+  bool has_adapters() const;
+
+  std::int64_t num_classes() const { return num_classes_; }
+  double head_dropout() const { return head_dropout_; }
+  const model::DebertaConfig& config() const { return deberta->config(); }
+
+  /// Every LoraLinear of the policy with its dotted name ("deberta.encoder.layer.3.attention.self.query_proj", "classifier").
+  std::vector<std::pair<std::string, nn::LoraLinear>> lora_layers();
+
+  model::DebertaModel deberta{nullptr};
+  nn::LoraLinear classifier{nullptr};            ///< [K, H], the original head
+  nn::LoraLinear trainable_classifier{nullptr};  ///< [K, H], the trained copy (only with adapters)
+  torch::nn::Dropout dropout{nullptr};
+
+ private:
+  std::int64_t num_classes_;
+  double head_dropout_;
+  bool adapters_enabled_ = true;
+};
+TORCH_MODULE(EmotionPolicy);
+
+/// Hugging Face's initialisation of a fresh model (`_init_weights`): linear weights and
+/// embeddings N(0, initializer_range), biases 0, LayerNorm weight 1 and bias 0, the padding row
+/// of the word embeddings 0. Used for from-scratch presets.
+void init_weights(EmotionPolicyImpl& policy, std::uint64_t seed);
+
+}  // namespace grpo::policy

@@ -1,0 +1,81 @@
+#include "grpo/policy/emotion_policy.hpp"
+
+#include <torch/csrc/autograd/grad_mode.h>
+#include <torch/nn/init.h>
+
+#include <ATen/ATen.h>
+#include <ATen/CPUGeneratorImpl.h>
+
+namespace grpo::policy {
+
+EmotionPolicyImpl::EmotionPolicyImpl(const model::DebertaConfig& config, std::int64_t num_classes, double head_dropout)
+    : num_classes_(num_classes), head_dropout_(head_dropout) {
+  if (num_classes < 2) throw std::invalid_argument("an emotion policy needs at least 2 classes, got " + std::to_string(num_classes));
+  if (head_dropout < 0 || head_dropout >= 1)
+    throw std::invalid_argument("head dropout must be in [0, 1), got " + std::to_string(head_dropout));
+  deberta = register_module("deberta", model::DebertaModel(config));
+  classifier = register_module("classifier", nn::LoraLinear(config.hidden_size, num_classes));
+  dropout = register_module("dropout", torch::nn::Dropout(head_dropout));
+}
+
+torch::Tensor EmotionPolicyImpl::pooled(const torch::Tensor& input_ids, const torch::Tensor& attention_mask) {
+  auto out = deberta->forward(input_ids, attention_mask);
+  return model::mean_pool(out.last_hidden_state, attention_mask);
+}
+
+torch::Tensor EmotionPolicyImpl::head(const torch::Tensor& pooled) {
+  auto x = dropout(pooled);
+  if (adapters_enabled_ && trainable_classifier) return trainable_classifier(x);
+  return classifier(x);
+}
+
+torch::Tensor EmotionPolicyImpl::forward(const torch::Tensor& input_ids, const torch::Tensor& attention_mask) {
+  return head(pooled(input_ids, attention_mask));
+}
+
+torch::Tensor EmotionPolicyImpl::log_probs(const torch::Tensor& input_ids, const torch::Tensor& attention_mask) {
+  return torch::log_softmax(forward(input_ids, attention_mask), -1);
+}
+
+std::vector<std::pair<std::string, nn::LoraLinear>> EmotionPolicyImpl::lora_layers() {
+  std::vector<std::pair<std::string, nn::LoraLinear>> out;
+  for (const auto& item : named_modules("", /*include_self=*/false)) {
+    if (auto lin = std::dynamic_pointer_cast<nn::LoraLinearImpl>(item.value())) out.emplace_back(item.key(), nn::LoraLinear(lin));
+  }
+  return out;
+}
+
+bool EmotionPolicyImpl::has_adapters() const {
+  if (trainable_classifier) return true;
+  for (const auto& item : named_modules("", false))
+    if (auto lin = std::dynamic_pointer_cast<nn::LoraLinearImpl>(item.value()); lin && lin->has_adapter()) return true;
+  return false;
+}
+
+void EmotionPolicyImpl::set_adapters_enabled(bool enabled) {
+  for (auto& [name, lin] : lora_layers())
+    if (lin->has_adapter()) lin->set_adapter_enabled(enabled);
+  adapters_enabled_ = enabled;
+}
+
+void init_weights(EmotionPolicyImpl& policy, std::uint64_t seed) {
+  torch::NoGradGuard no_grad;
+  auto gen = at::make_generator<at::CPUGeneratorImpl>(seed);
+  const double std = policy.config().initializer_range;
+  for (auto& item : policy.named_parameters()) {
+    const auto& name = item.key();
+    auto& p = item.value();
+    const bool is_norm = name.find("LayerNorm") != std::string::npos;
+    if (is_norm) {
+      p.fill_(name.size() >= 6 && name.compare(name.size() - 6, 6, "weight") == 0 ? 1.0 : 0.0);
+    } else if (name.size() >= 4 && name.compare(name.size() - 4, 4, "bias") == 0) {
+      p.zero_();
+    } else {
+      p.normal_(0.0, std, gen);
+    }
+  }
+  auto& words = policy.deberta->embeddings->word_embeddings->weight;
+  words[policy.config().pad_token_id].zero_();
+}
+
+}  // namespace grpo::policy

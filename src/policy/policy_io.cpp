@@ -1,0 +1,169 @@
+#include "grpo/policy/policy_io.hpp"
+
+#include "grpo/io/safetensors.hpp"
+#include "grpo/io/tensor_io.hpp"
+#include "grpo/runtime.hpp"
+#include "io/file_util.hpp"
+
+#include <ATen/ATen.h>
+#include <torch/csrc/autograd/grad_mode.h>
+#include <nlohmann/json.hpp>
+
+#include <filesystem>
+#include <sstream>
+
+namespace grpo::policy {
+namespace {
+
+using nlohmann::json;
+namespace fs = std::filesystem;
+
+struct Fnv1a {
+  std::uint64_t h = 1469598103934665603ULL;
+  void add(const void* data, std::size_t n) {
+    const auto* p = static_cast<const unsigned char*>(data);
+    for (std::size_t i = 0; i < n; ++i) {
+      h ^= p[i];
+      h *= 1099511628211ULL;
+    }
+  }
+  void add(const std::string& s) { add(s.data(), s.size()); }
+};
+
+bool is_adapter_param(const std::string& name) {
+  return name.find("lora_A.") != std::string::npos || name.find("lora_B.") != std::string::npos ||
+         name.compare(0, 21, "trainable_classifier.") == 0;
+}
+
+std::string shape_str(at::IntArrayRef s) {
+  std::ostringstream os;
+  os << s;
+  return os.str();
+}
+
+}  // namespace
+
+std::string policy_fingerprint(EmotionPolicyImpl& policy) {
+  Fnv1a f;
+  f.add(policy.config().to_json());
+  f.add(std::to_string(policy.num_classes()));
+  for (const auto& item : policy.named_parameters()) {
+    const auto& name = item.key();
+    if (is_adapter_param(name)) continue;
+    f.add(name);
+    f.add(shape_str(item.value().sizes()));
+    auto flat = item.value().detach().to(at::kCPU, at::kFloat).contiguous().view(-1);
+    if (name.compare(0, 11, "classifier.") != 0 && flat.numel() > 256) {
+      const auto stride = flat.numel() / 256;
+      flat = flat.slice(0, 0, stride * 256, stride).contiguous();
+    }
+    f.add(flat.data_ptr<float>(), static_cast<std::size_t>(flat.numel()) * sizeof(float));
+  }
+  char hex[17];
+  std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(f.h));
+  return hex;
+}
+
+void save_policy(EmotionPolicyImpl& policy, const std::string& spm_model_path, const data::LabelSet& labels,
+                 std::int64_t max_length, const std::string& dir) {
+  if (static_cast<std::int64_t>(labels.size()) != policy.num_classes())
+    throw std::invalid_argument("the label set has " + std::to_string(labels.size()) + " classes, the policy " +
+                                std::to_string(policy.num_classes()));
+  fs::create_directories(dir);
+  const fs::path d(dir);
+
+  io::TensorMap tensors;
+  for (const auto& item : policy.named_parameters())
+    if (!is_adapter_param(item.key())) tensors.emplace(item.key(), item.value());
+  io::save_tensors((d / "model.safetensors").string(), tensors);
+
+  json config = json::parse(policy.config().to_json());
+  config["architectures"] = {"DebertaV2Model"};
+  config["num_labels"] = policy.num_classes();
+  json id2label = json::object(), label2id = json::object();
+  for (std::size_t i = 0; i < labels.size(); ++i) {
+    id2label[std::to_string(i)] = labels.name(i);
+    label2id[labels.name(i)] = i;
+  }
+  config["id2label"] = id2label;
+  config["label2id"] = label2id;
+  config["grpo"] = {{"format_version", 1},
+                    {"head", "masked mean pooling, dropout, linear"},
+                    {"head_dropout", policy.head_dropout()},
+                    {"max_length", max_length}};
+  io::write_file_atomic((d / "config.json").string(), config.dump(2) + "\n");
+  labels.save((d / "labels.json").string());
+  if (fs::absolute(spm_model_path) != fs::absolute(d / "spm.model"))
+    io::write_file_atomic((d / "spm.model").string(), io::read_text_file(spm_model_path));
+  io::write_file_atomic((d / "fingerprint.json").string(),
+                        json{{"fingerprint", policy_fingerprint(policy)}}.dump(2) + "\n");
+}
+
+LoadedPolicy load_policy(const std::string& dir, const std::string& device) {
+  check_device(device);
+  const fs::path d(dir);
+  for (const char* f : {"config.json", "model.safetensors", "spm.model", "labels.json"})
+    if (!fs::is_regular_file(d / f)) throw std::runtime_error("policy directory " + dir + " has no " + f);
+
+  const auto config_path = (d / "config.json").string();
+  const auto config_text = io::read_text_file(config_path);
+  const auto encoder_config = model::parse_deberta_config(config_text, config_path);
+  const json j = json::parse(config_text);
+  if (!j.contains("grpo") || !j["grpo"].is_object())
+    throw std::runtime_error(config_path + ": not a grpo policy (no \"grpo\" object); for a bare encoder use grpo::Encoder");
+  const auto& g = j["grpo"];
+  if (g.value("format_version", 0) != 1)
+    throw std::runtime_error(config_path + ": unsupported grpo format_version " + g.value("format_version", json(0)).dump());
+
+  auto labels = data::LabelSet::load((d / "labels.json").string());
+  const auto max_length = g.value("max_length", static_cast<std::int64_t>(128));
+  const auto num_labels = j.value("num_labels", static_cast<std::int64_t>(labels.size()));
+  if (num_labels != static_cast<std::int64_t>(labels.size()))
+    throw std::runtime_error(config_path + ": num_labels " + std::to_string(num_labels) + " but labels.json has " +
+                             std::to_string(labels.size()) + " classes");
+  EmotionPolicy policy(encoder_config, num_labels, g.value("head_dropout", 0.3));
+
+  const auto weights_path = (d / "model.safetensors").string();
+  const auto file = io::SafetensorsFile::open(weights_path);
+  {
+    torch::NoGradGuard no_grad;
+    std::vector<std::string> missing;
+    std::size_t used = 0;
+    for (auto& item : policy->named_parameters()) {
+      const auto* info = file.find(item.key());
+      if (info == nullptr) {
+        missing.push_back(item.key());
+        continue;
+      }
+      if (at::IntArrayRef(info->shape) != item.value().sizes())
+        throw std::runtime_error(weights_path + ": tensor '" + item.key() + "' has shape " + shape_str(info->shape) +
+                                 ", the policy expects " + shape_str(item.value().sizes()));
+      item.value().copy_(io::read_tensor(file, *info, item.value().scalar_type()));
+      ++used;
+    }
+    if (!missing.empty())
+      throw std::runtime_error(weights_path + ": missing " + std::to_string(missing.size()) + " tensor(s), first '" +
+                               missing.front() + "'");
+    if (used != file.tensors().size())
+      throw std::runtime_error(weights_path + ": holds " + std::to_string(file.tensors().size() - used) +
+                               " tensor(s) that belong to no policy parameter");
+  }
+  text::DebertaTokenizerOptions topts;
+  topts.max_length = max_length;
+  auto tokenizer = text::DebertaTokenizer::load((d / "spm.model").string(), topts);
+  if (tokenizer.vocab_size() > encoder_config.vocab_size)
+    throw std::runtime_error("policy directory " + dir + ": spm.model has " + std::to_string(tokenizer.vocab_size()) +
+                             " tokens but the encoder's vocabulary is " + std::to_string(encoder_config.vocab_size));
+  policy->eval();
+  policy->to(c10::Device(device));
+  auto fingerprint = policy_fingerprint(*policy);
+  if (fs::is_regular_file(d / "fingerprint.json")) {
+    const auto fp = json::parse(io::read_text_file((d / "fingerprint.json").string()), nullptr, false);
+    if (fp.is_object() && fp.value("fingerprint", std::string()) != fingerprint)
+      throw std::runtime_error("policy directory " + dir + ": fingerprint.json does not match the weights (" +
+                               fp.value("fingerprint", std::string()) + " vs " + fingerprint + ")");
+  }
+  return LoadedPolicy{policy, std::move(tokenizer), std::move(labels), dir, std::move(fingerprint), max_length};
+}
+
+}  // namespace grpo::policy

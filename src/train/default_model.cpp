@@ -1,0 +1,87 @@
+#include "grpo/train/default_model.hpp"
+
+#include "grpo/data/naive_bayes.hpp"
+#include "grpo/train/presets.hpp"
+#include "io/file_util.hpp"
+
+#include <nlohmann/json.hpp>
+
+#include <chrono>
+#include <filesystem>
+
+namespace grpo::train {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+json build_key(const DefaultModelOptions& o, const SftOptions& sft) {
+  return {{"version", 1},
+          {"synth", {{"count", o.synth.count}, {"seed", o.synth.seed}, {"label_noise", o.synth.label_noise},
+                     {"specific_cue_rate", o.synth.specific_cue_rate}}},
+          {"preset", o.preset},
+          {"sft", {{"learning_rate", sft.learning_rate}, {"epochs", sft.epochs}, {"batch_size", sft.batch_size},
+                   {"weight_decay", sft.weight_decay}, {"warmup_fraction", sft.warmup_fraction},
+                   {"max_grad_norm", sft.max_grad_norm}, {"seed", sft.seed}}}};
+}
+
+}  // namespace
+
+DefaultModel build_default_model(const DefaultModelOptions& options,
+                                 const std::function<void(const SftProgress&)>& on_progress) {
+  const auto start = std::chrono::steady_clock::now();
+  const fs::path out(options.out_dir);
+  DefaultModel result;
+  result.data_dir = (out / "data").string();
+  result.policy_dir = (out / "policy").string();
+  const SftOptions sft = options.sft ? *options.sft : preset(options.preset).sft;
+  const json key = build_key(options, sft);
+  const auto build_path = (out / "build.json").string();
+
+  if (!options.force && fs::is_regular_file(build_path) && fs::is_regular_file(out / "policy" / "fingerprint.json")) {
+    const json done = json::parse(io::read_text_file(build_path), nullptr, false);
+    if (done.is_object() && done.value("key", json()) == key) {
+      result.cached = true;
+      result.test_accuracy = done.value("test_accuracy", 0.0);
+      result.test_macro_f1 = done.value("test_macro_f1", 0.0);
+      result.naive_bayes_accuracy = done.value("naive_bayes_accuracy", 0.0);
+      result.naive_bayes_macro_f1 = done.value("naive_bayes_macro_f1", 0.0);
+      result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+      return result;
+    }
+  }
+  fs::remove(build_path);  // an interrupted rebuild is never taken for a finished one
+
+  data::write_synthetic_dataset(result.data_dir, options.synth);
+  SftRunOptions run;
+  run.data_dir = result.data_dir;
+  run.out_dir = result.policy_dir;
+  run.preset = options.preset;
+  run.sft = sft;
+  const auto trained = run_sft(run, on_progress);
+  result.test_accuracy = trained.final_report.accuracy;
+  result.test_macro_f1 = trained.final_report.macro_f1;
+
+  const auto labels = data_labels(result.data_dir);
+  data::NaiveBayes nb;
+  nb.fit(read_splits(result.data_dir, {"sft", "grpo"}, labels), labels.size());
+  const auto test = read_splits(result.data_dir, {"test"}, labels);
+  std::vector<int> truth;
+  for (const auto& r : test) truth.push_back(r.emotion);
+  const auto nb_report = data::compute_report(truth, nb.predict(test), labels);
+  result.naive_bayes_accuracy = nb_report.accuracy;
+  result.naive_bayes_macro_f1 = nb_report.macro_f1;
+  result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+
+  json done = {{"key", key},
+               {"test_accuracy", result.test_accuracy},
+               {"test_macro_f1", result.test_macro_f1},
+               {"naive_bayes_accuracy", result.naive_bayes_accuracy},
+               {"naive_bayes_macro_f1", result.naive_bayes_macro_f1},
+               {"seconds", result.seconds},
+               {"fingerprint", trained.fingerprint}};
+  io::write_file_atomic(build_path, done.dump(2) + "\n");
+  return result;
+}
+
+}  // namespace grpo::train

@@ -1,0 +1,190 @@
+#include "grpo/train/sft.hpp"
+
+#include <ATen/ATen.h>
+#include <torch/csrc/autograd/grad_mode.h>
+#include <torch/nn/utils/clip_grad.h>
+#include <torch/optim/adamw.h>
+
+#include <chrono>
+#include <cmath>
+#include <numeric>
+
+namespace grpo::train {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+// splitmix64: a portable, seeded order (std::shuffle's output differs across standard libraries).
+struct SplitMix64 {
+  std::uint64_t state;
+  std::uint64_t next() {
+    std::uint64_t z = (state += 0x9e3779b97f4a7c15ULL);
+    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+    z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+    return z ^ (z >> 31);
+  }
+};
+
+void shuffle(std::vector<std::size_t>& v, SplitMix64& rng) {
+  for (std::size_t i = v.size(); i > 1; --i) std::swap(v[i - 1], v[rng.next() % i]);
+}
+
+std::vector<std::vector<std::int64_t>> tokenize_all(const text::DebertaTokenizer& tokenizer,
+                                                    const std::vector<data::DialogueRecord>& records) {
+  std::vector<std::vector<std::int64_t>> rows;
+  rows.reserve(records.size());
+  for (std::size_t i = 0; i < records.size(); ++i) {
+    try {
+      rows.push_back(tokenizer.encode(data::format_text(records[i])));
+    } catch (const std::exception& e) {
+      throw std::invalid_argument("record " + std::to_string(i) + " (id '" + records[i].id + "'): " + e.what());
+    }
+  }
+  return rows;
+}
+
+// Right-pads rows[idx...] into [B, L] id and mask tensors.
+std::pair<at::Tensor, at::Tensor> make_batch(const std::vector<std::vector<std::int64_t>>& rows,
+                                             const std::size_t* idx, std::size_t n, std::int64_t pad_id,
+                                             const c10::Device& device) {
+  std::size_t L = 0;
+  for (std::size_t i = 0; i < n; ++i) L = std::max(L, rows[idx[i]].size());
+  auto ids = at::full({static_cast<std::int64_t>(n), static_cast<std::int64_t>(L)}, pad_id, at::kLong);
+  auto mask = at::zeros({static_cast<std::int64_t>(n), static_cast<std::int64_t>(L)}, at::kLong);
+  auto* pi = ids.data_ptr<std::int64_t>();
+  auto* pm = mask.data_ptr<std::int64_t>();
+  for (std::size_t i = 0; i < n; ++i) {
+    const auto& r = rows[idx[i]];
+    for (std::size_t t = 0; t < r.size(); ++t) {
+      pi[i * L + t] = r[t];
+      pm[i * L + t] = 1;
+    }
+  }
+  return {ids.to(device), mask.to(device)};
+}
+
+c10::Device device_of(policy::EmotionPolicyImpl& policy) { return policy.classifier->weight.device(); }
+
+}  // namespace
+
+std::vector<int> predict(policy::EmotionPolicyImpl& policy, const text::DebertaTokenizer& tokenizer,
+                         const std::vector<data::DialogueRecord>& records, int batch_size) {
+  const auto rows = tokenize_all(tokenizer, records);
+  std::vector<std::size_t> order(rows.size());
+  std::iota(order.begin(), order.end(), 0);
+  const bool was_training = policy.is_training();
+  policy.eval();
+  torch::NoGradGuard no_grad;
+  std::vector<int> out;
+  out.reserve(rows.size());
+  for (std::size_t start = 0; start < rows.size(); start += static_cast<std::size_t>(batch_size)) {
+    const auto n = std::min<std::size_t>(static_cast<std::size_t>(batch_size), rows.size() - start);
+    auto [ids, mask] = make_batch(rows, order.data() + start, n, tokenizer.pad_id(), device_of(policy));
+    auto pred = policy.forward(ids, mask).argmax(-1).to(at::kCPU);
+    for (std::size_t i = 0; i < n; ++i) out.push_back(static_cast<int>(pred[static_cast<std::int64_t>(i)].item<std::int64_t>()));
+  }
+  if (was_training) policy.train();
+  return out;
+}
+
+data::ClassificationReport evaluate(policy::EmotionPolicyImpl& policy, const text::DebertaTokenizer& tokenizer,
+                                    const std::vector<data::DialogueRecord>& records, const data::LabelSet& labels,
+                                    int batch_size) {
+  std::vector<int> truth;
+  truth.reserve(records.size());
+  for (const auto& r : records) truth.push_back(r.emotion);
+  return data::compute_report(truth, predict(policy, tokenizer, records, batch_size), labels);
+}
+
+std::vector<EpochStats> train_sft(policy::EmotionPolicyImpl& policy, const text::DebertaTokenizer& tokenizer,
+                                  const std::vector<data::DialogueRecord>& train,
+                                  const std::vector<data::DialogueRecord>* eval, const data::LabelSet& labels,
+                                  const SftOptions& options, const std::function<void(const SftProgress&)>& on_progress) {
+  if (train.empty()) throw std::invalid_argument("SFT: no training records");
+  if (options.epochs <= 0 || options.batch_size <= 0 || !(options.learning_rate > 0))
+    throw std::invalid_argument("SFT: epochs, batch size and learning rate must be positive");
+  for (std::size_t i = 0; i < train.size(); ++i)
+    if (train[i].emotion < 0 || train[i].emotion >= policy.num_classes())
+      throw std::invalid_argument("SFT: record " + std::to_string(i) + " has label " + std::to_string(train[i].emotion) +
+                                  " outside the policy's " + std::to_string(policy.num_classes()) + " classes");
+
+  const auto rows = tokenize_all(tokenizer, train);
+  std::vector<std::int64_t> targets;
+  for (const auto& r : train) targets.push_back(r.emotion);
+
+  std::vector<at::Tensor> params;
+  for (auto& p : policy.parameters())
+    if (p.requires_grad()) params.push_back(p);
+  if (params.empty()) throw std::invalid_argument("SFT: the policy has no trainable parameters");
+  torch::optim::AdamW optimizer(params, torch::optim::AdamWOptions(options.learning_rate)
+                                            .weight_decay(options.weight_decay));
+
+  SplitMix64 rng{options.seed};
+  torch::manual_seed(options.seed);
+  const auto device = device_of(policy);
+  const auto B = static_cast<std::size_t>(options.batch_size);
+  const std::int64_t steps_per_epoch = static_cast<std::int64_t>((rows.size() + B - 1) / B);
+  const std::int64_t total_steps = steps_per_epoch * options.epochs;
+  const auto warmup = static_cast<std::int64_t>(options.warmup_fraction * static_cast<double>(total_steps));
+  std::vector<std::size_t> order(rows.size());
+  std::iota(order.begin(), order.end(), 0);
+
+  std::vector<EpochStats> history;
+  const auto run_start = Clock::now();
+  std::int64_t global_step = 0;
+  for (int epoch = 1; epoch <= options.epochs; ++epoch) {
+    policy.train();
+    shuffle(order, rng);
+    const auto epoch_start = Clock::now();
+    double loss_sum = 0;
+    std::size_t seen = 0;
+    for (std::int64_t step = 0; step < steps_per_epoch; ++step) {
+      const auto start = static_cast<std::size_t>(step) * B;
+      const auto n = std::min(B, rows.size() - start);
+      auto [ids, mask] = make_batch(rows, order.data() + start, n, tokenizer.pad_id(), device);
+      std::vector<std::int64_t> y(n);
+      for (std::size_t i = 0; i < n; ++i) y[i] = targets[order[start + i]];
+      auto target = at::tensor(y, at::kLong).to(device);
+
+      if (warmup > 0) {
+        const double scale = std::min(1.0, static_cast<double>(global_step + 1) / static_cast<double>(warmup));
+        for (auto& group : optimizer.param_groups())
+          static_cast<torch::optim::AdamWOptions&>(group.options()).lr(options.learning_rate * scale);
+      }
+      optimizer.zero_grad();
+      auto loss = at::cross_entropy_loss(policy.forward(ids, mask), target);
+      loss.backward();
+      if (options.max_grad_norm > 0) torch::nn::utils::clip_grad_norm_(params, options.max_grad_norm);
+      optimizer.step();
+      ++global_step;
+
+      loss_sum += loss.item<double>() * static_cast<double>(n);
+      seen += n;
+      if (on_progress) {
+        SftProgress p;
+        p.epoch = epoch;
+        p.epochs = options.epochs;
+        p.step = step + 1;
+        p.steps_per_epoch = steps_per_epoch;
+        p.loss = loss_sum / static_cast<double>(seen);
+        const double elapsed = std::chrono::duration<double>(Clock::now() - run_start).count();
+        const double done = static_cast<double>(global_step) / static_cast<double>(total_steps);
+        p.examples_per_second = static_cast<double>(seen) /
+                                std::max(1e-9, std::chrono::duration<double>(Clock::now() - epoch_start).count());
+        p.eta_seconds = done > 0 ? elapsed * (1 - done) / done : 0;
+        on_progress(p);
+      }
+    }
+    EpochStats stats;
+    stats.epoch = epoch;
+    stats.train_loss = loss_sum / static_cast<double>(seen);
+    stats.seconds = std::chrono::duration<double>(Clock::now() - epoch_start).count();
+    stats.examples_per_second = static_cast<double>(seen) / std::max(1e-9, stats.seconds);
+    if (eval != nullptr && !eval->empty()) stats.eval = evaluate(policy, tokenizer, *eval, labels);
+    history.push_back(std::move(stats));
+  }
+  policy.eval();
+  return history;
+}
+
+}  // namespace grpo::train

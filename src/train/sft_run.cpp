@@ -1,0 +1,140 @@
+#include "grpo/train/sft_run.hpp"
+
+#include "grpo/io/safetensors.hpp"
+#include "grpo/model/model_dir.hpp"
+#include "grpo/policy/policy_io.hpp"
+#include "grpo/text/trainer.hpp"
+#include "grpo/train/presets.hpp"
+#include "io/file_util.hpp"
+
+#include <ATen/ATen.h>
+#include <torch/csrc/autograd/grad_mode.h>
+#include <nlohmann/json.hpp>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+
+namespace grpo::train {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+json epoch_json(const EpochStats& e) {
+  json j = {{"epoch", e.epoch}, {"train_loss", e.train_loss}, {"seconds", e.seconds},
+            {"examples_per_second", e.examples_per_second}};
+  if (e.eval) j["eval"] = json::parse(e.eval->to_json());
+  return j;
+}
+
+}  // namespace
+
+data::LabelSet data_labels(const std::string& data_dir, const std::string& labels_path) {
+  if (!labels_path.empty()) return data::LabelSet::load(labels_path);
+  const auto p = fs::path(data_dir) / "labels.json";
+  return fs::is_regular_file(p) ? data::LabelSet::load(p.string()) : data::LabelSet::paper_default();
+}
+
+std::vector<data::DialogueRecord> read_splits(const std::string& data_dir, const std::vector<std::string>& splits,
+                                              const data::LabelSet& labels) {
+  std::vector<data::DialogueRecord> out;
+  for (const auto& split : splits) {
+    if (split != "sft" && split != "grpo" && split != "test")
+      throw std::invalid_argument("unknown split '" + split + "' (sft, grpo, test)");
+    const auto path = (fs::path(data_dir) / (split + ".jsonl")).string();
+    if (!fs::is_regular_file(path))
+      throw std::runtime_error("data directory " + data_dir + " has no " + split + ".jsonl (make one with grpo synth)");
+    auto records = data::read_dialogues(path, labels);
+    out.insert(out.end(), std::make_move_iterator(records.begin()), std::make_move_iterator(records.end()));
+  }
+  return out;
+}
+
+SftRunResult run_sft(const SftRunOptions& options, const std::function<void(const SftProgress&)>& on_progress) {
+  const auto start = std::chrono::steady_clock::now();
+  const bool pretrained = !options.base_model.empty();
+  const auto labels = data_labels(options.data_dir, options.labels_path);
+  const Preset p = preset(pretrained ? "tiny" : options.preset);  // validates the name
+  const auto splits = !options.train_splits.empty() ? options.train_splits
+                      : pretrained                  ? std::vector<std::string>{"sft"}
+                                                    : p.train_splits;
+  const SftOptions sft = options.sft ? *options.sft : (pretrained ? pretrained_sft_options() : p.sft);
+  const std::int64_t max_length = options.max_length ? *options.max_length : (pretrained ? 128 : p.max_length);
+
+  const auto train = read_splits(options.data_dir, splits, labels);
+  const auto test = read_splits(options.data_dir, {"test"}, labels);
+  fs::create_directories(options.out_dir);
+  const fs::path out(options.out_dir);
+
+  // Tokenizer and encoder.
+  std::string spm_path;
+  policy::EmotionPolicy policy{nullptr};
+  if (pretrained) {
+    const auto files = model::resolve_model_directory(options.base_model);
+    if (!files.tokenizer_path) throw std::runtime_error("base model " + options.base_model + " has no spm.model");
+    spm_path = *files.tokenizer_path;
+    const auto config = model::load_deberta_config(files.config_path);
+    policy = policy::EmotionPolicy(config, static_cast<std::int64_t>(labels.size()), options.head_dropout);
+    policy::init_weights(*policy, options.seed);  // the head; the encoder is overwritten below
+    model::load_encoder_weights(*policy->deberta, io::SafetensorsFile::open(files.weights_path));
+  } else {
+    const auto corpus = (out / "tokenizer-corpus.txt").string();
+    {
+      std::ofstream f(corpus);
+      for (const auto& r : train) f << data::format_text(r) << "\n";
+      if (!f) throw std::runtime_error("cannot write " + corpus);
+    }
+    text::SentencePieceTrainerOptions t;
+    t.inputs = {corpus};
+    t.model_prefix = (out / "tokenizer").string();
+    t.vocab_size = p.tokenizer_vocab;
+    spm_path = text::train_sentencepiece(t);
+    fs::remove(corpus);
+    auto config = p.encoder;
+    config.vocab_size = text::DebertaTokenizer::load(spm_path).vocab_size();
+    policy = policy::EmotionPolicy(config, static_cast<std::int64_t>(labels.size()), options.head_dropout);
+    policy::init_weights(*policy, options.seed);
+  }
+  text::DebertaTokenizerOptions topts;
+  topts.max_length = max_length;
+  const auto tokenizer = text::DebertaTokenizer::load(spm_path, topts);
+
+  SftRunResult result;
+  result.train_examples = train.size();
+  result.test_examples = test.size();
+  for (const auto& t : policy->parameters()) result.parameters += t.numel();
+  result.epochs = train_sft(*policy, tokenizer, train, &test, labels, sft, on_progress);
+  result.final_report = result.epochs.back().eval ? *result.epochs.back().eval
+                                                  : evaluate(*policy, tokenizer, test, labels);
+
+  policy::save_policy(*policy, spm_path, labels, max_length, options.out_dir);
+  if (!pretrained) {
+    fs::remove(out / "tokenizer.model");
+    fs::remove(out / "tokenizer.vocab");
+  }
+  result.policy_dir = options.out_dir;
+  result.fingerprint = policy::policy_fingerprint(*policy);
+  result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+
+  json metrics;
+  metrics["source"] = pretrained ? "base_model:" + options.base_model : "preset:" + options.preset;
+  metrics["data_dir"] = options.data_dir;
+  metrics["train_splits"] = splits;
+  metrics["train_examples"] = result.train_examples;
+  metrics["test_examples"] = result.test_examples;
+  metrics["parameters"] = result.parameters;
+  metrics["options"] = {{"learning_rate", sft.learning_rate}, {"epochs", sft.epochs}, {"batch_size", sft.batch_size},
+                        {"weight_decay", sft.weight_decay},     {"warmup_fraction", sft.warmup_fraction},
+                        {"max_grad_norm", sft.max_grad_norm},   {"seed", sft.seed},
+                        {"max_length", max_length},             {"head_dropout", options.head_dropout}};
+  metrics["epochs"] = json::array();
+  for (const auto& e : result.epochs) metrics["epochs"].push_back(epoch_json(e));
+  metrics["test"] = json::parse(result.final_report.to_json());
+  metrics["seconds"] = result.seconds;
+  metrics["fingerprint"] = result.fingerprint;
+  io::write_file_atomic((out / "metrics.json").string(), metrics.dump(2) + "\n");
+  return result;
+}
+
+}  // namespace grpo::train

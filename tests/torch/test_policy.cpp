@@ -1,0 +1,196 @@
+// The emotion policy: adapters (PEFT names, off = reference, gradients), directories, SFT.
+
+#include "torch_test_util.hpp"
+
+#include <grpo/data/synth.hpp>
+#include <grpo/policy/adapters.hpp>
+#include <grpo/policy/policy_io.hpp>
+#include <grpo/text/trainer.hpp>
+#include <grpo/train/sft.hpp>
+
+#include <torch/csrc/autograd/grad_mode.h>
+
+#include <fstream>
+#include <set>
+
+using namespace grpo;
+using grpo::test::max_abs_diff;
+using grpo::test::TempDir;
+
+namespace {
+
+model::DebertaConfig four_layer_config() {
+  auto c = model::load_deberta_config(grpo::test::deberta_fixture("config.json"));
+  c.num_hidden_layers = 4;
+  return c;
+}
+
+policy::EmotionPolicy make_policy(std::uint64_t seed = 7) {
+  policy::EmotionPolicy p(four_layer_config(), 6);
+  policy::init_weights(*p, seed);
+  p->eval();
+  return p;
+}
+
+std::pair<at::Tensor, at::Tensor> some_batch() {
+  auto ids = at::tensor(std::vector<std::int64_t>{1, 17, 42, 99, 2, 0, 1, 5, 6, 7, 8, 2}, at::kLong).view({2, 6});
+  auto mask = at::tensor(std::vector<std::int64_t>{1, 1, 1, 1, 1, 0, 1, 1, 1, 1, 1, 1}, at::kLong).view({2, 6});
+  return {ids, mask};
+}
+
+void perturb_adapters(policy::EmotionPolicyImpl& p) {
+  torch::NoGradGuard no_grad;
+  for (auto& t : policy::adapter_parameters(p)) t.add_(at::randn_like(t) * 0.1);
+}
+
+// A SentencePiece model trained in `dir` on a small corpus (ids < 300 for the fixture's vocabulary).
+std::string small_tokenizer(const TempDir& dir, const std::vector<data::DialogueRecord>& records) {
+  const auto corpus = (dir / "corpus.txt").string();
+  {
+    std::ofstream f(corpus);
+    for (const auto& r : records) f << data::format_text(r) << "\n";
+  }
+  text::SentencePieceTrainerOptions t;
+  t.inputs = {corpus};
+  t.model_prefix = (dir / "spm").string();
+  t.vocab_size = 280;
+  return text::train_sentencepiece(t);
+}
+
+}  // namespace
+
+TEST_CASE("policy parameter names are Hugging Face's DebertaV2For* keys") {
+  auto p = make_policy();
+  const auto names = p->named_parameters();
+  CHECK(names.contains("deberta.embeddings.word_embeddings.weight"));
+  CHECK(names.contains("deberta.encoder.layer.3.attention.self.query_proj.weight"));
+  CHECK(names.contains("classifier.weight"));
+  CHECK(names["classifier.weight"].sizes() == at::IntArrayRef({6, 32}));
+  auto [ids, mask] = some_batch();
+  const auto logp = p->log_probs(ids, mask);
+  CHECK(logp.sizes() == at::IntArrayRef({2, 6}));
+  CHECK(max_abs_diff(logp.exp().sum(-1), at::ones({2})) <= 1e-6);
+}
+
+TEST_CASE("inject_adapters: PEFT key names, and only adapters and the head copy train") {
+  auto p = make_policy();
+  policy::AdapterOptions options;
+  const auto adapted = policy::inject_adapters(*p, options);
+  CHECK(adapted.size() == 2 * 4 + 1);
+
+  std::set<std::string> expected;
+  for (int layer : {2, 3})
+    for (const char* m : {"attention.self.query_proj", "attention.self.key_proj", "attention.self.value_proj",
+                          "attention.output.dense"})
+      for (const char* ab : {"lora_A", "lora_B"})
+        expected.insert("base_model.model.deberta.encoder.layer." + std::to_string(layer) + "." + m + "." + ab + ".weight");
+  expected.insert("base_model.model.classifier.weight");
+  expected.insert("base_model.model.classifier.bias");
+  std::set<std::string> got;
+  for (const auto& [k, v] : policy::adapter_state(*p)) got.insert(k);
+  CHECK(got == expected);
+
+  std::set<std::string> trainable;
+  for (const auto& item : p->named_parameters())
+    if (item.value().requires_grad()) trainable.insert(item.key());
+  CHECK(trainable.size() == expected.size());
+  CHECK(trainable.count("trainable_classifier.weight") == 1);
+  CHECK(trainable.count("deberta.encoder.layer.3.attention.self.query_proj.lora_A.weight") == 1);
+  CHECK(trainable.count("classifier.weight") == 0);
+
+  p->train();
+  auto [ids, mask] = some_batch();
+  p->log_probs(ids, mask).sum().backward();
+  for (const auto& item : p->named_parameters()) {
+    CAPTURE(item.key());
+    CHECK(item.value().grad().defined() == item.value().requires_grad());
+  }
+  CHECK_THROWS_AS(policy::inject_adapters(*p, options), std::invalid_argument);
+  policy::AdapterOptions bad;
+  bad.targets = {"nonexistent_proj"};
+  CHECK_THROWS_WITH_AS(policy::inject_adapters(*make_policy(), bad), doctest::Contains("nonexistent_proj"),
+                       std::invalid_argument);
+}
+
+TEST_CASE("adapters off give exactly the starting policy (the GRPO reference)") {
+  auto base = make_policy(3);
+  auto p = make_policy(3);
+  policy::inject_adapters(*p, policy::AdapterOptions{});
+  auto [ids, mask] = some_batch();
+  torch::NoGradGuard no_grad;
+  const auto reference = base->forward(ids, mask);
+  CHECK(at::equal(p->forward(ids, mask), reference));  // fresh adapters: B = 0, head copy = head
+  perturb_adapters(*p);
+  CHECK(max_abs_diff(p->forward(ids, mask), reference) > 1e-4);
+  p->set_adapters_enabled(false);
+  CHECK(at::equal(p->forward(ids, mask), reference));
+  p->set_adapters_enabled(true);
+  CHECK(max_abs_diff(p->forward(ids, mask), reference) > 1e-4);
+}
+
+TEST_CASE("policy and adapter directories round-trip every output; mismatched adapters are refused") {
+  TempDir dir;
+  const auto records = data::generate_synthetic({200, 5}).records;
+  const auto spm = small_tokenizer(dir, records);
+  auto p = make_policy(11);
+  const auto labels = data::LabelSet::paper_default();
+  policy::save_policy(*p, spm, labels, 64, (dir / "policy").string());
+  auto loaded = policy::load_policy((dir / "policy").string());
+  CHECK(loaded.fingerprint == policy::policy_fingerprint(*p));
+  CHECK(loaded.labels.size() == 6);
+  auto [ids, mask] = some_batch();
+  {
+    torch::NoGradGuard no_grad;
+    CHECK(at::equal(loaded.policy->forward(ids, mask), p->forward(ids, mask)));
+  }
+
+  policy::AdapterOptions options;
+  options.lora = nn::LoraOptions(4).alpha(8);
+  policy::inject_adapters(*p, options);
+  perturb_adapters(*p);
+  policy::save_adapters(*p, options, (dir / "adapters").string(), (dir / "policy").string(), loaded.fingerprint);
+  const auto read = policy::read_adapter_config((dir / "adapters").string());
+  CHECK(read.lora.r() == 4);
+  CHECK(read.resolved_layers(4) == std::vector<std::int64_t>{2, 3});
+  policy::load_adapters(*loaded.policy, (dir / "adapters").string(), loaded.fingerprint);
+  {
+    torch::NoGradGuard no_grad;
+    CHECK(at::equal(loaded.policy->forward(ids, mask), p->forward(ids, mask)));
+  }
+
+  // Another base: a different fingerprint, or a different shape.
+  auto other = make_policy(12);
+  CHECK_THROWS_WITH_AS(policy::load_adapters(*other, (dir / "adapters").string(), policy::policy_fingerprint(*other)),
+                       doctest::Contains("another policy"), std::runtime_error);
+  auto c = four_layer_config();
+  c.hidden_size = 16;
+  c.intermediate_size = 32;
+  policy::EmotionPolicy narrow(c, 6);
+  CHECK_THROWS_WITH_AS(policy::load_adapters(*narrow, (dir / "adapters").string()), doctest::Contains("shape"),
+                       std::runtime_error);
+
+  // A corrupted policy directory fails with the file named.
+  grpo::test::write_file(dir / "policy" / "labels.json", "{");
+  CHECK_THROWS_WITH_AS(policy::load_policy((dir / "policy").string()), doctest::Contains("labels.json"), std::exception);
+}
+
+TEST_CASE("SFT on a tiny model and a small set reduces the loss and beats chance clearly") {
+  TempDir dir;
+  auto set = data::generate_synthetic({900, 3}).records;
+  std::vector<data::DialogueRecord> train(set.begin(), set.begin() + 750), test(set.begin() + 750, set.end());
+  const auto tokenizer = text::DebertaTokenizer::load(small_tokenizer(dir, set));
+  auto c = four_layer_config();
+  c.num_hidden_layers = 2;
+  policy::EmotionPolicy p(c, 6, 0.1);
+  policy::init_weights(*p, 1);
+  train::SftOptions options;
+  options.learning_rate = 3e-3;
+  options.epochs = 4;
+  options.batch_size = 16;
+  const auto history = train::train_sft(*p, tokenizer, train, &test, data::LabelSet::paper_default(), options);
+  REQUIRE(history.size() == 4);
+  MESSAGE("SFT loss " << history.front().train_loss << " -> " << history.back().train_loss << ", test accuracy "
+                      << history.back().eval->accuracy);
+  CHECK(history.back().train_loss < history.front().train_loss * 0.8);
+  CHECK(history.back().eval->accuracy > 0.45);  // chance is 1/6
+}
