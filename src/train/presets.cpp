@@ -43,7 +43,7 @@ Preset preset(const std::string& name) {
   if (name == "tiny") {
     p.encoder = v3_encoder(4, 64, 4, 256, 32);
     p.tokenizer_vocab = 1000;
-    p.sft = scratch_options(2e-3, 6);
+    p.sft = scratch_options(2e-3, 3);
   } else if (name == "small") {
     p.encoder = v3_encoder(6, 256, 4, 1024, 64);
     p.tokenizer_vocab = 4000;

@@ -4,7 +4,7 @@
 ///
 /// | preset | layers | hidden | heads | intermediate | tokenizer vocabulary | buckets | lr | epochs | trains on |
 /// |---|---|---|---|---|---|---|---|---|---|
-/// | tiny  | 4  | 64  | 4  | 256  | 1,000   | 32  | 2e-3 | 6 | sft + grpo splits |
+/// | tiny  | 4  | 64  | 4  | 256  | 1,000   | 32  | 2e-3 | 3 | sft + grpo splits |
 /// | small | 6  | 256 | 4  | 1024 | 4,000   | 64  | 5e-4 | 4 | sft + grpo splits |
 /// | base  | 12 | 768 | 12 | 3072 | 8,000   | 256 | 1e-4 | 3 | sft + grpo splits |
 ///

@@ -1,0 +1,65 @@
+# The grpo commands on the shared trained model (tests/CMakeLists.txt builds it once):
+# default-model is cached on a second run, eval prints a report and JSON, sft and synth run, and bad
+# input fails with one clear line.
+foreach(var GRPO_CLI MODEL_DIR WORK_DIR)
+  if(NOT DEFINED ${var})
+    message(FATAL_ERROR "trained_model_test.cmake needs -D${var}=...")
+  endif()
+endforeach()
+file(REMOVE_RECURSE ${WORK_DIR})
+file(MAKE_DIRECTORY ${WORK_DIR})
+
+function(run_ok out_var)
+  execute_process(COMMAND ${ARGN} RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err)
+  if(NOT rc EQUAL 0)
+    message(FATAL_ERROR "failed (${rc}): ${ARGN}\n${out}\n${err}")
+  endif()
+  set(${out_var} "${out}" PARENT_SCOPE)
+endfunction()
+
+function(run_fails expected)
+  execute_process(COMMAND ${ARGN} RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err)
+  if(rc EQUAL 0)
+    message(FATAL_ERROR "should have failed: ${ARGN}")
+  endif()
+  string(FIND "${err}" "${expected}" pos)
+  if(pos EQUAL -1)
+    message(FATAL_ERROR "expected '${expected}' in the error of ${ARGN}, got:\n${err}")
+  endif()
+endfunction()
+
+function(expect text what)
+  string(FIND "${text}" "${what}" pos)
+  if(pos EQUAL -1)
+    message(FATAL_ERROR "expected '${what}' in:\n${text}")
+  endif()
+endfunction()
+
+# Cached: the same options find the finished build at once.
+run_ok(out ${GRPO_CLI} default-model --out ${MODEL_DIR} --count 1500 --epochs 2)
+expect("${out}" "found the default model")
+
+run_ok(out ${GRPO_CLI} eval --policy ${MODEL_DIR}/policy --data ${MODEL_DIR}/data)
+expect("${out}" "accuracy")
+expect("${out}" "naive Bayes baseline")
+run_ok(out ${GRPO_CLI} eval --policy ${MODEL_DIR}/policy --data ${MODEL_DIR}/data --json)
+string(JSON acc GET "${out}" policy_report accuracy)
+if(acc LESS 0.3)
+  message(FATAL_ERROR "the shared test model should beat chance clearly, accuracy ${acc}")
+endif()
+run_ok(out ${GRPO_CLI} eval --policy ${MODEL_DIR}/policy --data ${MODEL_DIR}/data/test.jsonl --no-baseline)
+
+# synth + sft from the command line (one short epoch on a small set).
+run_ok(out ${GRPO_CLI} synth --out ${WORK_DIR}/data --count 600 --seed 9)
+run_ok(out ${GRPO_CLI} sft --data ${WORK_DIR}/data --out ${WORK_DIR}/policy --preset tiny --epochs 1 --train-splits sft)
+expect("${out}" "wrote ${WORK_DIR}/policy")
+foreach(f config.json spm.model model.safetensors labels.json fingerprint.json metrics.json)
+  if(NOT EXISTS ${WORK_DIR}/policy/${f})
+    message(FATAL_ERROR "grpo sft did not write ${f}")
+  endif()
+endforeach()
+
+# Bad input: one clear line, non-zero exit.
+file(WRITE ${WORK_DIR}/bad.jsonl "{\"human\": \"hi\", \"robot\": \"yay\", \"emotion\": \"elation\"}\n")
+run_fails("bad.jsonl:1" ${GRPO_CLI} eval --policy ${MODEL_DIR}/policy --data ${WORK_DIR}/bad.jsonl)
+run_fails("has no config.json" ${GRPO_CLI} eval --policy ${WORK_DIR} --data ${WORK_DIR}/bad.jsonl)
