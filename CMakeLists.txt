@@ -86,7 +86,8 @@ add_library(grpo STATIC
   src/encoder.cpp
 )
 file(GLOB GRPO_TORCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/policy/*.cpp
-                                                ${CMAKE_CURRENT_SOURCE_DIR}/src/train/*.cpp)
+                                                ${CMAKE_CURRENT_SOURCE_DIR}/src/train/*.cpp
+                                                ${CMAKE_CURRENT_SOURCE_DIR}/src/rl/*.cpp)
 target_sources(grpo PRIVATE ${GRPO_TORCH_SOURCES})
 add_library(grpo::grpo ALIAS grpo)
 target_compile_features(grpo PUBLIC cxx_std_17)

@@ -37,6 +37,20 @@ torch::Tensor EmotionPolicyImpl::log_probs(const torch::Tensor& input_ids, const
   return torch::log_softmax(forward(input_ids, attention_mask), -1);
 }
 
+torch::Tensor EmotionPolicyImpl::hidden_below(const torch::Tensor& input_ids, const torch::Tensor& attention_mask,
+                                              std::int64_t layer) {
+  auto x = deberta->embeddings->forward(input_ids, attention_mask);
+  auto ctx = deberta->encoder->make_context(attention_mask);
+  return deberta->encoder->forward_layers(x, ctx, 0, layer);
+}
+
+torch::Tensor EmotionPolicyImpl::logits_from(const torch::Tensor& hidden, const torch::Tensor& attention_mask,
+                                             std::int64_t layer) {
+  auto ctx = deberta->encoder->make_context(attention_mask);
+  auto x = deberta->encoder->forward_layers(hidden, ctx, layer, deberta->encoder->num_layers());
+  return head(model::mean_pool(x, attention_mask));
+}
+
 std::vector<std::pair<std::string, nn::LoraLinear>> EmotionPolicyImpl::lora_layers() {
   std::vector<std::pair<std::string, nn::LoraLinear>> out;
   for (const auto& item : named_modules("", /*include_self=*/false)) {

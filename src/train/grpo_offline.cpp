@@ -1,0 +1,254 @@
+#include "grpo/train/grpo_offline.hpp"
+
+#include <ATen/ATen.h>
+#include <ATen/CPUGeneratorImpl.h>
+#include <torch/csrc/autograd/grad_mode.h>
+#include <torch/nn/utils/clip_grad.h>
+#include <torch/optim/adamw.h>
+
+#include <chrono>
+#include <numeric>
+#include <optional>
+
+namespace grpo::train {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+// What never changes for an input during the run.
+struct CachedInput {
+  at::Tensor hidden;    // [L_i, H] output of the frozen layers (real tokens only)
+  at::Tensor logp_ref;  // [K] the reference's log-probabilities (at the sampling temperature)
+};
+
+class FrozenCache {
+ public:
+  FrozenCache(policy::EmotionPolicyImpl& policy, const text::DebertaTokenizer& tokenizer,
+              const std::vector<data::DialogueRecord>& records, std::int64_t first_trainable, double temperature,
+              bool keep_hidden)
+      : policy_(policy), first_(first_trainable), temperature_(temperature), keep_hidden_(keep_hidden),
+        entries_(records.size()) {
+    rows_.reserve(records.size());
+    for (const auto& r : records) rows_.push_back(tokenizer.encode(data::format_text(r)));
+    pad_id_ = tokenizer.pad_id();
+  }
+
+  // Padded hidden states [B, L, H], mask [B, L] and reference log-probabilities [B, K] of `idx`.
+  void batch(const std::vector<std::size_t>& idx, at::Tensor& hidden, at::Tensor& mask, at::Tensor& logp_ref) {
+    std::vector<std::size_t> missing;
+    for (auto i : idx)
+      if (!entries_[i].logp_ref.defined() || (keep_hidden_ && !entries_[i].hidden.defined())) missing.push_back(i);
+    std::optional<at::Tensor> fresh_hidden, fresh_mask;
+    if (!missing.empty() || !keep_hidden_) {
+      // Recompute the frozen layers for the inputs that need it (all of them without the cache).
+      const auto& need = keep_hidden_ ? missing : idx;
+      auto [ids, m] = pad(need);
+      torch::NoGradGuard no_grad;
+      auto h = policy_.hidden_below(ids, m, first_);
+      const bool was = policy_.adapters_enabled();
+      policy_.set_adapters_enabled(false);
+      auto ref = at::log_softmax(policy_.logits_from(h, m, first_) / temperature_, -1);
+      policy_.set_adapters_enabled(was);
+      for (std::size_t k = 0; k < need.size(); ++k) {
+        auto& e = entries_[need[k]];
+        e.logp_ref = ref[static_cast<std::int64_t>(k)].clone();
+        if (keep_hidden_) e.hidden = h[static_cast<std::int64_t>(k)].slice(0, 0, static_cast<std::int64_t>(rows_[need[k]].size())).clone();
+      }
+      if (!keep_hidden_) {
+        fresh_hidden = h;
+        fresh_mask = m;
+      }
+    }
+    std::vector<at::Tensor> refs;
+    for (auto i : idx) refs.push_back(entries_[i].logp_ref);
+    logp_ref = at::stack(refs);
+    if (!keep_hidden_) {
+      hidden = *fresh_hidden;
+      mask = *fresh_mask;
+      return;
+    }
+    std::int64_t L = 0;
+    for (auto i : idx) L = std::max<std::int64_t>(L, static_cast<std::int64_t>(rows_[i].size()));
+    const auto H = entries_[idx.front()].hidden.size(1);
+    hidden = at::zeros({static_cast<std::int64_t>(idx.size()), L, H});
+    mask = at::zeros({static_cast<std::int64_t>(idx.size()), L}, at::kLong);
+    for (std::size_t k = 0; k < idx.size(); ++k) {
+      const auto n = entries_[idx[k]].hidden.size(0);
+      hidden[static_cast<std::int64_t>(k)].slice(0, 0, n).copy_(entries_[idx[k]].hidden);
+      mask[static_cast<std::int64_t>(k)].slice(0, 0, n).fill_(1);
+    }
+  }
+
+ private:
+  std::pair<at::Tensor, at::Tensor> pad(const std::vector<std::size_t>& idx) const {
+    std::size_t L = 0;
+    for (auto i : idx) L = std::max(L, rows_[i].size());
+    auto ids = at::full({static_cast<std::int64_t>(idx.size()), static_cast<std::int64_t>(L)}, pad_id_, at::kLong);
+    auto mask = at::zeros_like(ids);
+    for (std::size_t k = 0; k < idx.size(); ++k)
+      for (std::size_t t = 0; t < rows_[idx[k]].size(); ++t) {
+        ids[static_cast<std::int64_t>(k)][static_cast<std::int64_t>(t)] = rows_[idx[k]][t];
+        mask[static_cast<std::int64_t>(k)][static_cast<std::int64_t>(t)] = 1;
+      }
+    return {ids, mask};
+  }
+
+  policy::EmotionPolicyImpl& policy_;
+  std::int64_t first_;
+  double temperature_;
+  bool keep_hidden_;
+  std::int64_t pad_id_ = 0;
+  std::vector<std::vector<std::int64_t>> rows_;
+  std::vector<CachedInput> entries_;
+};
+
+GrpoEvalStats evaluate_step(policy::EmotionPolicyImpl& policy, FrozenCache& cache, std::size_t n, std::int64_t first,
+                            double temperature, const std::vector<data::DialogueRecord>& records,
+                            const data::LabelSet& labels, std::int64_t step, data::ClassificationReport* report) {
+  torch::NoGradGuard no_grad;
+  std::vector<int> truth, pred;
+  double kl_sum = 0;
+  for (std::size_t start = 0; start < n; start += 128) {
+    std::vector<std::size_t> idx(std::min<std::size_t>(128, n - start));
+    std::iota(idx.begin(), idx.end(), start);
+    at::Tensor hidden, mask, logp_ref;
+    cache.batch(idx, hidden, mask, logp_ref);
+    auto logits = policy.logits_from(hidden, mask, first);
+    auto logp = at::log_softmax(logits / temperature, -1);
+    kl_sum += rl::categorical_kl(logp, logp_ref).sum().item<double>();
+    auto am = logits.argmax(-1);
+    for (std::size_t k = 0; k < idx.size(); ++k) {
+      truth.push_back(records[idx[k]].emotion);
+      pred.push_back(static_cast<int>(am[static_cast<std::int64_t>(k)].item<std::int64_t>()));
+    }
+  }
+  auto r = data::compute_report(truth, pred, labels);
+  if (report != nullptr) *report = r;
+  return {step, r.accuracy, r.macro_f1, kl_sum / static_cast<double>(n)};
+}
+
+}  // namespace
+
+GrpoOfflineResult train_grpo_offline(policy::EmotionPolicyImpl& policy, const text::DebertaTokenizer& tokenizer,
+                                     const std::vector<data::DialogueRecord>& train,
+                                     const std::vector<data::DialogueRecord>& test, const data::LabelSet& labels,
+                                     const GrpoOfflineOptions& o, const rl::SimilarityRewardConfig& similar,
+                                     const std::function<void(const GrpoProgress&)>& on_progress) {
+  const auto start = Clock::now();
+  if (train.empty() || test.empty()) throw std::invalid_argument("GRPO: training and test records are both needed");
+  if (o.steps <= 0 || o.batch_size <= 0 || o.update_epochs <= 0 || !(o.learning_rate > 0))
+    throw std::invalid_argument("GRPO: steps, batch size, update epochs and learning rate must be positive");
+  if (static_cast<std::int64_t>(similar.num_classes()) != policy.num_classes())
+    throw std::invalid_argument("GRPO: the similarity relation has " + std::to_string(similar.num_classes()) +
+                                " classes, the policy " + std::to_string(policy.num_classes()));
+  for (std::size_t i = 0; i < train.size(); ++i)
+    if (train[i].emotion < 0 || train[i].emotion >= policy.num_classes())
+      throw std::invalid_argument("GRPO: record " + std::to_string(i) + " has a label outside the policy's classes");
+
+  if (!policy.has_adapters()) policy::inject_adapters(policy, o.adapters);
+  // The lowest layer that trains: everything below it is frozen and shared with the reference.
+  std::int64_t first = policy.config().num_hidden_layers;
+  for (auto& [name, lin] : policy.lora_layers()) {
+    if (!lin->has_adapter()) continue;
+    const std::string prefix = "deberta.encoder.layer.";
+    if (name.compare(0, prefix.size(), prefix) == 0) first = std::min<std::int64_t>(first, std::stoll(name.substr(prefix.size())));
+  }
+  policy.eval();  // dropout off: cached values are exact, ratios are not noise
+  policy.set_adapters_enabled(true);
+  const auto params = policy::adapter_parameters(policy);
+  torch::optim::AdamW optimizer(params, torch::optim::AdamWOptions(o.learning_rate).weight_decay(o.weight_decay));
+
+  FrozenCache train_cache(policy, tokenizer, train, first, o.sampler.temperature, o.cache_frozen);
+  FrozenCache test_cache(policy, tokenizer, test, first, o.sampler.temperature, o.cache_frozen);
+  auto gen = at::make_generator<at::CPUGeneratorImpl>(o.seed);
+  std::uint64_t order_state = o.seed;
+  auto next_u64 = [&order_state] {
+    std::uint64_t z = (order_state += 0x9e3779b97f4a7c15ULL);
+    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+    z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+    return z ^ (z >> 31);
+  };
+  std::vector<std::size_t> order(train.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::size_t cursor = order.size();
+
+  GrpoOfflineResult result;
+  result.evals.push_back(evaluate_step(policy, test_cache, test.size(), first, o.sampler.temperature, test, labels, 0, nullptr));
+  const auto B = static_cast<std::size_t>(o.batch_size);
+  for (std::int64_t step = 1; step <= o.steps; ++step) {
+    const auto step_start = Clock::now();
+    std::vector<std::size_t> idx;
+    while (idx.size() < std::min(B, train.size())) {
+      if (cursor == order.size()) {
+        for (std::size_t i = order.size(); i > 1; --i) std::swap(order[i - 1], order[next_u64() % i]);
+        cursor = 0;
+      }
+      idx.push_back(order[cursor++]);
+    }
+    at::Tensor hidden, mask, logp_ref;
+    train_cache.batch(idx, hidden, mask, logp_ref);
+    std::vector<std::int64_t> y;
+    for (auto i : idx) y.push_back(train[i].emotion);
+    const auto label = at::tensor(y, at::kLong);
+
+    GrpoStepStats stats;
+    stats.step = step;
+    rl::GroupSample sample;
+    at::Tensor advantages, rewards_all, logp_old_all;
+    for (int epoch = 0; epoch < o.update_epochs; ++epoch) {
+      auto logits = policy.logits_from(hidden, mask, first);
+      auto logp = at::log_softmax(logits / o.sampler.temperature, -1);  // [B, K]
+      if (epoch == 0) {  // the sampling policy is the policy before this update
+        sample = rl::sample_groups(logits.detach(), o.sampler, gen);
+        logp_old_all = sample.log_probs;
+        const auto probs = logp_old_all.exp();
+        if (o.objective == GrpoObjective::kAllClasses) {
+          rewards_all = rl::proxy_rewards_all(label, probs, similar, o.reward);
+          stats.reward_mean = (probs * rewards_all).sum(1).mean().item<double>();
+        } else {
+          auto rewards = rl::proxy_rewards(sample.candidates, label, probs, similar, o.reward);
+          auto adv = rl::group_advantages(rewards, o.scaling);
+          advantages = adv.values;
+          stats.zero_std_fraction = static_cast<double>(adv.zero_std_groups) / static_cast<double>(idx.size());
+          stats.reward_mean = rewards.mean().item<double>();
+        }
+      }
+      auto terms = o.objective == GrpoObjective::kAllClasses
+                       ? rl::grpo_loss_all_classes(logp, logp_old_all, rewards_all, logp_ref, o.loss)
+                       : rl::grpo_loss(logp, sample.logp, sample.candidates, advantages, logp_ref, o.loss);
+      optimizer.zero_grad();
+      terms.loss.backward();
+      stats.grad_norm = o.max_grad_norm > 0 ? torch::nn::utils::clip_grad_norm_(params, o.max_grad_norm)
+                                            : torch::nn::utils::clip_grad_norm_(params, 1e30);
+      optimizer.step();
+      if (epoch == 0) {
+        stats.loss = terms.loss.item<double>();
+        stats.surrogate = terms.surrogate.item<double>();
+        stats.kl_mean = terms.kl.item<double>();
+        stats.kl_max = terms.kl_max;
+        stats.clip_fraction = terms.clip_fraction;
+        stats.entropy = terms.entropy;
+      }
+    }
+    stats.seconds = std::chrono::duration<double>(Clock::now() - step_start).count();
+    result.history.push_back(stats);
+    const bool last = step == o.steps;
+    if (last || (o.eval_every > 0 && step % o.eval_every == 0))
+      result.evals.push_back(evaluate_step(policy, test_cache, test.size(), first, o.sampler.temperature, test, labels,
+                                           step, last ? &result.final_report : nullptr));
+    if (on_progress) {
+      GrpoProgress p;
+      p.step = step;
+      p.steps = o.steps;
+      p.last = stats;
+      p.eval = &result.evals.back();
+      const double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
+      p.eta_seconds = elapsed / static_cast<double>(step) * static_cast<double>(o.steps - step);
+      on_progress(p);
+    }
+  }
+  result.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+  return result;
+}
+
+}  // namespace grpo::train
