@@ -6,6 +6,7 @@ add_executable(grpo_cli
   synth_command.cpp
   sft_command.cpp
   eval_command.cpp
+  train_command.cpp
   default_model_command.cpp
 )
 set_target_properties(grpo_cli PROPERTIES OUTPUT_NAME grpo)

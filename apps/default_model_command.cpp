@@ -32,7 +32,11 @@ void run_default(DefaultArgs& a) {
   std::cout << (m.cached ? "found" : "built") << " the default model in " << m.seconds << " s\n"
             << "  policy  " << m.policy_dir << "\n"
             << "  data    " << m.data_dir << "\n"
-            << "  test    accuracy " << m.test_accuracy << ", macro-F1 " << m.test_macro_f1 << "\n"
+            << "  sft     test accuracy " << m.test_accuracy << ", macro-F1 " << m.test_macro_f1 << "\n"
+            << (m.adapters_dir.empty() ? std::string()
+                                       : "  grpo    " + m.adapters_dir + ": test accuracy " + std::to_string(m.grpo_accuracy) +
+                                             ", macro-F1 " + std::to_string(m.grpo_macro_f1) + ", mean KL to SFT " +
+                                             std::to_string(m.grpo_kl) + "\n")
             << "  naive Bayes on the same split: accuracy " << m.naive_bayes_accuracy << ", macro-F1 "
             << m.naive_bayes_macro_f1 << "\n";
 }
@@ -48,6 +52,7 @@ void add_default_model_command(CLI::App& app) {
   cmd->add_option("--label-noise", a->options.synth.label_noise, "Fraction of relabelled records")->capture_default_str();
   cmd->add_option("--preset", a->options.preset, "Encoder preset")->capture_default_str();
   cmd->add_option("--epochs", a->epochs, "SFT epochs (default: the preset's)");
+  cmd->add_option("--grpo-steps", a->options.grpo_steps, "Offline GRPO updates after SFT (0 skips)")->capture_default_str();
   cmd->add_flag("--force", a->options.force, "Rebuild even if a matching build exists");
   cmd->add_option("--threads", a->threads, "libtorch threads (0 = one per core)")->capture_default_str();
   cmd->callback([a] { run_default(*a); });

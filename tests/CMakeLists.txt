@@ -41,7 +41,7 @@ set_tests_properties(consumer_project PROPERTIES TIMEOUT 900)
 if(TARGET grpo_cli)
   set(GRPO_TEST_MODEL_DIR ${CMAKE_CURRENT_BINARY_DIR}/shared-default-model)
   add_test(NAME default_model_build
-    COMMAND $<TARGET_FILE:grpo_cli> default-model --out ${GRPO_TEST_MODEL_DIR} --count 1500 --epochs 2 --force)
+    COMMAND $<TARGET_FILE:grpo_cli> default-model --out ${GRPO_TEST_MODEL_DIR} --count 1500 --epochs 2 --grpo-steps 20 --force)
   set_tests_properties(default_model_build PROPERTIES FIXTURES_SETUP default_model TIMEOUT 600)
   add_test(NAME cli_trained_model
     COMMAND ${CMAKE_COMMAND} -DGRPO_CLI=$<TARGET_FILE:grpo_cli> -DMODEL_DIR=${GRPO_TEST_MODEL_DIR}

@@ -1,6 +1,7 @@
 #include "grpo/train/default_model.hpp"
 
 #include "grpo/data/naive_bayes.hpp"
+#include "grpo/train/grpo_run.hpp"
 #include "grpo/train/presets.hpp"
 #include "io/file_util.hpp"
 
@@ -20,6 +21,7 @@ json build_key(const DefaultModelOptions& o, const SftOptions& sft) {
           {"synth", {{"count", o.synth.count}, {"seed", o.synth.seed}, {"label_noise", o.synth.label_noise},
                      {"specific_cue_rate", o.synth.specific_cue_rate}}},
           {"preset", o.preset},
+          {"grpo_steps", o.grpo_steps},
           {"sft", {{"learning_rate", sft.learning_rate}, {"epochs", sft.epochs}, {"batch_size", sft.batch_size},
                    {"weight_decay", sft.weight_decay}, {"warmup_fraction", sft.warmup_fraction},
                    {"max_grad_norm", sft.max_grad_norm}, {"seed", sft.seed}}}};
@@ -46,6 +48,10 @@ DefaultModel build_default_model(const DefaultModelOptions& options,
       result.test_macro_f1 = done.value("test_macro_f1", 0.0);
       result.naive_bayes_accuracy = done.value("naive_bayes_accuracy", 0.0);
       result.naive_bayes_macro_f1 = done.value("naive_bayes_macro_f1", 0.0);
+      result.grpo_accuracy = done.value("grpo_accuracy", 0.0);
+      result.grpo_macro_f1 = done.value("grpo_macro_f1", 0.0);
+      result.grpo_kl = done.value("grpo_kl", 0.0);
+      if (options.grpo_steps > 0) result.adapters_dir = (out / "grpo").string();
       result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
       return result;
     }
@@ -61,6 +67,20 @@ DefaultModel build_default_model(const DefaultModelOptions& options,
   const auto trained = run_sft(run, on_progress);
   result.test_accuracy = trained.final_report.accuracy;
   result.test_macro_f1 = trained.final_report.macro_f1;
+
+  if (options.grpo_steps > 0) {
+    GrpoRunOptions grpo;
+    grpo.policy_dir = result.policy_dir;
+    grpo.data_dir = result.data_dir;
+    grpo.out_dir = (out / "grpo").string();
+    grpo.options.steps = options.grpo_steps;
+    grpo.options.eval_every = 0;
+    const auto g = run_grpo_offline(grpo);
+    result.adapters_dir = grpo.out_dir;
+    result.grpo_accuracy = g.training.evals.back().accuracy;
+    result.grpo_macro_f1 = g.training.evals.back().macro_f1;
+    result.grpo_kl = g.training.evals.back().kl_mean;
+  }
 
   const auto labels = data_labels(result.data_dir);
   data::NaiveBayes nb;
@@ -78,6 +98,9 @@ DefaultModel build_default_model(const DefaultModelOptions& options,
                {"test_macro_f1", result.test_macro_f1},
                {"naive_bayes_accuracy", result.naive_bayes_accuracy},
                {"naive_bayes_macro_f1", result.naive_bayes_macro_f1},
+               {"grpo_accuracy", result.grpo_accuracy},
+               {"grpo_macro_f1", result.grpo_macro_f1},
+               {"grpo_kl", result.grpo_kl},
                {"seconds", result.seconds},
                {"fingerprint", trained.fingerprint}};
   io::write_file_atomic(build_path, done.dump(2) + "\n");

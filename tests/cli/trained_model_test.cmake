@@ -36,7 +36,7 @@ function(expect text what)
 endfunction()
 
 # Cached: the same options find the finished build at once.
-run_ok(out ${GRPO_CLI} default-model --out ${MODEL_DIR} --count 1500 --epochs 2)
+run_ok(out ${GRPO_CLI} default-model --out ${MODEL_DIR} --count 1500 --epochs 2 --grpo-steps 20)
 expect("${out}" "found the default model")
 
 run_ok(out ${GRPO_CLI} eval --policy ${MODEL_DIR}/policy --data ${MODEL_DIR}/data)
@@ -58,6 +58,28 @@ foreach(f config.json spm.model model.safetensors labels.json fingerprint.json m
     message(FATAL_ERROR "grpo sft did not write ${f}")
   endif()
 endforeach()
+
+# The default model's GRPO stage wrote PEFT-layout adapters.
+foreach(f adapter_config.json adapter_model.safetensors metrics.json)
+  if(NOT EXISTS ${MODEL_DIR}/grpo/${f})
+    message(FATAL_ERROR "the default model has no grpo/${f}")
+  endif()
+endforeach()
+file(READ ${MODEL_DIR}/grpo/adapter_config.json adapter_config)
+string(JSON peft GET "${adapter_config}" peft_type)
+if(NOT peft STREQUAL "LORA")
+  message(FATAL_ERROR "adapter_config.json peft_type is ${peft}")
+endif()
+
+# Offline GRPO from the command line: a few steps, the all-classes objective and the k3 KL.
+run_ok(out ${GRPO_CLI} train --policy ${MODEL_DIR}/policy --data ${MODEL_DIR}/data --out ${WORK_DIR}/grpo --steps 4 --batch-size 8 --eval-every 2)
+expect("${out}" "mean KL to the reference")
+run_ok(out ${GRPO_CLI} train --policy ${MODEL_DIR}/policy --data ${MODEL_DIR}/data --out ${WORK_DIR}/grpo-all --steps 3 --objective all-classes --kl k3 --scale-rewards none)
+file(READ ${WORK_DIR}/grpo/metrics.json metrics)
+string(JSON steps LENGTH "${metrics}" history)
+if(NOT steps EQUAL 4)
+  message(FATAL_ERROR "metrics.json should hold 4 steps of history, has ${steps}")
+endif()
 
 # Bad input: one clear line, non-zero exit.
 file(WRITE ${WORK_DIR}/bad.jsonl "{\"human\": \"hi\", \"robot\": \"yay\", \"emotion\": \"elation\"}\n")

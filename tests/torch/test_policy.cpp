@@ -6,6 +6,7 @@
 #include <grpo/policy/adapters.hpp>
 #include <grpo/policy/policy_io.hpp>
 #include <grpo/text/trainer.hpp>
+#include <grpo/train/grpo_offline.hpp>
 #include <grpo/train/sft.hpp>
 
 #include <torch/csrc/autograd/grad_mode.h>
@@ -193,4 +194,45 @@ TEST_CASE("SFT on a tiny model and a small set reduces the loss and beats chance
                       << history.back().eval->accuracy);
   CHECK(history.back().train_loss < history.front().train_loss * 0.8);
   CHECK(history.back().eval->accuracy > 0.45);  // chance is 1/6
+}
+
+TEST_CASE("a short offline GRPO run keeps the KL bounded and does not lower test accuracy") {
+  TempDir dir;
+  auto set = data::generate_synthetic({900, 4}).records;
+  std::vector<data::DialogueRecord> train(set.begin(), set.begin() + 750), test(set.begin() + 750, set.end());
+  const auto tokenizer = text::DebertaTokenizer::load(small_tokenizer(dir, set));
+  auto c = four_layer_config();
+  policy::EmotionPolicy p(c, 6, 0.1);
+  policy::init_weights(*p, 2);
+  train::SftOptions sft;
+  sft.learning_rate = 3e-3;
+  sft.epochs = 3;
+  const auto labels = data::LabelSet::paper_default();
+  train::train_sft(*p, tokenizer, train, nullptr, labels, sft);
+
+  train::GrpoOfflineOptions o;  // the paper's values, few steps
+  o.steps = 25;
+  o.learning_rate = 5e-4;
+  o.eval_every = 0;
+  const auto r = train::train_grpo_offline(*p, tokenizer, train, test, labels, o);
+  REQUIRE(r.history.size() == 25);
+  REQUIRE(r.evals.size() == 2);
+  MESSAGE("GRPO: accuracy " << r.evals.front().accuracy << " -> " << r.evals.back().accuracy << ", KL "
+                            << r.evals.back().kl_mean << ", last loss " << r.history.back().loss);
+  CHECK(r.evals.front().kl_mean == doctest::Approx(0.0).epsilon(1e-9));  // step 0: the policy is the reference
+  CHECK(r.evals.back().kl_mean > 0);
+  CHECK(r.evals.back().kl_mean < 0.05);
+  CHECK(r.evals.back().accuracy >= r.evals.front().accuracy - 0.01);
+  for (const auto& s : r.history) {
+    CHECK(std::isfinite(s.loss));
+    CHECK(s.clip_fraction == 0.0);  // one pass per fresh batch: ratios are 1
+    CHECK(s.zero_std_fraction >= 0.0);
+  }
+  // The reference really is the SFT policy: adapters off, KL 0.
+  auto ids = some_batch().first, mask = some_batch().second;
+  at::NoGradGuard no_grad;
+  p->set_adapters_enabled(false);
+  const auto ref = p->log_probs(ids, mask);
+  p->set_adapters_enabled(true);
+  CHECK(max_abs_diff(p->log_probs(ids, mask), ref) > 0);
 }

@@ -4,6 +4,7 @@
 ///
 ///     OUT/data/      sft.jsonl, grpo.jsonl, test.jsonl, manifest.json   (grpo synth)
 ///     OUT/policy/    the policy directory and metrics.json                (grpo sft --preset tiny)
+///     OUT/grpo/      LoRA adapters after offline GRPO, PEFT layout, metrics.json (grpo train)
 ///     OUT/build.json what was built from which options; a second call with the same options
 ///                    finds it and returns at once
 ///
@@ -24,13 +25,16 @@ struct DefaultModelOptions {
   data::SynthOptions synth;          ///< 10,000 interactions, seed 1, no label noise
   std::string preset = "tiny";
   std::optional<SftOptions> sft;     ///< default: the preset's
+  std::int64_t grpo_steps = 500;     ///< offline GRPO updates after SFT (the paper: up to 5,000); 0 skips the stage
   bool force = false;                ///< rebuild even when OUT/build.json matches
 };
 
 struct DefaultModel {
   std::string data_dir, policy_dir;
+  std::string adapters_dir;          ///< OUT/grpo, empty when the GRPO stage was skipped
   bool cached = false;               ///< found complete from an earlier call with the same options
-  double test_accuracy = 0, test_macro_f1 = 0;
+  double test_accuracy = 0, test_macro_f1 = 0;            ///< after SFT
+  double grpo_accuracy = 0, grpo_macro_f1 = 0, grpo_kl = 0; ///< after offline GRPO (kl: mean exact KL to the SFT policy)
   double naive_bayes_accuracy = 0, naive_bayes_macro_f1 = 0;  ///< the bag-of-words baseline, same split
   double seconds = 0;
 };

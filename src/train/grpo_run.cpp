@@ -1,0 +1,71 @@
+#include "grpo/train/grpo_run.hpp"
+
+#include "grpo/policy/policy_io.hpp"
+#include "grpo/train/sft_run.hpp"
+#include "io/file_util.hpp"
+
+#include <nlohmann/json.hpp>
+
+#include <filesystem>
+
+namespace grpo::train {
+namespace {
+
+using nlohmann::json;
+
+const char* scaling_name(rl::AdvantageScaling s) {
+  return s == rl::AdvantageScaling::kGroup ? "group" : s == rl::AdvantageScaling::kBatch ? "batch" : "none";
+}
+
+}  // namespace
+
+GrpoRunResult run_grpo_offline(const GrpoRunOptions& run, const std::function<void(const GrpoProgress&)>& on_progress) {
+  auto loaded = policy::load_policy(run.policy_dir);
+  const auto train = read_splits(run.data_dir, run.train_splits, loaded.labels);
+  const auto test = read_splits(run.data_dir, {"test"}, loaded.labels);
+  const auto similar = run.reward_config.empty()
+                           ? (loaded.labels.size() == 6 ? rl::SimilarityRewardConfig::paper_default()
+                                                        : rl::SimilarityRewardConfig::none(loaded.labels.size()))
+                           : rl::SimilarityRewardConfig::load(run.reward_config, loaded.labels);
+
+  GrpoRunResult result;
+  result.training = train_grpo_offline(*loaded.policy, loaded.tokenizer, train, test, loaded.labels, run.options,
+                                       similar, on_progress);
+  result.adapters_dir = run.out_dir;
+  result.fingerprint = loaded.fingerprint;
+  policy::save_adapters(*loaded.policy, run.options.adapters, run.out_dir, run.policy_dir, loaded.fingerprint);
+
+  const auto& o = run.options;
+  json metrics;
+  metrics["policy"] = run.policy_dir;
+  metrics["data_dir"] = run.data_dir;
+  metrics["train_splits"] = run.train_splits;
+  metrics["options"] = {
+      {"steps", o.steps}, {"batch_size", o.batch_size}, {"learning_rate", o.learning_rate},
+      {"group_size", o.sampler.group_size}, {"temperature", o.sampler.temperature},
+      {"kl_coef", o.loss.kl_coef}, {"clip_epsilon", o.loss.clip_epsilon},
+      {"kl", o.loss.kl == rl::KlMode::kExact ? "exact" : "k3"}, {"scale_rewards", scaling_name(o.scaling)},
+      {"objective", o.objective == GrpoObjective::kAllClasses ? "all-classes" : "sampled"},
+      {"update_epochs", o.update_epochs}, {"agreement_weight", o.reward.agreement_weight},
+      {"margin_weight", o.reward.margin_weight}, {"consistency_weight", o.reward.consistency_weight},
+      {"entropy_weight", o.reward.entropy_weight}, {"lora_r", o.adapters.lora.r()},
+      {"lora_alpha", o.adapters.lora.alpha()}, {"seed", o.seed}};
+  metrics["similarity"] = json::parse(similar.to_json(loaded.labels));
+  json history = json::array();
+  for (const auto& s : result.training.history)
+    history.push_back({{"step", s.step}, {"loss", s.loss}, {"surrogate", s.surrogate}, {"kl_mean", s.kl_mean},
+                       {"kl_max", s.kl_max}, {"clip_fraction", s.clip_fraction}, {"entropy", s.entropy},
+                       {"zero_std_fraction", s.zero_std_fraction}, {"grad_norm", s.grad_norm},
+                       {"reward_mean", s.reward_mean}, {"seconds", s.seconds}});
+  metrics["history"] = history;
+  json evals = json::array();
+  for (const auto& e : result.training.evals)
+    evals.push_back({{"step", e.step}, {"accuracy", e.accuracy}, {"macro_f1", e.macro_f1}, {"kl_mean", e.kl_mean}});
+  metrics["evals"] = evals;
+  metrics["test"] = json::parse(result.training.final_report.to_json());
+  metrics["seconds"] = result.training.seconds;
+  io::write_file_atomic((std::filesystem::path(run.out_dir) / "metrics.json").string(), metrics.dump(2) + "\n");
+  return result;
+}
+
+}  // namespace grpo::train
