@@ -8,6 +8,10 @@
 #include <grpo/text/trainer.hpp>
 #include <grpo/train/grpo_offline.hpp>
 #include <grpo/train/sft.hpp>
+#include <grpo/train/sft_run.hpp>
+#include <grpo/io/tensor_io.hpp>
+
+#include <filesystem>
 
 #include <torch/csrc/autograd/grad_mode.h>
 
@@ -235,4 +239,34 @@ TEST_CASE("a short offline GRPO run keeps the KL bounded and does not lower test
   const auto ref = p->log_probs(ids, mask);
   p->set_adapters_enabled(true);
   CHECK(max_abs_diff(p->log_probs(ids, mask), ref) > 0);
+}
+
+TEST_CASE("run_sft fine-tunes a Hugging Face snapshot (--base-model) and writes a loadable policy") {
+  TempDir dir;
+  namespace fs = std::filesystem;
+  data::write_synthetic_dataset((dir / "data").string(), {400, 6});
+  const auto records = train::read_splits((dir / "data").string(), {"sft", "grpo", "test"}, data::LabelSet::paper_default());
+  const auto spm = small_tokenizer(dir, records);
+  fs::create_directories(dir / "base");
+  for (const char* f : {"config.json", "model.safetensors"})
+    fs::copy_file(grpo::test::fixture(std::string("deberta/") + f), dir / "base" / f);
+  fs::copy_file(spm, dir / "base" / "spm.model");
+
+  train::SftRunOptions run;
+  run.data_dir = (dir / "data").string();
+  run.out_dir = (dir / "policy").string();
+  run.base_model = (dir / "base").string();
+  train::SftOptions sft;  // the paper's defaults, but one epoch
+  sft.epochs = 1;
+  run.sft = sft;
+  const auto result = train::run_sft(run);
+  CHECK(result.train_examples == 40);  // the sft split only, as the paper
+  CHECK(result.epochs.size() == 1);
+  auto loaded = policy::load_policy(run.out_dir);
+  CHECK(loaded.fingerprint == result.fingerprint);
+  // The encoder started from the snapshot: a lr 2e-5 epoch leaves it within 1e-2 of the fixture.
+  const auto base = io::load_tensors(grpo::test::deberta_fixture("model.safetensors"));
+  const auto w = loaded.policy->named_parameters()["deberta.encoder.layer.1.attention.self.query_proj.weight"];
+  CHECK(max_abs_diff(w, base.at("deberta.encoder.layer.1.attention.self.query_proj.weight")) < 1e-2);
+  CHECK(fs::is_regular_file(dir / "policy" / "metrics.json"));
 }
