@@ -17,7 +17,8 @@ namespace {
 struct TrainArgs {
   train::GrpoRunOptions run;
   std::string scale = "group", kl = "exact", objective = "sampled", head = "copy", targets;
-  double lora_alpha = 8;
+  double lora_alpha = 8, lora_dropout = 0;
+  bool rslora = false;
   int threads = 0;
   bool no_cache = false;
 };
@@ -33,7 +34,7 @@ void run_train(TrainArgs& a) {
   o.adapters.head = a.head == "lora" ? policy::HeadMode::kLora
                     : a.head == "frozen" ? policy::HeadMode::kFrozen
                                          : policy::HeadMode::kFullCopy;
-  o.adapters.lora.alpha(a.lora_alpha);
+  o.adapters.lora.alpha(a.lora_alpha).dropout(a.lora_dropout).use_rslora(a.rslora);
   o.cache_frozen = !a.no_cache;
   if (!a.targets.empty()) {
     o.adapters.targets.clear();
@@ -85,8 +86,10 @@ void add_train_command(CLI::App& app) {
   g->add_option("--objective", a->objective, "sampled or all-classes")->check(CLI::IsMember({"sampled", "all-classes"}))->capture_default_str();
   g->add_option("--update-epochs", o.update_epochs, "Optimizer passes over each batch")->capture_default_str();
   g->add_option("--temperature", o.sampler.temperature, "Sampling temperature")->capture_default_str();
-  g->add_flag("!--with-replacement,--without-replacement", o.sampler.with_replacement, "Sample candidates without replacement");
+  g->add_flag("--with-replacement,!--without-replacement", o.sampler.with_replacement,
+              "Sample candidates with replacement (the default) or without");
   g->add_option("--max-grad-norm", o.max_grad_norm, "Gradient clipping (<= 0: none)")->capture_default_str();
+  g->add_option("--weight-decay", o.weight_decay, "AdamW weight decay")->capture_default_str();
   auto* rw = cmd->add_option_group("reward", "Proxy reward weights");
   rw->add_option("--agreement-weight", o.reward.agreement_weight, "Label agreement (alpha)")->capture_default_str();
   rw->add_option("--margin-weight", o.reward.margin_weight, "Confidence margin (beta of the reward)")->capture_default_str();
@@ -96,6 +99,8 @@ void add_train_command(CLI::App& app) {
   auto* ad = cmd->add_option_group("adapters", "LoRA");
   ad->add_option("--lora-r", o.adapters.lora.r(), "Rank")->capture_default_str();
   ad->add_option("--lora-alpha", a->lora_alpha, "Alpha")->capture_default_str();
+  ad->add_option("--lora-dropout", a->lora_dropout, "Dropout on the LoRA branch (off during updates)")->capture_default_str();
+  ad->add_flag("--rslora", a->rslora, "rsLoRA scaling alpha / sqrt(r)");
   ad->add_option("--top-layers", o.adapters.top_layers, "Adapt the top N encoder layers")->capture_default_str();
   ad->add_option("--targets", a->targets, "Comma-separated projections (default query_proj,key_proj,value_proj,attention.output.dense)");
   ad->add_option("--head", a->head, "copy, lora or frozen")->check(CLI::IsMember({"copy", "lora", "frozen"}))->capture_default_str();

@@ -81,6 +81,7 @@ torch::Tensor LoraLinearImpl::delta_weight() const {
 
 void LoraLinearImpl::merge() {
   if (!has_adapter() || merged_) return;
+  if (!enabled_) throw std::logic_error("cannot merge a switched-off LoRA adapter");
   torch::NoGradGuard no_grad;
   unmerged_weight_ = weight.detach().clone();  // unmerge() restores it bit for bit
   weight.add_(delta_weight());

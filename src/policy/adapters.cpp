@@ -67,8 +67,35 @@ std::vector<std::int64_t> AdapterOptions::resolved_layers(std::int64_t num_layer
   return out;
 }
 
+void remove_adapters(EmotionPolicyImpl& policy) {
+  for (auto& [name, lin] : policy.lora_layers()) lin->remove_adapter();
+  if (policy.trainable_classifier) {
+    policy.unregister_module("trainable_classifier");
+    policy.trainable_classifier = nullptr;
+  }
+  for (auto& p : policy.parameters()) p.set_requires_grad(true);
+  policy.set_adapters_enabled(true);
+}
+
+namespace {
+
+std::vector<std::string> inject_unchecked(EmotionPolicyImpl& policy, const AdapterOptions& options);
+
+}  // namespace
+
 std::vector<std::string> inject_adapters(EmotionPolicyImpl& policy, const AdapterOptions& options) {
   if (policy.has_adapters()) throw std::invalid_argument("the policy already has adapters");
+  try {
+    return inject_unchecked(policy, options);
+  } catch (...) {
+    remove_adapters(policy);  // leave the policy as it was
+    throw;
+  }
+}
+
+namespace {
+
+std::vector<std::string> inject_unchecked(EmotionPolicyImpl& policy, const AdapterOptions& options) {
   const auto layers = options.resolved_layers(policy.config().num_hidden_layers);
   if (options.targets.empty() && options.head == HeadMode::kFrozen)
     throw std::invalid_argument("adapter options select nothing to train (no targets, frozen head)");
@@ -126,6 +153,8 @@ std::vector<std::string> inject_adapters(EmotionPolicyImpl& policy, const Adapte
   policy.set_adapters_enabled(true);
   return adapted;
 }
+
+}  // namespace
 
 std::vector<torch::Tensor> adapter_parameters(EmotionPolicyImpl& policy) {
   std::vector<torch::Tensor> out;
@@ -192,9 +221,11 @@ AdapterOptions read_adapter_config(const std::string& dir) {
                  .dropout(j.value("lora_dropout", 0.0))
                  .use_rslora(j.value("use_rslora", false));
     o.targets.clear();
+    bool head_lora = false;
     for (const auto& t : need("target_modules")) {
       const auto s = t.get<std::string>();
-      if (s != "classifier") o.targets.push_back(s);
+      if (s == "classifier") head_lora = true;
+      else o.targets.push_back(s);
     }
     if (j.contains("layers_to_transform") && !j["layers_to_transform"].is_null())
       o.layers = j["layers_to_transform"].get<std::vector<std::int64_t>>();
@@ -202,7 +233,10 @@ AdapterOptions read_adapter_config(const std::string& dir) {
                       std::find(j["modules_to_save"].begin(), j["modules_to_save"].end(), "classifier") !=
                           j["modules_to_save"].end();
     o.head = j.contains("grpo_head_mode") ? parse_head_mode(j["grpo_head_mode"].get<std::string>(), path)
-                                          : (copy ? HeadMode::kFullCopy : HeadMode::kFrozen);
+             : copy                       ? HeadMode::kFullCopy
+             : head_lora                  ? HeadMode::kLora
+                                          : HeadMode::kFrozen;
+    o.fingerprint = j.value("grpo_fingerprint", std::string());
     return o;
   } catch (const nlohmann::json::exception& e) {
     throw std::runtime_error(path + ": " + e.what());
@@ -212,10 +246,10 @@ AdapterOptions read_adapter_config(const std::string& dir) {
 }
 
 AdapterOptions load_adapters(EmotionPolicyImpl& policy, const std::string& dir, const std::string& expected_fingerprint) {
+  if (policy.has_adapters()) throw std::invalid_argument("load_adapters: the policy already has adapters");
   const auto options = read_adapter_config(dir);
   const auto config_path = (std::filesystem::path(dir) / "adapter_config.json").string();
-  const json j = json::parse(io::read_text_file(config_path));
-  const auto stored = j.value("grpo_fingerprint", std::string());
+  const auto& stored = options.fingerprint;
   if (!expected_fingerprint.empty() && !stored.empty() && stored != expected_fingerprint)
     throw std::runtime_error(config_path + ": these adapters were made for another policy (fingerprint " + stored +
                              ", this policy is " + expected_fingerprint + ")");
@@ -227,19 +261,24 @@ AdapterOptions load_adapters(EmotionPolicyImpl& policy, const std::string& dir, 
   } catch (const std::invalid_argument& e) {
     throw std::runtime_error(config_path + ": " + e.what());
   }
-  auto expected = adapter_state(policy);
-  torch::NoGradGuard no_grad;
-  for (auto& [key, param] : expected) {
-    const auto* info = file.find(key);
-    if (info == nullptr) throw std::runtime_error(weights_path + ": missing adapter tensor '" + key + "'");
-    if (at::IntArrayRef(info->shape) != param.sizes())
-      throw std::runtime_error(weights_path + ": adapter tensor '" + key + "' has shape " + shape_str(info->shape) +
-                               ", the policy expects " + shape_str(param.sizes()) + " (adapters made for another base?)");
-    param.copy_(io::read_tensor(file, *info, param.scalar_type()));
+  try {
+    auto expected = adapter_state(policy);
+    torch::NoGradGuard no_grad;
+    for (auto& [key, param] : expected) {
+      const auto* info = file.find(key);
+      if (info == nullptr) throw std::runtime_error(weights_path + ": missing adapter tensor '" + key + "'");
+      if (at::IntArrayRef(info->shape) != param.sizes())
+        throw std::runtime_error(weights_path + ": adapter tensor '" + key + "' has shape " + shape_str(info->shape) +
+                                 ", the policy expects " + shape_str(param.sizes()) + " (adapters made for another base?)");
+      param.copy_(io::read_tensor(file, *info, param.scalar_type()));
+    }
+    for (const auto& t : file.tensors())
+      if (!expected.count(t.name))
+        throw std::runtime_error(weights_path + ": tensor '" + t.name + "' belongs to no adapter of this policy");
+  } catch (...) {
+    remove_adapters(policy);  // a failed load leaves the policy as it was
+    throw;
   }
-  for (const auto& t : file.tensors())
-    if (!expected.count(t.name))
-      throw std::runtime_error(weights_path + ": tensor '" + t.name + "' belongs to no adapter of this policy");
   return options;
 }
 

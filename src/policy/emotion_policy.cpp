@@ -67,7 +67,11 @@ bool EmotionPolicyImpl::has_adapters() const {
 }
 
 void EmotionPolicyImpl::set_adapters_enabled(bool enabled) {
-  for (auto& [name, lin] : lora_layers())
+  auto layers = lora_layers();
+  if (!enabled)  // check everything before changing anything
+    for (auto& [name, lin] : layers)
+      if (lin->merged()) throw std::logic_error("cannot switch adapters off: " + name + " is merged (unmerge it first)");
+  for (auto& [name, lin] : layers)
     if (lin->has_adapter()) lin->set_adapter_enabled(enabled);
   adapters_enabled_ = enabled;
 }

@@ -112,16 +112,24 @@ LoadedPolicy load_policy(const std::string& dir, const std::string& device) {
   if (!j.contains("grpo") || !j["grpo"].is_object())
     throw std::runtime_error(config_path + ": not a grpo policy (no \"grpo\" object); for a bare encoder use grpo::Encoder");
   const auto& g = j["grpo"];
-  if (g.value("format_version", 0) != 1)
-    throw std::runtime_error(config_path + ": unsupported grpo format_version " + g.value("format_version", json(0)).dump());
-
   auto labels = data::LabelSet::load((d / "labels.json").string());
-  const auto max_length = g.value("max_length", static_cast<std::int64_t>(128));
-  const auto num_labels = j.value("num_labels", static_cast<std::int64_t>(labels.size()));
+  std::int64_t max_length = 128, num_labels = 0;
+  double head_dropout = 0.3;
+  try {  // a wrongly typed key is an error that names the file
+    if (g.value("format_version", 0) != 1)
+      throw std::runtime_error("unsupported grpo format_version " + g.value("format_version", json(0)).dump());
+    max_length = g.value("max_length", max_length);
+    head_dropout = g.value("head_dropout", head_dropout);
+    num_labels = j.value("num_labels", static_cast<std::int64_t>(labels.size()));
+  } catch (const nlohmann::json::exception& e) {
+    throw std::runtime_error(config_path + ": " + e.what());
+  } catch (const std::runtime_error& e) {
+    throw std::runtime_error(config_path + ": " + e.what());
+  }
   if (num_labels != static_cast<std::int64_t>(labels.size()))
     throw std::runtime_error(config_path + ": num_labels " + std::to_string(num_labels) + " but labels.json has " +
                              std::to_string(labels.size()) + " classes");
-  EmotionPolicy policy(encoder_config, num_labels, g.value("head_dropout", 0.3));
+  EmotionPolicy policy(encoder_config, num_labels, head_dropout);
 
   const auto weights_path = (d / "model.safetensors").string();
   const auto file = io::SafetensorsFile::open(weights_path);
@@ -144,9 +152,17 @@ LoadedPolicy load_policy(const std::string& dir, const std::string& device) {
     if (!missing.empty())
       throw std::runtime_error(weights_path + ": missing " + std::to_string(missing.size()) + " tensor(s), first '" +
                                missing.front() + "'");
-    if (used != file.tensors().size())
+    if (used != file.tensors().size()) {
+      const auto names = policy->named_parameters();
+      std::string first;
+      for (const auto& t : file.tensors())
+        if (!names.contains(t.name)) {
+          first = t.name;
+          break;
+        }
       throw std::runtime_error(weights_path + ": holds " + std::to_string(file.tensors().size() - used) +
-                               " tensor(s) that belong to no policy parameter");
+                               " tensor(s) that belong to no policy parameter, first '" + first + "'");
+    }
   }
   text::DebertaTokenizerOptions topts;
   topts.max_length = max_length;
@@ -158,8 +174,11 @@ LoadedPolicy load_policy(const std::string& dir, const std::string& device) {
   policy->to(c10::Device(device));
   auto fingerprint = policy_fingerprint(*policy);
   if (fs::is_regular_file(d / "fingerprint.json")) {
-    const auto fp = json::parse(io::read_text_file((d / "fingerprint.json").string()), nullptr, false);
-    if (fp.is_object() && fp.value("fingerprint", std::string()) != fingerprint)
+    const auto fp_path = (d / "fingerprint.json").string();
+    const auto fp = json::parse(io::read_text_file(fp_path), nullptr, false);
+    if (!fp.is_object() || !fp.contains("fingerprint") || !fp["fingerprint"].is_string())
+      throw std::runtime_error(fp_path + ": not a fingerprint file ({\"fingerprint\": \"...\"})");
+    if (fp.value("fingerprint", std::string()) != fingerprint)
       throw std::runtime_error("policy directory " + dir + ": fingerprint.json does not match the weights (" +
                                fp.value("fingerprint", std::string()) + " vs " + fingerprint + ")");
   }

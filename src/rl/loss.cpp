@@ -8,8 +8,19 @@
 namespace grpo::rl {
 namespace {
 
+std::string shape(const at::Tensor& t) {
+  std::string s = "[";
+  for (std::int64_t i = 0; i < t.dim(); ++i) s += (i ? ", " : "") + std::to_string(t.size(i));
+  return s + "]";
+}
+
 void check_2d(const at::Tensor& t, const char* name) {
-  if (t.dim() != 2) throw std::invalid_argument(std::string(name) + " must be 2-D, got " + std::to_string(t.dim()) + " dimensions");
+  if (t.dim() != 2) throw std::invalid_argument(std::string(name) + " must be 2-D, got " + shape(t));
+}
+
+void check_same(const at::Tensor& a, const char* an, const at::Tensor& b, const char* bn) {
+  if (a.sizes() != b.sizes())
+    throw std::invalid_argument(std::string(an) + " is " + shape(a) + " but " + bn + " is " + shape(b));
 }
 
 // min(r A, clip(r) A) and whether clipping is what bound it (TRL's is_clipped rule).
@@ -64,8 +75,11 @@ LossTerms grpo_loss(const at::Tensor& logp, const at::Tensor& logp_old, const at
                     const at::Tensor& advantages, const at::Tensor& logp_ref, const LossOptions& o) {
   check_2d(logp, "logp");
   check_2d(logp_old, "logp_old");
-  if (candidates.sizes() != logp_old.sizes() || advantages.sizes() != logp_old.sizes())
-    throw std::invalid_argument("grpo_loss: candidates, logp_old and advantages must all be [B, G]");
+  check_same(candidates, "candidates", logp_old, "logp_old");
+  check_same(advantages, "advantages", logp_old, "logp_old");
+  check_same(logp_ref, "logp_ref", logp, "logp");
+  if (logp.size(0) != logp_old.size(0))
+    throw std::invalid_argument("logp is " + shape(logp) + " but logp_old is " + shape(logp_old) + ": batch sizes differ");
   auto logp_c = logp.gather(1, candidates);                          // [B, G]
   auto ratio = (logp_c - logp_old.detach()).exp();
   auto [objective, is_clipped] = clipped(ratio, advantages.detach(), o.clip_epsilon);
@@ -85,8 +99,9 @@ LossTerms grpo_loss(const at::Tensor& logp, const at::Tensor& logp_old, const at
 LossTerms grpo_loss_all_classes(const at::Tensor& logp, const at::Tensor& logp_old_all, const at::Tensor& rewards_all,
                                 const at::Tensor& logp_ref, const LossOptions& o, double eps) {
   check_2d(logp, "logp");
-  if (logp_old_all.sizes() != logp.sizes() || rewards_all.sizes() != logp.sizes())
-    throw std::invalid_argument("grpo_loss_all_classes: logp, logp_old_all and rewards_all must all be [B, K]");
+  check_same(logp_old_all, "logp_old_all", logp, "logp");
+  check_same(rewards_all, "rewards_all", logp, "logp");
+  check_same(logp_ref, "logp_ref", logp, "logp");
   auto p_old = logp_old_all.detach().exp();
   auto R = rewards_all.to(at::kFloat);
   auto mean = (p_old * R).sum(1, true);

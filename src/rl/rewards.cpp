@@ -36,6 +36,20 @@ SimilarityRewardConfig SimilarityRewardConfig::paper_default() {
   return c;
 }
 
+SimilarityRewardConfig SimilarityRewardConfig::paper_default(const data::LabelSet& labels) {
+  static const char* const kPairs[][2] = {{"interest_desire", "joy_hope"},
+                                          {"joy_hope", "understanding_gratitude_relief"},
+                                          {"anger_frustration", "disgust_surprise_alarm_fear"},
+                                          {"anger_frustration", "confusion_sorrow_boredom"}};
+  auto c = none(labels.size());
+  for (const auto& pair : kPairs) {
+    const auto a = labels.find(pair[0]), b = labels.find(pair[1]);
+    if (!a || !b) return none(labels.size());
+    add_pair(c, static_cast<std::size_t>(*a), static_cast<std::size_t>(*b));
+  }
+  return c;
+}
+
 SimilarityRewardConfig SimilarityRewardConfig::parse(const std::string& json_text, const data::LabelSet& labels,
                                                      const std::string& source) {
   const json j = json::parse(json_text, nullptr, /*allow_exceptions=*/false);

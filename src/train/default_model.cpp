@@ -42,7 +42,15 @@ DefaultModel build_default_model(const DefaultModelOptions& options,
 
   if (!options.force && fs::is_regular_file(build_path) && fs::is_regular_file(out / "policy" / "fingerprint.json")) {
     const json done = json::parse(io::read_text_file(build_path), nullptr, false);
-    if (done.is_object() && done.value("key", json()) == key) {
+    const json fp = json::parse(io::read_text_file((out / "policy" / "fingerprint.json").string()), nullptr, false);
+    bool complete = done.is_object() && done.value("key", json()) == key && fp.is_object() &&
+                    fp.value("fingerprint", std::string()) == done.value("fingerprint", std::string("?"));
+    for (const char* f : {"data/sft.jsonl", "data/grpo.jsonl", "data/test.jsonl", "policy/model.safetensors"})
+      complete = complete && fs::is_regular_file(out / f);
+    if (options.grpo_steps > 0)
+      complete = complete && fs::is_regular_file(out / "grpo" / "adapter_model.safetensors") &&
+                 fs::is_regular_file(out / "grpo" / "adapter_config.json");
+    if (complete) {
       result.cached = true;
       result.test_accuracy = done.value("test_accuracy", 0.0);
       result.test_macro_f1 = done.value("test_macro_f1", 0.0);

@@ -1,5 +1,7 @@
 #include "grpo/train/grpo_offline.hpp"
 
+#include "train/batching.hpp"
+
 #include <ATen/ATen.h>
 #include <ATen/CPUGeneratorImpl.h>
 #include <torch/csrc/autograd/grad_mode.h>
@@ -27,51 +29,46 @@ class FrozenCache {
               const std::vector<data::DialogueRecord>& records, std::int64_t first_trainable, double temperature,
               bool keep_hidden)
       : policy_(policy), first_(first_trainable), temperature_(temperature), keep_hidden_(keep_hidden),
-        entries_(records.size()) {
-    rows_.reserve(records.size());
-    for (const auto& r : records) rows_.push_back(tokenizer.encode(data::format_text(r)));
-    pad_id_ = tokenizer.pad_id();
-  }
+        pad_id_(tokenizer.pad_id()), rows_(detail::tokenize_records(tokenizer, records)), entries_(records.size()) {}
 
   // Padded hidden states [B, L, H], mask [B, L] and reference log-probabilities [B, K] of `idx`.
+  // The reference's log-probabilities are computed once per input and kept; the frozen layers'
+  // output is kept too with keep_hidden, else recomputed for every batch.
   void batch(const std::vector<std::size_t>& idx, at::Tensor& hidden, at::Tensor& mask, at::Tensor& logp_ref) {
+    const auto device = policy_.classifier->weight.device();
     std::vector<std::size_t> missing;
     for (auto i : idx)
       if (!entries_[i].logp_ref.defined() || (keep_hidden_ && !entries_[i].hidden.defined())) missing.push_back(i);
-    std::optional<at::Tensor> fresh_hidden, fresh_mask;
-    if (!missing.empty() || !keep_hidden_) {
-      // Recompute the frozen layers for the inputs that need it (all of them without the cache).
-      const auto& need = keep_hidden_ ? missing : idx;
-      auto [ids, m] = pad(need);
-      torch::NoGradGuard no_grad;
+    at::NoGradGuard no_grad;
+    if (!missing.empty()) {
+      auto [ids, m] = detail::pad_rows(rows_, missing.data(), missing.size(), pad_id_, device);
       auto h = policy_.hidden_below(ids, m, first_);
-      const bool was = policy_.adapters_enabled();
-      policy_.set_adapters_enabled(false);
-      auto ref = at::log_softmax(policy_.logits_from(h, m, first_) / temperature_, -1);
-      policy_.set_adapters_enabled(was);
-      for (std::size_t k = 0; k < need.size(); ++k) {
-        auto& e = entries_[need[k]];
-        e.logp_ref = ref[static_cast<std::int64_t>(k)].clone();
-        if (keep_hidden_) e.hidden = h[static_cast<std::int64_t>(k)].slice(0, 0, static_cast<std::int64_t>(rows_[need[k]].size())).clone();
+      at::Tensor ref;
+      {
+        policy::AdaptersOff reference(policy_);
+        ref = at::log_softmax(policy_.logits_from(h, m, first_) / temperature_, -1);
       }
-      if (!keep_hidden_) {
-        fresh_hidden = h;
-        fresh_mask = m;
+      for (std::size_t k = 0; k < missing.size(); ++k) {
+        auto& e = entries_[missing[k]];
+        const auto row = static_cast<std::int64_t>(k);
+        e.logp_ref = ref[row].clone();
+        if (keep_hidden_) e.hidden = h[row].slice(0, 0, static_cast<std::int64_t>(rows_[missing[k]].size())).clone();
       }
     }
     std::vector<at::Tensor> refs;
     for (auto i : idx) refs.push_back(entries_[i].logp_ref);
     logp_ref = at::stack(refs);
     if (!keep_hidden_) {
-      hidden = *fresh_hidden;
-      mask = *fresh_mask;
+      auto [ids, m] = detail::pad_rows(rows_, idx.data(), idx.size(), pad_id_, device);
+      hidden = policy_.hidden_below(ids, m, first_);
+      mask = m;
       return;
     }
     std::int64_t L = 0;
     for (auto i : idx) L = std::max<std::int64_t>(L, static_cast<std::int64_t>(rows_[i].size()));
     const auto H = entries_[idx.front()].hidden.size(1);
-    hidden = at::zeros({static_cast<std::int64_t>(idx.size()), L, H});
-    mask = at::zeros({static_cast<std::int64_t>(idx.size()), L}, at::kLong);
+    hidden = at::zeros({static_cast<std::int64_t>(idx.size()), L, H}, entries_[idx.front()].hidden.options());
+    mask = at::zeros({static_cast<std::int64_t>(idx.size()), L}, at::TensorOptions().dtype(at::kLong).device(device));
     for (std::size_t k = 0; k < idx.size(); ++k) {
       const auto n = entries_[idx[k]].hidden.size(0);
       hidden[static_cast<std::int64_t>(k)].slice(0, 0, n).copy_(entries_[idx[k]].hidden);
@@ -80,24 +77,11 @@ class FrozenCache {
   }
 
  private:
-  std::pair<at::Tensor, at::Tensor> pad(const std::vector<std::size_t>& idx) const {
-    std::size_t L = 0;
-    for (auto i : idx) L = std::max(L, rows_[i].size());
-    auto ids = at::full({static_cast<std::int64_t>(idx.size()), static_cast<std::int64_t>(L)}, pad_id_, at::kLong);
-    auto mask = at::zeros_like(ids);
-    for (std::size_t k = 0; k < idx.size(); ++k)
-      for (std::size_t t = 0; t < rows_[idx[k]].size(); ++t) {
-        ids[static_cast<std::int64_t>(k)][static_cast<std::int64_t>(t)] = rows_[idx[k]][t];
-        mask[static_cast<std::int64_t>(k)][static_cast<std::int64_t>(t)] = 1;
-      }
-    return {ids, mask};
-  }
-
   policy::EmotionPolicyImpl& policy_;
   std::int64_t first_;
   double temperature_;
   bool keep_hidden_;
-  std::int64_t pad_id_ = 0;
+  std::int64_t pad_id_;
   std::vector<std::vector<std::int64_t>> rows_;
   std::vector<CachedInput> entries_;
 };
@@ -145,7 +129,12 @@ GrpoOfflineResult train_grpo_offline(policy::EmotionPolicyImpl& policy, const te
     if (train[i].emotion < 0 || train[i].emotion >= policy.num_classes())
       throw std::invalid_argument("GRPO: record " + std::to_string(i) + " has a label outside the policy's classes");
 
-  if (!policy.has_adapters()) policy::inject_adapters(policy, o.adapters);
+  // The reference is this policy with adapters off: that is the starting policy only when it starts
+  // without trained adapters or head copy (a policy that has them would need its own frozen copy).
+  if (policy.has_adapters())
+    throw std::invalid_argument("GRPO: the policy already carries adapters; offline GRPO starts from a base policy "
+                                "(its reference is the same policy with adapters off)");
+  policy::inject_adapters(policy, o.adapters);
   // The lowest layer that trains: everything below it is frozen and shared with the reference.
   std::int64_t first = policy.config().num_hidden_layers;
   for (auto& [name, lin] : policy.lora_layers()) {
@@ -161,13 +150,7 @@ GrpoOfflineResult train_grpo_offline(policy::EmotionPolicyImpl& policy, const te
   FrozenCache train_cache(policy, tokenizer, train, first, o.sampler.temperature, o.cache_frozen);
   FrozenCache test_cache(policy, tokenizer, test, first, o.sampler.temperature, o.cache_frozen);
   auto gen = at::make_generator<at::CPUGeneratorImpl>(o.seed);
-  std::uint64_t order_state = o.seed;
-  auto next_u64 = [&order_state] {
-    std::uint64_t z = (order_state += 0x9e3779b97f4a7c15ULL);
-    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
-    z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
-    return z ^ (z >> 31);
-  };
+  detail::SplitMix64 order_rng{o.seed};
   std::vector<std::size_t> order(train.size());
   std::iota(order.begin(), order.end(), 0);
   std::size_t cursor = order.size();
@@ -180,7 +163,7 @@ GrpoOfflineResult train_grpo_offline(policy::EmotionPolicyImpl& policy, const te
     std::vector<std::size_t> idx;
     while (idx.size() < std::min(B, train.size())) {
       if (cursor == order.size()) {
-        for (std::size_t i = order.size(); i > 1; --i) std::swap(order[i - 1], order[next_u64() % i]);
+        order_rng.shuffle(order);
         cursor = 0;
       }
       idx.push_back(order[cursor++]);
@@ -221,14 +204,14 @@ GrpoOfflineResult train_grpo_offline(policy::EmotionPolicyImpl& policy, const te
       stats.grad_norm = o.max_grad_norm > 0 ? torch::nn::utils::clip_grad_norm_(params, o.max_grad_norm)
                                             : torch::nn::utils::clip_grad_norm_(params, 1e30);
       optimizer.step();
-      if (epoch == 0) {
-        stats.loss = terms.loss.item<double>();
-        stats.surrogate = terms.surrogate.item<double>();
-        stats.kl_mean = terms.kl.item<double>();
-        stats.kl_max = terms.kl_max;
-        stats.clip_fraction = terms.clip_fraction;
-        stats.entropy = terms.entropy;
-      }
+      // Every figure of the report comes from the same (last) pass; with several passes the later
+      // ones see ratios away from 1, which is where clipping shows.
+      stats.loss = terms.loss.item<double>();
+      stats.surrogate = terms.surrogate.item<double>();
+      stats.kl_mean = terms.kl.item<double>();
+      stats.kl_max = terms.kl_max;
+      stats.clip_fraction = terms.clip_fraction;
+      stats.entropy = terms.entropy;
     }
     stats.seconds = std::chrono::duration<double>(Clock::now() - step_start).count();
     result.history.push_back(stats);

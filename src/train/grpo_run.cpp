@@ -23,10 +23,8 @@ GrpoRunResult run_grpo_offline(const GrpoRunOptions& run, const std::function<vo
   auto loaded = policy::load_policy(run.policy_dir);
   const auto train = read_splits(run.data_dir, run.train_splits, loaded.labels);
   const auto test = read_splits(run.data_dir, {"test"}, loaded.labels);
-  const auto similar = run.reward_config.empty()
-                           ? (loaded.labels.size() == 6 ? rl::SimilarityRewardConfig::paper_default()
-                                                        : rl::SimilarityRewardConfig::none(loaded.labels.size()))
-                           : rl::SimilarityRewardConfig::load(run.reward_config, loaded.labels);
+  const auto similar = run.reward_config.empty() ? rl::SimilarityRewardConfig::paper_default(loaded.labels)
+                                                : rl::SimilarityRewardConfig::load(run.reward_config, loaded.labels);
 
   GrpoRunResult result;
   result.training = train_grpo_offline(*loaded.policy, loaded.tokenizer, train, test, loaded.labels, run.options,
@@ -49,7 +47,13 @@ GrpoRunResult run_grpo_offline(const GrpoRunOptions& run, const std::function<vo
       {"update_epochs", o.update_epochs}, {"agreement_weight", o.reward.agreement_weight},
       {"margin_weight", o.reward.margin_weight}, {"consistency_weight", o.reward.consistency_weight},
       {"entropy_weight", o.reward.entropy_weight}, {"lora_r", o.adapters.lora.r()},
-      {"lora_alpha", o.adapters.lora.alpha()}, {"seed", o.seed}};
+      {"lora_alpha", o.adapters.lora.alpha()}, {"lora_dropout", o.adapters.lora.dropout()},
+      {"use_rslora", o.adapters.lora.use_rslora()}, {"layers", o.adapters.resolved_layers(loaded.policy->config().num_hidden_layers)},
+      {"targets", o.adapters.targets},
+      {"head", o.adapters.head == policy::HeadMode::kFullCopy ? "copy" : o.adapters.head == policy::HeadMode::kLora ? "lora" : "frozen"},
+      {"weight_decay", o.weight_decay}, {"max_grad_norm", o.max_grad_norm},
+      {"with_replacement", o.sampler.with_replacement}, {"k3_clamp", o.loss.k3_clamp},
+      {"cache_frozen", o.cache_frozen}, {"seed", o.seed}};
   metrics["similarity"] = json::parse(similar.to_json(loaded.labels));
   json history = json::array();
   for (const auto& s : result.training.history)

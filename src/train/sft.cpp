@@ -1,5 +1,7 @@
 #include "grpo/train/sft.hpp"
 
+#include "train/batching.hpp"
+
 #include <ATen/ATen.h>
 #include <torch/csrc/autograd/grad_mode.h>
 #include <torch/nn/utils/clip_grad.h>
@@ -14,62 +16,13 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-// splitmix64: a portable, seeded order (std::shuffle's output differs across standard libraries).
-struct SplitMix64 {
-  std::uint64_t state;
-  std::uint64_t next() {
-    std::uint64_t z = (state += 0x9e3779b97f4a7c15ULL);
-    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
-    z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
-    return z ^ (z >> 31);
-  }
-};
-
-void shuffle(std::vector<std::size_t>& v, SplitMix64& rng) {
-  for (std::size_t i = v.size(); i > 1; --i) std::swap(v[i - 1], v[rng.next() % i]);
-}
-
-std::vector<std::vector<std::int64_t>> tokenize_all(const text::DebertaTokenizer& tokenizer,
-                                                    const std::vector<data::DialogueRecord>& records) {
-  std::vector<std::vector<std::int64_t>> rows;
-  rows.reserve(records.size());
-  for (std::size_t i = 0; i < records.size(); ++i) {
-    try {
-      rows.push_back(tokenizer.encode(data::format_text(records[i])));
-    } catch (const std::exception& e) {
-      throw std::invalid_argument("record " + std::to_string(i) + " (id '" + records[i].id + "'): " + e.what());
-    }
-  }
-  return rows;
-}
-
-// Right-pads rows[idx...] into [B, L] id and mask tensors.
-std::pair<at::Tensor, at::Tensor> make_batch(const std::vector<std::vector<std::int64_t>>& rows,
-                                             const std::size_t* idx, std::size_t n, std::int64_t pad_id,
-                                             const c10::Device& device) {
-  std::size_t L = 0;
-  for (std::size_t i = 0; i < n; ++i) L = std::max(L, rows[idx[i]].size());
-  auto ids = at::full({static_cast<std::int64_t>(n), static_cast<std::int64_t>(L)}, pad_id, at::kLong);
-  auto mask = at::zeros({static_cast<std::int64_t>(n), static_cast<std::int64_t>(L)}, at::kLong);
-  auto* pi = ids.data_ptr<std::int64_t>();
-  auto* pm = mask.data_ptr<std::int64_t>();
-  for (std::size_t i = 0; i < n; ++i) {
-    const auto& r = rows[idx[i]];
-    for (std::size_t t = 0; t < r.size(); ++t) {
-      pi[i * L + t] = r[t];
-      pm[i * L + t] = 1;
-    }
-  }
-  return {ids.to(device), mask.to(device)};
-}
-
 c10::Device device_of(policy::EmotionPolicyImpl& policy) { return policy.classifier->weight.device(); }
 
 }  // namespace
 
 std::vector<int> predict(policy::EmotionPolicyImpl& policy, const text::DebertaTokenizer& tokenizer,
                          const std::vector<data::DialogueRecord>& records, int batch_size) {
-  const auto rows = tokenize_all(tokenizer, records);
+  const auto rows = detail::tokenize_records(tokenizer, records);
   std::vector<std::size_t> order(rows.size());
   std::iota(order.begin(), order.end(), 0);
   const bool was_training = policy.is_training();
@@ -79,7 +32,7 @@ std::vector<int> predict(policy::EmotionPolicyImpl& policy, const text::DebertaT
   out.reserve(rows.size());
   for (std::size_t start = 0; start < rows.size(); start += static_cast<std::size_t>(batch_size)) {
     const auto n = std::min<std::size_t>(static_cast<std::size_t>(batch_size), rows.size() - start);
-    auto [ids, mask] = make_batch(rows, order.data() + start, n, tokenizer.pad_id(), device_of(policy));
+    auto [ids, mask] = detail::pad_rows(rows, order.data() + start, n, tokenizer.pad_id(), device_of(policy));
     auto pred = policy.forward(ids, mask).argmax(-1).to(at::kCPU);
     for (std::size_t i = 0; i < n; ++i) out.push_back(static_cast<int>(pred[static_cast<std::int64_t>(i)].item<std::int64_t>()));
   }
@@ -108,7 +61,7 @@ std::vector<EpochStats> train_sft(policy::EmotionPolicyImpl& policy, const text:
       throw std::invalid_argument("SFT: record " + std::to_string(i) + " has label " + std::to_string(train[i].emotion) +
                                   " outside the policy's " + std::to_string(policy.num_classes()) + " classes");
 
-  const auto rows = tokenize_all(tokenizer, train);
+  const auto rows = detail::tokenize_records(tokenizer, train);
   std::vector<std::int64_t> targets;
   for (const auto& r : train) targets.push_back(r.emotion);
 
@@ -119,7 +72,7 @@ std::vector<EpochStats> train_sft(policy::EmotionPolicyImpl& policy, const text:
   torch::optim::AdamW optimizer(params, torch::optim::AdamWOptions(options.learning_rate)
                                             .weight_decay(options.weight_decay));
 
-  SplitMix64 rng{options.seed};
+  detail::SplitMix64 rng{options.seed};
   torch::manual_seed(options.seed);
   const auto device = device_of(policy);
   const auto B = static_cast<std::size_t>(options.batch_size);
@@ -134,14 +87,14 @@ std::vector<EpochStats> train_sft(policy::EmotionPolicyImpl& policy, const text:
   std::int64_t global_step = 0;
   for (int epoch = 1; epoch <= options.epochs; ++epoch) {
     policy.train();
-    shuffle(order, rng);
+    rng.shuffle(order);
     const auto epoch_start = Clock::now();
     double loss_sum = 0;
     std::size_t seen = 0;
     for (std::int64_t step = 0; step < steps_per_epoch; ++step) {
       const auto start = static_cast<std::size_t>(step) * B;
       const auto n = std::min(B, rows.size() - start);
-      auto [ids, mask] = make_batch(rows, order.data() + start, n, tokenizer.pad_id(), device);
+      auto [ids, mask] = detail::pad_rows(rows, order.data() + start, n, tokenizer.pad_id(), device);
       std::vector<std::int64_t> y(n);
       for (std::size_t i = 0; i < n; ++i) y[i] = targets[order[start + i]];
       auto target = at::tensor(y, at::kLong).to(device);

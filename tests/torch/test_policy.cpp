@@ -214,6 +214,13 @@ TEST_CASE("a short offline GRPO run keeps the KL bounded and does not lower test
   const auto labels = data::LabelSet::paper_default();
   train::train_sft(*p, tokenizer, train, nullptr, labels, sft);
 
+  auto [probe_ids, probe_mask] = some_batch();
+  at::Tensor sft_logp;
+  {
+    at::NoGradGuard no_grad;
+    p->eval();
+    sft_logp = p->log_probs(probe_ids, probe_mask);
+  }
   train::GrpoOfflineOptions o;  // the paper's values, few steps
   o.steps = 25;
   o.learning_rate = 5e-4;
@@ -232,13 +239,86 @@ TEST_CASE("a short offline GRPO run keeps the KL bounded and does not lower test
     CHECK(s.clip_fraction == 0.0);  // one pass per fresh batch: ratios are 1
     CHECK(s.zero_std_fraction >= 0.0);
   }
-  // The reference really is the SFT policy: adapters off, KL 0.
-  auto ids = some_batch().first, mask = some_batch().second;
+  // The reference really is the SFT policy, bit for bit: adapters off.
   at::NoGradGuard no_grad;
-  p->set_adapters_enabled(false);
-  const auto ref = p->log_probs(ids, mask);
-  p->set_adapters_enabled(true);
-  CHECK(max_abs_diff(p->log_probs(ids, mask), ref) > 0);
+  {
+    policy::AdaptersOff reference(*p);
+    CHECK(at::equal(p->log_probs(probe_ids, probe_mask), sft_logp));
+  }
+  CHECK(p->adapters_enabled());
+  CHECK(max_abs_diff(p->log_probs(probe_ids, probe_mask), sft_logp) > 0);
+  // A policy that already carries adapters is refused (its adapters-off reference would not be it).
+  CHECK_THROWS_AS(train::train_grpo_offline(*p, tokenizer, train, test, labels, o), std::invalid_argument);
+}
+
+TEST_CASE("offline GRPO: cached and uncached frozen layers agree; several passes clip; all-classes runs") {
+  TempDir dir;
+  auto set = data::generate_synthetic({600, 8}).records;
+  std::vector<data::DialogueRecord> train(set.begin(), set.begin() + 500), test(set.begin() + 500, set.end());
+  const auto tokenizer = text::DebertaTokenizer::load(small_tokenizer(dir, set));
+  const auto labels = data::LabelSet::paper_default();
+  auto fresh = [&] {
+    auto p = make_policy(21);
+    train::SftOptions sft;
+    sft.learning_rate = 3e-3;
+    sft.epochs = 1;
+    train::train_sft(*p, tokenizer, train, nullptr, labels, sft);
+    return p;
+  };
+  train::GrpoOfflineOptions o;
+  o.steps = 6;
+  o.batch_size = 16;
+  o.learning_rate = 1e-3;
+  o.eval_every = 0;
+  auto a = fresh(), b = fresh();
+  const auto cached = train::train_grpo_offline(*a, tokenizer, train, test, labels, o);
+  o.cache_frozen = false;
+  const auto uncached = train::train_grpo_offline(*b, tokenizer, train, test, labels, o);
+  for (std::size_t i = 0; i < cached.history.size(); ++i) {
+    CAPTURE(i);
+    CHECK(cached.history[i].loss == doctest::Approx(uncached.history[i].loss).epsilon(1e-3));
+  }
+  CHECK(cached.evals.back().accuracy == doctest::Approx(uncached.evals.back().accuracy));
+  CHECK(cached.evals.back().kl_mean == doctest::Approx(uncached.evals.back().kl_mean).epsilon(1e-3));
+
+  // Several optimizer passes over one batch move the ratios away from 1: clipping shows.
+  o.cache_frozen = true;
+  o.update_epochs = 4;
+  o.learning_rate = 2e-2;
+  auto c = fresh();
+  const auto multi = train::train_grpo_offline(*c, tokenizer, train, test, labels, o);
+  double clipped = 0;
+  for (const auto& s : multi.history) clipped += s.clip_fraction;
+  CHECK(clipped > 0);
+
+  o.update_epochs = 1;
+  o.learning_rate = 1e-3;
+  o.objective = train::GrpoObjective::kAllClasses;
+  auto d = fresh();
+  const auto all = train::train_grpo_offline(*d, tokenizer, train, test, labels, o);
+  CHECK(all.evals.back().kl_mean > 0);
+  for (const auto& s : all.history) CHECK(std::isfinite(s.loss));
+}
+
+TEST_CASE("hidden_below + logits_from equal forward; failed injections roll back") {
+  auto p = make_policy(5);
+  auto [ids, mask] = some_batch();
+  at::NoGradGuard no_grad;
+  for (std::int64_t layer : {0, 2, 4})
+    CHECK(max_abs_diff(p->logits_from(p->hidden_below(ids, mask, layer), mask, layer), p->forward(ids, mask)) <= 1e-6);
+
+  policy::AdapterOptions bad;
+  bad.targets = {"query_proj", "no_such_proj"};
+  CHECK_THROWS_AS(policy::inject_adapters(*p, bad), std::invalid_argument);
+  CHECK_FALSE(p->has_adapters());
+  for (const auto& t : p->parameters()) CHECK(t.requires_grad());
+  policy::inject_adapters(*p, policy::AdapterOptions{});  // still possible afterwards
+  CHECK(p->has_adapters());
+
+  nn::LoraLinear lin(4, 4);
+  lin->add_adapter(nn::LoraOptions(2));
+  lin->set_adapter_enabled(false);
+  CHECK_THROWS_AS(lin->merge(), std::logic_error);
 }
 
 TEST_CASE("run_sft fine-tunes a Hugging Face snapshot (--base-model) and writes a loadable policy") {

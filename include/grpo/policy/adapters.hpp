@@ -44,6 +44,7 @@ struct AdapterOptions {
   /// Projections, matched as suffixes of the module path inside a layer (PEFT's rule).
   std::vector<std::string> targets = {"query_proj", "key_proj", "value_proj", "attention.output.dense"};
   HeadMode head = HeadMode::kFullCopy;
+  std::string fingerprint;          ///< read_adapter_config: the base policy's fingerprint recorded with the adapters
 
   /// The layer indices this selects for an encoder of `num_layers` layers (checked, sorted).
   std::vector<std::int64_t> resolved_layers(std::int64_t num_layers) const;
@@ -53,6 +54,10 @@ struct AdapterOptions {
 /// head copy (or head LoRA) require gradients. Returns the dotted names of the adapted modules.
 /// Throws std::invalid_argument when a target matches nothing or the policy already has adapters.
 std::vector<std::string> inject_adapters(EmotionPolicyImpl& policy, const AdapterOptions& options);
+
+/// Removes every adapter and the head copy and makes all parameters trainable again (the state of
+/// a freshly built policy). inject_adapters and load_adapters call it to roll back on failure.
+void remove_adapters(EmotionPolicyImpl& policy);
 
 /// The parameters that require gradients (after inject_adapters: the adapters and the head copy).
 std::vector<torch::Tensor> adapter_parameters(EmotionPolicyImpl& policy);

@@ -71,6 +71,22 @@ class EmotionPolicyImpl : public torch::nn::Module {
 };
 TORCH_MODULE(EmotionPolicy);
 
+/// Switches a policy's adapters off for its lifetime and restores the previous state, also when an
+/// exception leaves the scope: `{ AdaptersOff reference(*policy); auto ref = policy->log_probs(ids, mask); }`.
+class AdaptersOff {
+ public:
+  explicit AdaptersOff(EmotionPolicyImpl& policy) : policy_(policy), was_enabled_(policy.adapters_enabled()) {
+    policy_.set_adapters_enabled(false);
+  }
+  ~AdaptersOff() { policy_.set_adapters_enabled(was_enabled_); }
+  AdaptersOff(const AdaptersOff&) = delete;
+  AdaptersOff& operator=(const AdaptersOff&) = delete;
+
+ private:
+  EmotionPolicyImpl& policy_;
+  bool was_enabled_;
+};
+
 /// Hugging Face's initialisation of a fresh model (`_init_weights`): linear weights and
 /// embeddings N(0, initializer_range), biases 0, LayerNorm weight 1 and bias 0, the padding row
 /// of the word embeddings 0. Used for from-scratch presets.

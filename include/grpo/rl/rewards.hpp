@@ -48,6 +48,9 @@ struct SimilarityRewardConfig {
   /// Interest/Desire~Joy/Hope, Joy/Hope~Understanding/Gratitude, Anger/Frustration~Disgust/Surprise/Fear,
   /// Anger/Frustration~Confusion/Sorrow/Boredom.
   static SimilarityRewardConfig paper_default();
+  /// The same pairs found by name in `labels` (any order of classes); no pairs when a label set
+  /// lacks one of the six clusters.
+  static SimilarityRewardConfig paper_default(const data::LabelSet& labels);
   /// No similar pairs over K classes.
   static SimilarityRewardConfig none(std::size_t num_classes);
   static SimilarityRewardConfig parse(const std::string& json_text, const data::LabelSet& labels,

@@ -82,8 +82,10 @@ struct GrpoOfflineResult {
   double seconds = 0;
 };
 
-/// Trains the policy's adapters (injecting them first if it has none) with the proxy reward.
-/// `similar` is the similarity relation of the consistency term.
+/// Injects adapters (`options.adapters`) into a policy without adapters and trains them with the
+/// proxy reward; the reference is the same policy with adapters off. Throws std::invalid_argument
+/// for a policy that already carries adapters. `similar` is the consistency term's relation.
+/// Figures of a step's report come from its last optimizer pass.
 GrpoOfflineResult train_grpo_offline(policy::EmotionPolicyImpl& policy, const text::DebertaTokenizer& tokenizer,
                                      const std::vector<data::DialogueRecord>& train,
                                      const std::vector<data::DialogueRecord>& test, const data::LabelSet& labels,
