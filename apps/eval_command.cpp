@@ -4,6 +4,7 @@
 #include "commands.hpp"
 
 #include <grpo/data/naive_bayes.hpp>
+#include <grpo/policy/adapters.hpp>
 #include <grpo/policy/policy_io.hpp>
 #include <grpo/runtime.hpp>
 #include <grpo/train/sft.hpp>
@@ -18,7 +19,7 @@ namespace grpo::apps {
 namespace {
 
 struct EvalArgs {
-  std::string policy_dir, data, split = "test";
+  std::string policy_dir, adapters, data, split = "test";
   bool json = false, baseline = true;
   int threads = 0;
 };
@@ -26,6 +27,12 @@ struct EvalArgs {
 void run_eval(const EvalArgs& a) {
   set_num_threads(a.threads);
   auto loaded = policy::load_policy(a.policy_dir);
+  if (!a.adapters.empty()) {
+    policy::load_adapters(*loaded.policy, a.adapters, loaded.fingerprint);
+    loaded.policy->eval();
+  }
+  if (!std::filesystem::is_directory(a.data) && a.split != "test")
+    throw std::runtime_error("--split applies to a data directory; " + a.data + " is a file");
   const bool is_dir = std::filesystem::is_directory(a.data);
   const auto records = is_dir ? train::read_splits(a.data, {a.split}, loaded.labels)
                               : data::read_dialogues(a.data, loaded.labels);
@@ -33,6 +40,8 @@ void run_eval(const EvalArgs& a) {
   const auto report = train::evaluate(*loaded.policy, loaded.tokenizer, records, loaded.labels);
 
   std::optional<data::ClassificationReport> nb_report;
+  if (a.baseline && is_dir && a.split != "test")
+    std::cerr << "note: the " << a.split << " split is training data for both the policy and the baseline\n";
   if (a.baseline && is_dir) {
     data::NaiveBayes nb;
     nb.fit(train::read_splits(a.data, {"sft", "grpo"}, loaded.labels), loaded.labels.size());
@@ -43,6 +52,7 @@ void run_eval(const EvalArgs& a) {
   if (a.json) {
     nlohmann::json j;
     j["policy"] = a.policy_dir;
+    j["adapters"] = a.adapters;
     j["data"] = a.data;
     j["split"] = is_dir ? a.split : "file";
     j["policy_report"] = nlohmann::json::parse(report.to_json());
@@ -50,7 +60,7 @@ void run_eval(const EvalArgs& a) {
     std::cout << j.dump(2) << "\n";
     return;
   }
-  std::cout << "policy " << a.policy_dir << " on " << records.size() << " records of " << a.data
+ std::cout << "policy " << a.policy_dir << (a.adapters.empty() ? "" : " + adapters " + a.adapters) << " on " << records.size() << " records of " << a.data
             << (is_dir ? " (" + a.split + " split)" : "") << "\n"
             << report.to_table() << "\n";
   if (nb_report)
@@ -64,8 +74,10 @@ void add_eval_command(CLI::App& app) {
   auto a = std::make_shared<EvalArgs>();
   auto* cmd = app.add_subcommand("eval", "Evaluate a policy on a split (accuracy, macro-F1, per class, confusion)");
   cmd->add_option("--policy", a->policy_dir, "Policy directory")->required()->check(CLI::ExistingDirectory);
+  cmd->add_option("--adapters", a->adapters, "Adapter directory (grpo train) to evaluate on top of the policy")
+      ->check(CLI::ExistingDirectory);
   cmd->add_option("--data", a->data, "Data directory (with --split) or a JSONL/CSV file")->required()->check(CLI::ExistingPath);
-  cmd->add_option("--split", a->split, "sft, grpo or test")->capture_default_str();
+  cmd->add_option("--split", a->split, "sft, grpo or test")->check(CLI::IsMember({"sft", "grpo", "test"}))->capture_default_str();
   cmd->add_flag("--json", a->json, "Print JSON");
   cmd->add_flag("!--no-baseline", a->baseline, "Skip the naive Bayes baseline");
   cmd->add_option("--threads", a->threads, "libtorch threads (0 = one per core)")->capture_default_str();

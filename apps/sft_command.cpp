@@ -44,6 +44,10 @@ void run_sft_command(SftArgs& a) {
   }
   SftProgressPrinter progress;
   const auto result = train::run_sft(a.run, std::ref(progress));
+  for (const auto& e : result.epochs)
+    std::cout << "epoch " << e.epoch << ": train loss " << e.train_loss << ", test accuracy "
+              << (e.eval ? e.eval->accuracy : 0.0) << ", macro-F1 " << (e.eval ? e.eval->macro_f1 : 0.0) << " ("
+              << e.seconds << " s)\n";
   std::cout << result.final_report.to_table() << "\n"
             << "trained on " << result.train_examples << " examples, tested on " << result.test_examples << " ("
             << result.parameters << " parameters, " << result.seconds << " s)\n"
@@ -60,11 +64,12 @@ void add_sft_command(CLI::App& app) {
       ->check(CLI::ExistingDirectory);
   cmd->add_option("--out", a->run.out_dir, "Policy directory to write")->required();
   auto* model = cmd->add_option_group("model", "Where the encoder comes from");
-  model->add_option("--preset", a->run.preset, "From-scratch encoder: tiny, small, base")
-      ->check(CLI::IsMember(train::preset_names()))
-      ->capture_default_str();
+  auto* preset = model->add_option("--preset", a->run.preset, "From-scratch encoder: tiny, small, base")
+                     ->check(CLI::IsMember(train::preset_names()))
+                     ->capture_default_str();
   model->add_option("--base-model", a->run.base_model, "Hugging Face DeBERTa-v3 snapshot (config.json, model.safetensors, spm.model)")
-      ->check(CLI::ExistingDirectory);
+      ->check(CLI::ExistingDirectory)
+      ->excludes(preset);
   auto* t = cmd->add_option_group("training", "Training options (defaults: the preset's, or the paper's with --base-model)");
   t->add_option("--lr", a->lr, "AdamW learning rate");
   t->add_option("--epochs", a->epochs, "Epochs");

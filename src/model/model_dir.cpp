@@ -8,6 +8,8 @@ namespace grpo::model {
 ModelDirectory resolve_model_directory(const std::string& dir) {
   namespace fs = std::filesystem;
   const fs::path root(dir);
+  if (fs::exists(root) && !fs::is_directory(root))
+    throw std::runtime_error(dir + " is a file, not a model directory (config.json, model.safetensors)");
   if (!fs::is_directory(root)) throw std::runtime_error("model directory " + dir + " does not exist");
   ModelDirectory m;
   m.root = dir;

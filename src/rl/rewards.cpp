@@ -56,6 +56,18 @@ SimilarityRewardConfig SimilarityRewardConfig::parse(const std::string& json_tex
   if (j.is_discarded() || !j.is_object()) throw std::runtime_error(source + ": not a valid JSON object");
   auto c = none(labels.size());
   try {
+    for (const auto& [key, _] : j.items())
+      if (key != "version" && key != "yes" && key != "no" && key != "similar")
+        throw std::runtime_error("unknown key '" + key + "' (version, yes, no, similar)");
+    for (const char* answer : {"yes", "no"})
+      if (j.contains(answer)) {
+        if (!j[answer].is_object()) throw std::runtime_error(std::string("'") + answer + "' must be an object {same, similar, other}");
+        for (const auto& [key, v] : j[answer].items()) {
+          if (key != "same" && key != "similar" && key != "other")
+            throw std::runtime_error("unknown key '" + key + "' in '" + answer + "' (same, similar, other)");
+          if (!v.is_number()) throw std::runtime_error(std::string("'") + answer + "." + key + "' must be a number");
+        }
+      }
     if (j.value("version", 1) != 1) throw std::runtime_error("unsupported version " + j["version"].dump());
     if (j.contains("yes")) {
       c.yes_same = j["yes"].value("same", c.yes_same);

@@ -64,6 +64,9 @@ DefaultModel build_default_model(const DefaultModelOptions& options,
       return result;
     }
   }
+  if (options.synth.count < 200)
+    throw std::invalid_argument("the default model needs at least 200 synthetic interactions (got " +
+                                std::to_string(options.synth.count) + "): smaller sets leave the test split nearly empty");
   fs::remove(build_path);  // an interrupted rebuild is never taken for a finished one
 
   data::write_synthetic_dataset(result.data_dir, options.synth);

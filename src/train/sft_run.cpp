@@ -62,12 +62,26 @@ SftRunResult run_sft(const SftRunOptions& options, const std::function<void(cons
   const SftOptions sft = options.sft ? *options.sft : (pretrained ? pretrained_sft_options() : p.sft);
   const std::int64_t max_length = options.max_length ? *options.max_length : (pretrained ? 128 : p.max_length);
 
+  for (const auto& split : splits)
+    if (split != "sft" && split != "grpo")
+      throw std::invalid_argument("cannot train on the '" + split + "' split (sft, grpo): the test split is held out");
   const auto train = read_splits(options.data_dir, splits, labels);
   const auto test = read_splits(options.data_dir, {"test"}, labels);
+  if (train.empty()) throw std::runtime_error("data directory " + options.data_dir + ": the training splits are empty");
+  if (test.empty())
+    throw std::runtime_error("data directory " + options.data_dir + ": the test split is empty (generate more records)");
   fs::create_directories(options.out_dir);
   const fs::path out(options.out_dir);
 
-  // Tokenizer and encoder.
+  // Tokenizer and encoder. The trained tokenizer's files are temporary (the policy directory gets
+  // spm.model); they go away whether training succeeds or not.
+  struct RemoveOnExit {
+    std::vector<fs::path> paths;
+    ~RemoveOnExit() {
+      std::error_code ec;
+      for (const auto& p : paths) fs::remove(p, ec);
+    }
+  } temporary;
   std::string spm_path;
   policy::EmotionPolicy policy{nullptr};
   if (pretrained) {
@@ -79,6 +93,7 @@ SftRunResult run_sft(const SftRunOptions& options, const std::function<void(cons
     policy::init_weights(*policy, options.seed);  // the head; the encoder is overwritten below
     model::load_encoder_weights(*policy->deberta, io::SafetensorsFile::open(files.weights_path));
   } else {
+    temporary.paths = {out / "tokenizer-corpus.txt", out / "tokenizer.model", out / "tokenizer.vocab"};
     const auto corpus = (out / "tokenizer-corpus.txt").string();
     {
       std::ofstream f(corpus);
@@ -90,7 +105,6 @@ SftRunResult run_sft(const SftRunOptions& options, const std::function<void(cons
     t.model_prefix = (out / "tokenizer").string();
     t.vocab_size = p.tokenizer_vocab;
     spm_path = text::train_sentencepiece(t);
-    fs::remove(corpus);
     auto config = p.encoder;
     config.vocab_size = text::DebertaTokenizer::load(spm_path).vocab_size();
     policy = policy::EmotionPolicy(config, static_cast<std::int64_t>(labels.size()), options.head_dropout);
@@ -109,10 +123,6 @@ SftRunResult run_sft(const SftRunOptions& options, const std::function<void(cons
                                                   : evaluate(*policy, tokenizer, test, labels);
 
   policy::save_policy(*policy, spm_path, labels, max_length, options.out_dir);
-  if (!pretrained) {
-    fs::remove(out / "tokenizer.model");
-    fs::remove(out / "tokenizer.vocab");
-  }
   result.policy_dir = options.out_dir;
   result.fingerprint = policy::policy_fingerprint(*policy);
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

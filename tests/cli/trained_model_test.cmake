@@ -48,6 +48,10 @@ if(acc LESS 0.3)
   message(FATAL_ERROR "the shared test model should beat chance clearly, accuracy ${acc}")
 endif()
 run_ok(out ${GRPO_CLI} eval --policy ${MODEL_DIR}/policy --data ${MODEL_DIR}/data/test.jsonl --no-baseline)
+run_ok(out ${GRPO_CLI} eval --policy ${MODEL_DIR}/policy --adapters ${MODEL_DIR}/grpo --data ${MODEL_DIR}/data)
+expect("${out}" "+ adapters")
+run_fails("cannot train on the 'test' split" ${GRPO_CLI} sft --data ${MODEL_DIR}/data --out ${WORK_DIR}/leak --train-splits sft,test)
+run_fails("at least 200" ${GRPO_CLI} default-model --out ${WORK_DIR}/too-small --count 5)
 
 # synth + sft from the command line (one short epoch on a small set).
 run_ok(out ${GRPO_CLI} synth --out ${WORK_DIR}/data --count 600 --seed 9)

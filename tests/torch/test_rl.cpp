@@ -190,3 +190,15 @@ TEST_CASE("group sampler: reproducible, log-probabilities, without replacement, 
   o.temperature = 0;
   CHECK_THROWS_AS(sample_groups(logits, o, g3), std::invalid_argument);
 }
+
+TEST_CASE("reward config JSON: unknown keys and wrong types are errors naming the file") {
+  const auto labels = data::LabelSet::paper_default();
+  CHECK_THROWS_WITH_AS(SimilarityRewardConfig::parse(R"({"yse": {"same": 3}})", labels, "r.json"),
+                       doctest::Contains("r.json: unknown key 'yse'"), std::runtime_error);
+  CHECK_THROWS_WITH_AS(SimilarityRewardConfig::parse(R"({"yes": {"similr": 2}})", labels, "r.json"),
+                       doctest::Contains("unknown key 'similr'"), std::runtime_error);
+  CHECK_THROWS_WITH_AS(SimilarityRewardConfig::parse(R"({"yes": [3, 2, 0]})", labels, "r.json"),
+                       doctest::Contains("must be an object"), std::runtime_error);
+  CHECK_THROWS_WITH_AS(SimilarityRewardConfig::parse(R"({"no": {"same": "three"}})", labels, "r.json"),
+                       doctest::Contains("must be a number"), std::runtime_error);
+}

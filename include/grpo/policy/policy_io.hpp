@@ -14,7 +14,7 @@
 ///
 /// Example:
 ///
-///     auto loaded = grpo::policy::load_policy("models/default");
+///     auto loaded = grpo::policy::load_policy("models/default/policy");
 ///     auto batch = loaded.tokenizer.batch({grpo::text::format_turn("Hi!", "Hi hi!")});
 
 #include "grpo/data/labels.hpp"
