@@ -5,6 +5,17 @@
 
 namespace grpo::apps {
 
+/// Accepts 0, 1, 2, ... (seeds, thread counts); a clear message otherwise.
+inline CLI::Validator non_negative_integer() {
+  return CLI::Validator(
+      [](std::string& value) -> std::string {
+        if (value.empty() || value.find_first_not_of("0123456789") != std::string::npos)
+          return "must be a non-negative integer, got '" + value + "'";
+        return {};
+      },
+      "UINT");
+}
+
 void add_encode_command(CLI::App& app);
 void add_info_command(CLI::App& app);
 void add_synth_command(CLI::App& app);

@@ -48,13 +48,13 @@ void add_default_model_command(CLI::App& app) {
   auto* cmd = app.add_subcommand("default-model", "Build the built-in default model (cached: a second run is instant)");
   cmd->add_option("--out", a->options.out_dir, "Output directory")->capture_default_str();
   cmd->add_option("--count", a->options.synth.count, "Synthetic interactions")->capture_default_str();
-  cmd->add_option("--seed", a->options.synth.seed, "Synthetic data seed")->capture_default_str();
+  cmd->add_option("--seed", a->options.synth.seed, "Synthetic data seed")->check(non_negative_integer())->capture_default_str();
   cmd->add_option("--label-noise", a->options.synth.label_noise, "Fraction of relabelled records")->capture_default_str();
   cmd->add_option("--preset", a->options.preset, "Encoder preset")->capture_default_str();
   cmd->add_option("--epochs", a->epochs, "SFT epochs (default: the preset's)");
   cmd->add_option("--grpo-steps", a->options.grpo_steps, "Offline GRPO updates after SFT (0 skips)")->capture_default_str();
   cmd->add_flag("--force", a->options.force, "Rebuild even if a matching build exists");
-  cmd->add_option("--threads", a->threads, "libtorch threads (0 = one per core)")->capture_default_str();
+  cmd->add_option("--threads", a->threads, "libtorch threads (0 = one per core)")->check(non_negative_integer())->capture_default_str();
   cmd->callback([a] { run_default(*a); });
 }
 

@@ -16,8 +16,14 @@ int main(int argc, char** argv) {
   grpo::apps::add_default_model_command(app);
   try {
     app.parse(argc, argv);
-  } catch (const CLI::ParseError& e) {
+  } catch (const CLI::CallForHelp& e) {
     return app.exit(e);
+  } catch (const CLI::CallForAllHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    // One line, like every other error; the usage is one --help away.
+    std::cerr << "grpo: error: " << e.what() << " (see grpo --help)\n";
+    return e.get_exit_code();
   } catch (const std::exception& e) {
     std::cerr << "grpo: error: " << e.what() << "\n";
     return 1;

@@ -71,17 +71,17 @@ void add_sft_command(CLI::App& app) {
       ->check(CLI::ExistingDirectory)
       ->excludes(preset);
   auto* t = cmd->add_option_group("training", "Training options (defaults: the preset's, or the paper's with --base-model)");
-  t->add_option("--lr", a->lr, "AdamW learning rate");
-  t->add_option("--epochs", a->epochs, "Epochs");
-  t->add_option("--batch-size", a->batch_size, "Batch size");
+  t->add_option("--lr", a->lr, "AdamW learning rate")->check(CLI::PositiveNumber);
+  t->add_option("--epochs", a->epochs, "Epochs")->check(CLI::PositiveNumber);
+  t->add_option("--batch-size", a->batch_size, "Batch size")->check(CLI::PositiveNumber);
   t->add_option("--weight-decay", a->weight_decay, "AdamW weight decay");
-  t->add_option("--warmup", a->warmup, "Linear warm-up fraction of the steps");
+  t->add_option("--warmup", a->warmup, "Linear warm-up fraction of the steps, in [0, 1]")->check(CLI::Range(0.0, 1.0));
   t->add_option("--seed", a->seed, "Seed of the batch order, dropout and initialisation");
   t->add_option("--train-splits", a->train_splits, "Comma-separated splits to train on (sft, grpo)");
   t->add_option("--max-length", a->run.max_length, "Tokenizer truncation length");
   t->add_option("--head-dropout", a->run.head_dropout, "Dropout before the linear head")->capture_default_str();
   cmd->add_option("--labels", a->run.labels_path, "labels.json (default: DATA/labels.json or the paper's six)");
-  cmd->add_option("--threads", a->threads, "libtorch threads (0 = one per core)")->capture_default_str();
+  cmd->add_option("--threads", a->threads, "libtorch threads (0 = one per core)")->check(non_negative_integer())->capture_default_str();
   cmd->callback([a] { run_sft_command(*a); });
 }
 

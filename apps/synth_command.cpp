@@ -1,6 +1,6 @@
 // grpo synth: generate the synthetic dialogue set and write its SFT / GRPO / test splits.
 
-#include <CLI/CLI.hpp>
+#include "commands.hpp"
 
 #include <grpo/data/labels.hpp>
 #include <grpo/data/synth.hpp>
@@ -36,7 +36,9 @@ void add_synth_command(CLI::App& app) {
   cmd->add_option("--count", args->options.count, "Number of unique interactions")
       ->capture_default_str()
       ->check(CLI::Range(std::size_t{1}, std::size_t{1000000}));
-  cmd->add_option("--seed", args->options.seed, "Random seed (same seed, same files)")->capture_default_str();
+  cmd->add_option("--seed", args->options.seed, "Random seed (same seed, same files)")
+      ->check(non_negative_integer())
+      ->capture_default_str();
   cmd->add_option("--label-noise", args->options.label_noise,
                   "Fraction of records relabelled to a random other class, in [0, 1)")
       ->capture_default_str()

@@ -75,17 +75,21 @@ void add_train_command(CLI::App& app) {
   cmd->add_option("--data", a->run.data_dir, "Data directory (grpo.jsonl, test.jsonl)")->required()->check(CLI::ExistingDirectory);
   cmd->add_option("--out", a->run.out_dir, "Adapter directory to write (PEFT layout) with metrics.json")->required();
   auto* g = cmd->add_option_group("grpo", "GRPO");
-  g->add_option("--steps", o.steps, "Updates")->capture_default_str();
-  g->add_option("--batch-size", o.batch_size, "Inputs per update")->capture_default_str();
-  g->add_option("--group-size", o.sampler.group_size, "Candidates per input (G)")->capture_default_str();
-  g->add_option("--lr", o.learning_rate, "AdamW learning rate")->capture_default_str();
-  g->add_option("--kl-coef", o.loss.kl_coef, "KL coefficient (beta)")->capture_default_str();
-  g->add_option("--clip-eps", o.loss.clip_epsilon, "Clipping range epsilon")->capture_default_str();
+  g->add_option("--steps", o.steps, "Updates")->check(CLI::PositiveNumber)->capture_default_str();
+  g->add_option("--batch-size", o.batch_size, "Inputs per update")->check(CLI::PositiveNumber)->capture_default_str();
+  g->add_option("--group-size", o.sampler.group_size, "Candidates per input (G >= 2: a group of one has no advantage)")
+      ->check(CLI::Range(std::int64_t{2}, std::int64_t{4096}))
+      ->capture_default_str();
+  g->add_option("--lr", o.learning_rate, "AdamW learning rate")->check(CLI::PositiveNumber)->capture_default_str();
+  g->add_option("--kl-coef", o.loss.kl_coef, "KL coefficient (beta)")->check(CLI::NonNegativeNumber)->capture_default_str();
+  g->add_option("--clip-eps", o.loss.clip_epsilon, "Clipping range epsilon (0, 1)")
+      ->check(CLI::Range(1e-6, 0.999999))
+      ->capture_default_str();
   g->add_option("--kl", a->kl, "KL: exact or k3")->check(CLI::IsMember({"exact", "k3"}))->capture_default_str();
   g->add_option("--scale-rewards", a->scale, "group, batch or none")->check(CLI::IsMember({"group", "batch", "none"}))->capture_default_str();
   g->add_option("--objective", a->objective, "sampled or all-classes")->check(CLI::IsMember({"sampled", "all-classes"}))->capture_default_str();
-  g->add_option("--update-epochs", o.update_epochs, "Optimizer passes over each batch")->capture_default_str();
-  g->add_option("--temperature", o.sampler.temperature, "Sampling temperature")->capture_default_str();
+  g->add_option("--update-epochs", o.update_epochs, "Optimizer passes over each batch")->check(CLI::PositiveNumber)->capture_default_str();
+  g->add_option("--temperature", o.sampler.temperature, "Sampling temperature")->check(CLI::PositiveNumber)->capture_default_str();
   g->add_flag("--with-replacement,!--without-replacement", o.sampler.with_replacement,
               "Sample candidates with replacement (the default) or without");
   g->add_option("--max-grad-norm", o.max_grad_norm, "Gradient clipping (<= 0: none)")->capture_default_str();
@@ -107,7 +111,7 @@ void add_train_command(CLI::App& app) {
   cmd->add_option("--eval-every", o.eval_every, "Steps between test evaluations")->capture_default_str();
   cmd->add_option("--seed", o.seed, "Seed of sampling and batch order")->capture_default_str();
   cmd->add_flag("--no-cache", a->no_cache, "Recompute the frozen layers every step instead of caching them");
-  cmd->add_option("--threads", a->threads, "libtorch threads (0 = one per core)")->capture_default_str();
+  cmd->add_option("--threads", a->threads, "libtorch threads (0 = one per core)")->check(non_negative_integer())->capture_default_str();
   cmd->callback([a] { run_train(*a); });
 }
 
