@@ -4,6 +4,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <iterator>
 #include <random>
 #include <stdexcept>
@@ -65,6 +66,16 @@ inline void write_file(const std::filesystem::path& p, const std::string& bytes)
   std::ofstream out(p, std::ios::binary | std::ios::trunc);
   if (!out) throw std::runtime_error("cannot write " + p.string());
   out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+}
+
+/// The message of the exception `f` throws, or "(no exception)".
+inline std::string error_of(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const std::exception& e) {
+    return e.what();
+  }
+  return "(no exception)";
 }
 
 }  // namespace grpo::test

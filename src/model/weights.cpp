@@ -3,6 +3,7 @@
 #include "grpo/io/safetensors.hpp"
 #include "grpo/io/tensor_io.hpp"
 #include "grpo/model/deberta.hpp"
+#include "detail/shape_string.hpp"
 
 #include <ATen/ATen.h>
 #include <torch/csrc/autograd/grad_mode.h>
@@ -27,11 +28,6 @@ bool known_unused(const std::string& key, const DebertaConfig& config) {
   return false;
 }
 
-std::string shape_str(at::IntArrayRef s) {
-  std::ostringstream os;
-  os << s;
-  return os.str();
-}
 
 std::string join(const std::vector<std::string>& names, std::size_t limit = 8) {
   std::string out;
@@ -63,8 +59,8 @@ LoadReport load_encoder_weights(DebertaModelImpl& model, const io::SafetensorsFi
     }
     auto& param = item.value();
     if (at::IntArrayRef(info->shape) != param.sizes()) {
-      mismatched.push_back(key + " has shape " + shape_str(info->shape) + ", the model expects " +
-                           shape_str(param.sizes()));
+      mismatched.push_back(key + " has shape " + detail::shape_string(info->shape) + ", the model expects " +
+                           detail::shape_string(param.sizes()));
       continue;
     }
     if (!at::isFloatingType(io::to_scalar_type(info->dtype, key)))

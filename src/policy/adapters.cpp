@@ -3,6 +3,7 @@
 #include "grpo/io/safetensors.hpp"
 #include "grpo/io/tensor_io.hpp"
 #include "io/file_util.hpp"
+#include "detail/shape_string.hpp"
 
 #include <ATen/ATen.h>
 #include <torch/csrc/autograd/grad_mode.h>
@@ -42,11 +43,6 @@ HeadMode parse_head_mode(const std::string& s, const std::string& source) {
   throw std::runtime_error(source + ": unknown grpo_head_mode '" + s + "' (copy, lora, frozen)");
 }
 
-std::string shape_str(at::IntArrayRef s) {
-  std::ostringstream os;
-  os << s;
-  return os.str();
-}
 
 }  // namespace
 
@@ -268,8 +264,8 @@ AdapterOptions load_adapters(EmotionPolicyImpl& policy, const std::string& dir, 
       const auto* info = file.find(key);
       if (info == nullptr) throw std::runtime_error(weights_path + ": missing adapter tensor '" + key + "'");
       if (at::IntArrayRef(info->shape) != param.sizes())
-        throw std::runtime_error(weights_path + ": adapter tensor '" + key + "' has shape " + shape_str(info->shape) +
-                                 ", the policy expects " + shape_str(param.sizes()) + " (adapters made for another base?)");
+        throw std::runtime_error(weights_path + ": adapter tensor '" + key + "' has shape " + detail::shape_string(info->shape) +
+                                 ", the policy expects " + detail::shape_string(param.sizes()) + " (adapters made for another base?)");
       param.copy_(io::read_tensor(file, *info, param.scalar_type()));
     }
     for (const auto& t : file.tensors())

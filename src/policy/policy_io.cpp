@@ -4,6 +4,7 @@
 #include "grpo/io/tensor_io.hpp"
 #include "grpo/runtime.hpp"
 #include "io/file_util.hpp"
+#include "detail/shape_string.hpp"
 
 #include <ATen/ATen.h>
 #include <torch/csrc/autograd/grad_mode.h>
@@ -35,11 +36,6 @@ bool is_adapter_param(const std::string& name) {
          name.compare(0, 21, "trainable_classifier.") == 0;
 }
 
-std::string shape_str(at::IntArrayRef s) {
-  std::ostringstream os;
-  os << s;
-  return os.str();
-}
 
 }  // namespace
 
@@ -51,7 +47,7 @@ std::string policy_fingerprint(EmotionPolicyImpl& policy) {
     const auto& name = item.key();
     if (is_adapter_param(name)) continue;
     f.add(name);
-    f.add(shape_str(item.value().sizes()));
+    f.add(detail::shape_string(item.value().sizes()));
     auto flat = item.value().detach().to(at::kCPU, at::kFloat).contiguous().view(-1);
     if (name.compare(0, 11, "classifier.") != 0 && flat.numel() > 256) {
       const auto stride = flat.numel() / 256;
@@ -64,7 +60,7 @@ std::string policy_fingerprint(EmotionPolicyImpl& policy) {
   return hex;
 }
 
-void save_policy(EmotionPolicyImpl& policy, const std::string& spm_model_path, const data::LabelSet& labels,
+std::string save_policy(EmotionPolicyImpl& policy, const std::string& spm_model_path, const data::LabelSet& labels,
                  std::int64_t max_length, const std::string& dir) {
   if (static_cast<std::int64_t>(labels.size()) != policy.num_classes())
     throw std::invalid_argument("the label set has " + std::to_string(labels.size()) + " classes, the policy " +
@@ -95,8 +91,9 @@ void save_policy(EmotionPolicyImpl& policy, const std::string& spm_model_path, c
   labels.save((d / "labels.json").string());
   if (fs::absolute(spm_model_path) != fs::absolute(d / "spm.model"))
     io::write_file_atomic((d / "spm.model").string(), io::read_text_file(spm_model_path));
-  io::write_file_atomic((d / "fingerprint.json").string(),
-                        json{{"fingerprint", policy_fingerprint(policy)}}.dump(2) + "\n");
+  auto fingerprint = policy_fingerprint(policy);
+  io::write_file_atomic((d / "fingerprint.json").string(), json{{"fingerprint", fingerprint}}.dump(2) + "\n");
+  return fingerprint;
 }
 
 LoadedPolicy load_policy(const std::string& dir, const std::string& device) {
@@ -144,8 +141,8 @@ LoadedPolicy load_policy(const std::string& dir, const std::string& device) {
         continue;
       }
       if (at::IntArrayRef(info->shape) != item.value().sizes())
-        throw std::runtime_error(weights_path + ": tensor '" + item.key() + "' has shape " + shape_str(info->shape) +
-                                 ", the policy expects " + shape_str(item.value().sizes()));
+        throw std::runtime_error(weights_path + ": tensor '" + item.key() + "' has shape " + detail::shape_string(info->shape) +
+                                 ", the policy expects " + detail::shape_string(item.value().sizes()));
       item.value().copy_(io::read_tensor(file, *info, item.value().scalar_type()));
       ++used;
     }

@@ -1,5 +1,7 @@
 #include "grpo/rl/loss.hpp"
 
+#include "detail/shape_string.hpp"
+
 #include <ATen/ATen.h>
 #include <torch/csrc/autograd/grad_mode.h>
 
@@ -8,11 +10,7 @@
 namespace grpo::rl {
 namespace {
 
-std::string shape(const at::Tensor& t) {
-  std::string s = "[";
-  for (std::int64_t i = 0; i < t.dim(); ++i) s += (i ? ", " : "") + std::to_string(t.size(i));
-  return s + "]";
-}
+std::string shape(const at::Tensor& t) { return detail::shape_string(t.sizes()); }
 
 void check_2d(const at::Tensor& t, const char* name) {
   if (t.dim() != 2) throw std::invalid_argument(std::string(name) + " must be 2-D, got " + shape(t));

@@ -122,9 +122,8 @@ SftRunResult run_sft(const SftRunOptions& options, const std::function<void(cons
   result.final_report = result.epochs.back().eval ? *result.epochs.back().eval
                                                   : evaluate(*policy, tokenizer, test, labels);
 
-  policy::save_policy(*policy, spm_path, labels, max_length, options.out_dir);
+  result.fingerprint = policy::save_policy(*policy, spm_path, labels, max_length, options.out_dir);
   result.policy_dir = options.out_dir;
-  result.fingerprint = policy::policy_fingerprint(*policy);
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 
   json metrics;

@@ -17,14 +17,7 @@ using grpo::test::TempDir;
 
 namespace {
 
-std::string error_of(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const std::exception& e) {
-    return e.what();
-  }
-  return "(no exception)";
-}
+using grpo::test::error_of;
 
 void check_error(const std::function<void()>& f, const std::string& where, const std::string& what) {
   const std::string msg = error_of(f);

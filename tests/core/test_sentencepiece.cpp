@@ -19,13 +19,7 @@
 #include "text/protobuf_wire.hpp"
 #include "text/spm_library.hpp"
 
-namespace grpo::test::spm {
-// Defined in test_sentencepiece_support.cpp.
-std::vector<std::string> corpus_lines();
-std::vector<std::string> odd_strings();
-std::string corpus_file();
-const std::string& trained_model(const std::string& variant);
-}  // namespace grpo::test::spm
+#include "spm_support.hpp"
 
 namespace {
 
@@ -36,24 +30,7 @@ using grpo::text::SentencePieceModel;
 using grpo::text::SentencePieceProcessor;
 namespace spm = grpo::test::spm;
 
-#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
-constexpr bool kSanitizerBuild = true;
-#else
-constexpr bool kSanitizerBuild = false;
-#endif
-
-// libsentencepiece is needed for training and as the reference. It cannot be loaded under
-// ASan/TSan (RTLD_DEEPBIND); only there do these tests skip, everywhere else a missing module fails.
-bool have_reference() {
-  std::string why;
-  if (ReferenceSentencePiece::available(&why)) return true;
-  if (kSanitizerBuild) {
-    MESSAGE("skipped under a sanitizer: " << why);
-    return false;
-  }
-  FAIL("libsentencepiece module unavailable: " << why);
-  return false;
-}
+using grpo::test::spm::have_reference;
 
 std::string escape(std::string_view s) {
   std::ostringstream os;

@@ -1,6 +1,4 @@
-// Shared by test_sentencepiece.cpp and test_tokenizer.cpp: a generated training corpus, strings that
-// stress the normalizer and the segmentation, and tiny models trained once per test process.
-// (Declared at the top of each of those files; tests/ has no header of ours for this.)
+// Definitions of spm_support.hpp.
 
 #include <cstdint>
 #include <map>
@@ -11,7 +9,10 @@
 #include <string>
 #include <vector>
 
+#include "grpo/text/reference_sentencepiece.hpp"
 #include "grpo/text/trainer.hpp"
+#include "spm_support.hpp"
+#include <doctest/doctest.h>
 #include "test_util.hpp"
 
 namespace grpo::test::spm {
@@ -147,6 +148,22 @@ const std::string& trained_model(const std::string& variant) {
   if (it == cache.end())
     it = cache.emplace(variant, text::train_sentencepiece(trainer_options(variant, (dir / variant).string()))).first;
   return it->second;
+}
+
+bool have_reference() {
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+  constexpr bool sanitizer_build = true;
+#else
+  constexpr bool sanitizer_build = false;
+#endif
+  std::string why;
+  if (text::ReferenceSentencePiece::available(&why)) return true;
+  if (sanitizer_build) {
+    MESSAGE("skipped under a sanitizer: " << why);
+    return false;
+  }
+  FAIL("libsentencepiece module unavailable: " << why);
+  return false;
 }
 
 }  // namespace grpo::test::spm

@@ -14,11 +14,7 @@
 #include "grpo/text/tokenizer.hpp"
 #include "test_util.hpp"
 
-namespace grpo::test::spm {
-// Defined in test_sentencepiece_support.cpp.
-std::vector<std::string> corpus_lines();
-const std::string& trained_model(const std::string& variant);
-}  // namespace grpo::test::spm
+#include "spm_support.hpp"
 
 namespace {
 
@@ -30,22 +26,7 @@ using grpo::text::SentencePieceModel;
 using grpo::text::SentencePieceProcessor;
 using Ids = std::vector<std::int64_t>;
 
-#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
-constexpr bool kSanitizerBuild = true;
-#else
-constexpr bool kSanitizerBuild = false;
-#endif
-
-bool have_reference() {
-  std::string why;
-  if (ReferenceSentencePiece::available(&why)) return true;
-  if (kSanitizerBuild) {
-    MESSAGE("skipped under a sanitizer: " << why);
-    return false;
-  }
-  FAIL("libsentencepiece module unavailable: " << why);
-  return false;
-}
+using grpo::test::spm::have_reference;
 
 // A DeBERTa-v3-shaped model: [PAD] [CLS] [SEP] [UNK], then a few words; identity normalizer.
 SentencePieceModel deberta_like_model() {

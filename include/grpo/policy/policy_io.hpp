@@ -35,8 +35,9 @@ struct LoadedPolicy {
   std::int64_t max_length = 128;
 };
 
-/// Writes the base policy (no adapters) to `dir`, copying `spm_model_path` as spm.model.
-void save_policy(EmotionPolicyImpl& policy, const std::string& spm_model_path, const data::LabelSet& labels,
+/// Writes the base policy (no adapters) to `dir`, copying `spm_model_path` as spm.model; returns
+/// the fingerprint it recorded.
+std::string save_policy(EmotionPolicyImpl& policy, const std::string& spm_model_path, const data::LabelSet& labels,
                  std::int64_t max_length, const std::string& dir);
 
 /// Loads a policy directory strictly (missing files, keys or shapes are errors naming them). The
