@@ -54,6 +54,9 @@ add_library(grpo_core STATIC
   src/io/token_batch_json.cpp
   src/model/config.cpp
   src/model/model_dir.cpp
+  src/online/protocol.cpp
+  src/online/interaction_log.cpp
+  src/online/checkpoint_store.cpp
 )
 # The tokenizer sources (everything under src/text except the sentencepiece module).
 file(GLOB GRPO_TEXT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/text/*.cpp)
@@ -67,7 +70,8 @@ target_compile_features(grpo_core PUBLIC cxx_std_17)
 target_include_directories(grpo_core
   PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
-target_link_libraries(grpo_core PRIVATE nlohmann_json::nlohmann_json ${CMAKE_DL_LIBS})
+# nlohmann_json is public: include/grpo/online/interaction_log.hpp takes and returns nlohmann::json.
+target_link_libraries(grpo_core PUBLIC nlohmann_json::nlohmann_json PRIVATE ${CMAKE_DL_LIBS})
 target_compile_definitions(grpo_core PRIVATE
   GRPO_SPM_BUILD_PATH="$<TARGET_FILE:grpo_spm>"
   GRPO_SPM_INSTALL_PATH="${GRPO_SPM_INSTALL_PATH}")
@@ -84,6 +88,8 @@ add_library(grpo STATIC
   src/model/weights.cpp
   src/runtime.cpp
   src/encoder.cpp
+  src/online/emotion_manager.cpp
+  src/online/trainable_state.cpp
 )
 file(GLOB GRPO_TORCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/policy/*.cpp
                                                 ${CMAKE_CURRENT_SOURCE_DIR}/src/train/*.cpp

@@ -8,6 +8,7 @@ add_executable(grpo_cli
   eval_command.cpp
   train_command.cpp
   default_model_command.cpp
+  online_command.cpp
 )
 set_target_properties(grpo_cli PROPERTIES OUTPUT_NAME grpo)
 target_link_libraries(grpo_cli PRIVATE grpo CLI11::CLI11 nlohmann_json::nlohmann_json)

@@ -23,5 +23,7 @@ void add_sft_command(CLI::App& app);
 void add_eval_command(CLI::App& app);
 void add_train_command(CLI::App& app);
 void add_default_model_command(CLI::App& app);
+void add_online_command(CLI::App& app);
+void add_export_command(CLI::App& app);
 
 }  // namespace grpo::apps

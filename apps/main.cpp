@@ -14,6 +14,8 @@ int main(int argc, char** argv) {
   grpo::apps::add_train_command(app);
   grpo::apps::add_eval_command(app);
   grpo::apps::add_default_model_command(app);
+  grpo::apps::add_online_command(app);
+  grpo::apps::add_export_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

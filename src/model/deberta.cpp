@@ -103,8 +103,16 @@ torch::Tensor DebertaSelfAttentionImpl::split_heads(const torch::Tensor& x) cons
   return x.view({x.size(0), x.size(1), nh, -1}).permute({0, 2, 1, 3});
 }
 
+RelativeProjections DebertaSelfAttentionImpl::relative_projections(const torch::Tensor& rel_embeddings) {
+  RelativeProjections out;
+  auto R1 = rel_embeddings.unsqueeze(0);  // [1, 2S, H]
+  if (config_.c2p) out.pos_key = split_heads(config_.share_att_key ? key_proj(R1) : pos_key_proj(R1));
+  if (config_.p2c) out.pos_query = split_heads(config_.share_att_key ? query_proj(R1) : pos_query_proj(R1));
+  return out;
+}
+
 torch::Tensor DebertaSelfAttentionImpl::forward(const torch::Tensor& x, const AttentionContext& ctx,
-                                                torch::Tensor* probs_out) {
+                                                torch::Tensor* probs_out, const RelativeProjections* cached) {
   const auto B = x.size(0), L = x.size(1), nh = config_.num_attention_heads;
   auto q = split_heads(query_proj(x));  // [B, nh, L, d]
   auto k = split_heads(key_proj(x));
@@ -115,17 +123,16 @@ torch::Tensor DebertaSelfAttentionImpl::forward(const torch::Tensor& x, const At
   auto scores = torch::matmul(q, k.transpose(-1, -2) / scale);  // [B, nh, L, L]
 
   if (config_.relative_attention && (config_.c2p || config_.p2c)) {
-    const auto& R = ctx.rel_embeddings;  // [2S, H]
-    auto R1 = R.unsqueeze(0);            // [1, 2S, H]
+    const auto rel = cached != nullptr ? *cached : relative_projections(ctx.rel_embeddings);
     auto bias = torch::zeros_like(scores);
     if (config_.c2p) {
-      auto pk = split_heads(config_.share_att_key ? key_proj(R1) : pos_key_proj(R1));  // [1, nh, 2S, d]
+      const auto& pk = rel.pos_key;                                                  // [1, nh, 2S, d]
       auto c2p = torch::matmul(q, pk.transpose(-1, -2));                            // [B, nh, L, 2S]
       c2p = torch::gather(c2p, -1, ctx.rel_index.expand({B, nh, L, L}));            // [B, nh, L, L]
       bias = bias + c2p / scale;
     }
     if (config_.p2c) {
-      auto pq = split_heads(config_.share_att_key ? query_proj(R1) : pos_query_proj(R1));  // [1, nh, 2S, d]
+      const auto& pq = rel.pos_query;                                                      // [1, nh, 2S, d]
       auto p2c = torch::matmul(k, pq.transpose(-1, -2));                                 // [B, nh, L(key), 2S]
       // p2c[b, h, j, i] = K_j . PQ[clamp(-bucket(j - i) + S)], gathered with rel_index^T (bucket is odd), then
       // transposed to [.., i, j].
@@ -161,8 +168,9 @@ DebertaAttentionImpl::DebertaAttentionImpl(const DebertaConfig& config) {
                                                  config.layer_norm_eps));
 }
 
-torch::Tensor DebertaAttentionImpl::forward(const torch::Tensor& x, const AttentionContext& ctx, torch::Tensor* probs) {
-  return output(self->forward(x, ctx, probs), x);
+torch::Tensor DebertaAttentionImpl::forward(const torch::Tensor& x, const AttentionContext& ctx, torch::Tensor* probs,
+                                            const RelativeProjections* cached) {
+  return output(self->forward(x, ctx, probs, cached), x);
 }
 
 DebertaIntermediateImpl::DebertaIntermediateImpl(const DebertaConfig& config) : act_(config.hidden_act) {
@@ -184,8 +192,9 @@ DebertaLayerImpl::DebertaLayerImpl(const DebertaConfig& config) {
                                                            config.layer_norm_eps));
 }
 
-torch::Tensor DebertaLayerImpl::forward(const torch::Tensor& x, const AttentionContext& ctx, torch::Tensor* probs) {
-  auto a = attention->forward(x, ctx, probs);
+torch::Tensor DebertaLayerImpl::forward(const torch::Tensor& x, const AttentionContext& ctx, torch::Tensor* probs,
+                                        const RelativeProjections* cached) {
+  auto a = attention->forward(x, ctx, probs, cached);
   return output(intermediate(a), a);
 }
 
@@ -219,6 +228,16 @@ AttentionContext DebertaEncoderImpl::make_context(const torch::Tensor& mask) {
   return ctx;
 }
 
+std::vector<RelativeProjections> DebertaEncoderImpl::relative_projections() {
+  std::vector<RelativeProjections> out;
+  if (!config_.relative_attention || !(config_.c2p || config_.p2c)) return out;
+  at::NoGradGuard no_grad;
+  auto R = rel_embeddings->weight;
+  R = LayerNorm ? LayerNorm(R) : R;
+  for (std::int64_t i = 0; i < num_layers(); ++i) out.push_back(layer_at(i)->attention->self->relative_projections(R));
+  return out;
+}
+
 DebertaLayer DebertaEncoderImpl::layer_at(std::int64_t i) const {
   return layer->ptr<DebertaLayerImpl>(static_cast<std::size_t>(i));
 }
@@ -229,7 +248,12 @@ torch::Tensor DebertaEncoderImpl::forward_layers(torch::Tensor x, const Attentio
     throw std::out_of_range("layers [" + std::to_string(first) + ", " + std::to_string(last) + ") outside [0, " +
                             std::to_string(num_layers()) + ")");
   for (auto i = first; i < last; ++i) {
-    x = layer_at(i)->forward(x, ctx);
+    const RelativeProjections* cached = nullptr;
+    if (static_cast<std::size_t>(i) < ctx.projections.size()) {
+      const auto& p = ctx.projections[static_cast<std::size_t>(i)];
+      if (p.pos_key.defined() || p.pos_query.defined()) cached = &p;
+    }
+    x = layer_at(i)->forward(x, ctx, nullptr, cached);
     if (all != nullptr) all->push_back(x);
   }
   return x;

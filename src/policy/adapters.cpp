@@ -152,6 +152,15 @@ std::vector<std::string> inject_unchecked(EmotionPolicyImpl& policy, const Adapt
 
 }  // namespace
 
+std::int64_t first_adapted_layer(EmotionPolicyImpl& policy) {
+  std::int64_t first = policy.config().num_hidden_layers;
+  const std::string prefix = "deberta.encoder.layer.";
+  for (auto& [name, lin] : policy.lora_layers())
+    if (lin->has_adapter() && name.compare(0, prefix.size(), prefix) == 0)
+      first = std::min<std::int64_t>(first, std::stoll(name.substr(prefix.size())));
+  return first;
+}
+
 std::vector<torch::Tensor> adapter_parameters(EmotionPolicyImpl& policy) {
   std::vector<torch::Tensor> out;
   for (auto& p : policy.parameters())

@@ -38,15 +38,19 @@ torch::Tensor EmotionPolicyImpl::log_probs(const torch::Tensor& input_ids, const
 }
 
 torch::Tensor EmotionPolicyImpl::hidden_below(const torch::Tensor& input_ids, const torch::Tensor& attention_mask,
-                                              std::int64_t layer) {
+                                              std::int64_t layer,
+                                              const std::vector<model::RelativeProjections>& projections) {
   auto x = deberta->embeddings->forward(input_ids, attention_mask);
   auto ctx = deberta->encoder->make_context(attention_mask);
+  ctx.projections = projections;
   return deberta->encoder->forward_layers(x, ctx, 0, layer);
 }
 
 torch::Tensor EmotionPolicyImpl::logits_from(const torch::Tensor& hidden, const torch::Tensor& attention_mask,
-                                             std::int64_t layer) {
+                                             std::int64_t layer,
+                                             const std::vector<model::RelativeProjections>& projections) {
   auto ctx = deberta->encoder->make_context(attention_mask);
+  ctx.projections = projections;
   auto x = deberta->encoder->forward_layers(hidden, ctx, layer, deberta->encoder->num_layers());
   return head(model::mean_pool(x, attention_mask));
 }

@@ -136,12 +136,7 @@ GrpoOfflineResult train_grpo_offline(policy::EmotionPolicyImpl& policy, const te
                                 "(its reference is the same policy with adapters off)");
   policy::inject_adapters(policy, o.adapters);
   // The lowest layer that trains: everything below it is frozen and shared with the reference.
-  std::int64_t first = policy.config().num_hidden_layers;
-  for (auto& [name, lin] : policy.lora_layers()) {
-    if (!lin->has_adapter()) continue;
-    const std::string prefix = "deberta.encoder.layer.";
-    if (name.compare(0, prefix.size(), prefix) == 0) first = std::min<std::int64_t>(first, std::stoll(name.substr(prefix.size())));
-  }
+  const std::int64_t first = policy::first_adapted_layer(policy);
   policy.eval();  // dropout off: cached values are exact, ratios are not noise
   policy.set_adapters_enabled(true);
   const auto params = policy::adapter_parameters(policy);

@@ -53,11 +53,23 @@ torch::Tensor build_relative_position(std::int64_t query_len, std::int64_t key_l
 /// Mean over real tokens: sum_t m[t] x[t] / max(sum_t m[t], 1e-9). hidden [B, L, H], mask [B, L] -> [B, H].
 torch::Tensor mean_pool(const torch::Tensor& hidden, const torch::Tensor& mask);
 
+/// One layer's projections of the relative embeddings, [1, nh, 2S, d] each: key_proj or pos_key_proj
+/// (c2p) and query_proj or pos_query_proj (p2c) applied to AttentionContext::rel_embeddings. They
+/// depend only on the weights, so a caller that runs many inputs with fixed weights (online
+/// decisions) computes them once (DebertaEncoderImpl::relative_projections) instead of per forward.
+struct RelativeProjections {
+  torch::Tensor pos_key;    ///< undefined without c2p
+  torch::Tensor pos_query;  ///< undefined without p2c
+};
+
 /// What every layer of one forward pass shares, computed once per input shape.
 struct AttentionContext {
   torch::Tensor mask;            ///< [B, 1, L, L] bool: m[b,i] && m[b,j].
   torch::Tensor rel_index;       ///< [L, L] int64: clamp(bucket(i - j) + S, 0, 2S - 1) (undefined without relative attention).
   torch::Tensor rel_embeddings;  ///< [2S, H]: the (layer-normed) relative embeddings (undefined without relative attention).
+  /// Per layer index, precomputed projections (see RelativeProjections); a layer beyond the end,
+  /// or with both tensors undefined, computes its own.
+  std::vector<RelativeProjections> projections;
 };
 
 // ---------------------------------------------------------------------------------------------
@@ -87,8 +99,11 @@ class DebertaSelfAttentionImpl : public torch::nn::Module {
  public:
   explicit DebertaSelfAttentionImpl(const DebertaConfig& config);
   /// x [B, L, H] -> context [B, L, nh*d]. When `probs` is given, the attention probabilities
-  /// [B, nh, L, L] are stored there.
-  torch::Tensor forward(const torch::Tensor& x, const AttentionContext& ctx, torch::Tensor* probs = nullptr);
+  /// [B, nh, L, L] are stored there. `cached`: this layer's precomputed relative projections.
+  torch::Tensor forward(const torch::Tensor& x, const AttentionContext& ctx, torch::Tensor* probs = nullptr,
+                        const RelativeProjections* cached = nullptr);
+  /// This layer's projections of the relative embeddings R [2S, H] (what forward computes when not cached).
+  RelativeProjections relative_projections(const torch::Tensor& rel_embeddings);
 
   grpo::nn::LoraLinear query_proj{nullptr}, key_proj{nullptr}, value_proj{nullptr};  ///< [nh*d, H]
   grpo::nn::LoraLinear pos_key_proj{nullptr};    ///< only if !share_att_key and c2p
@@ -117,7 +132,8 @@ TORCH_MODULE(DebertaResidualOutput);
 class DebertaAttentionImpl : public torch::nn::Module {
  public:
   explicit DebertaAttentionImpl(const DebertaConfig& config);
-  torch::Tensor forward(const torch::Tensor& x, const AttentionContext& ctx, torch::Tensor* probs = nullptr);
+  torch::Tensor forward(const torch::Tensor& x, const AttentionContext& ctx, torch::Tensor* probs = nullptr,
+                        const RelativeProjections* cached = nullptr);
 
   DebertaSelfAttention self{nullptr};
   DebertaResidualOutput output{nullptr};
@@ -143,7 +159,8 @@ class DebertaLayerImpl : public torch::nn::Module {
  public:
   explicit DebertaLayerImpl(const DebertaConfig& config);
   /// x [B, L, H] -> [B, L, H]
-  torch::Tensor forward(const torch::Tensor& x, const AttentionContext& ctx, torch::Tensor* probs = nullptr);
+  torch::Tensor forward(const torch::Tensor& x, const AttentionContext& ctx, torch::Tensor* probs = nullptr,
+                        const RelativeProjections* cached = nullptr);
 
   DebertaAttention attention{nullptr};
   DebertaIntermediate intermediate{nullptr};
@@ -158,6 +175,9 @@ class DebertaEncoderImpl : public torch::nn::Module {
 
   /// The mask and relative-position tensors for a batch with mask [B, L].
   AttentionContext make_context(const torch::Tensor& mask);
+  /// Every layer's relative projections with the current weights (no gradient; empty without
+  /// relative attention); store them in AttentionContext::projections while the weights stay fixed.
+  std::vector<RelativeProjections> relative_projections();
   /// Runs layers [first, last) on x [B, L, H]; appends each layer's output to `all` when given.
   torch::Tensor forward_layers(torch::Tensor x, const AttentionContext& ctx, std::int64_t first, std::int64_t last,
                                std::vector<torch::Tensor>* all = nullptr);

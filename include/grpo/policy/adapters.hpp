@@ -59,6 +59,10 @@ std::vector<std::string> inject_adapters(EmotionPolicyImpl& policy, const Adapte
 /// a freshly built policy). inject_adapters and load_adapters call it to roll back on failure.
 void remove_adapters(EmotionPolicyImpl& policy);
 
+/// The lowest encoder layer that carries an adapter (num_hidden_layers when none does): the layers
+/// below it are frozen and give the same output for the policy and its reference.
+std::int64_t first_adapted_layer(EmotionPolicyImpl& policy);
+
 /// The parameters that require gradients (after inject_adapters: the adapters and the head copy).
 std::vector<torch::Tensor> adapter_parameters(EmotionPolicyImpl& policy);
 

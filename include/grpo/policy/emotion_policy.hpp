@@ -41,10 +41,14 @@ class EmotionPolicyImpl : public torch::nn::Module {
 
   /// Output of the layers below `layer` (embeddings, then layers [0, layer)): [B, L, H]. With
   /// adapters only in layers >= `layer`, this is the same for the policy and its reference and
-  /// can be computed once per input (GRPO caches it).
-  torch::Tensor hidden_below(const torch::Tensor& input_ids, const torch::Tensor& attention_mask, std::int64_t layer);
+  /// can be computed once per input (GRPO caches it). `projections`: precomputed relative
+  /// projections per layer (model::DebertaEncoderImpl::relative_projections), valid while the
+  /// weights they came from are unchanged; empty = computed in every layer.
+  torch::Tensor hidden_below(const torch::Tensor& input_ids, const torch::Tensor& attention_mask, std::int64_t layer,
+                             const std::vector<model::RelativeProjections>& projections = {});
   /// The rest of the policy from hidden_below's output: layers [layer, N), pooling, head -> logits [B, K].
-  torch::Tensor logits_from(const torch::Tensor& hidden, const torch::Tensor& attention_mask, std::int64_t layer);
+  torch::Tensor logits_from(const torch::Tensor& hidden, const torch::Tensor& attention_mask, std::int64_t layer,
+                            const std::vector<model::RelativeProjections>& projections = {});
 
   /// Turns every LoRA branch and the head copy on or off (off = the frozen starting policy).
   void set_adapters_enabled(bool enabled);

@@ -1,0 +1,341 @@
+// grpo online: the live learning loop over stdin (JSONL for programs, a prompt for a person) and
+// grpo export: the adapted policy of an online state as a policy directory. See docs/protocol.md.
+
+#include "commands.hpp"
+
+#include <grpo/online/emotion_manager.hpp>
+#include <grpo/online/protocol.hpp>
+
+#include <nlohmann/json.hpp>
+
+#include <atomic>
+#include <csignal>
+#include <cstdio>
+#include <iomanip>
+#include <iostream>
+#include <memory>
+#include <mutex>
+#include <sstream>
+#include <string>
+#include <unistd.h>
+
+namespace grpo::apps {
+namespace {
+
+using nlohmann::json;
+
+struct OnlineArgs {
+  online::OnlineOptions o;
+  std::string mode = "auto";
+};
+
+// Set by SIGINT / SIGTERM: the loop stops reading, finishes the update, saves and exits 0.
+std::atomic<bool> g_interrupted{false};
+extern "C" void on_interrupt(int) { g_interrupted = true; }
+
+void install_interrupt_handlers() {
+  struct sigaction sa {};
+  sa.sa_handler = on_interrupt;
+  sigemptyset(&sa.sa_mask);
+  sa.sa_flags = 0;  // no SA_RESTART: a blocked read returns, so the loop sees the flag
+  sigaction(SIGINT, &sa, nullptr);
+  sigaction(SIGTERM, &sa, nullptr);
+}
+
+// Reads one line from stdin with read(2), so that a signal interrupts it (std::getline retries).
+// Returns false at end of input or on interruption.
+bool read_line(std::string& line) {
+  static std::string pending;
+  static bool eof = false;
+  for (;;) {
+    const auto nl = pending.find('\n');
+    if (nl != std::string::npos) {
+      line = pending.substr(0, nl);
+      pending.erase(0, nl + 1);
+      if (!line.empty() && line.back() == '\r') line.pop_back();
+      return true;
+    }
+    if (eof || g_interrupted) {
+      if (eof && !pending.empty() && !g_interrupted) {  // a last line without '\n'
+        line.swap(pending);
+        pending.clear();
+        return true;
+      }
+      return false;
+    }
+    char buf[4096];
+    const auto n = ::read(STDIN_FILENO, buf, sizeof buf);
+    if (n > 0) pending.append(buf, static_cast<std::size_t>(n));
+    else if (n == 0) eof = true;
+    else if (errno != EINTR) eof = true;
+  }
+}
+
+// One JSON object per line on stdout, whole lines only, flushed: replies from the dialogue thread
+// and update events from the update thread never interleave.
+class LineWriter {
+ public:
+  void write(const json& j) {
+    const auto line = j.dump(-1, ' ', false, json::error_handler_t::replace) + "\n";
+    std::lock_guard<std::mutex> lock(mutex_);
+    std::fwrite(line.data(), 1, line.size(), stdout);
+    std::fflush(stdout);
+  }
+
+ private:
+  std::mutex mutex_;
+};
+
+json decision_json(const online::Decision& d) {
+  json probs = json::object();
+  for (std::size_t k = 0; k < d.labels.size(); ++k) probs[d.labels[k]] = d.probs[k];
+  return {{"type", "decision"}, {"id", d.id}, {"emotion", d.emotion}, {"candidates", d.candidates},
+          {"shown", d.shown}, {"probs", probs}, {"policy_step", d.policy_step}, {"truncated", d.truncated},
+          {"latency_ms", d.latency_ms}};
+}
+
+json update_json(const online::UpdateReport& r) {
+  json j = {{"type", "update"}, {"step", r.step}, {"turns", r.turns}, {"batch", r.batch}, {"loss", r.loss},
+            {"kl", r.kl}, {"kl_max", r.kl_max}, {"clip_frac", r.clip_frac}, {"entropy", r.entropy},
+            {"zero_std_frac", r.zero_std_frac}, {"grad_norm", r.grad_norm}, {"reward_mean", r.reward_mean},
+            {"ms", r.ms}};
+  if (r.discarded) j["discarded"] = true;
+  if (!r.error.empty()) j["error"] = r.error;
+  return j;
+}
+
+json counts_json(const online::Counts& c) {
+  return {{"turns", c.turns}, {"answered", c.answered}, {"approved", c.approved}, {"approval", c.approval()}};
+}
+
+json stats_json(const online::Stats& s, const char* type) {
+  return {{"type", type},           {"session", s.session},           {"this_session", counts_json(s.this_session)},
+          {"all_sessions", counts_json(s.all_sessions)}, {"updates", s.updates}, {"applied_turns", s.applied_turns},
+          {"buffered", s.buffered}, {"pending", s.pending},           {"kl", s.last_kl}};
+}
+
+// libtorch's messages carry a stack trace after the first line.
+std::string first_line(const char* what) {
+  std::string s = what;
+  const auto nl = s.find('\n');
+  return nl == std::string::npos ? s : s.substr(0, nl);
+}
+
+json error_json(const std::string& id, std::int64_t line, const std::string& code, const std::string& message) {
+  json j = {{"type", "error"}, {"line", line}, {"code", code}, {"message", message}};
+  if (!id.empty()) j["id"] = id;
+  return j;
+}
+
+void run_jsonl(online::EmotionManager& manager) {
+  LineWriter out;
+  manager.on_update([&out](const online::UpdateReport& r) { out.write(update_json(r)); });
+  const auto& report = manager.open_report();
+  out.write({{"type", "ready"}, {"protocol", online::kProtocolVersion}, {"session", report.session},
+             {"labels", manager.labels()}, {"policy_step", manager.stats().updates}, {"checkpoint", report.checkpoint},
+             {"rebuilt_turns", report.rebuilt_turns}, {"notes", report.notes}});
+  std::string line;
+  std::int64_t line_no = 0;
+  while (read_line(line)) {
+    ++line_no;
+    if (line.find_first_not_of(" \t\r") == std::string::npos) continue;  // blank lines are ignored
+    std::string id;
+    try {
+      const auto req = online::parse_request(line);
+      id = req.id;
+      switch (req.type) {
+        case online::RequestType::kTurn:
+          out.write(decision_json(manager.decide(req.human, req.has_robot ? std::optional<std::string>(req.robot)
+                                                                          : std::nullopt,
+                                                 req.id)));
+          break;
+        case online::RequestType::kFeedback: {
+          const auto r = manager.feedback(req.id, req.approved);
+          out.write({{"type", "ack"}, {"id", r.id}, {"approved", r.approved}, {"rewards", r.rewards},
+                     {"buffered", r.buffered}, {"update_started", r.update_started}});
+          break;
+        }
+        case online::RequestType::kSave: {
+          manager.save();
+          json ack = {{"type", "ack"}, {"saved", true}, {"updates", manager.stats().updates}};
+          if (!req.id.empty()) ack["id"] = req.id;
+          out.write(ack);
+          break;
+        }
+        case online::RequestType::kStats: {
+          auto j = stats_json(manager.stats(), "stats");
+          if (!req.id.empty()) j["id"] = req.id;
+          out.write(j);
+          break;
+        }
+      }
+    } catch (const online::ProtocolError& e) {
+      out.write(error_json(e.id(), line_no, "bad_request", e.what()));
+    } catch (const online::OnlineError& e) {
+      out.write(error_json(id, line_no, e.code(), e.what()));
+    } catch (const std::exception& e) {
+      out.write(error_json(id, line_no, "internal", first_line(e.what())));
+    }
+  }
+  const auto s = manager.finish();
+  auto summary = stats_json(s, "summary");
+  summary["interrupted"] = g_interrupted.load();
+  out.write(summary);
+}
+
+std::string percent(const online::Counts& c) {
+  if (c.answered == 0) return "-";
+  std::ostringstream os;
+  os << std::fixed << std::setprecision(0) << 100.0 * c.approval() << "% (" << c.approved << "/" << c.answered << ")";
+  return os.str();
+}
+
+void run_interactive(online::EmotionManager& manager) {
+  std::mutex io;
+  manager.on_update([&io](const online::UpdateReport& r) {
+    std::lock_guard<std::mutex> lock(io);
+    if (r.discarded)
+      std::fprintf(stderr, "\n[update discarded: %s]\n", r.error.c_str());
+    else
+      std::fprintf(stderr, "\n[update %lld learned from %lld turns: KL %.3f, loss %.3f, %.0f ms]\n",
+                   static_cast<long long>(r.step), static_cast<long long>(r.batch), r.kl, r.loss, r.ms);
+  });
+  const auto& report = manager.open_report();
+  std::fprintf(stderr, "grpo online: session %lld, %lld updates so far. Type what the human says; "
+                       "Ctrl-D or Ctrl-C saves and exits.\n",
+               static_cast<long long>(report.session), static_cast<long long>(manager.stats().updates));
+  for (const auto& n : report.notes) std::fprintf(stderr, "note: %s\n", n.c_str());
+  auto prompt = [&](const char* p) {
+    std::lock_guard<std::mutex> lock(io);
+    std::fputs(p, stderr);
+    std::fflush(stderr);
+  };
+  std::string human, robot, answer;
+  for (;;) {
+    prompt("human> ");
+    if (!read_line(human)) break;
+    if (human.find_first_not_of(" \t") == std::string::npos) continue;
+    prompt("robot (Enter: none)> ");
+    if (!read_line(robot)) break;
+    online::Decision d;
+    try {
+      d = manager.decide(human, robot.find_first_not_of(" \t") == std::string::npos ? std::nullopt
+                                                                                     : std::optional<std::string>(robot));
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "error: %s\n", e.what());
+      continue;
+    }
+    {
+      std::lock_guard<std::mutex> lock(io);
+      std::printf("emotion: %s   (candidates:", d.emotion.c_str());
+      for (std::size_t g = 0; g < d.candidates.size(); ++g)
+        std::printf(" %s%s", d.candidates[g].c_str(), static_cast<int>(g) == d.shown ? "*" : "");
+      std::printf(")\n");
+      std::fflush(stdout);
+    }
+    for (;;) {
+      prompt("did it fit? [y/n, Enter skips] ");
+      if (!read_line(answer)) break;
+      try {
+        const auto a = online::parse_answer(answer);
+        if (a) manager.feedback(d.id, *a);
+        break;
+      } catch (const std::invalid_argument&) {
+        prompt("please answer y or n (or press Enter to skip)\n");
+      }
+    }
+    const auto s = manager.stats();
+    std::lock_guard<std::mutex> lock(io);
+    std::fprintf(stderr, "[turns %lld · approval %s · updates %lld%s]\n", static_cast<long long>(s.this_session.turns),
+                 percent(s.this_session).c_str(), static_cast<long long>(s.updates),
+                 s.update_running ? " · learning..." : "");
+    if (g_interrupted) break;
+  }
+  std::fprintf(stderr, "\nsaving...\n");
+  const auto s = manager.finish();
+  std::fprintf(stderr, "session %lld: %lld turns, approval %s; all sessions: approval %s; %lld updates\n",
+               static_cast<long long>(s.session), static_cast<long long>(s.this_session.turns),
+               percent(s.this_session).c_str(), percent(s.all_sessions).c_str(), static_cast<long long>(s.updates));
+}
+
+void run_online(const OnlineArgs& a) {
+  install_interrupt_handlers();
+  const bool interactive = a.mode == "interactive" || (a.mode == "auto" && ::isatty(STDIN_FILENO) != 0);
+  online::EmotionManager manager(a.o);
+  if (interactive)
+    run_interactive(manager);
+  else
+    run_jsonl(manager);
+}
+
+}  // namespace
+
+void add_online_command(CLI::App& app) {
+  auto a = std::make_shared<OnlineArgs>();
+  auto& o = a->o;
+  auto* cmd = app.add_subcommand("online", "Live online GRPO: decide an emotion per turn, learn from yes/no answers");
+  cmd->add_option("--policy", o.policy_dir, "SFT policy directory (also the frozen reference)")
+      ->required()->check(CLI::ExistingDirectory);
+  cmd->add_option("--init-adapters", o.init_adapters, "Adapters to start from (e.g. grpo train's output)")
+      ->check(CLI::ExistingDirectory);
+  cmd->add_option("--state", o.state_dir, "State directory: checkpoints and log.jsonl (resumed when it exists)");
+  cmd->add_option("--log", o.log_path, "Interaction log (JSONL); default STATE/log.jsonl");
+  cmd->add_option("--mode", a->mode, "jsonl, interactive, or auto (interactive on a terminal)")
+      ->check(CLI::IsMember({"auto", "jsonl", "interactive"}))->capture_default_str();
+  cmd->add_option("--group-size", o.group_size, "Candidates per turn (G)")->check(CLI::Range(2, 1000))->capture_default_str();
+  cmd->add_option("--display", o.display, "Which candidate is shown")
+      ->check(CLI::IsMember({"uniform", "most-probable", "sampled"}))->capture_default_str();
+  cmd->add_option("--temperature", o.temperature, "Sampling temperature")->check(CLI::PositiveNumber)->capture_default_str();
+  cmd->add_option("--batch", o.batch_turns, "Answered turns per update")->check(CLI::Range(1, 100000))->capture_default_str();
+  cmd->add_option("--update-epochs", o.update_epochs, "Optimizer passes over each batch")->check(CLI::Range(1, 1000))->capture_default_str();
+  cmd->add_option("--lr", o.learning_rate, "AdamW learning rate of online updates")->check(CLI::PositiveNumber)->capture_default_str();
+  cmd->add_option("--weight-decay", o.weight_decay, "AdamW weight decay")->check(CLI::NonNegativeNumber)->capture_default_str();
+  cmd->add_option("--max-grad-norm", o.max_grad_norm, "Gradient clipping (0: none)")->check(CLI::NonNegativeNumber)->capture_default_str();
+  cmd->add_option("--kl-coef", o.kl_coef, "KL penalty to the reference (beta)")->check(CLI::NonNegativeNumber)->capture_default_str();
+  cmd->add_option("--clip-eps", o.clip_epsilon, "Clipping range of the surrogate")->check(CLI::Range(1e-6, 0.999999))->capture_default_str();
+  cmd->add_option("--scale-rewards", o.scale_rewards, "Advantage normalisation")
+      ->check(CLI::IsMember({"group", "batch", "none"}))->capture_default_str();
+  cmd->add_option("--reward-config", o.reward_config, "Similarity-aware reward JSON")->check(CLI::ExistingFile);
+  cmd->add_option("--feedback-window", o.feedback_window, "Turns a decision waits for its answer")
+      ->check(CLI::Range(1, 1000000))->capture_default_str();
+  cmd->add_option("--lora-r", o.lora_rank, "Rank of fresh adapters")->check(CLI::Range(1, 4096))->capture_default_str();
+  cmd->add_option("--lora-alpha", o.lora_alpha, "Alpha of fresh adapters")->check(CLI::PositiveNumber)->capture_default_str();
+  cmd->add_option("--top-layers", o.top_layers, "Encoder layers (from the top) of fresh adapters")
+      ->check(CLI::Range(1, 1000))->capture_default_str();
+  cmd->add_flag("--sync-updates", o.sync_updates, "Run each update before the next decision (reproducible runs)");
+  cmd->add_flag("--no-update", o.no_update, "Evaluate only: never learn, never write the state");
+  cmd->add_option("--seed", o.seed, "Sampling seed of a new state")->check(non_negative_integer())->capture_default_str();
+  cmd->add_option("--threads", o.num_threads, "libtorch threads (0 = one per core)")->check(non_negative_integer());
+  cmd->callback([a] {
+    if (a->o.state_dir.empty() && !a->o.no_update)
+      throw std::invalid_argument("--state is required (only --no-update runs without one)");
+    run_online(*a);
+  });
+}
+
+void add_export_command(CLI::App& app) {
+  struct Args {
+    std::string state, output, policy;
+    bool unmerged = false;
+  };
+  auto a = std::make_shared<Args>();
+  auto* cmd = app.add_subcommand("export", "Write the adapted policy of an online state as a policy directory");
+  cmd->add_option("--state", a->state, "Online state directory")->required()->check(CLI::ExistingDirectory);
+  cmd->add_option("--output", a->output, "Policy directory to write")->required();
+  cmd->add_option("--policy", a->policy, "SFT policy the state was trained on (default: the one it records)")
+      ->check(CLI::ExistingDirectory);
+  cmd->add_flag("--unmerged", a->unmerged, "Write the SFT policy plus OUTPUT/adapters instead of merged weights");
+  cmd->callback([a] {
+    online::OnlineOptions o;
+    o.policy_dir = a->policy.empty() ? online::state_policy_dir(a->state) : a->policy;
+    o.state_dir = a->state;
+    o.no_update = true;  // read the state, change nothing
+    online::EmotionManager manager(o);
+    for (const auto& n : manager.open_report().notes) std::cerr << "note: " << n << "\n";
+    const auto fp = manager.export_policy(a->output, !a->unmerged);
+    std::cout << "exported " << a->state << " (" << manager.stats().updates << " updates) to " << a->output
+              << (a->unmerged ? " (SFT policy + adapters/)" : " (adapters merged)") << ", fingerprint " << fp << "\n";
+  });
+}
+
+}  // namespace grpo::apps

@@ -1,0 +1,192 @@
+#pragma once
+/// \file
+/// The online emotion manager: decide an emotion per dialogue turn, learn from yes/no answers
+/// (torch-free facade; the engine is in src/online). See docs/online.md and docs/protocol.md.
+///
+/// Each turn the policy (the SFT model plus LoRA adapters and a trained head copy) samples a group
+/// of G candidate emotions, one is shown, and the answer about it scores every candidate with the
+/// similarity-aware reward. Answered turns wait in a buffer; when it holds `batch_turns` of them, a
+/// GRPO update (clipped surrogate + KL to the frozen SFT policy) runs in a background thread on a
+/// private copy of the trainable tensors, which is then published to the deciding copy in one short
+/// locked copy: decide() never waits for an update. After every update the state directory gets a
+/// checkpoint (adapters in PEFT layout, optimizer, RNG, counters) and the update is logged.
+///
+/// Thread safety: decide(), feedback(), save(), stats() and finish() may be called from one thread
+/// at a time (the dialogue thread); the update callback runs on the update thread.
+///
+/// Example:
+///
+///     grpo::online::OnlineOptions options;
+///     options.policy_dir = "models/default/policy";
+///     options.init_adapters = "models/default/grpo";   // continue the offline GRPO model
+///     options.state_dir = "robot-state";
+///     grpo::online::EmotionManager manager(options);
+///     auto d = manager.decide("Should we draw a circle?", "Together? Yes! Let's color them!");
+///     show_on_robot(d.emotion);
+///     manager.feedback(d.id, /*approved=*/true);        // may start an update in the background
+///     manager.finish();                                 // waits for it, checkpoints, closes the log
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace grpo::online {
+
+/// Settings of an online run. The defaults are the paper's Experiment 2 (G = 4, one candidate shown
+/// uniformly at random, KL coefficient 0.04, LoRA on the top two layers) with an update batch of 8
+/// turns and a learning rate chosen for the built-in model (docs/online.md).
+struct OnlineOptions {
+  std::string policy_dir;       ///< the SFT policy directory (also the frozen reference)
+  std::string init_adapters;    ///< adapters to start from (e.g. offline GRPO's); "" = fresh ones
+  std::string state_dir;        ///< checkpoints; "" only with no_update (nothing is saved)
+  std::string log_path;         ///< interaction log; "" = STATE/log.jsonl (no log with no_update and no state)
+
+  std::int64_t group_size = 4;        ///< G candidates per turn
+  double temperature = 1.0;           ///< sampling softmax(logits / T)
+  std::string display = "uniform";    ///< which candidate is shown: uniform | most-probable | sampled
+  int batch_turns = 8;                ///< answered turns per update
+  int update_epochs = 4;              ///< optimizer passes over each batch
+  double learning_rate = 2e-3;        ///< AdamW
+  double weight_decay = 0.0;
+  double max_grad_norm = 1.0;         ///< <= 0: no clipping
+  double clip_epsilon = 0.2;
+  double kl_coef = 0.04;              ///< beta
+  std::string scale_rewards = "group";///< group | batch | none (see grpo/rl/loss.hpp)
+  std::string reward_config;          ///< similarity relation JSON; "" = the paper's six clusters
+  int feedback_window = 32;           ///< turns a decision waits for its answer
+  std::int64_t lora_rank = 8, top_layers = 2;  ///< fresh adapters only
+  double lora_alpha = 8;
+  bool sync_updates = false;          ///< run each update before returning from feedback() (reproducible)
+  bool no_update = false;             ///< evaluate only: never train, never write the state
+  std::uint64_t seed = 1;             ///< sampling RNG of a new state (a resumed state restores its own)
+  std::string device = "cpu";
+  int num_threads = 0;                ///< libtorch intra-op threads; 0 = one per core
+};
+
+/// What decide() returns.
+struct Decision {
+  std::string id;                       ///< the turn's id (given, or assigned: "s3-t17")
+  std::string emotion;                  ///< display name of the shown candidate
+  int emotion_index = 0;
+  std::vector<std::string> candidates;  ///< display names of the G candidates
+  std::vector<int> candidate_ids;
+  int shown = 0;                        ///< index into candidates
+  std::vector<std::string> labels;      ///< display names of every class, in class order
+  std::vector<double> probs;            ///< the policy's probabilities over the classes
+  std::int64_t policy_step = 0;         ///< updates published when the decision was made
+  bool truncated = false;               ///< the turn was longer than the policy's max_length
+  double latency_ms = 0;
+};
+
+/// What feedback() returns.
+struct FeedbackResult {
+  std::string id;
+  bool approved = false;
+  std::vector<double> rewards;  ///< one per candidate
+  std::size_t buffered = 0;     ///< answered turns waiting for an update
+  bool update_started = false;  ///< this answer completed a batch
+};
+
+/// One GRPO update, reported after its checkpoint is on disk.
+struct UpdateReport {
+  std::int64_t step = 0;     ///< updates applied so far (all sessions)
+  std::int64_t turns = 0;    ///< answered turns applied so far (all sessions)
+  std::int64_t batch = 0;    ///< turns in this update
+  double loss = 0, kl = 0, kl_max = 0, clip_frac = 0, entropy = 0, zero_std_frac = 0, grad_norm = 0;
+  double reward_mean = 0, ms = 0;
+  bool discarded = false;    ///< the loss or a gradient was not finite: nothing was published or saved
+  std::string error;         ///< why it was discarded, or why its checkpoint failed
+};
+
+/// Counters for stats(); approval counts answered turns only.
+struct Counts {
+  std::int64_t turns = 0, answered = 0, approved = 0;
+  double approval() const { return answered > 0 ? static_cast<double>(approved) / static_cast<double>(answered) : 0.0; }
+};
+
+struct Stats {
+  std::int64_t session = 0;
+  Counts this_session, all_sessions;
+  std::int64_t updates = 0;       ///< policy step
+  std::int64_t applied_turns = 0; ///< answered turns the updates have applied (all sessions)
+  std::size_t buffered = 0;       ///< answered turns not yet applied
+  std::size_t pending = 0;        ///< turns waiting for an answer
+  double last_kl = 0;             ///< KL to the reference at the last update
+  bool update_running = false;
+};
+
+/// A request the manager refuses; `code` is one of: empty_utterance, duplicate_id, unknown_turn,
+/// expired, already_answered, bad_request.
+class OnlineError : public std::runtime_error {
+ public:
+  OnlineError(std::string code, const std::string& message) : std::runtime_error(message), code_(std::move(code)) {}
+  const std::string& code() const { return code_; }
+
+ private:
+  std::string code_;
+};
+
+/// What opening a state found.
+struct OpenReport {
+  std::int64_t session = 1;         ///< this session's number
+  std::int64_t checkpoint = 0;      ///< the checkpoint loaded (0: a new state)
+  std::vector<std::string> notes;   ///< fallbacks, a repaired log, rebuilt turns: one line each
+  std::size_t rebuilt_turns = 0;    ///< answered turns put back into the buffer from the log
+  std::string fingerprint;          ///< of the SFT policy
+};
+
+/// The policy directory a state was trained on, as recorded in its newest readable checkpoint;
+/// throws std::runtime_error when the directory holds no checkpoint.
+std::string state_policy_dir(const std::string& state_dir);
+
+class EmotionManager {
+ public:
+  /// Loads the policy, the adapters and the state (a new one when `state_dir` has no checkpoint)
+  /// and opens a new session. Throws std::runtime_error naming the file and the problem (a state made
+  /// for another policy, adapters for another base, a malformed log line before the last, ...).
+  explicit EmotionManager(const OnlineOptions& options);
+  ~EmotionManager();  ///< finish() when not done yet (errors are swallowed: call finish() to see them)
+  EmotionManager(const EmotionManager&) = delete;
+  EmotionManager& operator=(const EmotionManager&) = delete;
+
+  const OpenReport& open_report() const;
+  const OnlineOptions& options() const;
+  /// Display names of the classes, in class order.
+  const std::vector<std::string>& labels() const;
+
+  /// Chooses the emotion for a turn. `robot` absent: the input is "HUMAN: {human} ROBOT:". An empty
+  /// `id` gets one assigned. Throws OnlineError (empty_utterance, duplicate_id).
+  Decision decide(const std::string& human, const std::optional<std::string>& robot = std::nullopt,
+                  const std::string& id = "");
+  /// The answer about turn `id`'s shown emotion. Throws OnlineError (unknown_turn, expired,
+  /// already_answered). May start an update (in the background unless sync_updates).
+  FeedbackResult feedback(const std::string& id, bool approved);
+  /// Waits for a running update and writes a checkpoint. Nothing happens with no_update.
+  void save();
+  Stats stats() const;
+  /// Called on the update thread (or inside feedback() with sync_updates) after each update's
+  /// checkpoint is on disk, and for discarded updates.
+  void on_update(std::function<void(const UpdateReport&)> callback);
+  /// Waits for a running update, checkpoints, logs the end of the session. Idempotent.
+  Stats finish();
+
+  /// Writes the adapted policy as a policy directory (grpo/policy/policy_io.hpp): with `merge`, the
+  /// LoRA updates folded into the encoder weights and the trained head copy as the head (a plain
+  /// policy, usable wherever the SFT policy is); without, the SFT policy plus `OUT/adapters` (PEFT
+  /// layout). Returns the fingerprint of the policy written.
+  std::string export_policy(const std::string& out_dir, bool merge = true);
+
+  /// Test hooks. The environment variable GRPO_TEST_SLOW_UPDATE_MS makes every update sleep that
+  /// long; GRPO_TEST_KILL_AT=update|checkpoint-files|before-current|after-current makes the process
+  /// SIGKILL itself at that point (see docs/online.md).
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace grpo::online

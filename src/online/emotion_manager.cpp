@@ -1,0 +1,911 @@
+#include "grpo/online/emotion_manager.hpp"
+
+#include "grpo/online/checkpoint_store.hpp"
+#include "grpo/online/interaction_log.hpp"
+#include "grpo/policy/adapters.hpp"
+#include "grpo/policy/policy_io.hpp"
+#include "grpo/rl/loss.hpp"
+#include "grpo/rl/rewards.hpp"
+#include "grpo/rl/sampler.hpp"
+#include "grpo/runtime.hpp"
+#include "io/file_util.hpp"
+#include "online/fault_points.hpp"
+#include "online/trainable_state.hpp"
+
+#include <ATen/ATen.h>
+#include <ATen/CPUGeneratorImpl.h>
+#include <torch/csrc/autograd/grad_mode.h>
+#include <torch/nn/utils/clip_grad.h>
+#include <torch/optim/adamw.h>
+
+#include <chrono>
+#include <cmath>
+#include <condition_variable>
+#include <deque>
+#include <filesystem>
+#include <map>
+#include <mutex>
+#include <set>
+#include <thread>
+#include <unordered_map>
+#include <unordered_set>
+
+namespace grpo::online {
+namespace {
+
+using nlohmann::json;
+using Clock = std::chrono::steady_clock;
+namespace fs = std::filesystem;
+
+double ms_since(Clock::time_point t) { return std::chrono::duration<double, std::milli>(Clock::now() - t).count(); }
+
+std::string turn_key(std::int64_t session, const std::string& id) { return "s" + std::to_string(session) + "/" + id; }
+
+std::string trim(const std::string& s) {
+  const auto b = s.find_first_not_of(" \t\r\n\f\v");
+  if (b == std::string::npos) return "";
+  return s.substr(b, s.find_last_not_of(" \t\r\n\f\v") - b + 1);
+}
+
+rl::DisplayRule parse_display(const std::string& s) {
+  if (s == "uniform") return rl::DisplayRule::kUniform;
+  if (s == "most-probable") return rl::DisplayRule::kMostProbable;
+  if (s == "sampled") return rl::DisplayRule::kSampled;
+  throw std::invalid_argument("unknown display rule '" + s + "' (expected uniform, most-probable or sampled)");
+}
+
+rl::AdvantageScaling parse_scaling(const std::string& s) {
+  if (s == "group") return rl::AdvantageScaling::kGroup;
+  if (s == "batch") return rl::AdvantageScaling::kBatch;
+  if (s == "none") return rl::AdvantageScaling::kNone;
+  throw std::invalid_argument("unknown reward scaling '" + s + "' (expected group, batch or none)");
+}
+
+void check_options(const OnlineOptions& o) {
+  auto fail = [](const std::string& m) { throw std::invalid_argument("online: " + m); };
+  if (o.policy_dir.empty()) fail("a policy directory is needed");
+  if (o.state_dir.empty() && !o.no_update) fail("a state directory is needed (only an evaluation with no_update runs without one)");
+  if (o.group_size < 2) fail("group size must be at least 2, got " + std::to_string(o.group_size));
+  if (!(o.temperature > 0)) fail("temperature must be positive");
+  if (o.batch_turns < 1) fail("batch must be at least 1 turn");
+  if (o.update_epochs < 1) fail("update epochs must be at least 1");
+  if (!(o.learning_rate > 0)) fail("learning rate must be positive");
+  if (o.weight_decay < 0) fail("weight decay must be >= 0");
+  if (!(o.clip_epsilon > 0 && o.clip_epsilon < 1)) fail("clip epsilon must be in (0, 1)");
+  if (o.kl_coef < 0) fail("KL coefficient must be >= 0");
+  if (o.feedback_window < 1) fail("feedback window must be at least 1 turn");
+  if (o.lora_rank < 1 || o.top_layers < 1 || !(o.lora_alpha > 0)) fail("LoRA rank, alpha and top layers must be positive");
+  parse_display(o.display);
+  parse_scaling(o.scale_rewards);
+}
+
+// The options that must not change between the sessions of one state (a different group size or
+// adapter shape would make the saved optimizer and adapters meaningless).
+json state_options(const OnlineOptions& o, const policy::AdapterOptions& a, std::int64_t num_layers) {
+  return {{"group_size", o.group_size},
+          {"lora_rank", a.lora.r()},
+          {"lora_alpha", a.lora.alpha()},
+          {"layers", a.resolved_layers(num_layers)},
+          {"targets", a.targets},
+          {"head", a.head == policy::HeadMode::kFullCopy ? "copy" : a.head == policy::HeadMode::kLora ? "lora" : "frozen"}};
+}
+
+// Makes every base parameter and buffer of `copy` share storage with `source`'s (same names), so a
+// second policy costs only its adapters.
+void share_base_weights(policy::EmotionPolicyImpl& copy, policy::EmotionPolicyImpl& source) {
+  auto src_params = source.named_parameters(/*recurse=*/true);
+  auto src_buffers = source.named_buffers(/*recurse=*/true);
+  at::NoGradGuard no_grad;
+  for (auto& item : copy.named_parameters(true)) {
+    const auto* s = src_params.find(item.key());
+    if (s == nullptr) throw std::logic_error("share_base_weights: no parameter '" + item.key() + "' in the source policy");
+    item.value().set_data(*s);
+  }
+  for (auto& item : copy.named_buffers(true)) {
+    const auto* s = src_buffers.find(item.key());
+    if (s != nullptr) item.value().set_data(*s);
+  }
+}
+
+// Everything a buffered turn needs for its update.
+struct Turn {
+  std::string id, key;
+  std::int64_t session = 0, seq = 0;
+  at::Tensor hidden;     // [L, H] output of the frozen layers
+  at::Tensor logp_old;   // [K] sampling distribution at decision time (log)
+  std::vector<std::int64_t> candidates;
+  int shown = 0;
+  bool approved = false;
+};
+
+struct LoadedState {
+  detail::LearnerState learner;
+  std::map<std::string, torch::Tensor> moments;
+  policy::AdapterOptions adapters;
+  std::string dir;
+};
+
+}  // namespace
+
+struct EmotionManager::Impl {
+  OnlineOptions options;
+  OpenReport report;
+  std::vector<std::string> label_names;
+
+  // --- read-only after construction
+  policy::LoadedPolicy loaded;   // loaded.policy is the serving (deciding) copy
+  policy::EmotionPolicy trainer{nullptr};
+  policy::AdapterOptions adapter_options;
+  std::int64_t first = 0;        // lowest adapted layer
+  rl::SamplerOptions sampler;
+  rl::LossOptions loss;
+  rl::AdvantageScaling scaling = rl::AdvantageScaling::kGroup;
+  rl::SimilarityRewardConfig similar;
+  std::unique_ptr<CheckpointStore> store;
+  std::unique_ptr<InteractionLog> log;
+  std::int64_t session = 1;
+
+  // --- the deciding copy: guarded by serving_mutex (decisions, publish, RNG)
+  std::mutex serving_mutex;
+  std::vector<model::RelativeProjections> projections;
+  at::Generator gen;
+  std::int64_t published_step = 0;
+
+  // --- the trainer: guarded by train_mutex (updates, checkpoints)
+  std::mutex train_mutex;
+  std::unique_ptr<torch::optim::AdamW> optimizer;
+  std::int64_t optimizer_step = 0;
+  std::int64_t checkpoint_number = 0;
+  std::vector<std::string> applied;  // keys of applied turns (all sessions)
+
+  // --- dialogue state and the update queue: guarded by m
+  mutable std::mutex m;
+  std::condition_variable idle_cv;
+  std::condition_variable work_cv;
+  std::deque<Turn> buffer;                      // answered, not applied yet
+  std::unordered_map<std::string, Turn> pending;// id -> decided, not answered (this session)
+  std::deque<std::pair<std::int64_t, std::string>> pending_order;  // (seq, id)
+  std::unordered_set<std::string> seen_ids, expired_ids, answered_ids;
+  std::int64_t next_seq = 0, assigned = 0;
+  Counts session_counts, all_counts;
+  std::int64_t policy_step = 0, applied_turns = 0;
+  double last_kl = 0;
+  std::vector<Turn> job;
+  bool running = false, stopping = false, finished = false;
+  std::thread worker;
+  std::function<void(const UpdateReport&)> callback;
+
+  explicit Impl(const OnlineOptions& o);
+  ~Impl();
+
+  void open_state();
+  void open_log_and_rebuild(const detail::LearnerState* learner);
+  at::Tensor frozen_hidden(const std::string& text, bool* truncated);
+  Decision decide(const std::string& human, const std::optional<std::string>& robot, const std::string& id);
+  FeedbackResult feedback(const std::string& id, bool approved);
+  void maybe_start_locked(std::unique_lock<std::mutex>& lock);
+  void worker_loop();
+  UpdateReport run_update(std::vector<Turn> batch);
+  void write_checkpoint_locked();  // train_mutex held
+  void wait_idle();
+  void log_record(const json& j) {
+    if (log) log->append(j);
+  }
+};
+
+namespace {
+policy::LoadedPolicy load_checked(const OnlineOptions& o) {
+  check_options(o);
+  set_num_threads(o.num_threads);
+  check_device(o.device);
+  return policy::load_policy(o.policy_dir, o.device);
+}
+}  // namespace
+
+EmotionManager::Impl::Impl(const OnlineOptions& o) : options(o), loaded(load_checked(o)) {
+  sampler.group_size = options.group_size;
+  sampler.temperature = options.temperature;
+  sampler.display = parse_display(options.display);
+  loss.clip_epsilon = options.clip_epsilon;
+  loss.kl_coef = options.kl_coef;
+  scaling = parse_scaling(options.scale_rewards);
+
+  report.fingerprint = loaded.fingerprint;
+  for (std::size_t k = 0; k < loaded.labels.size(); ++k) label_names.push_back(loaded.labels.display(k));
+  similar = options.reward_config.empty() ? rl::SimilarityRewardConfig::paper_default(loaded.labels)
+                                          : rl::SimilarityRewardConfig::load(options.reward_config, loaded.labels);
+  gen = at::make_generator<at::CPUGeneratorImpl>(options.seed);
+  if (!options.state_dir.empty() && (!options.no_update || fs::is_directory(options.state_dir)))
+    store = std::make_unique<CheckpointStore>(options.state_dir);
+  open_state();
+}
+
+EmotionManager::Impl::~Impl() {
+  {
+    std::lock_guard<std::mutex> lock(m);
+    stopping = true;
+  }
+  work_cv.notify_all();
+  if (worker.joinable()) worker.join();
+}
+
+void EmotionManager::Impl::open_state() {
+  auto& serving = *loaded.policy;
+  const auto num_layers = serving.config().num_hidden_layers;
+
+  // Fresh adapter options (used for a new state without init adapters).
+  policy::AdapterOptions fresh;
+  fresh.lora = nn::LoraOptions(options.lora_rank).alpha(options.lora_alpha);
+  fresh.top_layers = options.top_layers;
+
+  std::optional<LoadedState> state;
+  if (store) {
+    // A state made for another policy is refused outright (not a reason to fall back).
+    for (const auto& c : store->candidates()) {
+      const auto path = (fs::path(c.path) / "learner.json").string();
+      std::string text;
+      try {
+        text = io::read_text_file(path);
+      } catch (const std::exception&) {
+        continue;
+      }
+      detail::LearnerState s;
+      try {
+        s = detail::LearnerState::parse(text, path);
+      } catch (const std::exception&) {
+        continue;
+      }
+      if (s.fingerprint != loaded.fingerprint)
+        throw std::runtime_error("state " + options.state_dir + " was made for another policy (fingerprint " +
+                                 s.fingerprint + ", " + options.policy_dir + " has " + loaded.fingerprint +
+                                 "); use a new --state directory");
+      break;
+    }
+    auto attempt = load_newest<LoadedState>(*store, [&](const CheckpointStore::Entry& e) {
+      LoadedState ls;
+      ls.dir = e.path;
+      const auto path = (fs::path(e.path) / "learner.json").string();
+      ls.learner = detail::LearnerState::parse(io::read_text_file(path), path);
+      ls.adapters = policy::load_adapters(serving, (fs::path(e.path) / "adapters").string(), loaded.fingerprint);
+      try {
+        ls.moments = detail::read_optimizer((fs::path(e.path) / "optimizer.safetensors").string(), policy::adapter_state(serving));
+        detail::hex_to_bytes(ls.learner.rng_hex, path);
+      } catch (...) {
+        policy::remove_adapters(serving);
+        throw;
+      }
+      return ls;
+    });
+    for (const auto& f : attempt.failures) report.notes.push_back("damaged checkpoint skipped: " + f);
+    if (!attempt.value && !store->candidates().empty())
+      throw std::runtime_error("state " + options.state_dir + ": no checkpoint could be loaded (" +
+                               (attempt.failures.empty() ? std::string("none found") : attempt.failures.back()) + ")");
+    state = std::move(attempt.value);
+  }
+
+  if (state) {
+    adapter_options = state->adapters;
+    report.checkpoint = state->learner.checkpoint;
+    const auto expected = state->learner.options;
+    const auto actual = state_options(options, adapter_options, num_layers);
+    if (expected.contains("group_size") && expected.at("group_size") != actual.at("group_size"))
+      throw std::runtime_error("state " + options.state_dir + " was trained with group size " +
+                               expected.at("group_size").dump() + ", not " + actual.at("group_size").dump());
+    if (!options.init_adapters.empty()) {
+      const auto init = policy::read_adapter_config(options.init_adapters);
+      const auto init_opts = state_options(options, init, num_layers);
+      if (init.fingerprint != "" && init.fingerprint != loaded.fingerprint)
+        throw std::runtime_error(options.init_adapters + ": adapters made for another policy (fingerprint " +
+                                 init.fingerprint + ", the policy has " + loaded.fingerprint + ")");
+      for (const char* k : {"lora_rank", "lora_alpha", "layers", "targets", "head"})
+        if (init_opts.at(k) != actual.at(k))
+          throw std::runtime_error("--init-adapters " + options.init_adapters + " differs from the state's adapters (" +
+                                   k + " " + init_opts.at(k).dump() + " vs " + actual.at(k).dump() + ")");
+      report.notes.push_back("the state's adapters are used; " + options.init_adapters + " was only checked against them");
+    }
+  } else if (!options.init_adapters.empty()) {
+    adapter_options = policy::load_adapters(serving, options.init_adapters, loaded.fingerprint);
+  } else {
+    adapter_options = fresh;
+    policy::inject_adapters(serving, adapter_options);
+  }
+  first = policy::first_adapted_layer(serving);
+  serving.eval();
+  serving.set_adapters_enabled(true);
+
+  // The trainer: same base tensors, its own adapters (a copy of the serving ones) and optimizer.
+  trainer = policy::EmotionPolicy(serving.config(), serving.num_classes(), serving.head_dropout());
+  share_base_weights(*trainer, serving);
+  policy::inject_adapters(*trainer, adapter_options);
+  {
+    at::NoGradGuard no_grad;
+    auto src = policy::adapter_state(serving);
+    for (auto& [key, t] : policy::adapter_state(*trainer)) t.copy_(src.at(key));
+  }
+  trainer->to(serving.classifier->weight.device());
+  trainer->eval();  // dropout off: the ratios of an update are not noise
+  optimizer = std::make_unique<torch::optim::AdamW>(
+      policy::adapter_parameters(*trainer),
+      torch::optim::AdamWOptions(options.learning_rate).weight_decay(options.weight_decay));
+  projections = serving.deberta->encoder->relative_projections();
+
+  if (state) {
+    const auto& s = state->learner;
+    optimizer_step = s.optimizer_step;
+    detail::apply_optimizer(*optimizer, policy::adapter_state(*trainer), state->moments, s.optimizer_step);
+    gen.set_state(detail::hex_to_bytes(s.rng_hex, state->dir));
+    policy_step = published_step = s.policy_step;
+    applied = s.applied;
+    applied_turns = static_cast<std::int64_t>(applied.size());
+    next_seq = s.next_seq;
+    last_kl = s.last_kl;
+    checkpoint_number = std::max(s.checkpoint, store->current());
+    session = s.session + 1;
+  } else if (store) {
+    checkpoint_number = store->current();
+  }
+  open_log_and_rebuild(state ? &state->learner : nullptr);
+  report.session = session;
+}
+
+at::Tensor EmotionManager::Impl::frozen_hidden(const std::string& text, bool* truncated) {
+  const auto ids = loaded.tokenizer.encode(text);
+  if (truncated != nullptr)
+    *truncated = static_cast<std::int64_t>(loaded.tokenizer.token_ids(text).size()) + 2 > loaded.tokenizer.options().max_length;
+  const auto device = loaded.policy->classifier->weight.device();
+  auto input = at::tensor(ids, at::kLong).unsqueeze(0).to(device);
+  auto mask = at::ones_like(input);
+  at::NoGradGuard no_grad;
+  return loaded.policy->hidden_below(input, mask, first, projections)[0];
+}
+
+void EmotionManager::Impl::open_log_and_rebuild(const detail::LearnerState* learner) {
+  std::string path = options.log_path;
+  if (path.empty() && !options.no_update) path = (fs::path(options.state_dir) / "log.jsonl").string();
+  if (path.empty()) return;
+  log = std::make_unique<InteractionLog>(path);
+  if (log->repaired_bytes() > 0)
+    report.notes.push_back(path + ": cut off a torn last line (" + std::to_string(log->repaired_bytes()) + " bytes)");
+
+  // What the log knows: every session's counts, the answered turns, and the turns already consumed.
+  const std::unordered_set<std::string> applied_set(applied.begin(), applied.end());
+  std::unordered_set<std::string> discarded;
+  std::map<std::string, json> turns;       // key -> turn record
+  std::vector<std::pair<std::string, bool>> answers;  // key, approved (log order)
+  std::int64_t max_session = learner != nullptr ? learner->session : 0;
+  std::int64_t max_seq = -1;
+  for (const auto& r : log->existing_records()) {
+    const auto type = r.value("type", "");
+    const auto s = r.value("session", std::int64_t{0});
+    max_session = std::max(max_session, s);
+    if (type == "turn") {
+      all_counts.turns++;
+      max_seq = std::max(max_seq, r.value("seq", std::int64_t{-1}));
+      turns[turn_key(s, r.value("id", ""))] = r;
+    } else if (type == "feedback") {
+      all_counts.answered++;
+      if (r.value("approved", false)) all_counts.approved++;
+      answers.emplace_back(turn_key(s, r.value("id", "")), r.value("approved", false));
+    } else if (type == "update" && r.value("discarded", false)) {
+      for (const auto& k : r.value("turn_keys", std::vector<std::string>{})) discarded.insert(k);
+    }
+  }
+  session = std::max(session, max_session + 1);
+  next_seq = std::max(next_seq, max_seq + 1);
+  if (options.no_update) return;
+
+  // Answered turns that no loaded checkpoint applied go back into the buffer.
+  for (const auto& [key, approved] : answers) {
+    if (applied_set.count(key) || discarded.count(key)) continue;
+    auto it = turns.find(key);
+    if (it == turns.end()) continue;
+    const auto& r = it->second;
+    try {
+      Turn t;
+      t.id = r.at("id").get<std::string>();
+      t.session = r.at("session").get<std::int64_t>();
+      t.key = key;
+      t.seq = r.value("seq", std::int64_t{0});
+      t.candidates = r.at("candidate_ids").get<std::vector<std::int64_t>>();
+      t.shown = r.at("shown").get<int>();
+      const auto logp = r.at("logp").get<std::vector<double>>();
+      if (static_cast<std::int64_t>(logp.size()) != loaded.policy->num_classes() ||
+          static_cast<std::int64_t>(t.candidates.size()) != options.group_size)
+        throw std::runtime_error("its candidates or probabilities do not fit this policy");
+      t.logp_old = at::tensor(logp, at::kDouble).to(at::kFloat);
+      t.approved = approved;
+      t.hidden = frozen_hidden(r.at("text").get<std::string>(), nullptr);
+      buffer.push_back(std::move(t));
+    } catch (const std::exception& e) {
+      report.notes.push_back("answered turn " + key + " could not be rebuilt from the log: " + e.what());
+    }
+  }
+  report.rebuilt_turns = buffer.size();
+  if (!buffer.empty())
+    report.notes.push_back(std::to_string(buffer.size()) + " answered turn(s) not applied by the checkpoint were put back into the buffer");
+}
+
+Decision EmotionManager::Impl::decide(const std::string& human, const std::optional<std::string>& robot,
+                                      const std::string& given_id) {
+  const auto t0 = Clock::now();
+  if (trim(human).empty()) throw OnlineError("empty_utterance", "the human utterance is empty");
+  std::string id = given_id;
+  {
+    std::lock_guard<std::mutex> lock(m);
+    if (finished) throw OnlineError("bad_request", "the session is finished");
+    if (id.empty()) {
+      do id = "s" + std::to_string(session) + "-t" + std::to_string(++assigned);
+      while (seen_ids.count(id));
+    } else if (seen_ids.count(id)) {
+      throw OnlineError("duplicate_id", "turn id '" + id + "' was already used in this session");
+    }
+  }
+  const std::string text = robot ? "HUMAN: " + human + " ROBOT: " + *robot : "HUMAN: " + human + " ROBOT:";
+  bool truncated = false;
+  Turn turn;
+  turn.id = id;
+  turn.session = session;
+  turn.key = turn_key(session, id);
+  std::int64_t step = 0;
+  rl::GroupSample sample;
+  at::Tensor probs;
+  {
+    std::vector<model::RelativeProjections> proj;
+    {
+      std::lock_guard<std::mutex> lock(serving_mutex);
+      proj = projections;
+    }
+    const auto ids = loaded.tokenizer.encode(text);
+    truncated = static_cast<std::int64_t>(loaded.tokenizer.token_ids(text).size()) + 2 > loaded.tokenizer.options().max_length;
+    const auto device = loaded.policy->classifier->weight.device();
+    auto input = at::tensor(ids, at::kLong).unsqueeze(0).to(device);
+    auto mask = at::ones_like(input);
+    at::NoGradGuard no_grad;
+    auto hidden = loaded.policy->hidden_below(input, mask, first, proj);  // frozen: no lock needed
+    std::lock_guard<std::mutex> lock(serving_mutex);
+    auto logits = loaded.policy->logits_from(hidden, mask, first, projections);
+    sample = rl::sample_groups(logits, sampler, gen);
+    step = published_step;
+    turn.hidden = hidden[0];
+  }
+  turn.logp_old = sample.log_probs[0].to(at::kCPU).to(at::kFloat);
+  probs = turn.logp_old.exp();
+  const auto cand = sample.candidates[0].to(at::kCPU);
+  for (std::int64_t g = 0; g < cand.size(0); ++g) turn.candidates.push_back(cand[g].item<std::int64_t>());
+  turn.shown = static_cast<int>(sample.displayed[0].item<std::int64_t>());
+
+  Decision d;
+  d.id = id;
+  d.emotion_index = static_cast<int>(turn.candidates[static_cast<std::size_t>(turn.shown)]);
+  d.emotion = label_names[static_cast<std::size_t>(d.emotion_index)];
+  for (auto c : turn.candidates) {
+    d.candidate_ids.push_back(static_cast<int>(c));
+    d.candidates.push_back(label_names[static_cast<std::size_t>(c)]);
+  }
+  d.shown = turn.shown;
+  d.labels = label_names;
+  for (std::int64_t k = 0; k < probs.size(0); ++k) d.probs.push_back(probs[k].item<double>());
+  d.policy_step = step;
+  d.truncated = truncated;
+
+  std::vector<double> logp;
+  for (std::int64_t k = 0; k < turn.logp_old.size(0); ++k) logp.push_back(turn.logp_old[k].item<double>());
+  {
+    std::lock_guard<std::mutex> lock(m);
+    turn.seq = next_seq++;
+    seen_ids.insert(id);
+    session_counts.turns++;
+    all_counts.turns++;
+    // Turns older than the feedback window lose their cached data.
+    while (!pending_order.empty() && pending_order.front().first <= turn.seq - options.feedback_window) {
+      const auto old = pending_order.front().second;
+      pending_order.pop_front();
+      if (pending.erase(old) > 0) expired_ids.insert(old);
+    }
+    pending_order.emplace_back(turn.seq, id);
+    d.latency_ms = ms_since(t0);
+    log_record({{"type", "turn"}, {"session", session}, {"id", id}, {"seq", turn.seq}, {"human", human},
+                {"robot", robot ? json(*robot) : json(nullptr)}, {"text", text}, {"candidates", d.candidates},
+                {"candidate_ids", d.candidate_ids}, {"shown", d.shown}, {"emotion", d.emotion}, {"logp", logp},
+                {"policy_step", step}, {"truncated", truncated}, {"latency_ms", d.latency_ms}});
+    pending.emplace(id, std::move(turn));
+  }
+  return d;
+}
+
+FeedbackResult EmotionManager::Impl::feedback(const std::string& id, bool approved) {
+  std::unique_lock<std::mutex> lock(m);
+  if (finished) throw OnlineError("bad_request", "the session is finished");
+  auto it = pending.find(id);
+  if (it == pending.end()) {
+    if (answered_ids.count(id)) throw OnlineError("already_answered", "turn '" + id + "' already has its answer");
+    if (expired_ids.count(id))
+      throw OnlineError("expired", "turn '" + id + "' is older than the feedback window (" +
+                                       std::to_string(options.feedback_window) + " turns); its data was dropped");
+    throw OnlineError("unknown_turn", "no turn '" + id + "' in this session");
+  }
+  // Everything that can fail comes before the turn leaves `pending`.
+  const auto& waiting = it->second;
+  const auto G = static_cast<std::int64_t>(waiting.candidates.size());
+  const auto shown = waiting.candidates[static_cast<std::size_t>(waiting.shown)];
+  auto cands = at::tensor(waiting.candidates, at::kLong).view({1, G});
+  auto rewards = rl::similarity_rewards(cands, at::tensor(std::vector<std::int64_t>{shown}, at::kLong),
+                                        at::full({1}, approved, at::kBool), similar)[0];
+  FeedbackResult r;
+  r.id = id;
+  r.approved = approved;
+  for (std::int64_t g = 0; g < G; ++g) r.rewards.push_back(rewards[g].item<double>());
+  Turn turn = std::move(it->second);
+  pending.erase(it);
+  answered_ids.insert(id);
+  turn.approved = approved;
+  session_counts.answered++;
+  all_counts.answered++;
+  if (approved) {
+    session_counts.approved++;
+    all_counts.approved++;
+  }
+  log_record({{"type", "feedback"}, {"session", turn.session}, {"id", id}, {"approved", approved},
+              {"emotion", label_names[static_cast<std::size_t>(turn.candidates[static_cast<std::size_t>(turn.shown)])]},
+              {"rewards", r.rewards}});
+  if (options.no_update) return r;
+
+  buffer.push_back(std::move(turn));
+  const bool ready = !running && buffer.size() >= static_cast<std::size_t>(options.batch_turns);
+  if (options.sync_updates) {
+    while (buffer.size() >= static_cast<std::size_t>(options.batch_turns)) {
+      std::vector<Turn> batch(std::make_move_iterator(buffer.begin()),
+                              std::make_move_iterator(buffer.begin() + options.batch_turns));
+      buffer.erase(buffer.begin(), buffer.begin() + options.batch_turns);
+      running = true;
+      r.update_started = true;
+      auto cb = callback;
+      lock.unlock();
+      auto rep = run_update(std::move(batch));
+      if (cb) cb(rep);
+      lock.lock();
+      running = false;
+    }
+  } else if (ready) {
+    maybe_start_locked(lock);
+    r.update_started = true;
+  }
+  r.buffered = buffer.size();
+  return r;
+}
+
+void EmotionManager::Impl::maybe_start_locked(std::unique_lock<std::mutex>& /*lock*/) {
+  if (running || stopping || buffer.size() < static_cast<std::size_t>(options.batch_turns)) return;
+  job.assign(std::make_move_iterator(buffer.begin()), std::make_move_iterator(buffer.begin() + options.batch_turns));
+  buffer.erase(buffer.begin(), buffer.begin() + options.batch_turns);
+  running = true;
+  if (!worker.joinable()) worker = std::thread([this] { worker_loop(); });
+  work_cv.notify_all();
+}
+
+void EmotionManager::Impl::worker_loop() {
+  std::unique_lock<std::mutex> lock(m);
+  for (;;) {
+    work_cv.wait(lock, [&] { return stopping || !job.empty(); });
+    if (job.empty()) return;  // stopping
+    auto batch = std::move(job);
+    job.clear();
+    lock.unlock();
+    UpdateReport rep;
+    try {
+      rep = run_update(std::move(batch));
+    } catch (const std::exception& e) {
+      rep.discarded = true;
+      rep.error = std::string("update failed: ") + e.what();
+    }
+    lock.lock();
+    auto cb = callback;
+    lock.unlock();
+    if (cb) cb(rep);
+    lock.lock();
+    running = false;
+    maybe_start_locked(lock);  // a full batch may have accumulated meanwhile
+    idle_cv.notify_all();
+  }
+}
+
+UpdateReport EmotionManager::Impl::run_update(std::vector<Turn> batch) {
+  const auto t0 = Clock::now();
+  std::lock_guard<std::mutex> train_lock(train_mutex);
+  detail::slow_update_hook();
+  auto& policy = *trainer;
+  const auto device = policy.classifier->weight.device();
+  const auto B = static_cast<std::int64_t>(batch.size());
+  std::int64_t L = 0;
+  for (const auto& t : batch) L = std::max(L, t.hidden.size(0));
+  const auto H = batch.front().hidden.size(1);
+  auto hidden = at::zeros({B, L, H}, batch.front().hidden.options());
+  auto mask = at::zeros({B, L}, at::TensorOptions().dtype(at::kLong).device(device));
+  std::vector<at::Tensor> logp_old_rows;
+  std::vector<std::int64_t> cand_flat, shown_class;
+  std::vector<std::uint8_t> approved;
+  std::vector<std::string> keys;
+  for (std::int64_t b = 0; b < B; ++b) {
+    const auto& t = batch[static_cast<std::size_t>(b)];
+    hidden[b].slice(0, 0, t.hidden.size(0)).copy_(t.hidden);
+    mask[b].slice(0, 0, t.hidden.size(0)).fill_(1);
+    logp_old_rows.push_back(t.logp_old.to(device));
+    cand_flat.insert(cand_flat.end(), t.candidates.begin(), t.candidates.end());
+    shown_class.push_back(t.candidates[static_cast<std::size_t>(t.shown)]);
+    approved.push_back(t.approved ? 1 : 0);
+    keys.push_back(t.key);
+  }
+  const auto G = static_cast<std::int64_t>(batch.front().candidates.size());
+  auto candidates = at::tensor(cand_flat, at::kLong).view({B, G}).to(device);
+  auto logp_old_all = at::stack(logp_old_rows);
+  auto logp_old = logp_old_all.gather(1, candidates);
+  auto rewards = rl::similarity_rewards(candidates, at::tensor(shown_class, at::kLong).to(device),
+                                        at::tensor(approved, at::kByte).to(device).to(at::kBool), similar);
+  auto adv = rl::group_advantages(rewards, scaling);
+  at::Tensor logp_ref;
+  {
+    at::NoGradGuard no_grad;
+    policy::AdaptersOff reference(policy);
+    logp_ref = at::log_softmax(policy.logits_from(hidden, mask, first) / sampler.temperature, -1);
+  }
+
+  UpdateReport rep;
+  rep.batch = B;
+  rep.reward_mean = rewards.mean().item<double>();
+  rep.zero_std_frac = static_cast<double>(adv.zero_std_groups) / static_cast<double>(B);
+  auto named = policy::adapter_state(policy);
+  const auto params = policy::adapter_parameters(policy);
+  std::map<std::string, at::Tensor> before;
+  for (auto& [k, t] : named) before[k] = t.detach().clone();
+  const auto opt_before = detail::snapshot_optimizer(*optimizer, named);
+  auto rollback = [&](const std::string& why) {
+    at::NoGradGuard no_grad;
+    for (auto& [k, t] : named) t.copy_(before.at(k));
+    detail::restore_optimizer(*optimizer, named, opt_before);
+    rep.discarded = true;
+    rep.error = why;
+  };
+
+  for (int epoch = 0; epoch < options.update_epochs && !rep.discarded; ++epoch) {
+    auto logp = at::log_softmax(policy.logits_from(hidden, mask, first) / sampler.temperature, -1);
+    auto terms = rl::grpo_loss(logp, logp_old, candidates, adv.values, logp_ref, loss);
+    optimizer->zero_grad();
+    const double loss_value = terms.loss.item<double>();
+    if (!std::isfinite(loss_value)) {
+      rollback("the loss is not finite (" + std::to_string(loss_value) + ")");
+      break;
+    }
+    terms.loss.backward();
+    const double norm = torch::nn::utils::clip_grad_norm_(params, options.max_grad_norm > 0 ? options.max_grad_norm : 1e30);
+    if (!std::isfinite(norm)) {
+      rollback("a gradient is not finite");
+      break;
+    }
+    optimizer->step();
+    rep.loss = loss_value;
+    rep.kl = terms.kl.item<double>();
+    rep.kl_max = terms.kl_max;
+    rep.clip_frac = terms.clip_fraction;
+    rep.entropy = terms.entropy;
+    rep.grad_norm = norm;
+    detail::fault_point("update");
+  }
+  if (!rep.discarded) {
+    at::NoGradGuard no_grad;
+    for (auto& [k, t] : named)
+      if (!at::isfinite(t).all().item<bool>()) {
+        rollback("an adapter weight became non-finite");
+        break;
+      }
+  }
+
+  if (rep.discarded) {
+    std::lock_guard<std::mutex> lock(m);
+    rep.step = policy_step;
+    rep.turns = applied_turns;
+    rep.ms = ms_since(t0);
+    log_record({{"type", "update"}, {"session", session}, {"discarded", true}, {"reason", rep.error},
+                {"step", rep.step}, {"turn_keys", keys}, {"ms", rep.ms}});
+    return rep;
+  }
+  optimizer_step += options.update_epochs;
+
+  // Publish: the new relative projections come from the trainer (same values), then one short
+  // locked copy into the deciding policy.
+  auto new_proj = policy.deberta->encoder->relative_projections();
+  {
+    at::NoGradGuard no_grad;
+    std::lock_guard<std::mutex> lock(serving_mutex);
+    auto serving_state = policy::adapter_state(*loaded.policy);
+    for (auto& [k, t] : named) serving_state.at(k).copy_(t);
+    projections = std::move(new_proj);
+    ++published_step;
+  }
+  {
+    std::lock_guard<std::mutex> lock(m);
+    ++policy_step;
+    applied_turns += B;
+    last_kl = rep.kl;
+    rep.step = policy_step;
+    rep.turns = applied_turns;
+  }
+  applied.insert(applied.end(), keys.begin(), keys.end());
+  try {
+    write_checkpoint_locked();
+  } catch (const std::exception& e) {
+    rep.error = std::string("checkpoint failed: ") + e.what();
+  }
+  rep.ms = ms_since(t0);
+  log_record({{"type", "update"}, {"session", session}, {"step", rep.step}, {"turns", rep.turns}, {"batch", rep.batch},
+              {"turn_keys", keys}, {"loss", rep.loss}, {"kl", rep.kl}, {"kl_max", rep.kl_max}, {"clip_frac", rep.clip_frac},
+              {"entropy", rep.entropy}, {"zero_std_frac", rep.zero_std_frac}, {"grad_norm", rep.grad_norm},
+              {"reward_mean", rep.reward_mean}, {"ms", rep.ms}, {"checkpoint_error", rep.error}});
+  return rep;
+}
+
+void EmotionManager::Impl::write_checkpoint_locked() {
+  if (!store || options.no_update) return;
+  detail::LearnerState s;
+  s.fingerprint = loaded.fingerprint;
+  s.policy_dir = options.policy_dir;
+  s.session = session;
+  s.checkpoint = ++checkpoint_number;
+  s.optimizer_step = optimizer_step;
+  s.applied = applied;
+  s.options = state_options(options, adapter_options, loaded.policy->config().num_hidden_layers);
+  {
+    std::lock_guard<std::mutex> lock(serving_mutex);
+    s.rng_hex = detail::bytes_to_hex(gen.get_state());
+  }
+  {
+    std::lock_guard<std::mutex> lock(m);
+    s.policy_step = policy_step;
+    s.next_seq = next_seq;
+    s.last_kl = last_kl;
+  }
+  const auto dir = fs::path(store->begin(s.checkpoint));
+  policy::save_adapters(*trainer, adapter_options, (dir / "adapters").string(), options.policy_dir, loaded.fingerprint);
+  detail::fault_point("checkpoint-files");
+  detail::save_optimizer((dir / "optimizer.safetensors").string(), *optimizer, policy::adapter_state(*trainer));
+  io::write_file_atomic((dir / "learner.json").string(), s.to_json());
+  detail::fault_point("before-current");
+  store->commit(s.checkpoint);
+  detail::fault_point("after-current");
+}
+
+void EmotionManager::Impl::wait_idle() {
+  std::unique_lock<std::mutex> lock(m);
+  idle_cv.wait(lock, [&] { return !running; });
+}
+
+// -------------------------------------------------------------------------------------------------
+
+EmotionManager::EmotionManager(const OnlineOptions& options) : impl_(std::make_unique<Impl>(options)) {
+  impl_->log_record({{"type", "session"}, {"session", impl_->session}, {"policy", options.policy_dir},
+                     {"fingerprint", impl_->loaded.fingerprint}, {"checkpoint", impl_->report.checkpoint},
+                     {"policy_step", impl_->policy_step}, {"rebuilt_turns", impl_->report.rebuilt_turns},
+                     {"no_update", options.no_update}});
+}
+
+EmotionManager::~EmotionManager() {
+  try {
+    finish();
+  } catch (...) {
+  }
+}
+
+const OpenReport& EmotionManager::open_report() const { return impl_->report; }
+const OnlineOptions& EmotionManager::options() const { return impl_->options; }
+const std::vector<std::string>& EmotionManager::labels() const { return impl_->label_names; }
+
+Decision EmotionManager::decide(const std::string& human, const std::optional<std::string>& robot, const std::string& id) {
+  return impl_->decide(human, robot, id);
+}
+
+FeedbackResult EmotionManager::feedback(const std::string& id, bool approved) { return impl_->feedback(id, approved); }
+
+void EmotionManager::save() {
+  if (impl_->options.no_update || !impl_->store) return;
+  impl_->wait_idle();
+  std::lock_guard<std::mutex> lock(impl_->train_mutex);
+  impl_->write_checkpoint_locked();
+}
+
+std::string EmotionManager::export_policy(const std::string& out_dir, bool merge) {
+  auto& impl = *impl_;
+  std::lock_guard<std::mutex> lock(impl.serving_mutex);
+  auto& s = *impl.loaded.policy;
+  policy::EmotionPolicy copy(s.config(), s.num_classes(), s.head_dropout());
+  {
+    at::NoGradGuard no_grad;
+    auto src = s.named_parameters(true);
+    for (auto& item : copy->named_parameters(true)) item.value().copy_(src[item.key()]);
+    auto src_buffers = s.named_buffers(true);
+    for (auto& item : copy->named_buffers(true))
+      if (const auto* b = src_buffers.find(item.key())) item.value().copy_(*b);
+    if (merge) {
+      std::map<std::string, nn::LoraLinear> targets;
+      for (auto& [name, lin] : copy->lora_layers()) targets.emplace(name, lin);
+      for (auto& [name, lin] : s.lora_layers())
+        if (name != "trainable_classifier" && lin->has_adapter()) targets.at(name)->weight.add_(lin->delta_weight());
+      if (s.trainable_classifier) {
+        copy->classifier->weight.copy_(s.trainable_classifier->weight);
+        copy->classifier->bias.copy_(s.trainable_classifier->bias);
+      }
+    }
+  }
+  const auto spm = (fs::path(impl.loaded.dir) / "spm.model").string();
+  const auto fingerprint = policy::save_policy(*copy, spm, impl.loaded.labels, impl.loaded.max_length, out_dir);
+  if (!merge)
+    policy::save_adapters(s, impl.adapter_options, (fs::path(out_dir) / "adapters").string(), out_dir, fingerprint);
+  return fingerprint;
+}
+
+std::string state_policy_dir(const std::string& state_dir) {
+  if (!fs::is_directory(state_dir)) throw std::runtime_error("state " + state_dir + " is not a directory");
+  CheckpointStore store(state_dir);
+  for (const auto& c : store.candidates()) {
+    const auto path = (fs::path(c.path) / "learner.json").string();
+    try {
+      return detail::LearnerState::parse(io::read_text_file(path), path).policy_dir;
+    } catch (const std::exception&) {
+    }
+  }
+  throw std::runtime_error("state " + state_dir + " holds no readable checkpoint");
+}
+
+Stats EmotionManager::stats() const {
+  std::lock_guard<std::mutex> lock(impl_->m);
+  Stats s;
+  s.session = impl_->session;
+  s.this_session = impl_->session_counts;
+  s.all_sessions = impl_->all_counts;
+  s.updates = impl_->policy_step;
+  s.applied_turns = impl_->applied_turns;
+  s.buffered = impl_->buffer.size();
+  s.pending = impl_->pending.size();
+  s.last_kl = impl_->last_kl;
+  s.update_running = impl_->running;
+  return s;
+}
+
+void EmotionManager::on_update(std::function<void(const UpdateReport&)> callback) {
+  std::lock_guard<std::mutex> lock(impl_->m);
+  impl_->callback = std::move(callback);
+}
+
+Stats EmotionManager::finish() {
+  {
+    std::lock_guard<std::mutex> lock(impl_->m);
+    if (impl_->finished) {
+      Stats s;
+      s.session = impl_->session;
+      s.this_session = impl_->session_counts;
+      s.all_sessions = impl_->all_counts;
+      s.updates = impl_->policy_step;
+      s.applied_turns = impl_->applied_turns;
+      s.buffered = impl_->buffer.size();
+      s.last_kl = impl_->last_kl;
+      return s;
+    }
+  }
+  impl_->wait_idle();
+  {
+    std::lock_guard<std::mutex> lock(impl_->m);
+    impl_->stopping = true;
+  }
+  impl_->work_cv.notify_all();
+  if (impl_->worker.joinable()) impl_->worker.join();
+  save();
+  auto s = stats();
+  {
+    std::lock_guard<std::mutex> lock(impl_->m);
+    impl_->finished = true;
+  }
+  impl_->log_record({{"type", "end"}, {"session", s.session}, {"turns", s.this_session.turns},
+                     {"answered", s.this_session.answered}, {"approved", s.this_session.approved},
+                     {"updates", s.updates}, {"buffered", s.buffered}});
+  return s;
+}
+
+}  // namespace grpo::online

@@ -1,0 +1,31 @@
+#pragma once
+// Private test hooks of the online loop, driven by environment variables so that a test can
+// make a real `grpo online` process slow or kill it at a chosen point (see docs/online.md):
+//
+//     GRPO_TEST_KILL_AT=update|checkpoint-files|before-current|after-current   SIGKILL at that point
+//     GRPO_TEST_SLOW_UPDATE_MS=N                                               every update sleeps N ms
+
+#include <chrono>
+#include <csignal>
+#include <cstdlib>
+#include <cstring>
+#include <string>
+#include <thread>
+
+namespace grpo::online::detail {
+
+/// Kills the process (SIGKILL: no handler, no flush, no destructor) when GRPO_TEST_KILL_AT names `point`.
+inline void fault_point(const char* point) {
+  const char* at = std::getenv("GRPO_TEST_KILL_AT");
+  if (at != nullptr && std::strcmp(at, point) == 0) std::raise(SIGKILL);
+}
+
+/// Sleeps GRPO_TEST_SLOW_UPDATE_MS milliseconds (0 when unset or not a number).
+inline void slow_update_hook() {
+  const char* ms = std::getenv("GRPO_TEST_SLOW_UPDATE_MS");
+  if (ms == nullptr) return;
+  const long n = std::strtol(ms, nullptr, 10);
+  if (n > 0) std::this_thread::sleep_for(std::chrono::milliseconds(n));
+}
+
+}  // namespace grpo::online::detail

@@ -1,0 +1,186 @@
+#include "grpo/online/interaction_log.hpp"
+
+#include "io/file_util.hpp"
+
+#include <cctype>
+#include <cerrno>
+#include <cstring>
+#include <fcntl.h>
+#include <filesystem>
+#include <optional>
+#include <stdexcept>
+#include <string_view>
+#include <sys/stat.h>
+#include <unistd.h>
+
+namespace grpo::online {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+bool is_blank(std::string_view s) {
+  for (char c : s)
+    if (!std::isspace(static_cast<unsigned char>(c))) return false;
+  return true;
+}
+
+// Why `content` is not a record, or std::nullopt when it is one (then `out` holds it).
+std::optional<std::string> parse_record(std::string_view content, json& out) {
+  try {
+    out = json::parse(content);
+  } catch (const json::parse_error& e) {
+    std::string what = e.what();
+    // "[json.exception.parse_error.101] parse error at line 1, column 7: ..." -> from "column".
+    if (auto c = what.find("column"); c != std::string::npos) what = what.substr(c);
+    constexpr std::size_t kMax = 100;
+    if (what.size() > kMax) what = what.substr(0, kMax) + "...";
+    return what;
+  }
+  if (!out.is_object()) return std::string("got ") + (out.is_array() ? "an " : "a ") + out.type_name();
+  return std::nullopt;
+}
+
+struct Scan {
+  std::vector<json> records;
+  std::size_t keep = 0;  // bytes of the file that hold complete lines; the rest is a torn tail
+};
+
+// Splits a log into records. A bad line is only tolerated as the last non-blank line (a torn
+// write); a bad line followed by another non-blank line is damage and an error.
+Scan scan_log(std::string_view text, const std::string& path) {
+  Scan scan;
+  struct Bad {
+    std::size_t line;
+    std::string reason;
+  };
+  std::optional<Bad> bad;  // a complete line that did not parse, tolerated only when nothing follows
+  auto damage = [&](const Bad& b) {
+    return std::runtime_error(path + ":" + std::to_string(b.line) + ": not a JSON object (" + b.reason + ")");
+  };
+  std::size_t pos = 0, line = 0;
+  while (pos < text.size()) {
+    const std::size_t nl = text.find('\n', pos);
+    ++line;
+    if (nl == std::string_view::npos) {  // torn tail: cut, unless it shows that `bad` was not the last line
+      if (bad && !is_blank(text.substr(pos))) throw damage(*bad);
+      break;
+    }
+    const std::string_view content = text.substr(pos, nl - pos);
+    pos = nl + 1;
+    if (is_blank(content)) {
+      if (!bad) scan.keep = pos;
+      continue;
+    }
+    if (bad) throw damage(*bad);
+    json record;
+    if (auto reason = parse_record(content, record)) {
+      bad = Bad{line, *reason};
+      continue;
+    }
+    scan.records.push_back(std::move(record));
+    scan.keep = pos;
+  }
+  return scan;
+}
+
+std::string errno_text() { return std::strerror(errno); }
+
+// Makes the directory entry of a file that was just created durable.
+void sync_directory(const fs::path& dir) {
+  const int fd = ::open(dir.empty() ? "." : dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (fd < 0) return;  // best effort: the file itself is intact either way
+  (void)::fsync(fd);
+  ::close(fd);
+}
+
+}  // namespace
+
+InteractionLog::InteractionLog(const std::string& path) : path_(path) {
+  const fs::path p(path);
+  if (p.has_parent_path()) {
+    std::error_code ec;
+    fs::create_directories(p.parent_path(), ec);
+    if (ec) throw std::runtime_error("cannot create the directory of the log " + path + ": " + ec.message());
+  }
+  std::error_code ec;
+  const bool existed = fs::exists(p, ec);
+  fd_ = ::open(path.c_str(), O_RDWR | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
+  if (fd_ < 0) throw std::runtime_error("cannot open the log " + path + ": " + errno_text());
+  try {
+    struct stat st {};
+    if (::fstat(fd_, &st) != 0) throw std::runtime_error("cannot read the log " + path + ": " + errno_text());
+    if (!S_ISREG(st.st_mode)) throw std::runtime_error("cannot use the log " + path + ": not a regular file");
+    std::string text(static_cast<std::size_t>(st.st_size), '\0');
+    std::size_t got = 0;
+    while (got < text.size()) {
+      const ssize_t n = ::pread(fd_, text.data() + got, text.size() - got, static_cast<off_t>(got));
+      if (n < 0 && errno == EINTR) continue;
+      if (n < 0) throw std::runtime_error("cannot read the log " + path + ": " + errno_text());
+      if (n == 0) break;  // shrank while reading; scan what is there
+      got += static_cast<std::size_t>(n);
+    }
+    text.resize(got);
+    Scan scan = scan_log(text, path);
+    if (scan.keep < text.size()) {
+      if (::ftruncate(fd_, static_cast<off_t>(scan.keep)) != 0 || ::fsync(fd_) != 0)
+        throw std::runtime_error("cannot repair the torn last line of the log " + path + ": " + errno_text());
+      repaired_bytes_ = text.size() - scan.keep;
+    }
+    existing_ = std::move(scan.records);
+    if (!existed) sync_directory(p.parent_path());
+  } catch (...) {
+    ::close(fd_);
+    throw;
+  }
+}
+
+InteractionLog::~InteractionLog() {
+  if (fd_ >= 0) ::close(fd_);
+}
+
+void InteractionLog::set_sync(bool sync) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  sync_ = sync;
+}
+
+void InteractionLog::append(const json& record) {
+  if (!record.is_object())
+    throw std::invalid_argument("cannot append to the log " + path_ + ": a record must be a JSON object, got " +
+                                record.type_name());
+  // Without indent, dump() escapes every control character, so the record is exactly one line.
+  std::string line = record.dump(-1, ' ', false, json::error_handler_t::replace);
+  line.push_back('\n');
+
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (broken_)
+    throw std::runtime_error("cannot append to the log " + path_ + ": an earlier failed write left a partial line");
+  std::size_t written = 0;
+  while (written < line.size()) {
+    const ssize_t n = ::write(fd_, line.data() + written, line.size() - written);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) {
+      const std::string reason = n < 0 ? errno_text() : "nothing written";
+      if (written > 0) {  // cut the partial line off so that the next record starts a clean line
+        struct stat st {};
+        if (::fstat(fd_, &st) != 0 || ::ftruncate(fd_, st.st_size - static_cast<off_t>(written)) != 0)
+          broken_ = true;
+      }
+      throw std::runtime_error("cannot append to the log " + path_ + ": " + reason);
+    }
+    written += static_cast<std::size_t>(n);
+  }
+  if (sync_ && ::fsync(fd_) != 0) throw std::runtime_error("cannot sync the log " + path_ + ": " + errno_text());
+}
+
+std::vector<json> read_log(const std::string& path) {
+  std::error_code ec;
+  if (!fs::exists(path, ec)) {
+    if (ec) throw std::runtime_error("cannot read the log " + path + ": " + ec.message());
+    return {};
+  }
+  const std::string text = io::read_text_file(path);
+  return scan_log(text, path).records;
+}
+
+}  // namespace grpo::online

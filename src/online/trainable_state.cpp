@@ -1,0 +1,163 @@
+#include "online/trainable_state.hpp"
+
+#include "detail/shape_string.hpp"
+#include "grpo/io/tensor_io.hpp"
+
+#include <ATen/ATen.h>
+
+#include <stdexcept>
+
+namespace grpo::online::detail {
+namespace {
+
+using nlohmann::json;
+
+std::string state_key(const torch::Tensor& p) { return c10::guts::to_string(p.unsafeGetTensorImpl()); }
+
+torch::optim::AdamWParamState* param_state(torch::optim::AdamW& optimizer, const torch::Tensor& p) {
+  auto it = optimizer.state().find(state_key(p));
+  if (it == optimizer.state().end()) return nullptr;
+  return static_cast<torch::optim::AdamWParamState*>(it->second.get());
+}
+
+}  // namespace
+
+LearnerState LearnerState::parse(const std::string& text, const std::string& source) {
+  const json j = json::parse(text, nullptr, /*allow_exceptions=*/false);
+  if (j.is_discarded() || !j.is_object()) throw std::runtime_error(source + ": not a valid JSON object");
+  LearnerState s;
+  try {
+    s.format_version = j.at("format_version").get<int>();
+    if (s.format_version != 1)
+      throw std::runtime_error("format_version " + std::to_string(s.format_version) + " is not supported (expected 1)");
+    s.fingerprint = j.at("fingerprint").get<std::string>();
+    s.policy_dir = j.value("policy_dir", "");
+    s.session = j.at("session").get<std::int64_t>();
+    s.checkpoint = j.at("checkpoint").get<std::int64_t>();
+    s.policy_step = j.at("policy_step").get<std::int64_t>();
+    s.optimizer_step = j.at("optimizer_step").get<std::int64_t>();
+    s.next_seq = j.at("next_seq").get<std::int64_t>();
+    s.last_kl = j.value("last_kl", 0.0);
+    s.applied = j.at("applied").get<std::vector<std::string>>();
+    s.rng_hex = j.at("rng").get<std::string>();
+    s.options = j.value("options", json::object());
+  } catch (const json::exception& e) {
+    throw std::runtime_error(source + ": " + e.what());
+  }
+  return s;
+}
+
+std::string LearnerState::to_json() const {
+  json j;
+  j["format_version"] = format_version;
+  j["fingerprint"] = fingerprint;
+  j["policy_dir"] = policy_dir;
+  j["session"] = session;
+  j["checkpoint"] = checkpoint;
+  j["policy_step"] = policy_step;
+  j["optimizer_step"] = optimizer_step;
+  j["next_seq"] = next_seq;
+  j["last_kl"] = last_kl;
+  j["applied"] = applied;
+  j["rng"] = rng_hex;
+  j["options"] = options;
+  return j.dump(1) + "\n";
+}
+
+void save_optimizer(const std::string& path, torch::optim::AdamW& optimizer, const NamedParams& params) {
+  io::TensorMap out;
+  for (const auto& [key, p] : params) {
+    const auto* s = param_state(optimizer, p);
+    out[key + ".exp_avg"] = s != nullptr ? s->exp_avg() : at::zeros_like(p);
+    out[key + ".exp_avg_sq"] = s != nullptr ? s->exp_avg_sq() : at::zeros_like(p);
+  }
+  io::save_tensors(path, out);
+}
+
+std::map<std::string, torch::Tensor> read_optimizer(const std::string& path, const NamedParams& params) {
+  auto file = io::load_tensors(path, at::kFloat);
+  std::map<std::string, torch::Tensor> out;
+  for (const auto& [key, p] : params)
+    for (const char* suffix : {".exp_avg", ".exp_avg_sq"}) {
+      const auto name = key + suffix;
+      auto it = file.find(name);
+      if (it == file.end()) throw std::runtime_error(path + ": missing optimizer tensor '" + name + "'");
+      if (it->second.sizes() != p.sizes())
+        throw std::runtime_error(path + ": optimizer tensor '" + name + "' has shape " +
+                                 grpo::detail::shape_string(it->second.sizes()) + ", the adapter has " +
+                                 grpo::detail::shape_string(p.sizes()));
+      if (!at::isfinite(it->second).all().item<bool>())
+        throw std::runtime_error(path + ": optimizer tensor '" + name + "' is not finite");
+      out[name] = it->second;
+    }
+  for (const auto& [name, t] : file)
+    if (!out.count(name)) throw std::runtime_error(path + ": tensor '" + name + "' belongs to no adapter parameter");
+  return out;
+}
+
+void apply_optimizer(torch::optim::AdamW& optimizer, const NamedParams& params,
+                     const std::map<std::string, torch::Tensor>& moments, std::int64_t step) {
+  for (const auto& [key, p] : params) {
+    if (step <= 0) {
+      optimizer.state().erase(state_key(p));
+      continue;
+    }
+    auto s = std::make_unique<torch::optim::AdamWParamState>();
+    s->step(step);
+    s->exp_avg(moments.at(key + ".exp_avg").to(p.device()).clone());
+    s->exp_avg_sq(moments.at(key + ".exp_avg_sq").to(p.device()).clone());
+    optimizer.state()[state_key(p)] = std::move(s);
+  }
+}
+
+OptimizerSnapshot snapshot_optimizer(torch::optim::AdamW& optimizer, const NamedParams& params) {
+  OptimizerSnapshot snap;
+  for (const auto& [key, p] : params)
+    if (const auto* s = param_state(optimizer, p))
+      snap.entries[key] = {s->step(), {s->exp_avg().clone(), s->exp_avg_sq().clone()}};
+  return snap;
+}
+
+void restore_optimizer(torch::optim::AdamW& optimizer, const NamedParams& params, const OptimizerSnapshot& snapshot) {
+  for (const auto& [key, p] : params) {
+    auto it = snapshot.entries.find(key);
+    if (it == snapshot.entries.end()) {
+      optimizer.state().erase(state_key(p));
+      continue;
+    }
+    auto s = std::make_unique<torch::optim::AdamWParamState>();
+    s->step(it->second.first);
+    s->exp_avg(it->second.second.first.clone());
+    s->exp_avg_sq(it->second.second.second.clone());
+    optimizer.state()[state_key(p)] = std::move(s);
+  }
+}
+
+std::string bytes_to_hex(const torch::Tensor& bytes) {
+  static const char* digits = "0123456789abcdef";
+  auto b = bytes.contiguous().to(at::kByte);
+  const auto* p = b.data_ptr<std::uint8_t>();
+  std::string out;
+  out.reserve(static_cast<std::size_t>(b.numel()) * 2);
+  for (std::int64_t i = 0; i < b.numel(); ++i) {
+    out.push_back(digits[p[i] >> 4]);
+    out.push_back(digits[p[i] & 15]);
+  }
+  return out;
+}
+
+torch::Tensor hex_to_bytes(const std::string& hex, const std::string& source) {
+  if (hex.size() % 2 != 0) throw std::runtime_error(source + ": RNG state has an odd number of hex digits");
+  auto out = at::empty({static_cast<std::int64_t>(hex.size() / 2)}, at::kByte);
+  auto* p = out.data_ptr<std::uint8_t>();
+  auto nibble = [&](char c) -> int {
+    if (c >= '0' && c <= '9') return c - '0';
+    if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+    throw std::runtime_error(source + ": RNG state is not lower-case hex");
+  };
+  for (std::size_t i = 0; i < hex.size() / 2; ++i)
+    p[i] = static_cast<std::uint8_t>(nibble(hex[2 * i]) * 16 + nibble(hex[2 * i + 1]));
+  return out;
+}
+
+}  // namespace grpo::online::detail

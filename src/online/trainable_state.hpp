@@ -1,0 +1,59 @@
+#pragma once
+// Private: what an online checkpoint holds besides the adapters, and the optimizer's file.
+//
+//     CHECKPOINT/adapters/            the adapters and head copy in PEFT's layout (grpo/policy/adapters.hpp)
+//     CHECKPOINT/optimizer.safetensors AdamW's moments under the adapters' PEFT keys + ".exp_avg" / ".exp_avg_sq"
+//     CHECKPOINT/learner.json         counters, RNG state, the applied turns, the options that matter
+
+#include <torch/optim/adamw.h>
+
+#include <nlohmann/json.hpp>
+
+#include <map>
+#include <string>
+#include <vector>
+
+namespace grpo::online::detail {
+
+struct LearnerState {
+  int format_version = 1;
+  std::string fingerprint;            // of the SFT policy
+  std::string policy_dir;             // where it was loaded from (informational)
+  std::int64_t session = 0;           // the session that wrote the checkpoint
+  std::int64_t checkpoint = 0;        // this checkpoint's number
+  std::int64_t policy_step = 0;       // updates applied
+  std::int64_t optimizer_step = 0;    // AdamW steps (update_epochs per update)
+  std::int64_t next_seq = 0;          // turns decided so far, all sessions
+  double last_kl = 0;
+  std::vector<std::string> applied;   // keys "s<session>/<id>" of every turn an update applied
+  std::string rng_hex;                // the sampling generator's state
+  nlohmann::json options = nlohmann::json::object();
+
+  static LearnerState parse(const std::string& text, const std::string& source);
+  std::string to_json() const;
+};
+
+/// The adapter parameters under their PEFT keys (grpo::policy::adapter_state).
+using NamedParams = std::map<std::string, torch::Tensor>;
+
+/// Writes exp_avg / exp_avg_sq of every parameter (zeros for one the optimizer has not stepped yet).
+void save_optimizer(const std::string& path, torch::optim::AdamW& optimizer, const NamedParams& params);
+
+/// Reads an optimizer file strictly against `params` (every key, shape; nothing extra).
+std::map<std::string, torch::Tensor> read_optimizer(const std::string& path, const NamedParams& params);
+
+/// Installs moments read by read_optimizer with `step` as every parameter's step count.
+void apply_optimizer(torch::optim::AdamW& optimizer, const NamedParams& params,
+                     const std::map<std::string, torch::Tensor>& moments, std::int64_t step);
+
+/// Deep copy of an optimizer's per-parameter state, to roll back a discarded update.
+struct OptimizerSnapshot {
+  std::map<std::string, std::pair<std::int64_t, std::pair<torch::Tensor, torch::Tensor>>> entries;
+};
+OptimizerSnapshot snapshot_optimizer(torch::optim::AdamW& optimizer, const NamedParams& params);
+void restore_optimizer(torch::optim::AdamW& optimizer, const NamedParams& params, const OptimizerSnapshot& snapshot);
+
+std::string bytes_to_hex(const torch::Tensor& bytes);
+torch::Tensor hex_to_bytes(const std::string& hex, const std::string& source);
+
+}  // namespace grpo::online::detail
