@@ -49,3 +49,13 @@ if(TARGET grpo_cli)
             -P ${CMAKE_CURRENT_SOURCE_DIR}/cli/trained_model_test.cmake)
   set_tests_properties(cli_trained_model PROPERTIES FIXTURES_REQUIRED default_model TIMEOUT 600)
 endif()
+
+# The online loop on the shared trained model: in process (learning, concurrency, state) and through
+# the CLI (the JSONL protocol, fault injection with SIGKILL).
+if(TARGET grpo_cli)
+  grpo_add_test_binary(grpo_online_tests ${CMAKE_CURRENT_SOURCE_DIR}/online/*.cpp)
+  target_link_libraries(grpo_online_tests PRIVATE grpo)
+  set_tests_properties(grpo_online_tests PROPERTIES
+    FIXTURES_REQUIRED default_model TIMEOUT 900
+    ENVIRONMENT "GRPO_CLI=$<TARGET_FILE:grpo_cli>;GRPO_TEST_MODEL_DIR=${GRPO_TEST_MODEL_DIR}")
+endif()

@@ -20,6 +20,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <condition_variable>
 #include <deque>
 #include <filesystem>
@@ -355,8 +356,13 @@ at::Tensor EmotionManager::Impl::frozen_hidden(const std::string& text, bool* tr
   const auto device = loaded.policy->classifier->weight.device();
   auto input = at::tensor(ids, at::kLong).unsqueeze(0).to(device);
   auto mask = at::ones_like(input);
+  std::vector<model::RelativeProjections> proj;
+  {
+    std::lock_guard<std::mutex> lock(serving_mutex);  // publish replaces the vector
+    proj = projections;
+  }
   at::NoGradGuard no_grad;
-  return loaded.policy->hidden_below(input, mask, first, projections)[0];
+  return loaded.policy->hidden_below(input, mask, first, proj)[0];  // frozen layers: no lock needed
 }
 
 void EmotionManager::Impl::open_log_and_rebuild(const detail::LearnerState* learner) {
@@ -450,18 +456,9 @@ Decision EmotionManager::Impl::decide(const std::string& human, const std::optio
   rl::GroupSample sample;
   at::Tensor probs;
   {
-    std::vector<model::RelativeProjections> proj;
-    {
-      std::lock_guard<std::mutex> lock(serving_mutex);
-      proj = projections;
-    }
-    const auto ids = loaded.tokenizer.encode(text);
-    truncated = static_cast<std::int64_t>(loaded.tokenizer.token_ids(text).size()) + 2 > loaded.tokenizer.options().max_length;
-    const auto device = loaded.policy->classifier->weight.device();
-    auto input = at::tensor(ids, at::kLong).unsqueeze(0).to(device);
-    auto mask = at::ones_like(input);
+    auto hidden = frozen_hidden(text, &truncated).unsqueeze(0);
+    auto mask = at::ones({1, hidden.size(1)}, at::TensorOptions().dtype(at::kLong).device(hidden.device()));
     at::NoGradGuard no_grad;
-    auto hidden = loaded.policy->hidden_below(input, mask, first, proj);  // frozen: no lock needed
     std::lock_guard<std::mutex> lock(serving_mutex);
     auto logits = loaded.policy->logits_from(hidden, mask, first, projections);
     sample = rl::sample_groups(logits, sampler, gen);
@@ -669,6 +666,7 @@ UpdateReport EmotionManager::Impl::run_update(std::vector<Turn> batch) {
   for (int epoch = 0; epoch < options.update_epochs && !rep.discarded; ++epoch) {
     auto logp = at::log_softmax(policy.logits_from(hidden, mask, first) / sampler.temperature, -1);
     auto terms = rl::grpo_loss(logp, logp_old, candidates, adv.values, logp_ref, loss);
+    if (detail::poison_update_hook()) terms.loss = terms.loss * std::numeric_limits<float>::quiet_NaN();
     optimizer->zero_grad();
     const double loss_value = terms.loss.item<double>();
     if (!std::isfinite(loss_value)) {
@@ -803,6 +801,19 @@ Decision EmotionManager::decide(const std::string& human, const std::optional<st
 }
 
 FeedbackResult EmotionManager::feedback(const std::string& id, bool approved) { return impl_->feedback(id, approved); }
+
+std::vector<double> EmotionManager::probabilities(const std::string& human, const std::optional<std::string>& robot) {
+  auto& impl = *impl_;
+  if (trim(human).empty()) throw OnlineError("empty_utterance", "the human utterance is empty");
+  const std::string text = robot ? "HUMAN: " + human + " ROBOT: " + *robot : "HUMAN: " + human + " ROBOT:";
+  auto hidden = impl.frozen_hidden(text, nullptr).unsqueeze(0);
+  auto mask = at::ones({1, hidden.size(1)}, at::TensorOptions().dtype(at::kLong).device(hidden.device()));
+  at::NoGradGuard no_grad;
+  std::lock_guard<std::mutex> lock(impl.serving_mutex);
+  auto p = at::softmax(impl.loaded.policy->logits_from(hidden, mask, impl.first, impl.projections) / impl.sampler.temperature, -1)[0]
+               .to(at::kCPU).to(at::kDouble);
+  return std::vector<double>(p.data_ptr<double>(), p.data_ptr<double>() + p.numel());
+}
 
 void EmotionManager::save() {
   if (impl_->options.no_update || !impl_->store) return;

@@ -4,6 +4,7 @@
 //
 //     GRPO_TEST_KILL_AT=update|checkpoint-files|before-current|after-current   SIGKILL at that point
 //     GRPO_TEST_SLOW_UPDATE_MS=N                                               every update sleeps N ms
+//     GRPO_TEST_POISON_UPDATE=1                                                every update's loss is NaN
 
 #include <chrono>
 #include <csignal>
@@ -26,6 +27,12 @@ inline void slow_update_hook() {
   if (ms == nullptr) return;
   const long n = std::strtol(ms, nullptr, 10);
   if (n > 0) std::this_thread::sleep_for(std::chrono::milliseconds(n));
+}
+
+/// Whether GRPO_TEST_POISON_UPDATE=1 asks for a NaN loss (to test that such updates are discarded).
+inline bool poison_update_hook() {
+  const char* v = std::getenv("GRPO_TEST_POISON_UPDATE");
+  return v != nullptr && std::strcmp(v, "1") == 0;
 }
 
 }  // namespace grpo::online::detail

@@ -50,7 +50,7 @@ struct OnlineOptions {
   std::string display = "uniform";    ///< which candidate is shown: uniform | most-probable | sampled
   int batch_turns = 8;                ///< answered turns per update
   int update_epochs = 4;              ///< optimizer passes over each batch
-  double learning_rate = 2e-3;        ///< AdamW
+  double learning_rate = 5e-3;        ///< AdamW (docs/online.md: how it was chosen)
   double weight_decay = 0.0;
   double max_grad_norm = 1.0;         ///< <= 0: no clipping
   double clip_epsilon = 0.2;
@@ -162,6 +162,9 @@ class EmotionManager {
   /// `id` gets one assigned. Throws OnlineError (empty_utterance, duplicate_id).
   Decision decide(const std::string& human, const std::optional<std::string>& robot = std::nullopt,
                   const std::string& id = "");
+  /// The current policy's probabilities over the classes for a turn, without sampling, logging or
+  /// any other effect (for evaluation and display).
+  std::vector<double> probabilities(const std::string& human, const std::optional<std::string>& robot = std::nullopt);
   /// The answer about turn `id`'s shown emotion. Throws OnlineError (unknown_turn, expired,
   /// already_answered). May start an update (in the background unless sync_updates).
   FeedbackResult feedback(const std::string& id, bool approved);

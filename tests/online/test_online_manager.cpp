@@ -1,0 +1,277 @@
+// The online loop in process: decisions, errors, the feedback window, resuming a state, damaged
+// checkpoints, discarded updates, export, and decisions that keep flowing during a slow update.
+
+#include "online/online_test_util.hpp"
+
+#include <grpo/data/labels.hpp>
+
+#include <doctest/doctest.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <thread>
+
+using grpo::online::EmotionManager;
+using grpo::online::OnlineError;
+using grpo::test::TempDir;
+using nlohmann::json;
+
+namespace {
+
+std::string code_of(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const OnlineError& e) {
+    return e.code();
+  }
+  return "(no OnlineError)";
+}
+
+// Decides and answers `n` turns from the grpo split, approving when the shown emotion is the label's.
+int answer_turns(EmotionManager& m, int n, int offset = 0) {
+  static const auto records = grpo::test::split_records("grpo");
+  const auto labels = grpo::data::LabelSet::paper_default();
+  int approved = 0;
+  for (int i = 0; i < n; ++i) {
+    const auto& r = records[static_cast<std::size_t>(i + offset) % records.size()];
+    const auto d = m.decide(r.at("human").get<std::string>(), r.at("robot").get<std::string>());
+    const bool ok = d.emotion_index == labels.index_of(r.at("emotion").get<std::string>());
+    approved += ok;
+    m.feedback(d.id, ok);
+  }
+  return approved;
+}
+
+double max_diff(const std::vector<double>& a, const std::vector<double>& b) {
+  double d = 0;
+  for (std::size_t i = 0; i < a.size(); ++i) d = std::max(d, std::abs(a[i] - b[i]));
+  return d;
+}
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v[v.size() / 2];
+}
+
+}  // namespace
+
+TEST_CASE("online: a decision samples G candidates, shows one of them and answers with the class probabilities") {
+  TempDir tmp;
+  EmotionManager m(grpo::test::model_options(tmp / "state"));
+  const auto d = m.decide("Should we draw a circle?", std::string("Together? Yes! Let's color them!"), "t17");
+  CHECK(d.id == "t17");
+  REQUIRE(d.candidates.size() == 4);
+  REQUIRE(d.shown >= 0);
+  REQUIRE(d.shown < 4);
+  CHECK(d.emotion == d.candidates[static_cast<std::size_t>(d.shown)]);
+  CHECK(d.labels.size() == 6);
+  double sum = 0;
+  for (double p : d.probs) sum += p;
+  CHECK(sum == doctest::Approx(1.0).epsilon(1e-5));
+  CHECK(d.policy_step == 0);
+  CHECK_FALSE(d.truncated);
+  CHECK(d.latency_ms > 0);
+  // probabilities() is the same policy without side effects.
+  CHECK(max_diff(m.probabilities("Should we draw a circle?", std::string("Together? Yes! Let's color them!")), d.probs) < 1e-6);
+  CHECK(m.stats().this_session.turns == 1);
+
+  // Assigned ids carry the session; the robot's reply is optional.
+  const auto a = m.decide("Hello robot");
+  CHECK(a.id == "s1-t1");
+  const auto fb = m.feedback(a.id, true);
+  REQUIRE(fb.rewards.size() == 4);
+  for (std::size_t g = 0; g < 4; ++g) {  // the similarity-aware reward of a YES
+    const bool same = a.candidate_ids[g] == a.candidate_ids[static_cast<std::size_t>(a.shown)];
+    if (same) CHECK(fb.rewards[g] == 3.0);
+    else CHECK((fb.rewards[g] == 2.0 || fb.rewards[g] == 0.0));  // similar or not
+  }
+  CHECK(fb.rewards[static_cast<std::size_t>(a.shown)] == 3.0);
+  CHECK(m.stats().this_session.approved == 1);
+
+  // A long turn is truncated, and says so.
+  std::string long_text;
+  for (int i = 0; i < 400; ++i) long_text += "word ";
+  CHECK(m.decide(long_text).truncated);
+}
+
+TEST_CASE("online: bad requests get a coded error and change nothing") {
+  TempDir tmp;
+  auto o = grpo::test::model_options(tmp / "state");
+  o.feedback_window = 3;
+  EmotionManager m(o);
+  CHECK(code_of([&] { m.decide("   "); }) == "empty_utterance");
+  m.decide("Hi", std::nullopt, "a");
+  CHECK(code_of([&] { m.decide("Hi again", std::nullopt, "a"); }) == "duplicate_id");
+  CHECK(code_of([&] { m.feedback("nope", true); }) == "unknown_turn");
+  m.feedback("a", false);
+  CHECK(code_of([&] { m.feedback("a", true); }) == "already_answered");
+  m.decide("one", std::nullopt, "b");
+  for (const char* id : {"c", "d", "e"}) m.decide("more", std::nullopt, id);
+  // b is 3 turns old now: its data is dropped.
+  CHECK(code_of([&] { m.feedback("b", true); }) == "expired");
+  CHECK(m.feedback("e", true).approved);
+  const auto s = m.stats();
+  CHECK(s.this_session.turns == 5);
+  CHECK(s.this_session.answered == 2);
+  CHECK(s.this_session.approved == 1);
+  CHECK(s.pending == 2);  // c and d
+}
+
+TEST_CASE("online: a resumed state opens a new session, keeps its adapters and rebuilds unapplied answers") {
+  TempDir tmp;
+  auto o = grpo::test::model_options(tmp / "state");
+  o.sync_updates = true;
+  std::vector<double> probs_at_end;
+  {
+    EmotionManager m(o);
+    CHECK(m.open_report().session == 1);
+    answer_turns(m, 20);  // two updates of 8, 4 answers left in the buffer
+    const auto s = m.finish();
+    CHECK(s.updates == 2);
+    CHECK(s.applied_turns == 16);
+    CHECK(s.buffered == 4);
+    probs_at_end = m.probabilities("Can we play with the ball?", std::string("Ball! Fun!"));
+  }
+  EmotionManager m(o);
+  const auto& r = m.open_report();
+  CHECK(r.session == 2);
+  CHECK(r.rebuilt_turns == 4);
+  CHECK(m.stats().updates == 2);
+  CHECK(m.stats().all_sessions.answered == 20);
+  CHECK(m.stats().this_session.answered == 0);
+  CHECK(max_diff(m.probabilities("Can we play with the ball?", std::string("Ball! Fun!")), probs_at_end) < 1e-6);
+  CHECK(m.decide("Hello").id == "s2-t1");
+  answer_turns(m, 4, 100);  // with the 4 rebuilt ones: a batch
+  CHECK(m.stats().updates == 3);
+  CHECK(m.stats().applied_turns == 24);
+}
+
+TEST_CASE("online: init adapters are checked against an existing state, and a state for another policy is refused") {
+  TempDir tmp;
+  auto o = grpo::test::model_options(tmp / "state");
+  o.sync_updates = true;
+  {
+    EmotionManager m(o);
+    answer_turns(m, 8);
+    m.finish();
+    m.export_policy((tmp / "merged").string(), true);
+  }
+  auto other = o;
+  other.policy_dir = (tmp / "merged").string();
+  other.init_adapters.clear();
+  const auto err = grpo::test::error_of([&] { EmotionManager m(other); });
+  CHECK(err.find("made for another policy") != std::string::npos);
+
+  auto fresh = o;
+  fresh.init_adapters.clear();
+  fresh.lora_rank = 4;
+  fresh.state_dir = (tmp / "state2").string();
+  { EmotionManager m(fresh); m.finish(); }
+  auto mismatch = fresh;
+  mismatch.init_adapters = o.init_adapters;  // rank 8 adapters against a rank 4 state
+  CHECK(grpo::test::error_of([&] { EmotionManager m(mismatch); }).find("differs from the state's adapters") != std::string::npos);
+}
+
+TEST_CASE("online: a damaged newest checkpoint falls back to the one before") {
+  TempDir tmp;
+  auto o = grpo::test::model_options(tmp / "state");
+  o.sync_updates = true;
+  {
+    EmotionManager m(o);
+    answer_turns(m, 16);  // checkpoints 1 and 2 (one per update)
+  }  // the destructor finishes: checkpoint 3
+  const auto current = grpo::test::read_file(tmp / "state" / "CURRENT");
+  CHECK(current == "checkpoint-000003\n");
+  const auto weights = tmp / "state" / "checkpoint-000003" / "adapters" / "adapter_model.safetensors";
+  auto bytes = grpo::test::read_file(weights);
+  grpo::test::write_file(weights, bytes.substr(0, bytes.size() / 2));  // truncated
+  EmotionManager m(o);
+  const auto& r = m.open_report();
+  CHECK(r.checkpoint == 2);
+  REQUIRE_FALSE(r.notes.empty());
+  CHECK(r.notes.front().find("checkpoint-000003") != std::string::npos);
+  CHECK(m.stats().updates == 2);
+  CHECK(r.session == 2);
+}
+
+TEST_CASE("online: an update with a non-finite loss is discarded, never published or saved") {
+  TempDir tmp;
+  auto o = grpo::test::model_options(tmp / "state");
+  o.sync_updates = true;
+  EmotionManager m(o);
+  std::vector<grpo::online::UpdateReport> reports;
+  m.on_update([&](const grpo::online::UpdateReport& r) { reports.push_back(r); });
+  const auto before = m.probabilities("Look, a dog!", std::string("Doggy! Hi!"));
+  {
+    grpo::test::ScopedEnv poison("GRPO_TEST_POISON_UPDATE", "1");
+    answer_turns(m, 8);
+  }
+  REQUIRE(reports.size() == 1);
+  CHECK(reports[0].discarded);
+  CHECK(reports[0].error.find("not finite") != std::string::npos);
+  CHECK(m.stats().updates == 0);
+  CHECK(max_diff(m.probabilities("Look, a dog!", std::string("Doggy! Hi!")), before) == 0.0);
+  CHECK_FALSE(std::filesystem::exists(tmp / "state" / "CURRENT"));
+  answer_turns(m, 8, 50);  // the next batch trains normally
+  REQUIRE(reports.size() == 2);
+  CHECK_FALSE(reports[1].discarded);
+  CHECK(m.stats().updates == 1);
+}
+
+TEST_CASE("online: export writes the adapted policy, merged or with its adapters alongside") {
+  TempDir tmp;
+  auto o = grpo::test::model_options(tmp / "state");
+  o.sync_updates = true;
+  EmotionManager m(o);
+  answer_turns(m, 16);
+  m.finish();
+  const std::string human = "Time for a bath!", robot = "Bubbles? Yay!";
+  const auto adapted = m.probabilities(human, robot);
+  m.export_policy((tmp / "merged").string(), true);
+  m.export_policy((tmp / "unmerged").string(), false);
+
+  auto check = [&](const std::string& policy, const std::string& adapters) {
+    grpo::online::OnlineOptions e;
+    e.policy_dir = policy;
+    e.init_adapters = adapters;
+    e.no_update = true;
+    e.num_threads = 1;
+    EmotionManager x(e);
+    return max_diff(x.probabilities(human, robot), adapted);
+  };
+  CHECK(check((tmp / "merged").string(), "") < 1e-5);
+  CHECK(check((tmp / "unmerged").string(), (tmp / "unmerged" / "adapters").string()) < 1e-6);
+}
+
+TEST_CASE("online: decisions keep flowing while a slow update runs") {
+  TempDir tmp;
+  auto o = grpo::test::model_options(tmp / "state");
+  EmotionManager m(o);
+  std::vector<double> idle, busy;
+  for (int i = 0; i < 15; ++i) idle.push_back(m.decide("How are you today?", std::string("Happy!")).latency_ms);
+
+  grpo::test::ScopedEnv slow("GRPO_TEST_SLOW_UPDATE_MS", "1500");
+  answer_turns(m, 8);  // starts an update that takes at least 1.5 s
+  REQUIRE(m.stats().update_running);
+  const auto start = std::chrono::steady_clock::now();
+  std::int64_t steps_seen = 0;
+  while (m.stats().update_running) {  // the whole update long
+    const auto d = m.decide("How are you today?", std::string("Happy!"));
+    busy.push_back(d.latency_ms);
+    steps_seen = std::max(steps_seen, d.policy_step);
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  const double waited = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  MESSAGE("decision latency median: idle " << median(idle) << " ms, during the update " << median(busy) << " ms ("
+                                           << busy.size() << " decisions in " << waited << " s)");
+  REQUIRE(busy.size() >= 5);
+  CHECK(waited > 1.0);
+  CHECK(steps_seen <= 1);  // the old policy served while the new one trained (1: the last one, after publish)
+  // Generous: two cores are shared with the update and whatever else runs.
+  CHECK(median(busy) < std::max(4 * median(idle), median(idle) + 100.0));
+  while (m.stats().update_running) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  CHECK(m.stats().updates == 1);
+  CHECK(m.decide("And now?").policy_step == 1);  // published
+  m.finish();
+}
