@@ -262,7 +262,12 @@ void EmotionManager::Impl::open_state() {
                                  "); use a new --state directory");
       break;
     }
-    auto attempt = load_newest<LoadedState>(*store, [&](const CheckpointStore::Entry& e) {
+    // Checkpoints count once CURRENT names one; without CURRENT, what is there was cut short
+    // before its first commit.
+    const bool committed = fs::exists(fs::path(options.state_dir) / "CURRENT");
+    if (!committed)
+      for (const auto& c : store->candidates()) report.notes.push_back("ignored uncommitted " + c.path);
+    auto attempt = !committed ? LoadAttempt<LoadedState>{} : load_newest<LoadedState>(*store, [&](const CheckpointStore::Entry& e) {
       LoadedState ls;
       ls.dir = e.path;
       const auto path = (fs::path(e.path) / "learner.json").string();
@@ -278,7 +283,7 @@ void EmotionManager::Impl::open_state() {
       return ls;
     });
     for (const auto& f : attempt.failures) report.notes.push_back("damaged checkpoint skipped: " + f);
-    if (!attempt.value && !store->candidates().empty())
+    if (!attempt.value && committed)
       throw std::runtime_error("state " + options.state_dir + ": no checkpoint could be loaded (" +
                                (attempt.failures.empty() ? std::string("none found") : attempt.failures.back()) + ")");
     state = std::move(attempt.value);

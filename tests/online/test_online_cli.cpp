@@ -1,0 +1,235 @@
+// `grpo online` as a process: the JSONL protocol through a pipe, --no-update, the interactive
+// mode, and fault injection (SIGKILL at named points, then a restart that loses no answer).
+
+#include "online/online_test_util.hpp"
+
+#include <doctest/doctest.h>
+
+#include <set>
+
+using grpo::test::quote;
+using grpo::test::TempDir;
+using nlohmann::json;
+
+namespace {
+
+std::string online_command(const std::filesystem::path& state, const std::string& extra = "") {
+  const auto model = grpo::test::test_model_dir();
+  return grpo::test::cli() + " online --policy " + quote(model / "policy") + " --init-adapters " +
+         quote(model / "grpo") + " --state " + quote(state) + " --threads 1 " + extra;
+}
+
+// n turns from the grpo split, each followed by its feedback (approved when the index is even).
+std::vector<json> dialogue(int n, const std::string& prefix = "t") {
+  const auto records = grpo::test::split_records("grpo");
+  std::vector<json> lines;
+  for (int i = 0; i < n; ++i) {
+    const auto id = prefix + std::to_string(i);
+    lines.push_back(grpo::test::turn_line(records[static_cast<std::size_t>(i)], id));
+    lines.push_back(grpo::test::feedback_line(id, i % 2 == 0));
+  }
+  return lines;
+}
+
+}  // namespace
+
+TEST_CASE("grpo online --mode jsonl: one reply per request, update events, coded errors with line numbers, a summary at EOF") {
+  TempDir tmp;
+  auto lines = dialogue(10);  // lines 1..20; the 8th answer (line 16) completes a batch
+  std::string input;
+  for (const auto& j : lines) input += j.dump() + "\n";
+  input += "\n";                                                                   // 21: blank, ignored
+  input += "{not json\n";                                                          // 22
+  input += R"({"type": "dance", "id": "x1"})" "\n";                                // 23
+  input += R"({"type": "turn", "id": "x2"})" "\n";                                 // 24
+  input += R"({"type": "turn", "id": "x3", "human": "   "})" "\n";                 // 25
+  input += R"({"type": "feedback", "id": "nope", "answer": "yes"})" "\n";          // 26
+  input += R"({"type": "feedback", "id": "t0", "answer": "n"})" "\n";              // 27: answered already
+  input += R"({"type": "turn", "human": "Can I have a cookie?"})" "\n";            // 28: id assigned, no robot
+  input += R"({"type": "stats", "id": "st"})" "\n";                                // 29
+  input += R"({"type": "save", "id": "sv"})" "\n";                                 // 30
+  grpo::test::write_file(tmp / "in.jsonl", input);
+  const auto rc = grpo::test::run_shell(online_command(tmp / "state", "--mode jsonl --sync-updates") + " < " +
+                                        quote(tmp / "in.jsonl") + " > " + quote(tmp / "out.jsonl") + " 2> " +
+                                        quote(tmp / "err.txt"));
+  INFO(grpo::test::read_file(tmp / "err.txt"));
+  REQUIRE(rc.exit_code == 0);
+  const auto out = grpo::test::read_jsonl(tmp / "out.jsonl");
+  REQUIRE(out.size() > 3);
+  CHECK(out.front().at("type") == "ready");
+  CHECK(out.front().at("protocol") == 1);
+  CHECK(out.front().at("session") == 1);
+  CHECK(out.back().at("type") == "summary");
+
+  const auto decisions = grpo::test::of_type(out, "decision");
+  REQUIRE(decisions.size() == 11);
+  for (int i = 0; i < 10; ++i) {
+    CHECK(decisions[static_cast<std::size_t>(i)].at("id") == "t" + std::to_string(i));
+    CHECK(decisions[static_cast<std::size_t>(i)].at("candidates").size() == 4);
+    CHECK(decisions[static_cast<std::size_t>(i)].at("probs").size() == 6);
+  }
+  CHECK(decisions.back().at("id") == "s1-t1");
+  CHECK(decisions[9].at("policy_step") == 1);  // decided after the first update was published
+  const auto acks = grpo::test::of_type(out, "ack");
+  REQUIRE(acks.size() == 11);  // 10 answers + the save
+  CHECK(acks[0].at("id") == "t0");
+  CHECK(acks[0].at("rewards").size() == 4);
+  CHECK(acks.back().at("id") == "sv");
+  CHECK(acks.back().at("saved") == true);
+
+  const auto updates = grpo::test::of_type(out, "update");
+  REQUIRE(updates.size() == 1);
+  CHECK(updates[0].at("step") == 1);
+  CHECK(updates[0].at("turns") == 8);
+  for (const char* key : {"loss", "kl", "kl_max", "clip_frac", "entropy", "zero_std_frac", "ms"}) CHECK(updates[0].contains(key));
+
+  const auto errors = grpo::test::of_type(out, "error");
+  REQUIRE(errors.size() == 6);
+  const std::vector<std::pair<int, std::string>> expected = {
+      {22, "bad_request"}, {23, "bad_request"}, {24, "bad_request"}, {25, "bad_request"}, {26, "unknown_turn"},
+      {27, "already_answered"}};
+  for (std::size_t i = 0; i < expected.size(); ++i) {
+    CHECK(errors[i].at("line") == expected[i].first);
+    CHECK(errors[i].at("code") == expected[i].second);
+    CHECK_FALSE(errors[i].at("message").get<std::string>().empty());
+  }
+  CHECK(errors[1].at("id") == "x1");
+  CHECK(errors[4].at("id") == "nope");
+  CHECK(errors[0].count("id") == 0);
+
+  const auto stats = grpo::test::of_type(out, "stats");
+  REQUIRE(stats.size() == 1);
+  CHECK(stats[0].at("id") == "st");
+  CHECK(stats[0].at("this_session").at("turns") == 11);
+  CHECK(stats[0].at("this_session").at("answered") == 10);
+  CHECK(stats[0].at("this_session").at("approved") == 5);
+  CHECK(stats[0].at("this_session").at("approval") == doctest::Approx(0.5));
+  CHECK(out.back().at("updates") == 1);
+  CHECK(out.back().at("buffered") == 2);
+
+  // The checkpoint of the update is on disk, and the log has a record per turn, answer and update.
+  const auto current = grpo::test::read_file(tmp / "state" / "CURRENT");
+  const auto learner = json::parse(grpo::test::read_file(tmp / "state" / current.substr(0, current.size() - 1) / "learner.json"));
+  CHECK(learner.at("policy_step") == 1);
+  const auto log = grpo::test::read_jsonl(tmp / "state" / "log.jsonl");
+  CHECK(grpo::test::of_type(log, "turn").size() == 11);
+  CHECK(grpo::test::of_type(log, "feedback").size() == 10);
+  CHECK(grpo::test::of_type(log, "update").size() == 1);
+  CHECK(grpo::test::of_type(log, "session").size() == 1);
+  CHECK(grpo::test::of_type(log, "end").size() == 1);
+
+  // The next run resumes: a new session, ids unique across sessions.
+  grpo::test::write_file(tmp / "in2.jsonl", R"({"type": "turn", "human": "Hello again!"})" "\n");
+  REQUIRE(grpo::test::run_shell(online_command(tmp / "state", "--mode jsonl") + " < " + quote(tmp / "in2.jsonl") +
+                                " > " + quote(tmp / "out2.jsonl") + " 2>/dev/null").exit_code == 0);
+  const auto out2 = grpo::test::read_jsonl(tmp / "out2.jsonl");
+  CHECK(out2.front().at("session") == 2);
+  CHECK(out2.front().at("rebuilt_turns") == 2);
+  CHECK(grpo::test::of_type(out2, "decision").at(0).at("id") == "s2-t1");
+  CHECK(out2.back().at("all_sessions").at("turns") == 12);
+}
+
+TEST_CASE("grpo online --no-update evaluates without changing the state directory") {
+  TempDir tmp;
+  grpo::test::write_jsonl(tmp / "in.jsonl", dialogue(9));
+  REQUIRE(grpo::test::run_shell(online_command(tmp / "state", "--sync-updates") + " < " + quote(tmp / "in.jsonl") +
+                                " > /dev/null 2>&1").exit_code == 0);
+  const auto before = grpo::test::snapshot_dir(tmp / "state");
+  REQUIRE(before.count("CURRENT") == 1);
+  const auto rc = grpo::test::run_shell(online_command(tmp / "state", "--no-update --log " + quote(tmp / "eval.jsonl")) +
+                                        " < " + quote(tmp / "in.jsonl") + " > " + quote(tmp / "out.jsonl") + " 2>/dev/null");
+  REQUIRE(rc.exit_code == 0);
+  CHECK(grpo::test::snapshot_dir(tmp / "state") == before);
+  const auto out = grpo::test::read_jsonl(tmp / "out.jsonl");
+  CHECK(grpo::test::of_type(out, "decision").size() == 9);
+  CHECK(grpo::test::of_type(out, "ack").size() == 9);
+  CHECK(grpo::test::of_type(out, "update").empty());
+  CHECK(out.back().at("updates") == 1);  // the state's, unchanged
+  // Decisions and answers are logged the same way, to the log named.
+  const auto log = grpo::test::read_jsonl(tmp / "eval.jsonl");
+  CHECK(grpo::test::of_type(log, "turn").size() == 9);
+  CHECK(grpo::test::of_type(log, "feedback").size() == 9);
+}
+
+TEST_CASE("grpo online --mode interactive: prompts, the chosen emotion, y/n answers, a status line") {
+  TempDir tmp;
+  grpo::test::write_file(tmp / "in.txt", "Shall we sing a song?\nYes! Sing!\ny\nI lost my toy.\n\nmaybe\nn\n\n");
+  const auto rc = grpo::test::run_shell(online_command(tmp / "state", "--mode interactive") + " < " +
+                                        quote(tmp / "in.txt") + " > " + quote(tmp / "out.txt") + " 2> " +
+                                        quote(tmp / "err.txt"));
+  const auto out = grpo::test::read_file(tmp / "out.txt"), err = grpo::test::read_file(tmp / "err.txt");
+  INFO(out << err);
+  REQUIRE(rc.exit_code == 0);
+  CHECK(out.find("emotion: ") != std::string::npos);
+  CHECK(err.find("please answer y or n") != std::string::npos);
+  CHECK(err.find("[turns 2 · approval 50% (1/2) · updates 0]") != std::string::npos);
+  CHECK(err.find("session 1: 2 turns") != std::string::npos);
+}
+
+TEST_CASE("grpo online: killed at any point of an update, a restart loses no answer and no log line") {
+  for (const std::string point : {"update", "checkpoint-files", "before-current", "after-current"}) {
+    CAPTURE(point);
+    TempDir tmp;
+    grpo::test::write_jsonl(tmp / "in.jsonl", dialogue(12));
+    const auto rc = grpo::test::run_shell("GRPO_TEST_KILL_AT=" + point + " " +
+                                          online_command(tmp / "state", "--sync-updates") + " < " +
+                                          quote(tmp / "in.jsonl") + " > " + quote(tmp / "out.jsonl") + " 2>/dev/null");
+    REQUIRE(rc.signal == 9);  // SIGKILL, at the 8th answer's update
+    const auto out = grpo::test::read_jsonl(tmp / "out.jsonl");
+    const auto log = grpo::test::read_jsonl(tmp / "state" / "log.jsonl");
+    // Every reply printed before the kill has its record in the log.
+    std::set<std::string> logged_turns, logged_answers;
+    for (const auto& r : grpo::test::of_type(log, "turn")) logged_turns.insert(r.at("id").get<std::string>());
+    for (const auto& r : grpo::test::of_type(log, "feedback")) logged_answers.insert(r.at("id").get<std::string>());
+    for (const auto& d : grpo::test::of_type(out, "decision")) CHECK(logged_turns.count(d.at("id").get<std::string>()) == 1);
+    for (const auto& a : grpo::test::of_type(out, "ack")) CHECK(logged_answers.count(a.at("id").get<std::string>()) == 1);
+    CHECK(logged_answers.size() == 8);
+    const bool applied = point == "after-current";
+
+    // A torn last line (as a crash in the middle of a write would leave) is cut off at restart.
+    if (point == "update") {
+      auto bytes = grpo::test::read_file(tmp / "state" / "log.jsonl");
+      grpo::test::write_file(tmp / "state" / "log.jsonl", bytes + R"({"type": "turn", "sess)");
+    }
+    grpo::test::write_file(tmp / "stats.jsonl", R"({"type": "stats"})" "\n");
+    const auto restart = grpo::test::run_shell(online_command(tmp / "state") + " < " + quote(tmp / "stats.jsonl") +
+                                               " > " + quote(tmp / "out2.jsonl") + " 2> " + quote(tmp / "err2.txt"));
+    INFO(grpo::test::read_file(tmp / "err2.txt"));
+    REQUIRE(restart.exit_code == 0);
+    const auto out2 = grpo::test::read_jsonl(tmp / "out2.jsonl");
+    const auto& ready = out2.front();
+    CHECK(ready.at("session") == 2);
+    const auto stats = grpo::test::of_type(out2, "stats").at(0);
+    CHECK(stats.at("all_sessions").at("answered") == 8);
+    CHECK(stats.at("updates") == (applied ? 1 : 0));
+    CHECK(stats.at("applied_turns") == (applied ? 8 : 0));
+    CHECK(ready.at("rebuilt_turns") == (applied ? 0 : 8));
+    // Applied or back in the buffer: every answer is accounted for.
+    CHECK(stats.at("applied_turns").get<int>() + stats.at("buffered").get<int>() == 8);
+    if (point == "update") {
+      bool noted = false;
+      for (const auto& n : ready.at("notes")) noted |= n.get<std::string>().find("torn last line") != std::string::npos;
+      CHECK(noted);
+    }
+    // The log before the kill is intact and still parses line by line.
+    const auto log2 = grpo::test::read_jsonl(tmp / "state" / "log.jsonl");
+    CHECK(grpo::test::of_type(log2, "feedback").size() == 8);
+    CHECK(grpo::test::of_type(log2, "session").size() == 2);
+  }
+}
+
+TEST_CASE("grpo online and grpo export: clear one-line errors") {
+  TempDir tmp;
+  const auto model = grpo::test::test_model_dir();
+  auto run_err = [&](const std::string& args) {
+    const auto rc = grpo::test::run_shell(grpo::test::cli() + " " + args + " < /dev/null > /dev/null 2> " + quote(tmp / "err.txt"));
+    CHECK(rc.exit_code != 0);
+    return grpo::test::read_file(tmp / "err.txt");
+  };
+  CHECK(run_err("online --policy " + quote(model / "policy")).find("--state is required") != std::string::npos);
+  CHECK(run_err("export --state " + quote(tmp.path()) + " --output " + quote(tmp / "x")).find("holds no readable checkpoint") !=
+        std::string::npos);
+  const auto err = run_err("online --policy " + quote(model / "policy") + " --state " + quote(tmp / "s") + " --lr -1");
+  CHECK(err.find("grpo: error:") == 0);
+  CHECK(std::count(err.begin(), err.end(), '\n') == 1);
+}
