@@ -11,9 +11,15 @@ option(GRPO_BUILD_TESTS "Build the grpo test suite" ${GRPO_STANDALONE})
 option(GRPO_BUILD_APPS "Build the grpo command-line tool" ${GRPO_STANDALONE})
 option(GRPO_BUILD_BENCHMARKS "Build the grpo benchmarks" OFF)
 option(GRPO_WARNINGS_AS_ERRORS "Treat compiler warnings as errors" OFF)
+set(GRPO_SANITIZE "" CACHE STRING "Build everything with -fsanitize=VALUE (thread, or address,undefined); see scripts/tsan-check")
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+if(GRPO_SANITIZE)
+  add_compile_options(-fsanitize=${GRPO_SANITIZE} -fno-omit-frame-pointer -g)
+  add_link_options(-fsanitize=${GRPO_SANITIZE})
 endif()
 
 include(GNUInstallDirs)

@@ -9,6 +9,7 @@ add_executable(grpo_cli
   train_command.cpp
   default_model_command.cpp
   online_command.cpp
+  tutor_command.cpp
 )
 set_target_properties(grpo_cli PROPERTIES OUTPUT_NAME grpo)
 target_link_libraries(grpo_cli PRIVATE grpo CLI11::CLI11 nlohmann_json::nlohmann_json)

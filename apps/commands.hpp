@@ -25,5 +25,6 @@ void add_train_command(CLI::App& app);
 void add_default_model_command(CLI::App& app);
 void add_online_command(CLI::App& app);
 void add_export_command(CLI::App& app);
+void add_tutor_command(CLI::App& app);
 
 }  // namespace grpo::apps

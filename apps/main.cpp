@@ -16,6 +16,7 @@ int main(int argc, char** argv) {
   grpo::apps::add_default_model_command(app);
   grpo::apps::add_online_command(app);
   grpo::apps::add_export_command(app);
+  grpo::apps::add_tutor_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

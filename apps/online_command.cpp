@@ -157,7 +157,8 @@ void run_jsonl(online::EmotionManager& manager) {
         }
         case online::RequestType::kSave: {
           manager.save();
-          json ack = {{"type", "ack"}, {"saved", true}, {"updates", manager.stats().updates}};
+          const bool saved = !manager.options().no_update;  // --no-update never writes the state
+          json ack = {{"type", "ack"}, {"saved", saved}, {"updates", manager.stats().updates}};
           if (!req.id.empty()) ack["id"] = req.id;
           out.write(ack);
           break;
@@ -227,10 +228,10 @@ void run_interactive(online::EmotionManager& manager) {
     }
     {
       std::lock_guard<std::mutex> lock(io);
-      std::printf("emotion: %s   (candidates:", d.emotion.c_str());
+      std::printf("emotion: %s (p %.2f)   candidates:", d.emotion.c_str(), d.probs[static_cast<std::size_t>(d.emotion_index)]);
       for (std::size_t g = 0; g < d.candidates.size(); ++g)
         std::printf(" %s%s", d.candidates[g].c_str(), static_cast<int>(g) == d.shown ? "*" : "");
-      std::printf(")\n");
+      std::printf("\n");
       std::fflush(stdout);
     }
     for (;;) {

@@ -750,7 +750,7 @@ void EmotionManager::Impl::write_checkpoint_locked() {
   if (!store || options.no_update) return;
   detail::LearnerState s;
   s.fingerprint = loaded.fingerprint;
-  s.policy_dir = options.policy_dir;
+  s.policy_dir = fs::absolute(options.policy_dir).lexically_normal().string();
   s.session = session;
   s.checkpoint = ++checkpoint_number;
   s.optimizer_step = optimizer_step;
