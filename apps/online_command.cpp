@@ -178,10 +178,12 @@ void run_jsonl(online::EmotionManager& manager) {
       out.write(error_json(id, line_no, "internal", first_line(e.what())));
     }
   }
-  const auto s = manager.finish();
+  const auto s = manager.finish();  // also drops the callback, which captures `out`
   auto summary = stats_json(s, "summary");
   summary["interrupted"] = g_interrupted.load();
+  if (!s.checkpoint_error.empty()) summary["checkpoint_error"] = s.checkpoint_error;
   out.write(summary);
+  if (!s.checkpoint_error.empty()) throw std::runtime_error("the final checkpoint failed: " + s.checkpoint_error);
 }
 
 std::string percent(const online::Counts& c) {
@@ -237,13 +239,20 @@ void run_interactive(online::EmotionManager& manager) {
     for (;;) {
       prompt("did it fit? [y/n, Enter skips] ");
       if (!read_line(answer)) break;
+      std::optional<bool> a;
       try {
-        const auto a = online::parse_answer(answer);
-        if (a) manager.feedback(d.id, *a);
-        break;
+        a = online::parse_answer(answer);
       } catch (const std::invalid_argument&) {
         prompt("please answer y or n (or press Enter to skip)\n");
+        continue;
       }
+      try {
+        if (a) manager.feedback(d.id, *a);
+      } catch (const std::exception& e) {
+        std::lock_guard<std::mutex> lock(io);
+        std::fprintf(stderr, "error: %s\n", e.what());
+      }
+      break;
     }
     const auto s = manager.stats();
     std::lock_guard<std::mutex> lock(io);
@@ -253,7 +262,8 @@ void run_interactive(online::EmotionManager& manager) {
     if (g_interrupted) break;
   }
   std::fprintf(stderr, "\nsaving...\n");
-  const auto s = manager.finish();
+  const auto s = manager.finish();  // also drops the callback, which captures `io`
+  if (!s.checkpoint_error.empty()) throw std::runtime_error("the final checkpoint failed: " + s.checkpoint_error);
   std::fprintf(stderr, "session %lld: %lld turns, approval %s; all sessions: approval %s; %lld updates\n",
                static_cast<long long>(s.session), static_cast<long long>(s.this_session.turns),
                percent(s.this_session).c_str(), percent(s.all_sessions).c_str(), static_cast<long long>(s.updates));

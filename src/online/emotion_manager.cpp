@@ -78,6 +78,8 @@ void check_options(const OnlineOptions& o) {
   if (o.lora_rank < 1 || o.top_layers < 1 || !(o.lora_alpha > 0)) fail("LoRA rank, alpha and top layers must be positive");
   parse_display(o.display);
   parse_scaling(o.scale_rewards);
+  if (o.objective != "sampled" && o.objective != "all-classes")
+    fail("unknown objective '" + o.objective + "' (expected sampled or all-classes)");
 }
 
 // The options that must not change between the sessions of one state (a different group size or
@@ -173,6 +175,7 @@ struct EmotionManager::Impl {
   double last_kl = 0;
   std::vector<Turn> job;
   bool running = false, stopping = false, finished = false;
+  std::string finish_error;
   std::thread worker;
   std::function<void(const UpdateReport&)> callback;
 
@@ -185,8 +188,10 @@ struct EmotionManager::Impl {
   Decision decide(const std::string& human, const std::optional<std::string>& robot, const std::string& id);
   FeedbackResult feedback(const std::string& id, bool approved);
   void maybe_start_locked(std::unique_lock<std::mutex>& lock);
+  void start_updates(std::unique_lock<std::mutex>& lock);  // m held
   void worker_loop();
-  UpdateReport run_update(std::vector<Turn> batch);
+  UpdateReport run_update(std::vector<Turn> batch);        // never throws
+  void train_step(const std::vector<Turn>& batch, UpdateReport& rep);  // train_mutex held
   void write_checkpoint_locked();  // train_mutex held
   void wait_idle();
   void log_record(const json& j) {
@@ -275,7 +280,12 @@ void EmotionManager::Impl::open_state() {
       ls.adapters = policy::load_adapters(serving, (fs::path(e.path) / "adapters").string(), loaded.fingerprint);
       try {
         ls.moments = detail::read_optimizer((fs::path(e.path) / "optimizer.safetensors").string(), policy::adapter_state(serving));
-        detail::hex_to_bytes(ls.learner.rng_hex, path);
+        auto probe = at::make_generator<at::CPUGeneratorImpl>(0);
+        try {
+          probe.set_state(detail::hex_to_bytes(ls.learner.rng_hex, path));
+        } catch (const c10::Error& e) {
+          throw std::runtime_error(path + ": the RNG state does not fit this libtorch's generator");
+        }
       } catch (...) {
         policy::remove_adapters(serving);
         throw;
@@ -287,6 +297,17 @@ void EmotionManager::Impl::open_state() {
       throw std::runtime_error("state " + options.state_dir + ": no checkpoint could be loaded (" +
                                (attempt.failures.empty() ? std::string("none found") : attempt.failures.back()) + ")");
     state = std::move(attempt.value);
+    // A damaged checkpoint newer than the one loaded is moved aside (kept for inspection), so that
+    // the next commit keeps the loaded one as its predecessor instead of the damaged one.
+    if (state && !options.no_update)
+      for (const auto& c : store->candidates())
+        if (c.number > attempt.entry.number) {
+          const auto aside = fs::path(options.state_dir) / ("damaged-" + CheckpointStore::dir_name(c.number));
+          std::error_code ec;
+          fs::remove_all(aside, ec);
+          fs::rename(c.path, aside, ec);
+          if (!ec) report.notes.push_back("moved the damaged " + c.path + " to " + aside.string());
+        }
   }
 
   if (state) {
@@ -396,7 +417,8 @@ void EmotionManager::Impl::open_log_and_rebuild(const detail::LearnerState* lear
     } else if (type == "feedback") {
       all_counts.answered++;
       if (r.value("approved", false)) all_counts.approved++;
-      answers.emplace_back(turn_key(s, r.value("id", "")), r.value("approved", false));
+      // Answers of an evaluation (--no-update) session are never learned from.
+      if (!r.value("no_update", false)) answers.emplace_back(turn_key(s, r.value("id", "")), r.value("approved", false));
     } else if (type == "update" && r.value("discarded", false)) {
       for (const auto& k : r.value("turn_keys", std::vector<std::string>{})) discarded.insert(k);
     }
@@ -436,14 +458,18 @@ void EmotionManager::Impl::open_log_and_rebuild(const detail::LearnerState* lear
     report.notes.push_back(std::to_string(buffer.size()) + " answered turn(s) not applied by the checkpoint were put back into the buffer");
 }
 
-Decision EmotionManager::Impl::decide(const std::string& human, const std::optional<std::string>& robot,
+Decision EmotionManager::Impl::decide(const std::string& raw_human, const std::optional<std::string>& raw_robot,
                                       const std::string& given_id) {
   const auto t0 = Clock::now();
-  if (trim(human).empty()) throw OnlineError("empty_utterance", "the human utterance is empty");
+  const std::string human = trim(raw_human);
+  std::optional<std::string> robot;
+  if (raw_robot && !trim(*raw_robot).empty()) robot = trim(*raw_robot);
+  if (human.empty()) throw OnlineError("empty_utterance", "the human utterance is empty");
   std::string id = given_id;
   {
-    std::lock_guard<std::mutex> lock(m);
+    std::unique_lock<std::mutex> lock(m);
     if (finished) throw OnlineError("bad_request", "the session is finished");
+    start_updates(lock);  // e.g. a full batch rebuilt from the log at start
     if (id.empty()) {
       do id = "s" + std::to_string(session) + "-t" + std::to_string(++assigned);
       while (seen_ids.count(id));
@@ -466,7 +492,7 @@ Decision EmotionManager::Impl::decide(const std::string& human, const std::optio
     at::NoGradGuard no_grad;
     std::lock_guard<std::mutex> lock(serving_mutex);
     auto logits = loaded.policy->logits_from(hidden, mask, first, projections);
-    sample = rl::sample_groups(logits, sampler, gen);
+    sample = rl::sample_groups(logits.to(at::kCPU), sampler, gen);  // the generator is a CPU one
     step = published_step;
     turn.hidden = hidden[0];
   }
@@ -494,7 +520,16 @@ Decision EmotionManager::Impl::decide(const std::string& human, const std::optio
   for (std::int64_t k = 0; k < turn.logp_old.size(0); ++k) logp.push_back(turn.logp_old[k].item<double>());
   {
     std::lock_guard<std::mutex> lock(m);
-    turn.seq = next_seq++;
+    if (seen_ids.count(id)) throw OnlineError("duplicate_id", "turn id '" + id + "' was already used in this session");
+    turn.seq = next_seq;
+    d.latency_ms = ms_since(t0);
+    json record = {{"type", "turn"}, {"session", session}, {"id", id}, {"seq", turn.seq}, {"human", human},
+                   {"robot", robot ? json(*robot) : json(nullptr)}, {"text", text}, {"candidates", d.candidates},
+                   {"candidate_ids", d.candidate_ids}, {"shown", d.shown}, {"emotion", d.emotion}, {"logp", logp},
+                   {"policy_step", step}, {"truncated", truncated}, {"latency_ms", d.latency_ms}};
+    if (options.no_update) record["no_update"] = true;
+    log_record(record);  // on record first: a failed write changes nothing
+    ++next_seq;
     seen_ids.insert(id);
     session_counts.turns++;
     all_counts.turns++;
@@ -505,11 +540,6 @@ Decision EmotionManager::Impl::decide(const std::string& human, const std::optio
       if (pending.erase(old) > 0) expired_ids.insert(old);
     }
     pending_order.emplace_back(turn.seq, id);
-    d.latency_ms = ms_since(t0);
-    log_record({{"type", "turn"}, {"session", session}, {"id", id}, {"seq", turn.seq}, {"human", human},
-                {"robot", robot ? json(*robot) : json(nullptr)}, {"text", text}, {"candidates", d.candidates},
-                {"candidate_ids", d.candidate_ids}, {"shown", d.shown}, {"emotion", d.emotion}, {"logp", logp},
-                {"policy_step", step}, {"truncated", truncated}, {"latency_ms", d.latency_ms}});
     pending.emplace(id, std::move(turn));
   }
   return d;
@@ -537,6 +567,11 @@ FeedbackResult EmotionManager::Impl::feedback(const std::string& id, bool approv
   r.id = id;
   r.approved = approved;
   for (std::int64_t g = 0; g < G; ++g) r.rewards.push_back(rewards[g].item<double>());
+  json record = {{"type", "feedback"}, {"session", waiting.session}, {"id", id}, {"approved", approved},
+                 {"emotion", label_names[static_cast<std::size_t>(shown)]}, {"rewards", r.rewards}};
+  if (options.no_update) record["no_update"] = true;  // never rebuilt into a learning run's buffer
+  log_record(record);  // the answer is on record before anything changes
+
   Turn turn = std::move(it->second);
   pending.erase(it);
   answered_ids.insert(id);
@@ -547,33 +582,38 @@ FeedbackResult EmotionManager::Impl::feedback(const std::string& id, bool approv
     session_counts.approved++;
     all_counts.approved++;
   }
-  log_record({{"type", "feedback"}, {"session", turn.session}, {"id", id}, {"approved", approved},
-              {"emotion", label_names[static_cast<std::size_t>(turn.candidates[static_cast<std::size_t>(turn.shown)])]},
-              {"rewards", r.rewards}});
   if (options.no_update) return r;
-
   buffer.push_back(std::move(turn));
-  const bool ready = !running && buffer.size() >= static_cast<std::size_t>(options.batch_turns);
-  if (options.sync_updates) {
-    while (buffer.size() >= static_cast<std::size_t>(options.batch_turns)) {
-      std::vector<Turn> batch(std::make_move_iterator(buffer.begin()),
-                              std::make_move_iterator(buffer.begin() + options.batch_turns));
-      buffer.erase(buffer.begin(), buffer.begin() + options.batch_turns);
-      running = true;
-      r.update_started = true;
-      auto cb = callback;
-      lock.unlock();
-      auto rep = run_update(std::move(batch));
-      if (cb) cb(rep);
-      lock.lock();
-      running = false;
-    }
-  } else if (ready) {
-    maybe_start_locked(lock);
-    r.update_started = true;
-  }
+  r.update_started = buffer.size() >= static_cast<std::size_t>(options.batch_turns);
+  start_updates(lock);
   r.buffered = buffer.size();
   return r;
+}
+
+void EmotionManager::Impl::start_updates(std::unique_lock<std::mutex>& lock) {
+  if (!options.sync_updates) {
+    maybe_start_locked(lock);
+    return;
+  }
+  // In the foreground, before the caller goes on; run_update never throws after taking a batch.
+  while (!running && buffer.size() >= static_cast<std::size_t>(options.batch_turns)) {
+    std::vector<Turn> batch(std::make_move_iterator(buffer.begin()),
+                            std::make_move_iterator(buffer.begin() + options.batch_turns));
+    buffer.erase(buffer.begin(), buffer.begin() + options.batch_turns);
+    running = true;
+    auto cb = callback;
+    lock.unlock();
+    auto rep = run_update(std::move(batch));
+    if (cb) {
+      try {
+        cb(rep);
+      } catch (...) {  // a caller's callback must not wedge the loop
+      }
+    }
+    lock.lock();
+    running = false;
+    idle_cv.notify_all();
+  }
 }
 
 void EmotionManager::Impl::maybe_start_locked(std::unique_lock<std::mutex>& /*lock*/) {
@@ -603,7 +643,12 @@ void EmotionManager::Impl::worker_loop() {
     lock.lock();
     auto cb = callback;
     lock.unlock();
-    if (cb) cb(rep);
+    if (cb) {
+      try {
+        cb(rep);
+      } catch (...) {  // a caller's callback must not stop the update thread
+      }
+    }
     lock.lock();
     running = false;
     maybe_start_locked(lock);  // a full batch may have accumulated meanwhile
@@ -611,9 +656,79 @@ void EmotionManager::Impl::worker_loop() {
   }
 }
 
+namespace {
+std::string first_line(const std::string& s) { return s.substr(0, s.find('\n')); }
+}  // namespace
+
 UpdateReport EmotionManager::Impl::run_update(std::vector<Turn> batch) {
   const auto t0 = Clock::now();
   std::lock_guard<std::mutex> train_lock(train_mutex);
+  UpdateReport rep;
+  rep.batch = static_cast<std::int64_t>(batch.size());
+  std::vector<std::string> keys;
+  for (const auto& t : batch) keys.push_back(t.key);
+  try {
+    train_step(batch, rep);  // on failure the trainer is as before and rep.discarded is set
+  } catch (const std::exception& e) {
+    rep.discarded = true;
+    rep.error = "update failed: " + first_line(e.what());
+  }
+  auto safe_log = [&](const json& record) {
+    try {
+      log_record(record);
+    } catch (const std::exception& e) {
+      rep.error += (rep.error.empty() ? "" : "; ") + std::string("log failed: ") + first_line(e.what());
+    }
+  };
+  if (rep.discarded) {
+    {
+      std::lock_guard<std::mutex> lock(m);
+      rep.step = policy_step;
+      rep.turns = applied_turns;
+    }
+    rep.ms = ms_since(t0);
+    safe_log({{"type", "update"}, {"session", session}, {"discarded", true}, {"reason", rep.error},
+              {"step", rep.step}, {"turn_keys", keys}, {"ms", rep.ms}});
+    return rep;
+  }
+  optimizer_step += options.update_epochs;
+
+  // Publish: the new relative projections come from the trainer (same values), then one short
+  // locked copy into the deciding policy.
+  auto& policy = *trainer;
+  auto named = policy::adapter_state(policy);
+  auto new_proj = policy.deberta->encoder->relative_projections();
+  {
+    at::NoGradGuard no_grad;
+    std::lock_guard<std::mutex> lock(serving_mutex);
+    auto serving_state = policy::adapter_state(*loaded.policy);
+    for (auto& [k, t] : named) serving_state.at(k).copy_(t);
+    projections = std::move(new_proj);
+    ++published_step;
+  }
+  {
+    std::lock_guard<std::mutex> lock(m);
+    ++policy_step;
+    applied_turns += rep.batch;
+    last_kl = rep.kl;
+    rep.step = policy_step;
+    rep.turns = applied_turns;
+  }
+  applied.insert(applied.end(), keys.begin(), keys.end());
+  try {
+    write_checkpoint_locked();
+  } catch (const std::exception& e) {
+    rep.error = std::string("checkpoint failed: ") + first_line(e.what());
+  }
+  rep.ms = ms_since(t0);
+  safe_log({{"type", "update"}, {"session", session}, {"step", rep.step}, {"turns", rep.turns}, {"batch", rep.batch},
+            {"turn_keys", keys}, {"loss", rep.loss}, {"kl", rep.kl}, {"kl_max", rep.kl_max}, {"clip_frac", rep.clip_frac},
+            {"entropy", rep.entropy}, {"zero_std_frac", rep.zero_std_frac}, {"grad_norm", rep.grad_norm},
+            {"reward_mean", rep.reward_mean}, {"ms", rep.ms}, {"checkpoint_error", rep.error}});
+  return rep;
+}
+
+void EmotionManager::Impl::train_step(const std::vector<Turn>& batch, UpdateReport& rep) {
   detail::slow_update_hook();
   auto& policy = *trainer;
   const auto device = policy.classifier->weight.device();
@@ -626,7 +741,6 @@ UpdateReport EmotionManager::Impl::run_update(std::vector<Turn> batch) {
   std::vector<at::Tensor> logp_old_rows;
   std::vector<std::int64_t> cand_flat, shown_class;
   std::vector<std::uint8_t> approved;
-  std::vector<std::string> keys;
   for (std::int64_t b = 0; b < B; ++b) {
     const auto& t = batch[static_cast<std::size_t>(b)];
     hidden[b].slice(0, 0, t.hidden.size(0)).copy_(t.hidden);
@@ -635,15 +749,17 @@ UpdateReport EmotionManager::Impl::run_update(std::vector<Turn> batch) {
     cand_flat.insert(cand_flat.end(), t.candidates.begin(), t.candidates.end());
     shown_class.push_back(t.candidates[static_cast<std::size_t>(t.shown)]);
     approved.push_back(t.approved ? 1 : 0);
-    keys.push_back(t.key);
   }
   const auto G = static_cast<std::int64_t>(batch.front().candidates.size());
   auto candidates = at::tensor(cand_flat, at::kLong).view({B, G}).to(device);
   auto logp_old_all = at::stack(logp_old_rows);
   auto logp_old = logp_old_all.gather(1, candidates);
-  auto rewards = rl::similarity_rewards(candidates, at::tensor(shown_class, at::kLong).to(device),
-                                        at::tensor(approved, at::kByte).to(device).to(at::kBool), similar);
+  const auto shown_t = at::tensor(shown_class, at::kLong).to(device);
+  const auto approved_t = at::tensor(approved, at::kByte).to(device).to(at::kBool);
+  auto rewards = rl::similarity_rewards(candidates, shown_t, approved_t, similar);
   auto adv = rl::group_advantages(rewards, scaling);
+  const bool all_classes = options.objective == "all-classes";
+  const auto rewards_all = all_classes ? rl::similarity_rewards_all(shown_t, approved_t, similar) : at::Tensor();
   at::Tensor logp_ref;
   {
     at::NoGradGuard no_grad;
@@ -651,8 +767,6 @@ UpdateReport EmotionManager::Impl::run_update(std::vector<Turn> batch) {
     logp_ref = at::log_softmax(policy.logits_from(hidden, mask, first) / sampler.temperature, -1);
   }
 
-  UpdateReport rep;
-  rep.batch = B;
   rep.reward_mean = rewards.mean().item<double>();
   rep.zero_std_frac = static_cast<double>(adv.zero_std_groups) / static_cast<double>(B);
   auto named = policy::adapter_state(policy);
@@ -668,82 +782,45 @@ UpdateReport EmotionManager::Impl::run_update(std::vector<Turn> batch) {
     rep.error = why;
   };
 
-  for (int epoch = 0; epoch < options.update_epochs && !rep.discarded; ++epoch) {
-    auto logp = at::log_softmax(policy.logits_from(hidden, mask, first) / sampler.temperature, -1);
-    auto terms = rl::grpo_loss(logp, logp_old, candidates, adv.values, logp_ref, loss);
-    if (detail::poison_update_hook()) terms.loss = terms.loss * std::numeric_limits<float>::quiet_NaN();
-    optimizer->zero_grad();
-    const double loss_value = terms.loss.item<double>();
-    if (!std::isfinite(loss_value)) {
-      rollback("the loss is not finite (" + std::to_string(loss_value) + ")");
-      break;
-    }
-    terms.loss.backward();
-    const double norm = torch::nn::utils::clip_grad_norm_(params, options.max_grad_norm > 0 ? options.max_grad_norm : 1e30);
-    if (!std::isfinite(norm)) {
-      rollback("a gradient is not finite");
-      break;
-    }
-    optimizer->step();
-    rep.loss = loss_value;
-    rep.kl = terms.kl.item<double>();
-    rep.kl_max = terms.kl_max;
-    rep.clip_frac = terms.clip_fraction;
-    rep.entropy = terms.entropy;
-    rep.grad_norm = norm;
-    detail::fault_point("update");
-  }
-  if (!rep.discarded) {
-    at::NoGradGuard no_grad;
-    for (auto& [k, t] : named)
-      if (!at::isfinite(t).all().item<bool>()) {
-        rollback("an adapter weight became non-finite");
+  try {
+    for (int epoch = 0; epoch < options.update_epochs && !rep.discarded; ++epoch) {
+      auto logp = at::log_softmax(policy.logits_from(hidden, mask, first) / sampler.temperature, -1);
+      auto terms = all_classes ? rl::grpo_loss_all_classes(logp, logp_old_all, rewards_all, logp_ref, loss)
+                               : rl::grpo_loss(logp, logp_old, candidates, adv.values, logp_ref, loss);
+      if (detail::poison_update_hook()) terms.loss = terms.loss * std::numeric_limits<float>::quiet_NaN();
+      optimizer->zero_grad();
+      const double loss_value = terms.loss.item<double>();
+      if (!std::isfinite(loss_value)) {
+        rollback("the loss is not finite (" + std::to_string(loss_value) + ")");
         break;
       }
+      terms.loss.backward();
+      const double norm =
+          torch::nn::utils::clip_grad_norm_(params, options.max_grad_norm > 0 ? options.max_grad_norm : 1e30);
+      if (!std::isfinite(norm)) {
+        rollback("a gradient is not finite");
+        break;
+      }
+      optimizer->step();
+      rep.loss = loss_value;
+      rep.kl = terms.kl.item<double>();
+      rep.kl_max = terms.kl_max;
+      rep.clip_frac = terms.clip_fraction;
+      rep.entropy = terms.entropy;
+      rep.grad_norm = norm;
+      detail::fault_point("update");
+    }
+    if (!rep.discarded) {
+      at::NoGradGuard no_grad;
+      for (auto& [k, t] : named)
+        if (!at::isfinite(t).all().item<bool>()) {
+          rollback("an adapter weight became non-finite");
+          break;
+        }
+    }
+  } catch (const std::exception& e) {  // e.g. out of memory in backward: nothing of it stays
+    rollback("update failed: " + first_line(e.what()));
   }
-
-  if (rep.discarded) {
-    std::lock_guard<std::mutex> lock(m);
-    rep.step = policy_step;
-    rep.turns = applied_turns;
-    rep.ms = ms_since(t0);
-    log_record({{"type", "update"}, {"session", session}, {"discarded", true}, {"reason", rep.error},
-                {"step", rep.step}, {"turn_keys", keys}, {"ms", rep.ms}});
-    return rep;
-  }
-  optimizer_step += options.update_epochs;
-
-  // Publish: the new relative projections come from the trainer (same values), then one short
-  // locked copy into the deciding policy.
-  auto new_proj = policy.deberta->encoder->relative_projections();
-  {
-    at::NoGradGuard no_grad;
-    std::lock_guard<std::mutex> lock(serving_mutex);
-    auto serving_state = policy::adapter_state(*loaded.policy);
-    for (auto& [k, t] : named) serving_state.at(k).copy_(t);
-    projections = std::move(new_proj);
-    ++published_step;
-  }
-  {
-    std::lock_guard<std::mutex> lock(m);
-    ++policy_step;
-    applied_turns += B;
-    last_kl = rep.kl;
-    rep.step = policy_step;
-    rep.turns = applied_turns;
-  }
-  applied.insert(applied.end(), keys.begin(), keys.end());
-  try {
-    write_checkpoint_locked();
-  } catch (const std::exception& e) {
-    rep.error = std::string("checkpoint failed: ") + e.what();
-  }
-  rep.ms = ms_since(t0);
-  log_record({{"type", "update"}, {"session", session}, {"step", rep.step}, {"turns", rep.turns}, {"batch", rep.batch},
-              {"turn_keys", keys}, {"loss", rep.loss}, {"kl", rep.kl}, {"kl_max", rep.kl_max}, {"clip_frac", rep.clip_frac},
-              {"entropy", rep.entropy}, {"zero_std_frac", rep.zero_std_frac}, {"grad_norm", rep.grad_norm},
-              {"reward_mean", rep.reward_mean}, {"ms", rep.ms}, {"checkpoint_error", rep.error}});
-  return rep;
 }
 
 void EmotionManager::Impl::write_checkpoint_locked() {
@@ -820,6 +897,14 @@ std::vector<double> EmotionManager::probabilities(const std::string& human, cons
   return std::vector<double>(p.data_ptr<double>(), p.data_ptr<double>() + p.numel());
 }
 
+void EmotionManager::log_extra(const nlohmann::json& record) {
+  if (!record.is_object() || !record.contains("type"))
+    throw std::invalid_argument("log_extra: a record is a JSON object with a \"type\"");
+  auto r = record;
+  r["session"] = impl_->session;
+  impl_->log_record(r);
+}
+
 void EmotionManager::save() {
   if (impl_->options.no_update || !impl_->store) return;
   impl_->wait_idle();
@@ -891,36 +976,49 @@ void EmotionManager::on_update(std::function<void(const UpdateReport&)> callback
 }
 
 Stats EmotionManager::finish() {
+  auto& impl = *impl_;
   {
-    std::lock_guard<std::mutex> lock(impl_->m);
-    if (impl_->finished) {
+    std::lock_guard<std::mutex> lock(impl.m);
+    if (impl.finished) {
       Stats s;
-      s.session = impl_->session;
-      s.this_session = impl_->session_counts;
-      s.all_sessions = impl_->all_counts;
-      s.updates = impl_->policy_step;
-      s.applied_turns = impl_->applied_turns;
-      s.buffered = impl_->buffer.size();
-      s.last_kl = impl_->last_kl;
+      s.session = impl.session;
+      s.this_session = impl.session_counts;
+      s.all_sessions = impl.all_counts;
+      s.updates = impl.policy_step;
+      s.applied_turns = impl.applied_turns;
+      s.buffered = impl.buffer.size();
+      s.last_kl = impl.last_kl;
+      s.checkpoint_error = impl.finish_error;
       return s;
     }
   }
-  impl_->wait_idle();
+  impl.wait_idle();
   {
-    std::lock_guard<std::mutex> lock(impl_->m);
-    impl_->stopping = true;
+    std::lock_guard<std::mutex> lock(impl.m);
+    impl.stopping = true;
   }
-  impl_->work_cv.notify_all();
-  if (impl_->worker.joinable()) impl_->worker.join();
-  save();
+  impl.work_cv.notify_all();
+  if (impl.worker.joinable()) impl.worker.join();
+  std::string error;
+  try {
+    save();
+  } catch (const std::exception& e) {
+    error = e.what();
+  }
   auto s = stats();
+  s.checkpoint_error = error;
   {
-    std::lock_guard<std::mutex> lock(impl_->m);
-    impl_->finished = true;
+    std::lock_guard<std::mutex> lock(impl.m);
+    impl.finished = true;
+    impl.finish_error = error;
+    impl.callback = nullptr;  // the caller's callback may capture what is about to go away
   }
-  impl_->log_record({{"type", "end"}, {"session", s.session}, {"turns", s.this_session.turns},
+  try {
+    impl.log_record({{"type", "end"}, {"session", s.session}, {"turns", s.this_session.turns},
                      {"answered", s.this_session.answered}, {"approved", s.this_session.approved},
-                     {"updates", s.updates}, {"buffered", s.buffered}});
+                     {"updates", s.updates}, {"buffered", s.buffered}, {"checkpoint_error", error}});
+  } catch (const std::exception&) {
+  }
   return s;
 }
 

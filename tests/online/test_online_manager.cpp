@@ -193,6 +193,34 @@ TEST_CASE("online: a damaged newest checkpoint falls back to the one before") {
   CHECK(r.notes.front().find("checkpoint-000003") != std::string::npos);
   CHECK(m.stats().updates == 2);
   CHECK(r.session == 2);
+  // The damaged one is moved aside, so the next commit keeps the loaded checkpoint as its predecessor.
+  CHECK(std::filesystem::exists(tmp / "state" / "damaged-checkpoint-000003"));
+  m.finish();
+  CHECK(grpo::test::read_file(tmp / "state" / "CURRENT") == "checkpoint-000004\n");
+  CHECK(std::filesystem::exists(tmp / "state" / "checkpoint-000002"));
+}
+
+TEST_CASE("online: answers of a --no-update evaluation are never learned from, even in the state's own log") {
+  TempDir tmp;
+  auto o = grpo::test::model_options(tmp / "state");
+  o.sync_updates = true;
+  { EmotionManager m(o); m.finish(); }
+  const auto before = grpo::test::snapshot_dir(tmp / "state");
+  auto eval = o;
+  eval.no_update = true;
+  eval.log_path = (tmp / "state" / "log.jsonl").string();
+  {
+    EmotionManager m(eval);
+    answer_turns(m, 12);
+    CHECK(m.stats().updates == 0);
+    m.finish();
+  }
+  EmotionManager m(o);
+  CHECK(m.open_report().rebuilt_turns == 0);
+  CHECK(m.stats().all_sessions.answered == 12);  // counted, not trained on
+  answer_turns(m, 4);
+  CHECK(m.stats().updates == 0);
+  CHECK(before.count("CURRENT") == 1);
 }
 
 TEST_CASE("online: an update with a non-finite loss is discarded, never published or saved") {

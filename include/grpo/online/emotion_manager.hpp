@@ -26,6 +26,8 @@
 ///     manager.feedback(d.id, /*approved=*/true);        // may start an update in the background
 ///     manager.finish();                                 // waits for it, checkpoints, closes the log
 
+#include <nlohmann/json_fwd.hpp>
+
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -43,7 +45,7 @@ struct OnlineOptions {
   std::string policy_dir;       ///< the SFT policy directory (also the frozen reference)
   std::string init_adapters;    ///< adapters to start from (e.g. offline GRPO's); "" = fresh ones
   std::string state_dir;        ///< checkpoints; "" only with no_update (nothing is saved)
-  std::string log_path;         ///< interaction log; "" = STATE/log.jsonl (no log with no_update and no state)
+  std::string log_path;         ///< interaction log; "" = STATE/log.jsonl, or none with no_update
 
   std::int64_t group_size = 4;        ///< G candidates per turn
   double temperature = 1.0;           ///< sampling softmax(logits / T)
@@ -56,6 +58,10 @@ struct OnlineOptions {
   double clip_epsilon = 0.2;
   double kl_coef = 0.04;              ///< beta
   std::string scale_rewards = "group";///< group | batch | none (see grpo/rl/loss.hpp)
+  /// sampled: the paper's loss over the G sampled candidates; all-classes: the answer about the
+  /// shown class scores every class, and the update maximises the exact expectation over classes
+  /// under the decision-time policy (grpo/rl/loss.hpp grpo_loss_all_classes).
+  std::string objective = "sampled";
   std::string reward_config;          ///< similarity relation JSON; "" = the paper's six clusters
   int feedback_window = 32;           ///< turns a decision waits for its answer
   std::int64_t lora_rank = 8, top_layers = 2;  ///< fresh adapters only
@@ -88,7 +94,7 @@ struct FeedbackResult {
   bool approved = false;
   std::vector<double> rewards;  ///< one per candidate
   std::size_t buffered = 0;     ///< answered turns waiting for an update
-  bool update_started = false;  ///< this answer completed a batch
+  bool update_started = false;  ///< this answer completed a batch (its update runs now, or after the running one)
 };
 
 /// One GRPO update, reported after its checkpoint is on disk.
@@ -117,6 +123,7 @@ struct Stats {
   std::size_t pending = 0;        ///< turns waiting for an answer
   double last_kl = 0;             ///< KL to the reference at the last update
   bool update_running = false;
+  std::string checkpoint_error;   ///< finish(): why the final checkpoint could not be written ("" = written)
 };
 
 /// A request the manager refuses; `code` is one of: empty_utterance, duplicate_id, unknown_turn,
@@ -168,13 +175,18 @@ class EmotionManager {
   /// The answer about turn `id`'s shown emotion. Throws OnlineError (unknown_turn, expired,
   /// already_answered). May start an update (in the background unless sync_updates).
   FeedbackResult feedback(const std::string& id, bool approved);
+  /// Appends a record of the caller's to the interaction log (e.g. a simulated tutor's truth); the
+  /// session number is added. `record` must be a JSON object with a "type". Nothing without a log.
+  void log_extra(const nlohmann::json& record);
   /// Waits for a running update and writes a checkpoint. Nothing happens with no_update.
   void save();
   Stats stats() const;
   /// Called on the update thread (or inside feedback() with sync_updates) after each update's
   /// checkpoint is on disk, and for discarded updates.
   void on_update(std::function<void(const UpdateReport&)> callback);
-  /// Waits for a running update, checkpoints, logs the end of the session. Idempotent.
+  /// Waits for a running update, checkpoints, logs the end of the session. Idempotent. A final
+  /// checkpoint that cannot be written is reported in Stats::checkpoint_error, not thrown (the
+  /// answers are in the log and come back at the next start).
   Stats finish();
 
   /// Writes the adapted policy as a policy directory (grpo/policy/policy_io.hpp): with `merge`, the
