@@ -63,6 +63,8 @@ add_library(grpo_core STATIC
   src/online/protocol.cpp
   src/online/interaction_log.cpp
   src/online/checkpoint_store.cpp
+  src/online/report.cpp
+  src/online/tutor.cpp
 )
 # The tokenizer sources (everything under src/text except the sentencepiece module).
 file(GLOB GRPO_TEXT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/text/*.cpp)
@@ -96,6 +98,7 @@ add_library(grpo STATIC
   src/encoder.cpp
   src/online/emotion_manager.cpp
   src/online/trainable_state.cpp
+  src/online/simulation.cpp
 )
 file(GLOB GRPO_TORCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/policy/*.cpp
                                                 ${CMAKE_CURRENT_SOURCE_DIR}/src/train/*.cpp

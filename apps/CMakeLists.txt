@@ -10,6 +10,8 @@ add_executable(grpo_cli
   default_model_command.cpp
   online_command.cpp
   tutor_command.cpp
+  simulate_command.cpp
+  report_command.cpp
 )
 set_target_properties(grpo_cli PROPERTIES OUTPUT_NAME grpo)
 target_link_libraries(grpo_cli PRIVATE grpo CLI11::CLI11 nlohmann_json::nlohmann_json)

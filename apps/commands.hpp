@@ -26,5 +26,7 @@ void add_default_model_command(CLI::App& app);
 void add_online_command(CLI::App& app);
 void add_export_command(CLI::App& app);
 void add_tutor_command(CLI::App& app);
+void add_simulate_command(CLI::App& app);
+void add_report_command(CLI::App& app);
 
 }  // namespace grpo::apps

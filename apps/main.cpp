@@ -17,6 +17,8 @@ int main(int argc, char** argv) {
   grpo::apps::add_online_command(app);
   grpo::apps::add_export_command(app);
   grpo::apps::add_tutor_command(app);
+  grpo::apps::add_simulate_command(app);
+  grpo::apps::add_report_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

@@ -233,3 +233,42 @@ TEST_CASE("grpo online and grpo export: clear one-line errors") {
   CHECK(err.find("grpo: error:") == 0);
   CHECK(std::count(err.begin(), err.end(), '\n') == 1);
 }
+
+TEST_CASE("grpo simulate and grpo report: a simulated run, then its report as JSON, Markdown and HTML") {
+  TempDir tmp;
+  const auto model = grpo::test::test_model_dir();
+  const auto tutor = std::filesystem::path(GRPO_FIXTURES_DIR) / ".." / ".." / "datasets" / "tutors" / "noisy.json";
+  const auto common = " --policy " + quote(model / "policy") + " --init-adapters " + quote(model / "grpo") + " --tutor " +
+                      quote(tutor) + " --data " + quote(model / "data" / "grpo.jsonl") + " --turns 40 --sessions 2 --threads 1";
+  auto rc = grpo::test::run_shell(grpo::test::cli() + " simulate" + common + " --state " + quote(tmp / "state") + " > " +
+                                  quote(tmp / "sim.txt") + " 2>&1");
+  INFO(grpo::test::read_file(tmp / "sim.txt"));
+  REQUIRE(rc.exit_code == 0);
+  CHECK(grpo::test::read_file(tmp / "sim.txt").find("session 2: 40 turns") != std::string::npos);
+  rc = grpo::test::run_shell(grpo::test::cli() + " simulate" + common + " --no-update --log " + quote(tmp / "base.jsonl") +
+                             " > /dev/null 2>&1");
+  REQUIRE(rc.exit_code == 0);
+
+  const auto log = tmp / "state" / "log.jsonl";
+  REQUIRE(grpo::test::run_shell(grpo::test::cli() + " report " + quote(log) + " --format json --output " +
+                                quote(tmp / "r.json") + " > /dev/null 2>&1").exit_code == 0);
+  const auto j = nlohmann::json::parse(grpo::test::read_file(tmp / "r.json"));
+  CHECK(j.at("totals").at("interactions") == 80);
+  CHECK(j.at("totals").at("sessions") == 2);
+  CHECK(j.at("bins").size() == 2);
+  CHECK(j.at("tutor").at("records") == 80);
+  CHECK(j.at("updates").at("count").get<int>() >= 3);
+  REQUIRE(grpo::test::run_shell(grpo::test::cli() + " report " + quote(log) + " --baseline " + quote(tmp / "base.jsonl") +
+                                " --output " + quote(tmp / "r.html") + " > /dev/null 2>&1").exit_code == 0);
+  const auto html = grpo::test::read_file(tmp / "r.html");
+  CHECK(html.find("<svg") != std::string::npos);
+  CHECK(html.find("<script") == std::string::npos);
+  REQUIRE(grpo::test::run_shell(grpo::test::cli() + " report " + quote(log) + " > " + quote(tmp / "r.md") + " 2>&1").exit_code == 0);
+  CHECK(grpo::test::read_file(tmp / "r.md").find("| 1") != std::string::npos);
+  // A bad log is one clear line.
+  grpo::test::write_file(tmp / "bad.jsonl", "{\"type\": \"turn\"}\n{\"type\": \"end\"}\n");
+  grpo::test::run_shell(grpo::test::cli() + " report " + quote(tmp / "bad.jsonl") + " > /dev/null 2> " + quote(tmp / "err.txt"));
+  const auto err = grpo::test::read_file(tmp / "err.txt");
+  CHECK(err.find("grpo: error:") == 0);
+  CHECK(err.find("bad.jsonl:1") != std::string::npos);
+}

@@ -1,0 +1,52 @@
+// grpo simulate's engine on the shared model: a tutor whose taste differs from the synthetic labels
+// is learned; the same run without adaptation stays where it started.
+
+#include "online/online_test_util.hpp"
+
+#include <grpo/online/simulation.hpp>
+
+#include <doctest/doctest.h>
+
+using grpo::test::TempDir;
+
+TEST_CASE("simulate: adaptation beats the same classifier without it by at least 15 points in the last bin") {
+  TempDir tmp;
+  const auto tutors = std::filesystem::path(GRPO_FIXTURES_DIR) / ".." / ".." / "datasets" / "tutors";
+  grpo::online::SimulationOptions sim;
+  sim.online = grpo::test::model_options(tmp / "state");
+  sim.online.sync_updates = true;
+  sim.tutor_path = (tutors / "different-taste.json").string();
+  sim.data_path = (grpo::test::test_model_dir() / "data" / "grpo.jsonl").string();
+  sim.turns = 150;
+  sim.sessions = 2;
+  sim.seed = 3;
+  const auto adapted = grpo::online::simulate(sim);
+
+  auto baseline_options = sim;
+  baseline_options.online.state_dir.clear();
+  baseline_options.online.no_update = true;
+  baseline_options.online.log_path = (tmp / "baseline.jsonl").string();
+  const auto baseline = grpo::online::simulate(baseline_options);
+
+  REQUIRE(adapted.outcomes.size() == 300);
+  REQUIRE(baseline.outcomes.size() == 300);
+  REQUIRE(adapted.sessions.size() == 2);
+  CHECK(adapted.sessions[1].session == 2);
+  CHECK(adapted.sessions[1].updates > 10);
+  CHECK(baseline.sessions[1].updates == 0);
+  // The same dialogue in both runs.
+  for (std::size_t i = 0; i < 300; i += 25) CHECK(adapted.outcomes[i].id == baseline.outcomes[i].id);
+  const double last = adapted.approval(250, 300), last_baseline = baseline.approval(250, 300);
+  MESSAGE("last 50 turns: approval " << last << " with adaptation, " << last_baseline << " without; first 50: "
+                                     << adapted.approval(0, 50) << " / " << baseline.approval(0, 50));
+  CHECK(last >= last_baseline + 0.15);
+
+  // The log has one tutor record per turn, with the truth and the answer.
+  const auto log = grpo::test::read_jsonl(tmp / "state" / "log.jsonl");
+  const auto tutor = grpo::test::of_type(log, "tutor");
+  REQUIRE(tutor.size() == 300);
+  CHECK(tutor[0].contains("truth"));
+  CHECK(tutor[0].contains("accepted"));
+  CHECK(grpo::test::of_type(log, "session").size() == 2);
+  CHECK(grpo::test::of_type(grpo::test::read_jsonl(tmp / "baseline.jsonl"), "turn").size() == 300);
+}
