@@ -64,6 +64,10 @@ add_library(grpo_core STATIC
   src/online/interaction_log.cpp
   src/online/checkpoint_store.cpp
   src/online/report.cpp
+  src/study/design.cpp
+  src/study/questionnaire.cpp
+  src/study/wilcoxon.cpp
+  src/study/study_report.cpp
   src/online/tutor.cpp
 )
 # The tokenizer sources (everything under src/text except the sentencepiece module).

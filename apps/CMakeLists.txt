@@ -12,6 +12,7 @@ add_executable(grpo_cli
   tutor_command.cpp
   simulate_command.cpp
   report_command.cpp
+  study_command.cpp
 )
 set_target_properties(grpo_cli PROPERTIES OUTPUT_NAME grpo)
 target_link_libraries(grpo_cli PRIVATE grpo CLI11::CLI11 nlohmann_json::nlohmann_json)

@@ -28,5 +28,6 @@ void add_export_command(CLI::App& app);
 void add_tutor_command(CLI::App& app);
 void add_simulate_command(CLI::App& app);
 void add_report_command(CLI::App& app);
+void add_study_command(CLI::App& app);
 
 }  // namespace grpo::apps

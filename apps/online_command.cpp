@@ -2,6 +2,7 @@
 // grpo export: the adapted policy of an online state as a policy directory. See docs/protocol.md.
 
 #include "commands.hpp"
+#include "questionnaire_prompt.hpp"
 
 #include <grpo/online/emotion_manager.hpp>
 #include <grpo/online/protocol.hpp>
@@ -27,6 +28,8 @@ using nlohmann::json;
 struct OnlineArgs {
   online::OnlineOptions o;
   std::string mode = "auto";
+  std::string questionnaire;  // interactive: asked every `every_turns` turns and/or at the end of every `every_sessions`-th session
+  int every_turns = 0, every_sessions = 0;
 };
 
 // Set by SIGINT / SIGTERM: the loop stops reading, finishes the update, saves and exits 0.
@@ -193,7 +196,15 @@ std::string percent(const online::Counts& c) {
   return os.str();
 }
 
-void run_interactive(online::EmotionManager& manager) {
+// Asks the questionnaire and logs the answers (a "questionnaire" record; grpo report shows them over time).
+void questionnaire_round(online::EmotionManager& manager, const study::Questionnaire& q) {
+  const auto answers = ask_questionnaire(q, read_line);
+  if (!answers.empty()) manager.log_extra({{"type", "questionnaire"}, {"name", q.name()}, {"answers", answers}});
+}
+
+void run_interactive(online::EmotionManager& manager, const OnlineArgs& args) {
+  std::optional<study::Questionnaire> questionnaire;
+  if (!args.questionnaire.empty()) questionnaire = study::Questionnaire::load(args.questionnaire);
   std::mutex io;
   manager.on_update([&io](const online::UpdateReport& r) {
     std::lock_guard<std::mutex> lock(io);
@@ -255,11 +266,20 @@ void run_interactive(online::EmotionManager& manager) {
       break;
     }
     const auto s = manager.stats();
-    std::lock_guard<std::mutex> lock(io);
-    std::fprintf(stderr, "[turns %lld · approval %s · updates %lld%s]\n", static_cast<long long>(s.this_session.turns),
-                 percent(s.this_session).c_str(), static_cast<long long>(s.updates),
-                 s.update_running ? " · learning..." : "");
+    {
+      std::lock_guard<std::mutex> lock(io);
+      std::fprintf(stderr, "[turns %lld · approval %s · updates %lld%s]\n", static_cast<long long>(s.this_session.turns),
+                   percent(s.this_session).c_str(), static_cast<long long>(s.updates),
+                   s.update_running ? " · learning..." : "");
+    }
+    if (questionnaire && args.every_turns > 0 && s.this_session.turns % args.every_turns == 0)
+      questionnaire_round(manager, *questionnaire);
     if (g_interrupted) break;
+  }
+  if (questionnaire && args.every_sessions > 0 && manager.open_report().session % args.every_sessions == 0 &&
+      !g_interrupted) {
+    std::fprintf(stderr, "\nEnd of session %lld: the questionnaire.\n", static_cast<long long>(manager.open_report().session));
+    questionnaire_round(manager, *questionnaire);
   }
   std::fprintf(stderr, "\nsaving...\n");
   const auto s = manager.finish();  // also drops the callback, which captures `io`
@@ -273,8 +293,10 @@ void run_online(const OnlineArgs& a) {
   install_interrupt_handlers();
   const bool interactive = a.mode == "interactive" || (a.mode == "auto" && ::isatty(STDIN_FILENO) != 0);
   online::EmotionManager manager(a.o);
+  if (!interactive && !a.questionnaire.empty())
+    throw std::invalid_argument("--questionnaire is asked on the terminal: it needs --mode interactive");
   if (interactive)
-    run_interactive(manager);
+    run_interactive(manager, a);
   else
     run_jsonl(manager);
 }
@@ -313,6 +335,11 @@ void add_online_command(CLI::App& app) {
   cmd->add_option("--lora-alpha", o.lora_alpha, "Alpha of fresh adapters")->check(CLI::PositiveNumber)->capture_default_str();
   cmd->add_option("--top-layers", o.top_layers, "Encoder layers (from the top) of fresh adapters")
       ->check(CLI::Range(1, 1000))->capture_default_str();
+  cmd->add_option("--questionnaire", a->questionnaire, "Questionnaire JSON to ask during the run (interactive mode)")
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--every-turns", a->every_turns, "Ask the questionnaire after every N turns")->check(CLI::NonNegativeNumber);
+  cmd->add_option("--every-sessions", a->every_sessions, "Ask it at the end of every N-th session (default 1 with --questionnaire)")
+      ->check(CLI::NonNegativeNumber);
   cmd->add_flag("--sync-updates", o.sync_updates, "Run each update before the next decision (reproducible runs)");
   cmd->add_flag("--no-update", o.no_update, "Evaluate only: never learn, never write the state");
   cmd->add_option("--seed", o.seed, "Sampling seed of a new state")->check(non_negative_integer())->capture_default_str();
@@ -320,6 +347,7 @@ void add_online_command(CLI::App& app) {
   cmd->callback([a] {
     if (a->o.state_dir.empty() && !a->o.no_update)
       throw std::invalid_argument("--state is required (only --no-update runs without one)");
+    if (!a->questionnaire.empty() && a->every_turns == 0 && a->every_sessions == 0) a->every_sessions = 1;
     run_online(*a);
   });
 }

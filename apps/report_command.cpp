@@ -1,10 +1,12 @@
 // grpo report: the session report of an online run (approval in bins, rolling and cumulative
 // approval, sessions, emotions, KL over updates, latency) from the interaction log, as Markdown,
-// JSON or a self-contained HTML page. See docs/report.md.
+// JSON or a self-contained HTML page. See docs/report.md. Given a study directory (one with
+// study.json, written by grpo study), the study report instead (docs/study.md).
 
 #include "commands.hpp"
 
 #include <grpo/online/report.hpp>
+#include <grpo/study/study_report.hpp>
 
 #include <cctype>
 #include <filesystem>
@@ -33,15 +35,7 @@ std::string format_of(const ReportArgs& a) {
   return "md";
 }
 
-void run_report(const ReportArgs& a) {
-  const auto report = online::load_report(a.log, a.options);
-  std::optional<online::Report> baseline;
-  if (!a.baseline.empty()) baseline = online::load_report(a.baseline, a.options);
-  const auto format = format_of(a);
-  if (baseline && format != "html") std::cerr << "note: --baseline is only drawn in the HTML report\n";
-  const std::string text = format == "html"   ? online::to_html(report, baseline ? &*baseline : nullptr)
-                           : format == "json" ? online::to_json(report)
-                                              : online::to_markdown(report);
+void write_text(const ReportArgs& a, const std::string& text) {
   if (a.output.empty()) {
     std::cout << text << std::flush;
     return;
@@ -55,15 +49,53 @@ void run_report(const ReportArgs& a) {
   file << text;
   file.close();
   if (!file) throw std::runtime_error("cannot write " + a.output);
-  std::cerr << "wrote " << a.output << " (" << format << ", " << report.totals.interactions << " interactions)\n";
+}
+
+// A study directory: the study report (--bin, --window, --target and --baseline do not apply).
+void run_study_report(const ReportArgs& a) {
+  const auto report = study::compute_study_report(a.log);
+  if (!a.baseline.empty()) std::cerr << "note: --baseline does not apply to a study report\n";
+  const auto format = format_of(a);
+  const std::string text = format == "html"   ? study::to_html(report)
+                           : format == "json" ? study::to_json(report)
+                                              : study::to_markdown(report);
+  write_text(a, text);
+  if (!a.output.empty())
+    std::cerr << "wrote " << a.output << " (" << format << ", study " << report.name << ", "
+              << report.participants.size() << " participants, " << report.present_sessions << " of "
+              << report.expected_sessions << " sessions)\n";
+}
+
+void run_report(const ReportArgs& a) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(a.log, ec)) {
+    if (!std::filesystem::exists(std::filesystem::path(a.log) / "study.json", ec))
+      throw std::runtime_error(a.log + " is a directory without study.json (expected an interaction log or a study directory)");
+    run_study_report(a);
+    return;
+  }
+  const auto report = online::load_report(a.log, a.options);
+  std::optional<online::Report> baseline;
+  if (!a.baseline.empty()) baseline = online::load_report(a.baseline, a.options);
+  const auto format = format_of(a);
+  if (baseline && format != "html") std::cerr << "note: --baseline is only drawn in the HTML report\n";
+  const std::string text = format == "html"   ? online::to_html(report, baseline ? &*baseline : nullptr)
+                           : format == "json" ? online::to_json(report)
+                                              : online::to_markdown(report);
+  write_text(a, text);
+  if (!a.output.empty())
+    std::cerr << "wrote " << a.output << " (" << format << ", " << report.totals.interactions << " interactions)\n";
 }
 
 }  // namespace
 
 void add_report_command(CLI::App& app) {
   auto a = std::make_shared<ReportArgs>();
-  auto* cmd = app.add_subcommand("report", "Session report of an online run from its interaction log (md, json, html)");
-  cmd->add_option("log", a->log, "Interaction log (JSONL) written by grpo online")->required()->check(CLI::ExistingFile);
+  auto* cmd = app.add_subcommand(
+      "report", "Session report of an online run from its interaction log, or a study's report from its directory (md, json, html)");
+  cmd->add_option("log", a->log, "Interaction log (JSONL) written by grpo online, or a study directory (with study.json)")
+      ->required()
+      ->check(CLI::ExistingPath);
   cmd->add_option("--format", a->format, "md, json or html (default: from --output's extension, else md)")
       ->check(CLI::IsMember({"md", "json", "html"}));
   cmd->add_option("--output,-o", a->output, "Write here instead of stdout");

@@ -1,5 +1,6 @@
 #include "grpo/online/report.hpp"
 
+#include "detail/report_css.hpp"
 #include "io/file_util.hpp"
 
 #include <algorithm>
@@ -167,7 +168,7 @@ Report compute(const std::vector<json>& records, const ReportOptions& options,
   std::set<std::int64_t> seen_sessions;
   std::vector<double> update_ms;
 
-  static const std::set<std::string> known = {"session", "turn", "feedback", "update", "end", "tutor"};
+  static const std::set<std::string> known = {"session", "turn", "feedback", "update", "end", "tutor", "questionnaire"};
   for (std::size_t i = 0; i < records.size(); ++i) {
     const json& r = records[i];
     if (!r.is_object()) throw std::runtime_error(where_of(i) + ": not a JSON object");
@@ -219,6 +220,15 @@ Report compute(const std::vector<json>& records, const ReportOptions& options,
       f.opt_strings("accepted");
       f.opt_integer("late_by");
       tutors.push_back(std::move(a));
+    } else if (type == "questionnaire") {
+      QuestionnaireRound q;
+      q.interaction = turns.size();
+      q.session = session;
+      q.name = f.opt_string("name").value_or("");
+      const auto& answers = f.need("answers");
+      if (!answers.is_object()) f.fail("\"answers\" must be an object");
+      q.answers = answers;
+      rep.questionnaires.push_back(std::move(q));
     } else if (type == "update") {
       if (f.opt_boolean("discarded").value_or(false)) {
         DiscardedUpdate d;
@@ -575,6 +585,10 @@ std::string to_json(const Report& r) {
                                    {"emotion", q.emotion},
                                    {"human", q.human},
                                    {"robot", q.robot ? ojson(*q.robot) : ojson(nullptr)}});
+  j["questionnaires"] = ojson::array();
+  for (const auto& q : r.questionnaires)
+    j["questionnaires"].push_back({{"interaction", q.interaction}, {"session", q.session}, {"name", q.name},
+                                   {"answers", ojson::parse(q.answers.dump())}});
   // Log text that is not valid UTF-8 is written with U+FFFD, as the log itself does.
   return j.dump(2, ' ', false, ojson::error_handler_t::replace) + "\n";
 }
@@ -615,6 +629,25 @@ std::string md_cell(const std::string& s) {
     else out += c;
   }
   return out;
+}
+
+}  // namespace
+
+namespace {
+
+// Every item id answered in some round, in first-seen order.
+std::vector<std::string> questionnaire_keys(const Report& r) {
+  std::vector<std::string> keys;
+  for (const auto& q : r.questionnaires)
+    for (const auto& item : q.answers.items())
+      if (std::find(keys.begin(), keys.end(), item.key()) == keys.end()) keys.push_back(item.key());
+  return keys;
+}
+
+std::string answer_text(const json& answers, const std::string& key) {
+  if (!answers.contains(key)) return "";
+  const auto& v = answers.at(key);
+  return v.is_string() ? v.get<std::string>() : v.dump();
 }
 
 }  // namespace
@@ -712,6 +745,20 @@ std::string to_markdown(const Report& r) {
     for (const auto& q : r.rejected)
       o << "| " << q.interaction << " | " << q.session << " | " << md_cell(q.emotion) << " | " << md_cell(q.human)
         << " | " << md_cell(q.robot.value_or("")) << " |\n";
+    o << "\n";
+  }
+  if (!r.questionnaires.empty()) {
+    const auto keys = questionnaire_keys(r);
+    o << "## Questionnaires over time\n\n| after turn | session |";
+    for (const auto& k : keys) o << " " << md_cell(k) << " |";
+    o << "\n|---:|---:|";
+    for (std::size_t i = 0; i < keys.size(); ++i) o << "---|";
+    o << "\n";
+    for (const auto& q : r.questionnaires) {
+      o << "| " << q.interaction << " | " << q.session << " |";
+      for (const auto& k : keys) o << " " << md_cell(answer_text(q.answers, k)) << " |";
+      o << "\n";
+    }
     o << "\n";
   }
   return o.str();
@@ -914,42 +961,13 @@ std::string svg_chart(const Chart& c) {
   return s.str();
 }
 
-const char* kCss = R"css(
-:root{--fg:#1d2530;--muted:#5f6b7a;--line:#e3e7ed;--bg:#f4f6f9;--card:#fff;--blue:#2563eb;--orange:#ea8a0b;
---green:#15803d;--red:#c2410c;--hl:#eef4ff}
-*{box-sizing:border-box}
-body{margin:0;background:var(--bg);color:var(--fg);
-font:15px/1.55 system-ui,-apple-system,"Segoe UI",Roboto,"Helvetica Neue","DejaVu Sans",Arial,sans-serif}
-main{max-width:1120px;margin:0 auto;padding:36px 28px 60px}
-header h1{font-size:28px;line-height:1.2;margin:0 0 6px;letter-spacing:-.01em}
-header .sub{color:var(--muted);margin:0 0 22px;word-break:break-all}
-.cards{display:grid;grid-template-columns:repeat(auto-fit,minmax(160px,1fr));gap:12px;margin:0 0 22px}
-.card{background:var(--card);border:1px solid var(--line);border-radius:10px;padding:14px 16px}
-.card .k{color:var(--muted);font-size:12px;text-transform:uppercase;letter-spacing:.05em}
-.card .v{font-size:24px;font-weight:650;margin-top:2px;font-variant-numeric:tabular-nums;white-space:nowrap}
-.card .v.long{font-size:20px;line-height:36px}
-.card .d{color:var(--muted);font-size:13px}
+const char* kPageCss = R"css(
 section{background:var(--card);border:1px solid var(--line);border-radius:10px;padding:20px 24px;margin:0 0 20px}
-section h2{font-size:18px;margin:0 0 4px}
-section p.note{color:var(--muted);margin:0 0 14px;font-size:14px}
-.chart{width:100%;height:auto;display:block;margin:6px 0 4px}
-.chart .tick{font-size:12px;fill:#5f6b7a}
-.chart .axis{font-size:13px;fill:#1d2530;font-weight:600}
-.chart .legend{font-size:13px;fill:#1d2530}
 .chart .mark{font-size:10px;fill:#8a94a3}
-table{border-collapse:collapse;width:100%;font-variant-numeric:tabular-nums;font-size:14px}
-th,td{padding:6px 10px;border-bottom:1px solid var(--line);text-align:right;vertical-align:top}
-th{font-size:12px;text-transform:uppercase;letter-spacing:.04em;color:var(--muted);font-weight:600;
-border-bottom:2px solid var(--line)}
-th.l,td.l{text-align:left}
+th{font-size:12px;text-transform:uppercase;letter-spacing:.04em;color:var(--muted);font-weight:600;border-bottom:2px solid var(--line)}
 td.text{text-align:left;max-width:360px;overflow-wrap:anywhere}
 tr.total td{font-weight:650;border-top:2px solid var(--line)}
-tr.hl td{background:var(--hl)}
-.tag{display:inline-block;font-size:11px;font-weight:650;color:var(--blue);background:#dbe7ff;border-radius:4px;
-padding:0 6px;margin-left:6px;text-transform:uppercase;letter-spacing:.04em}
-.bar{display:inline-block;width:140px;height:9px;background:#edf0f5;border-radius:5px;vertical-align:middle;
-overflow:hidden}
-.bar i{display:block;height:100%;background:var(--blue);border-radius:5px}
+.bar{display:inline-block;width:140px;height:9px;background:#edf0f5;border-radius:5px;vertical-align:middle;overflow:hidden}
 .bar.true i{background:#7c3aed}
 .grid2{display:grid;grid-template-columns:minmax(0,5fr) minmax(0,7fr);gap:20px;align-items:start}
 th,td.l{white-space:nowrap}
@@ -957,8 +975,6 @@ th,td.l{white-space:nowrap}
 .grid2 .bar{width:64px}
 td.name{text-align:left;min-width:110px}
 section{overflow-x:auto}
-.empty{color:var(--muted);font-style:italic}
-footer{color:var(--muted);font-size:12px;text-align:center;margin-top:26px}
 )css";
 
 // Escaped text that may wrap after a slash ("Confusion/Sorrow/Boredom") when the column is narrow.
@@ -1076,7 +1092,7 @@ std::string to_html(const Report& r, const Report* baseline) {
   h << "<!doctype html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
     << "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n"
     << "<title>Online session report" << (r.source.empty() ? "" : " \u2014 " + html_escape(r.source))
-    << "</title>\n<style>" << kCss << "</style>\n</head>\n<body>\n<main>\n";
+    << "</title>\n<style>" << grpo::detail::report_base_css() << kPageCss << "</style>\n</head>\n<body>\n<main>\n";
 
   // Header and totals.
   h << "<header><h1>Online session report</h1><p class=\"sub\">"
@@ -1227,6 +1243,21 @@ std::string to_html(const Report& r, const Report* baseline) {
       h << "<tr><td>" << q.interaction << "</td><td>" << q.session << "</td><td class=\"l\">" << html_escape(q.emotion)
         << "</td><td class=\"text\">" << html_escape(q.human) << "</td><td class=\"text\">"
         << html_escape(q.robot.value_or("")) << "</td></tr>\n";
+    h << "</tbody></table></section>\n";
+  }
+
+  if (!r.questionnaires.empty()) {
+    const auto keys = questionnaire_keys(r);
+    h << "<section><h2>Questionnaires over time</h2><p class=\"note\">Filled in during the run "
+         "(<code>grpo online --questionnaire</code>), one row per round.</p>\n<table><thead><tr><th>After turn</th>"
+         "<th>Session</th>";
+    for (const auto& k : keys) h << "<th class=\"l\">" << html_escape(k) << "</th>";
+    h << "</tr></thead><tbody>\n";
+    for (const auto& q : r.questionnaires) {
+      h << "<tr><td>" << q.interaction << "</td><td>" << q.session << "</td>";
+      for (const auto& k : keys) h << "<td class=\"text\">" << html_escape(answer_text(q.answers, k)) << "</td>";
+      h << "</tr>\n";
+    }
     h << "</tbody></table></section>\n";
   }
 

@@ -268,7 +268,7 @@ TEST_CASE("report: JSON layout") {
   for (const auto& [k, v] : ordered.items()) keys.push_back(k);
   CHECK(keys == std::vector<std::string>{"version", "source", "options", "totals", "bins", "cumulative", "rolling",
                                          "target", "sessions", "first_session", "last_session", "emotions",
-                                         "updates", "latency", "tutor", "rejected_turns"});
+                                         "updates", "latency", "tutor", "rejected_turns", "questionnaires"});
   const auto j = json::parse(text);
   CHECK(j["version"] == 1);
   CHECK(j["options"] == json{{"bin_size", 50}, {"window", 30}, {"target", 0.9}});
@@ -440,3 +440,29 @@ TEST_CASE("report: HTML is one self-contained page with escaped log text") {
 }
 
 }  // TEST_SUITE
+
+TEST_CASE("report: questionnaires filled in during a run are listed over time") {
+  using nlohmann::json;
+  std::vector<json> log = {
+      {{"type", "session"}, {"session", 1}},
+      {{"type", "turn"}, {"session", 1}, {"id", "a"}, {"emotion", "Joy/Hope"}, {"latency_ms", 1.0}},
+      {{"type", "feedback"}, {"session", 1}, {"id", "a"}, {"approved", true}},
+      {{"type", "questionnaire"}, {"session", 1}, {"name", "q"}, {"answers", {{"clear", 3}, {"why", "<b>ok</b>"}}}},
+      {{"type", "turn"}, {"session", 1}, {"id", "b"}, {"emotion", "Joy/Hope"}, {"latency_ms", 1.0}},
+      {{"type", "questionnaire"}, {"session", 1}, {"name", "q"}, {"answers", {{"clear", 5}}}},
+  };
+  const auto r = grpo::online::compute_report(log);
+  REQUIRE(r.questionnaires.size() == 2);
+  CHECK(r.questionnaires[0].interaction == 1);
+  CHECK(r.questionnaires[1].interaction == 2);
+  CHECK(r.questionnaires[1].answers.at("clear") == 5);
+  const auto j = json::parse(grpo::online::to_json(r));
+  CHECK(j.at("questionnaires").size() == 2);
+  CHECK(j.at("questionnaires")[0].at("answers").at("why") == "<b>ok</b>");
+  CHECK(grpo::online::to_markdown(r).find("## Questionnaires over time") != std::string::npos);
+  const auto html = grpo::online::to_html(r);
+  CHECK(html.find("Questionnaires over time") != std::string::npos);
+  CHECK(html.find("&lt;b&gt;ok&lt;/b&gt;") != std::string::npos);
+  log.push_back({{"type", "questionnaire"}, {"session", 1}, {"answers", 3}});
+  CHECK(grpo::test::error_of([&] { grpo::online::compute_report(log); }).find("\"answers\" must be an object") != std::string::npos);
+}

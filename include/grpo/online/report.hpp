@@ -48,7 +48,8 @@
 ///      "tutor": null | {"records": 240, "truthful": 200, "true_approval": 0.833, "answered": 230,
 ///                       "flipped": 12, "flip_rate": 0.052, "silent": 10, "silence_rate": 0.042},
 ///      "rejected_turns": [{"interaction": 17, "session": 1, "id": "t16", "emotion": "Joy/Hope",
-///                          "human": "...", "robot": "..." | null}, ...]}   // the last ones, oldest first
+///                          "human": "...", "robot": "..." | null}, ...],   // the last ones, oldest first
+///      "questionnaires": [{"interaction": 50, "session": 2, "name": "...", "answers": {"clear_emotions": 4, ...}}, ...]}
 ///
 /// Example:
 ///
@@ -169,6 +170,15 @@ struct TutorSummary {
   std::optional<double> silence_rate;   ///< silent / records
 };
 
+/// A questionnaire the person filled in during an online run (`grpo online --questionnaire`): a
+/// log record {"type": "questionnaire", "session", "name", "answers": {item id: value}}.
+struct QuestionnaireRound {
+  std::size_t interaction = 0;  ///< turns in the log before it
+  std::int64_t session = 0;
+  std::string name;
+  nlohmann::json answers = nlohmann::json::object();
+};
+
 /// A rejected turn quoted in the report.
 struct TurnQuote {
   std::size_t interaction = 0;  ///< 1-based
@@ -203,6 +213,7 @@ struct Report {
   LatencyStats update_latency;                    ///< ms of applied updates
   std::optional<TutorSummary> tutor;              ///< only with tutor records
   std::vector<TurnQuote> rejected;                ///< the last rejected turns, oldest first
+  std::vector<QuestionnaireRound> questionnaires; ///< in log order (JSON key "questionnaires")
   std::vector<SessionStart> session_starts;       ///< where the turns of each session begin
 };
 
