@@ -151,7 +151,120 @@ struct RunArgs {
   double minutes = 0;     // 0: no limit
   int threads = 0;
   bool restart = false;
+  std::string mode = "interactive";
 };
+
+struct SessionResult {
+  int turns = 0, answered = 0, approved = 0;
+  std::vector<std::string> utterances;
+  json answers = json::object();
+  bool input_ended = false;
+};
+
+void write_line(const json& j) {
+  const auto line = j.dump(-1, ' ', false, json::error_handler_t::replace) + "\n";
+  std::fwrite(line.data(), 1, line.size(), stdout);
+  std::fflush(stdout);
+}
+
+// One session over the JSONL protocol (docs/study.md): turn / feedback / stats as in
+// docs/protocol.md, then {"type": "end"}, the questionnaire's items, and {"type": "answers", ...}.
+SessionResult jsonl_session(online::EmotionManager& manager, int session, std::size_t sessions, const std::string& label,
+                            const std::vector<std::string>& first_utterances, const study::Questionnaire& q,
+                            int max_turns) {
+  SessionResult r;
+  write_line({{"type", "session"}, {"session", session}, {"of", sessions}, {"label", label},
+              {"first_utterances", first_utterances}, {"labels", manager.labels()}});
+  auto error = [](std::int64_t line, const std::string& id, const std::string& code, const std::string& message) {
+    json j = {{"type", "error"}, {"line", line}, {"code", code}, {"message", message}};
+    if (!id.empty()) j["id"] = id;
+    write_line(j);
+  };
+  std::string line;
+  std::int64_t line_no = 0;
+  bool ended = false;
+  while (!ended) {
+    if (!next_line(line)) {
+      r.input_ended = true;
+      return r;
+    }
+    ++line_no;
+    if (trim(line).empty()) continue;
+    const auto j = json::parse(line, nullptr, false);
+    const std::string type = j.is_object() && j.contains("type") && j.at("type").is_string() ? j.at("type").get<std::string>() : "";
+    if (type == "end") {
+      ended = true;
+      continue;
+    }
+    std::string id;
+    try {
+      const auto req = online::parse_request(line);
+      id = req.id;
+      if (req.type == online::RequestType::kTurn) {
+        if (max_turns > 0 && r.turns >= max_turns) {
+          error(line_no, id, "session_full", "this session has its " + std::to_string(max_turns) + " turns; send {\"type\": \"end\"}");
+          continue;
+        }
+        const auto d = manager.decide(req.human, req.has_robot ? std::optional<std::string>(req.robot) : std::nullopt, req.id);
+        ++r.turns;
+        r.utterances.push_back(req.human);
+        json probs = json::object();
+        for (std::size_t k = 0; k < d.labels.size(); ++k) probs[d.labels[k]] = d.probs[k];
+        write_line({{"type", "decision"}, {"id", d.id}, {"label", label}, {"emotion", d.emotion}, {"probs", probs},
+                    {"latency_ms", d.latency_ms}});
+      } else if (req.type == online::RequestType::kFeedback) {
+        const auto f = manager.feedback(req.id, req.approved);
+        ++r.answered;
+        r.approved += req.approved;
+        write_line({{"type", "ack"}, {"id", f.id}, {"approved", f.approved}});
+      } else if (req.type == online::RequestType::kStats) {
+        json s = {{"type", "stats"}, {"session", session}, {"label", label}, {"turns", r.turns},
+                  {"answered", r.answered}, {"approved", r.approved}};
+        if (!req.id.empty()) s["id"] = req.id;
+        write_line(s);
+      } else {
+        error(line_no, id, "bad_request", "a study session takes turn, feedback, stats and end");
+      }
+    } catch (const online::ProtocolError& e) {
+      error(line_no, e.id(), "bad_request", e.what());
+    } catch (const online::OnlineError& e) {
+      error(line_no, id, e.code(), e.what());
+    }
+  }
+  json items = json::array();
+  for (const auto& item : q.items()) {
+    json it = {{"id", item.id}, {"text", item.text}, {"scale", study::scale_name(item.scale)}};
+    if (!item.anchors.empty()) it["anchors"] = item.anchors;
+    items.push_back(it);
+  }
+  write_line({{"type", "questionnaire"}, {"session", session}, {"label", label}, {"items", items}});
+  for (;;) {
+    if (!next_line(line)) {
+      r.input_ended = true;
+      return r;
+    }
+    ++line_no;
+    if (trim(line).empty()) continue;
+    const auto j = json::parse(line, nullptr, false);
+    if (!j.is_object() || j.value("type", "") != "answers" || !j.contains("answers") || !j.at("answers").is_object()) {
+      error(line_no, "", "bad_request", "expected {\"type\": \"answers\", \"answers\": {item id: answer}}");
+      continue;
+    }
+    try {
+      for (const auto& kv : j.at("answers").items()) {
+        const auto* item = q.find(kv.key());
+        if (item == nullptr) throw std::invalid_argument("no item \"" + kv.key() + "\" in the questionnaire");
+        study::check_answer(*item, kv.value());
+      }
+    } catch (const std::invalid_argument& e) {
+      error(line_no, "", "bad_answer", e.what());
+      continue;
+    }
+    r.answers = j.at("answers");
+    write_line({{"type", "ack"}, {"session", session}, {"saved", true}});
+    return r;
+  }
+}
 
 void run_participant(const RunArgs& a) {
   const fs::path dir(a.dir);
@@ -193,77 +306,89 @@ void run_participant(const RunArgs& a) {
     o.num_threads = a.threads;
     online::EmotionManager manager(o);
 
-    std::fprintf(stderr, "\n=== Session %d of %zu: you are talking to %s ===\n", session, order.size(), label.c_str());
-    if (!first_utterances.empty()) {
-      std::fprintf(stderr, "In your first session you said (you may say the same things again):\n");
-      for (const auto& u : first_utterances) std::fprintf(stderr, "  - %s\n", u.c_str());
-    }
-    std::fprintf(stderr, "Type what you say; after each reply say whether the robot's emotion fit (y/n). "
-                         "Type /end to finish this session.\n");
     const auto started = now_iso();
-    const auto t0 = std::chrono::steady_clock::now();
     int turns = 0, answered = 0, approved = 0;
     std::vector<std::string> utterances;
     bool input_ended = false;
-    for (;;) {
-      if (a.turns > 0 && turns >= a.turns) break;
-      if (a.minutes > 0 &&
-          std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() >= a.minutes * 60) {
-        std::fprintf(stderr, "(time is up for this session)\n");
-        break;
+    json answers = json::object();
+    if (a.mode == "jsonl") {
+      const auto r = jsonl_session(manager, session, order.size(), label, first_utterances, questionnaire, a.turns);
+      turns = r.turns;
+      answered = r.answered;
+      approved = r.approved;
+      utterances = r.utterances;
+      input_ended = r.input_ended;
+      answers = r.answers;
+      manager.finish();
+    } else {
+      std::fprintf(stderr, "\n=== Session %d of %zu: you are talking to %s ===\n", session, order.size(), label.c_str());
+      if (!first_utterances.empty()) {
+        std::fprintf(stderr, "In your first session you said (you may say the same things again):\n");
+        for (const auto& u : first_utterances) std::fprintf(stderr, "  - %s\n", u.c_str());
       }
-      std::fprintf(stderr, "you> ");
-      std::fflush(stderr);
-      std::string human;
-      if (!next_line(human)) {
-        input_ended = true;
-        break;
-      }
-      human = trim(human);
-      if (human == "/end") break;
-      if (human.empty()) continue;
-      std::fprintf(stderr, "robot's reply (Enter: none)> ");
-      std::fflush(stderr);
-      std::string robot;
-      if (!next_line(robot)) {
-        input_ended = true;
-        break;
-      }
-      online::Decision d;
-      try {
-        d = manager.decide(human, trim(robot).empty() ? std::nullopt : std::optional<std::string>(trim(robot)));
-      } catch (const std::exception& e) {
-        std::fprintf(stderr, "error: %s\n", e.what());
-        continue;
-      }
-      ++turns;
-      utterances.push_back(human);
-      std::printf("%s shows: %s\n", label.c_str(), d.emotion.c_str());
-      std::fflush(stdout);
+      std::fprintf(stderr, "Type what you say; after each reply say whether the robot's emotion fit (y/n). "
+                           "Type /end to finish this session.\n");
+      const auto t0 = std::chrono::steady_clock::now();
       for (;;) {
-        std::fprintf(stderr, "did it fit? [y/n, Enter skips] ");
+        if (a.turns > 0 && turns >= a.turns) break;
+        if (a.minutes > 0 &&
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() >= a.minutes * 60) {
+          std::fprintf(stderr, "(time is up for this session)\n");
+          break;
+        }
+        std::fprintf(stderr, "you> ");
         std::fflush(stderr);
-        std::string answer;
-        if (!next_line(answer)) {
+        std::string human;
+        if (!next_line(human)) {
           input_ended = true;
           break;
         }
-        try {
-          const auto yes = online::parse_answer(answer);
-          if (yes) {
-            manager.feedback(d.id, *yes);
-            ++answered;
-            approved += *yes;
-          }
+        human = trim(human);
+        if (human == "/end") break;
+        if (human.empty()) continue;
+        std::fprintf(stderr, "robot's reply (Enter: none)> ");
+        std::fflush(stderr);
+        std::string robot;
+        if (!next_line(robot)) {
+          input_ended = true;
           break;
-        } catch (const std::invalid_argument&) {
-          std::fprintf(stderr, "please answer y or n (or press Enter to skip)\n");
         }
+        online::Decision d;
+        try {
+          d = manager.decide(human, trim(robot).empty() ? std::nullopt : std::optional<std::string>(trim(robot)));
+        } catch (const std::exception& e) {
+          std::fprintf(stderr, "error: %s\n", e.what());
+          continue;
+        }
+        ++turns;
+        utterances.push_back(human);
+        std::printf("%s shows: %s\n", label.c_str(), d.emotion.c_str());
+        std::fflush(stdout);
+        for (;;) {
+          std::fprintf(stderr, "did it fit? [y/n, Enter skips] ");
+          std::fflush(stderr);
+          std::string answer;
+          if (!next_line(answer)) {
+            input_ended = true;
+            break;
+          }
+          try {
+            const auto yes = online::parse_answer(answer);
+            if (yes) {
+              manager.feedback(d.id, *yes);
+              ++answered;
+              approved += *yes;
+            }
+            break;
+          } catch (const std::invalid_argument&) {
+            std::fprintf(stderr, "please answer y or n (or press Enter to skip)\n");
+          }
+        }
+        if (input_ended) break;
       }
-      if (input_ended) break;
+      manager.finish();
+      answers = input_ended ? json::object() : ask_questionnaire(questionnaire, next_line);
     }
-    manager.finish();
-    const auto answers = input_ended ? json::object() : ask_questionnaire(questionnaire, next_line);
     write_json(session_file, {{"participant", a.participant},
                               {"session", session},
                               {"condition", order[k]},
@@ -285,6 +410,7 @@ void run_participant(const RunArgs& a) {
     }
   }
   std::fprintf(stderr, "\nThank you! All sessions of %s are done.\n", a.participant.c_str());
+  if (a.mode == "jsonl") write_line({{"type", "done"}, {"participant", a.participant}});
 }
 
 }  // namespace
@@ -313,6 +439,8 @@ void add_study_command(CLI::App& app) {
   rc->add_option("--minutes", run->minutes, "Minutes per session (0: until /end; the paper: 20)")->check(CLI::NonNegativeNumber);
   rc->add_option("--threads", run->threads, "libtorch threads (0 = one per core)")->check(non_negative_integer());
   rc->add_flag("--restart", run->restart, "Run sessions again that are already done");
+  rc->add_option("--mode", run->mode, "interactive (a person at the terminal) or jsonl (a robot stack, docs/study.md)")
+      ->check(CLI::IsMember({"interactive", "jsonl"}))->capture_default_str();
   rc->callback([run] { run_participant(*run); });
 }
 

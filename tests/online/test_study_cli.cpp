@@ -118,3 +118,50 @@ TEST_CASE("grpo online --questionnaire: asked during an interactive run, logged,
                                 quote(tmp / "r.json") + " > /dev/null 2>&1").exit_code == 0);
   CHECK(json::parse(grpo::test::read_file(tmp / "r.json")).at("questionnaires").size() == 2);
 }
+
+TEST_CASE("grpo study run --mode jsonl: a robot stack drives the sessions over the protocol") {
+  TempDir tmp;
+  const auto model = grpo::test::test_model_dir();
+  const auto study = tmp / "study";
+  REQUIRE(grpo::test::run_shell(grpo::test::cli() + " study init --dir " + quote(study) + " --condition " +
+                                quote("cond_alpha=" + (model / "policy").string()) + " --condition " +
+                                quote("cond_beta=" + (model / "policy").string() + ",adapters=" + (model / "grpo").string()) +
+                                " --participants P01 > /dev/null 2>&1").exit_code == 0);
+  std::string in;
+  for (int s = 0; s < 2; ++s) {
+    in += R"({"type": "turn", "id": "a", "human": "Look, a rainbow!", "robot": "Pretty!"})" "\n";
+    in += R"({"type": "feedback", "id": "a", "answer": "yes"})" "\n";
+    in += R"({"type": "turn", "id": "b", "human": "My tower fell."})" "\n";
+    in += R"({"type": "feedback", "id": "b", "approved": false})" "\n";
+    in += R"({"type": "dance"})" "\n";
+    in += R"({"type": "end"})" "\n";
+    in += R"({"type": "answers", "answers": {"clear_emotions": 9}})" "\n";   // refused: out of range
+    in += R"({"type": "answers", "answers": {"clear_emotions": 4, "matched_speech": "agree"}})" "\n";
+  }
+  grpo::test::write_file(tmp / "in.jsonl", in);
+  const auto rc = grpo::test::run_shell(grpo::test::cli() + " study run --dir " + quote(study) +
+                                        " --participant P01 --mode jsonl --threads 1 < " + quote(tmp / "in.jsonl") + " > " +
+                                        quote(tmp / "out.jsonl") + " 2> " + quote(tmp / "err.txt"));
+  INFO(grpo::test::read_file(tmp / "err.txt"));
+  REQUIRE(rc.exit_code == 0);
+  const auto out_text = grpo::test::read_file(tmp / "out.jsonl");
+  CHECK(out_text.find("cond_") == std::string::npos);  // blind
+  const auto out = grpo::test::read_jsonl(tmp / "out.jsonl");
+  const auto sessions = grpo::test::of_type(out, "session");
+  REQUIRE(sessions.size() == 2);
+  CHECK(sessions[0].at("label") == "robot A");
+  CHECK(sessions[1].at("label") == "robot B");
+  CHECK(sessions[1].at("first_utterances") == json::array({"Look, a rainbow!", "My tower fell."}));
+  CHECK(grpo::test::of_type(out, "decision").size() == 4);
+  CHECK(grpo::test::of_type(out, "questionnaire").size() == 2);
+  const auto errors = grpo::test::of_type(out, "error");
+  REQUIRE(errors.size() == 4);  // the unknown type and the out-of-range answer, twice
+  CHECK(errors[1].at("code") == "bad_answer");
+  CHECK(out.back().at("type") == "done");
+  const auto s1 = json::parse(grpo::test::read_file(study / "P01" / "session-1.json"));
+  CHECK(s1.at("turns") == 2);
+  CHECK(s1.at("answered") == 2);
+  CHECK(s1.at("approved") == 1);
+  CHECK(s1.at("answers") == json({{"clear_emotions", 4}, {"matched_speech", "agree"}}));
+  CHECK(s1.at("complete") == true);
+}
