@@ -47,9 +47,11 @@ void install_interrupt_handlers() {
 
 // Reads one line from stdin with read(2), so that a signal interrupts it (std::getline retries).
 // Returns false at end of input or on interruption.
+bool g_input_eof = false;
+
 bool read_line(std::string& line) {
   static std::string pending;
-  static bool eof = false;
+  bool& eof = g_input_eof;
   for (;;) {
     const auto nl = pending.find('\n');
     if (nl != std::string::npos) {
@@ -216,7 +218,7 @@ void run_interactive(online::EmotionManager& manager, const OnlineArgs& args) {
   });
   const auto& report = manager.open_report();
   std::fprintf(stderr, "grpo online: session %lld, %lld updates so far. Type what the human says; "
-                       "Ctrl-D or Ctrl-C saves and exits.\n",
+                       "/end, Ctrl-D or Ctrl-C saves and exits.\n",
                static_cast<long long>(report.session), static_cast<long long>(manager.stats().updates));
   for (const auto& n : report.notes) std::fprintf(stderr, "note: %s\n", n.c_str());
   auto prompt = [&](const char* p) {
@@ -229,6 +231,7 @@ void run_interactive(online::EmotionManager& manager, const OnlineArgs& args) {
     prompt("human> ");
     if (!read_line(human)) break;
     if (human.find_first_not_of(" \t") == std::string::npos) continue;
+    if (human == "/end") break;  // ends the session with the input still open (for the questionnaire)
     prompt("robot (Enter: none)> ");
     if (!read_line(robot)) break;
     online::Decision d;
@@ -276,8 +279,10 @@ void run_interactive(online::EmotionManager& manager, const OnlineArgs& args) {
       questionnaire_round(manager, *questionnaire);
     if (g_interrupted) break;
   }
+  // A terminal can still be read after Ctrl-D; a pipe cannot.
+  if (g_input_eof && ::isatty(STDIN_FILENO) != 0) g_input_eof = false;
   if (questionnaire && args.every_sessions > 0 && manager.open_report().session % args.every_sessions == 0 &&
-      !g_interrupted) {
+      !g_interrupted && !g_input_eof) {
     std::fprintf(stderr, "\nEnd of session %lld: the questionnaire.\n", static_cast<long long>(manager.open_report().session));
     questionnaire_round(manager, *questionnaire);
   }
@@ -312,7 +317,7 @@ void add_online_command(CLI::App& app) {
   cmd->add_option("--init-adapters", o.init_adapters, "Adapters to start from (e.g. grpo train's output)")
       ->check(CLI::ExistingDirectory);
   cmd->add_option("--state", o.state_dir, "State directory: checkpoints and log.jsonl (resumed when it exists)");
-  cmd->add_option("--log", o.log_path, "Interaction log (JSONL); default STATE/log.jsonl");
+  cmd->add_option("--log", o.log_path, "Interaction log (JSONL); default STATE/log.jsonl (none with --no-update unless given)");
   cmd->add_option("--mode", a->mode, "jsonl, interactive, or auto (interactive on a terminal)")
       ->check(CLI::IsMember({"auto", "jsonl", "interactive"}))->capture_default_str();
   cmd->add_option("--group-size", o.group_size, "Candidates per turn (G)")->check(CLI::Range(2, 1000))->capture_default_str();

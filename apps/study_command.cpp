@@ -171,7 +171,8 @@ void write_line(const json& j) {
 // docs/protocol.md, then {"type": "end"}, the questionnaire's items, and {"type": "answers", ...}.
 SessionResult jsonl_session(online::EmotionManager& manager, int session, std::size_t sessions, const std::string& label,
                             const std::vector<std::string>& first_utterances, const study::Questionnaire& q,
-                            int max_turns) {
+                            int max_turns, double max_minutes, std::int64_t& line_no) {
+  const auto t0 = std::chrono::steady_clock::now();
   SessionResult r;
   write_line({{"type", "session"}, {"session", session}, {"of", sessions}, {"label", label},
               {"first_utterances", first_utterances}, {"labels", manager.labels()}});
@@ -181,7 +182,6 @@ SessionResult jsonl_session(online::EmotionManager& manager, int session, std::s
     write_line(j);
   };
   std::string line;
-  std::int64_t line_no = 0;
   bool ended = false;
   while (!ended) {
     if (!next_line(line)) {
@@ -201,6 +201,11 @@ SessionResult jsonl_session(online::EmotionManager& manager, int session, std::s
       const auto req = online::parse_request(line);
       id = req.id;
       if (req.type == online::RequestType::kTurn) {
+        if (max_minutes > 0 &&
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() >= max_minutes * 60) {
+          error(line_no, id, "time_up", "this session's " + std::to_string(max_minutes) + " minutes are over; send {\"type\": \"end\"}");
+          continue;
+        }
         if (max_turns > 0 && r.turns >= max_turns) {
           error(line_no, id, "session_full", "this session has its " + std::to_string(max_turns) + " turns; send {\"type\": \"end\"}");
           continue;
@@ -281,13 +286,19 @@ void run_participant(const RunArgs& a) {
   fs::create_directories(pdir);
 
   std::vector<std::string> first_utterances;
+  std::int64_t jsonl_line = 0;  // input line numbers run on across sessions
   const auto order = me.at("order").get<std::vector<int>>();
   for (std::size_t k = 0; k < order.size(); ++k) {
     const int session = static_cast<int>(k) + 1;
     const auto session_file = pdir / ("session-" + std::to_string(session) + ".json");
     const auto log_file = pdir / ("session-" + std::to_string(session) + ".log.jsonl");
     const auto label = study::blind_label(static_cast<int>(k));
-    if (fs::exists(session_file) && !a.restart) {
+    const bool done = fs::exists(session_file) && json::parse(read_all(session_file), nullptr, false).value("complete", true);
+    if (fs::exists(session_file) && !done && !a.restart) {
+      std::fprintf(stderr, "session %d (%s) was interrupted; running it again\n", session, label.c_str());
+      fs::remove(log_file);
+    }
+    if (done && !a.restart) {
       std::fprintf(stderr, "session %d (%s) is done already; skipping it (--restart runs it again)\n", session, label.c_str());
       if (k == 0) {
         for (const auto& u : json::parse(read_all(session_file)).value("utterances", std::vector<std::string>{}))
@@ -312,7 +323,8 @@ void run_participant(const RunArgs& a) {
     bool input_ended = false;
     json answers = json::object();
     if (a.mode == "jsonl") {
-      const auto r = jsonl_session(manager, session, order.size(), label, first_utterances, questionnaire, a.turns);
+      const auto r = jsonl_session(manager, session, order.size(), label, first_utterances, questionnaire, a.turns,
+                                   a.minutes, jsonl_line);
       turns = r.turns;
       answered = r.answered;
       approved = r.approved;

@@ -165,3 +165,41 @@ TEST_CASE("grpo study run --mode jsonl: a robot stack drives the sessions over t
   CHECK(s1.at("answers") == json({{"clear_emotions", 4}, {"matched_speech", "agree"}}));
   CHECK(s1.at("complete") == true);
 }
+
+TEST_CASE("grpo online: /end asks the end-of-session questionnaire; grpo study resumes an interrupted session") {
+  TempDir tmp;
+  const auto model = grpo::test::test_model_dir();
+  grpo::test::write_file(tmp / "q.json", R"({"version": 1, "name": "mini", "items": [
+      {"id": "clear", "text": "How clear?", "scale": "likert5", "anchors": ["Confusing", "Clear"]}]})");
+  grpo::test::write_file(tmp / "in.txt", "Hello!\nHi!\ny\n/end\n4\n");
+  REQUIRE(grpo::test::run_shell(grpo::test::cli() + " online --policy " + quote(model / "policy") + " --state " +
+                                quote(tmp / "state") + " --mode interactive --threads 1 --questionnaire " +
+                                quote(tmp / "q.json") + " < " + quote(tmp / "in.txt") + " > /dev/null 2>&1").exit_code == 0);
+  const auto rounds = grpo::test::of_type(grpo::test::read_jsonl(tmp / "state" / "log.jsonl"), "questionnaire");
+  REQUIRE(rounds.size() == 1);  // --every-sessions 1 by default
+  CHECK(rounds[0].at("answers") == json({{"clear", 4}}));
+
+  const auto study = tmp / "study";
+  REQUIRE(grpo::test::run_shell(grpo::test::cli() + " study init --dir " + quote(study) + " --questionnaire " +
+                                quote(tmp / "q.json") + " --condition " + quote("a=" + (model / "policy").string()) +
+                                " --condition " + quote("b=" + (model / "policy").string()) +
+                                " --participants P01 > /dev/null 2>&1").exit_code == 0);
+  const auto run = grpo::test::cli() + " study run --dir " + quote(study) + " --participant P01 --mode jsonl --threads 1 < " +
+                   quote(tmp / "in.jsonl") + " > " + quote(tmp / "out.jsonl") + " 2>/dev/null";
+  grpo::test::write_file(tmp / "in.jsonl", R"({"type": "turn", "id": "x", "human": "Hi"})" "\n");  // then the input ends
+  REQUIRE(grpo::test::run_shell(run).exit_code == 0);
+  CHECK(json::parse(grpo::test::read_file(study / "P01" / "session-1.json")).at("complete") == false);
+  std::string full;
+  for (int s = 0; s < 2; ++s)
+    full += R"({"type": "turn", "id": "x", "human": "Hi"})" "\n" R"({"type": "bogus"})" "\n" R"({"type": "end"})" "\n"
+            R"({"type": "answers", "answers": {"clear": 3}})" "\n";
+  grpo::test::write_file(tmp / "in.jsonl", full);
+  REQUIRE(grpo::test::run_shell(run).exit_code == 0);
+  const auto s1 = json::parse(grpo::test::read_file(study / "P01" / "session-1.json"));
+  CHECK(s1.at("complete") == true);
+  CHECK(s1.at("answers") == json({{"clear", 3}}));
+  const auto errors = grpo::test::of_type(grpo::test::read_jsonl(tmp / "out.jsonl"), "error");
+  REQUIRE(errors.size() == 2);
+  CHECK(errors[0].at("line") == 2);
+  CHECK(errors[1].at("line") == 6);  // line numbers run on across sessions
+}
