@@ -1,5 +1,7 @@
 #include "grpo/data/dialogue.hpp"
 
+#include "detail/text_util.hpp"
+
 #include "io/file_util.hpp"
 
 #include <algorithm>
@@ -15,19 +17,8 @@ namespace {
 
 using nlohmann::ordered_json;
 
-std::string_view trim(std::string_view s) {
-  auto is_space = [](char c) { return std::isspace(static_cast<unsigned char>(c)) != 0; };
-  while (!s.empty() && is_space(s.front())) s.remove_prefix(1);
-  while (!s.empty() && is_space(s.back())) s.remove_suffix(1);
-  return s;
-}
-
-std::string lower(std::string_view s) {
-  std::string out(s);
-  std::transform(out.begin(), out.end(), out.begin(),
-                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
-  return out;
-}
+using grpo::detail::lower;
+using grpo::detail::trim;
 
 std::string_view skip_bom(std::string_view text) {
   if (text.size() >= 3 && text.substr(0, 3) == "\xEF\xBB\xBF") text.remove_prefix(3);

@@ -1,5 +1,7 @@
 #include "grpo/online/protocol.hpp"
 
+#include "detail/text_util.hpp"
+
 #include <algorithm>
 #include <cctype>
 #include <nlohmann/json.hpp>
@@ -9,19 +11,8 @@ namespace {
 
 using nlohmann::json;
 
-std::string_view trim(std::string_view s) {
-  auto is_space = [](char c) { return std::isspace(static_cast<unsigned char>(c)) != 0; };
-  while (!s.empty() && is_space(s.front())) s.remove_prefix(1);
-  while (!s.empty() && is_space(s.back())) s.remove_suffix(1);
-  return s;
-}
-
-std::string lower(std::string_view s) {
-  std::string out(s);
-  std::transform(out.begin(), out.end(), out.begin(),
-                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
-  return out;
-}
+using grpo::detail::lower;
+using grpo::detail::trim;
 
 // A value as it appears in an error message: its JSON text, cut short so the message stays readable.
 // dump() without indent never holds a raw newline, so the message stays one line.
