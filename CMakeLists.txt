@@ -96,6 +96,7 @@ grpo_set_warnings(grpo_core)
 add_library(grpo STATIC
   src/io/tensor_io.cpp
   src/nn/lora.cpp
+  src/nn/linear.cpp
   src/model/deberta.cpp
   src/model/weights.cpp
   src/runtime.cpp
@@ -127,7 +128,7 @@ if(GRPO_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
 endif()
-if(GRPO_BUILD_BENCHMARKS)
+if(GRPO_BUILD_APPS OR GRPO_BUILD_BENCHMARKS)
   add_subdirectory(benchmarks)
 endif()
 

@@ -13,8 +13,9 @@ add_executable(grpo_cli
   simulate_command.cpp
   report_command.cpp
   study_command.cpp
+  bench_command.cpp
 )
 set_target_properties(grpo_cli PROPERTIES OUTPUT_NAME grpo)
-target_link_libraries(grpo_cli PRIVATE grpo CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_link_libraries(grpo_cli PRIVATE grpo grpo_perf CLI11::CLI11 nlohmann_json::nlohmann_json)
 grpo_set_warnings(grpo_cli)
 install(TARGETS grpo_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -29,5 +29,6 @@ void add_tutor_command(CLI::App& app);
 void add_simulate_command(CLI::App& app);
 void add_report_command(CLI::App& app);
 void add_study_command(CLI::App& app);
+void add_bench_command(CLI::App& app);
 
 }  // namespace grpo::apps

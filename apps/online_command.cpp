@@ -349,6 +349,8 @@ void add_online_command(CLI::App& app) {
   cmd->add_flag("--no-update", o.no_update, "Evaluate only: never learn, never write the state");
   cmd->add_option("--seed", o.seed, "Sampling seed of a new state")->check(non_negative_integer())->capture_default_str();
   cmd->add_option("--threads", o.num_threads, "libtorch threads (0 = one per core)")->check(non_negative_integer());
+  cmd->add_option("--kernels", o.kernels, "matmul kernels: auto (oneDNN when available), onednn or blas")
+      ->check(CLI::IsMember({"auto", "onednn", "blas"}));
   cmd->callback([a] {
     if (a->o.state_dir.empty() && !a->o.no_update)
       throw std::invalid_argument("--state is required (only --no-update runs without one)");

@@ -4,6 +4,7 @@
 // record's label, or the label its --prefer rules put in its place. It prints the approval per
 // block of turns, so a short run shows the policy adapting to a taste unlike the synthetic labels.
 
+#include "child_process.hpp"
 #include "commands.hpp"
 
 #include <grpo/data/labels.hpp>
@@ -37,79 +38,6 @@ struct TutorArgs {
   std::vector<std::string> online_flags;  // passed through to grpo online
   bool async = false, fresh = false;
 };
-
-// A child process with its stdin and stdout on pipes.
-class Child {
- public:
-  explicit Child(const std::vector<std::string>& argv) {
-    int to_child[2], from_child[2];
-    if (::pipe(to_child) != 0 || ::pipe(from_child) != 0) throw std::runtime_error("cannot create pipes");
-    pid_ = ::fork();
-    if (pid_ < 0) throw std::runtime_error("cannot fork");
-    if (pid_ == 0) {
-      ::dup2(to_child[0], STDIN_FILENO);
-      ::dup2(from_child[1], STDOUT_FILENO);
-      ::close(to_child[0]);
-      ::close(to_child[1]);
-      ::close(from_child[0]);
-      ::close(from_child[1]);
-      std::vector<char*> args;
-      for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
-      args.push_back(nullptr);
-      ::execv(args[0], args.data());
-      std::perror("grpo tutor: cannot start grpo online");
-      ::_exit(127);
-    }
-    ::close(to_child[0]);
-    ::close(from_child[1]);
-    in_ = ::fdopen(to_child[1], "w");
-    out_ = ::fdopen(from_child[0], "r");
-  }
-  ~Child() {
-    close_input();
-    if (out_ != nullptr) std::fclose(out_);
-    if (pid_ > 0) ::waitpid(pid_, nullptr, 0);
-  }
-  Child(const Child&) = delete;
-  Child& operator=(const Child&) = delete;
-
-  void send(const json& j) {
-    const auto line = j.dump() + "\n";
-    if (std::fwrite(line.data(), 1, line.size(), in_) != line.size() || std::fflush(in_) != 0)
-      throw std::runtime_error("grpo online stopped reading (see its error above)");
-  }
-  /// The next line as JSON; throws when the child closed its output.
-  json receive() {
-    std::string line;
-    for (int c; (c = std::fgetc(out_)) != EOF;) {
-      if (c == '\n') return json::parse(line);
-      line.push_back(static_cast<char>(c));
-    }
-    throw std::runtime_error("grpo online ended early (see its error above)");
-  }
-  void close_input() {
-    if (in_ != nullptr) std::fclose(in_);
-    in_ = nullptr;
-  }
-  int wait() {
-    int status = 0;
-    ::waitpid(pid_, &status, 0);
-    pid_ = -1;
-    return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-  }
-
- private:
-  pid_t pid_ = -1;
-  std::FILE* in_ = nullptr;
-  std::FILE* out_ = nullptr;
-};
-
-std::string self_path() {
-  std::vector<char> buf(4096);
-  const auto n = ::readlink("/proc/self/exe", buf.data(), buf.size() - 1);
-  if (n <= 0) throw std::runtime_error("cannot find the grpo binary (/proc/self/exe)");
-  return std::string(buf.data(), static_cast<std::size_t>(n));
-}
 
 void run_tutor(const TutorArgs& a) {
   std::signal(SIGPIPE, SIG_IGN);  // a child that died is reported by the failed write, not by a signal

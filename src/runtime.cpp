@@ -1,9 +1,11 @@
 #include "grpo/runtime.hpp"
 
+#include <ATen/Context.h>
 #include <ATen/Parallel.h>
 #include <c10/core/Device.h>
 #include <torch/cuda.h>
 
+#include <atomic>
 #include <stdexcept>
 #include <thread>
 
@@ -15,6 +17,34 @@ void set_num_threads(int n) {
 }
 
 int num_threads() { return at::get_num_threads(); }
+
+namespace {
+std::atomic<MatmulKernels> g_kernels{MatmulKernels::kAuto};
+
+MatmulKernels resolve(MatmulKernels k) {
+  if (k == MatmulKernels::kAuto) return at::hasMKLDNN() ? MatmulKernels::kOneDnn : MatmulKernels::kBlas;
+  return k;
+}
+}  // namespace
+
+void set_matmul_kernels(MatmulKernels kernels) {
+  if (kernels == MatmulKernels::kOneDnn && !at::hasMKLDNN())
+    throw std::invalid_argument("matmul kernels 'onednn' requested but this libtorch was built without oneDNN");
+  g_kernels = kernels;
+}
+
+MatmulKernels matmul_kernels() { return resolve(g_kernels.load()); }
+
+MatmulKernels parse_matmul_kernels(const std::string& name) {
+  if (name == "auto") return MatmulKernels::kAuto;
+  if (name == "blas") return MatmulKernels::kBlas;
+  if (name == "onednn") return MatmulKernels::kOneDnn;
+  throw std::invalid_argument("unknown matmul kernels '" + name + "' (use auto, blas or onednn)");
+}
+
+std::string matmul_kernels_name(MatmulKernels kernels) {
+  return resolve(kernels) == MatmulKernels::kOneDnn ? "onednn" : "blas";
+}
 
 bool cuda_available() { return torch::cuda::is_available(); }
 

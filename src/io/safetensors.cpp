@@ -265,6 +265,16 @@ const std::uint8_t* SafetensorsFile::data(const TensorInfo& info) const {
   return storage_->bytes + 8 + header_.header_length + info.begin;
 }
 
+void SafetensorsFile::release(const TensorInfo& info) const {
+  if (storage_->mapping == nullptr) return;
+  static const auto page = static_cast<std::size_t>(::sysconf(_SC_PAGESIZE));
+  const auto begin = static_cast<std::size_t>(data(info) - storage_->bytes);
+  const auto end = std::min(storage_->size, begin + static_cast<std::size_t>(info.end - info.begin));
+  const auto first = begin / page * page;
+  if (end > first)  // advice only: a failure leaves the pages resident, nothing else
+    (void)::madvise(static_cast<std::uint8_t*>(storage_->mapping) + first, end - first, MADV_DONTNEED);
+}
+
 // ---------------------------------------------------------------------------------------------
 
 std::vector<std::uint8_t> serialize_safetensors(const std::vector<TensorData>& tensors,

@@ -52,6 +52,17 @@ at::Tensor read_tensor(const SafetensorsFile& file, const TensorInfo& info, std:
   return t;
 }
 
+void copy_tensor_into(const SafetensorsFile& file, const TensorInfo& info, at::Tensor& dst) {
+  if (at::IntArrayRef(info.shape) != dst.sizes())
+    throw std::runtime_error(file.path() + ": tensor '" + info.name + "' has the wrong shape for its destination");
+  const auto type = to_scalar_type(info.dtype, info.name);
+  if (!at::isFloatingType(type) && type != dst.scalar_type())
+    throw std::runtime_error(file.path() + ": tensor '" + info.name + "' is not of the destination's dtype");
+  auto view = at::from_blob(const_cast<std::uint8_t*>(file.data(info)), info.shape, at::TensorOptions().dtype(type));
+  dst.copy_(view);
+  file.release(info);
+}
+
 TensorMap load_tensors(const std::string& path, std::optional<c10::ScalarType> float_dtype) {
   const auto file = SafetensorsFile::open(path);
   TensorMap out;

@@ -123,17 +123,22 @@ torch::Tensor DebertaSelfAttentionImpl::forward(const torch::Tensor& x, const At
   auto scores = torch::matmul(q, k.transpose(-1, -2) / scale);  // [B, nh, L, L]
 
   if (config_.relative_attention && (config_.c2p || config_.p2c)) {
-    const auto rel = cached != nullptr ? *cached : relative_projections(ctx.rel_embeddings);
+    // Only the rows [rel_begin, rel_begin + rel_count) this length can reach: R' [n, H], n <= 2S.
+    const auto rel = cached != nullptr ? *cached
+                                       : relative_projections(ctx.rel_embeddings.narrow(0, ctx.rel_begin, ctx.rel_count));
+    const auto rows = [&](const torch::Tensor& p) {
+      return p.size(2) == ctx.rel_count ? p : p.narrow(2, ctx.rel_begin, ctx.rel_count);  // [1, nh, n, d]
+    };
     auto bias = torch::zeros_like(scores);
     if (config_.c2p) {
-      const auto& pk = rel.pos_key;                                                  // [1, nh, 2S, d]
-      auto c2p = torch::matmul(q, pk.transpose(-1, -2));                            // [B, nh, L, 2S]
+      const auto pk = rows(rel.pos_key);                                             // [1, nh, n, d]
+      auto c2p = torch::matmul(q, pk.transpose(-1, -2));                            // [B, nh, L, n]
       c2p = torch::gather(c2p, -1, ctx.rel_index.expand({B, nh, L, L}));            // [B, nh, L, L]
       bias = bias + c2p / scale;
     }
     if (config_.p2c) {
-      const auto& pq = rel.pos_query;                                                      // [1, nh, 2S, d]
-      auto p2c = torch::matmul(k, pq.transpose(-1, -2));                                 // [B, nh, L(key), 2S]
+      const auto pq = rows(rel.pos_query);                                                 // [1, nh, n, d]
+      auto p2c = torch::matmul(k, pq.transpose(-1, -2));                                 // [B, nh, L(key), n]
       // p2c[b, h, j, i] = K_j . PQ[clamp(-bucket(j - i) + S)], gathered with rel_index^T (bucket is odd), then
       // transposed to [.., i, j].
       p2c = torch::gather(p2c, -1, ctx.rel_index.t().expand({B, nh, L, L})).transpose(-1, -2);
@@ -221,7 +226,11 @@ AttentionContext DebertaEncoderImpl::make_context(const torch::Tensor& mask) {
   if (config_.relative_attention) {
     const auto L = mask.size(1), S = config_.attention_span();
     auto rel = build_relative_position(L, L, config_.position_buckets, config_.max_relative());
-    ctx.rel_index = (rel + S).clamp(0, 2 * S - 1).to(mask.device());
+    auto index = (rel + S).clamp(0, 2 * S - 1);
+    // bucket() is monotone: the extremes are the distances -(L - 1) and L - 1.
+    ctx.rel_begin = all_relative_rows_ ? 0 : index.min().item<std::int64_t>();
+    ctx.rel_count = all_relative_rows_ ? 2 * S : index.max().item<std::int64_t>() - ctx.rel_begin + 1;
+    ctx.rel_index = (index - ctx.rel_begin).to(mask.device());
     auto R = rel_embeddings->weight;
     ctx.rel_embeddings = LayerNorm ? LayerNorm(R) : R;
   }

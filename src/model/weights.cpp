@@ -66,7 +66,7 @@ LoadReport load_encoder_weights(DebertaModelImpl& model, const io::SafetensorsFi
     if (!at::isFloatingType(io::to_scalar_type(info->dtype, key)))
       throw std::runtime_error(file.path() + ": tensor '" + key + "' has dtype " + std::string(io::dtype_name(info->dtype)) +
                                ", expected a floating-point dtype");
-    param.copy_(io::read_tensor(file, *info, param.scalar_type()));
+    io::copy_tensor_into(file, *info, param);
     used.insert(key);
     dtypes.insert(std::string(io::dtype_name(info->dtype)));
     ++report.loaded;

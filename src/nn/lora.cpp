@@ -27,7 +27,7 @@ LoraLinearImpl::LoraLinearImpl(std::int64_t in_features, std::int64_t out_featur
 }
 
 torch::Tensor LoraLinearImpl::forward(const torch::Tensor& x) {
-  auto y = torch::linear(x, weight, bias);
+  auto y = nn::linear(x, weight, bias);
   if (!has_adapter() || !enabled_ || merged_) return y;
   auto h = options_.dropout() > 0 ? torch::dropout(x, options_.dropout(), is_training()) : x;
   return y + lora_B(lora_A(h)) * options_.scaling();

@@ -203,6 +203,7 @@ namespace {
 policy::LoadedPolicy load_checked(const OnlineOptions& o) {
   check_options(o);
   set_num_threads(o.num_threads);
+  set_matmul_kernels(parse_matmul_kernels(o.kernels));
   check_device(o.device);
   return policy::load_policy(o.policy_dir, o.device);
 }

@@ -275,7 +275,7 @@ AdapterOptions load_adapters(EmotionPolicyImpl& policy, const std::string& dir, 
       if (at::IntArrayRef(info->shape) != param.sizes())
         throw std::runtime_error(weights_path + ": adapter tensor '" + key + "' has shape " + detail::shape_string(info->shape) +
                                  ", the policy expects " + detail::shape_string(param.sizes()) + " (adapters made for another base?)");
-      param.copy_(io::read_tensor(file, *info, param.scalar_type()));
+      io::copy_tensor_into(file, *info, param);
     }
     for (const auto& t : file.tensors())
       if (!expected.count(t.name))

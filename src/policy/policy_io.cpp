@@ -143,7 +143,7 @@ LoadedPolicy load_policy(const std::string& dir, const std::string& device) {
       if (at::IntArrayRef(info->shape) != item.value().sizes())
         throw std::runtime_error(weights_path + ": tensor '" + item.key() + "' has shape " + detail::shape_string(info->shape) +
                                  ", the policy expects " + detail::shape_string(item.value().sizes()));
-      item.value().copy_(io::read_tensor(file, *info, item.value().scalar_type()));
+      io::copy_tensor_into(file, *info, item.value());
       ++used;
     }
     if (!missing.empty())

@@ -43,7 +43,11 @@ TEST_CASE("a fresh adapter (B = 0) and a switched-off adapter give exactly the b
   CHECK(lin->lora_A->weight.abs().sum().item<float>() > 0.0f);  // Kaiming-uniform, not zero
   // Kaiming-uniform with a = sqrt(5) on fan_in 8: bound = sqrt(6 / ((1 + 5) * 8)) = 1 / sqrt(8).
   CHECK(lin->lora_A->weight.abs().max().item<double>() <= 1.0 / std::sqrt(8.0) + 1e-7);
-  CHECK(at::equal(lin(x), base));
+  // The frozen weight may go through other kernels than the trainable one did (grpo::nn::linear):
+  // the same to float rounding, and exactly the frozen base product.
+  CHECK(max_abs_diff(lin(x), base) <= 1e-6);
+  const auto frozen_base = grpo::nn::linear(x, lin->weight, lin->bias);
+  CHECK(at::equal(lin(x), frozen_base));
 
   {
     torch::NoGradGuard no_grad;
@@ -56,7 +60,7 @@ TEST_CASE("a fresh adapter (B = 0) and a switched-off adapter give exactly the b
   CHECK(max_abs_diff(adapted, expected) <= 1e-5);
 
   lin->set_adapter_enabled(false);
-  CHECK(at::equal(lin(x), base));
+  CHECK(at::equal(lin(x), frozen_base));
   lin->set_adapter_enabled(true);
   CHECK(at::equal(lin(x), adapted));
 }
@@ -119,5 +123,5 @@ TEST_CASE("dropout applies to the LoRA branch only, and only in training") {
   lin->train();
   CHECK_FALSE(at::equal(lin(x), lin(x)));
   lin->set_adapter_enabled(false);
-  CHECK(at::equal(lin(x), torch::linear(x, lin->weight, lin->bias)));
+  CHECK(at::equal(lin(x), grpo::nn::linear(x, lin->weight, lin->bias)));
 }

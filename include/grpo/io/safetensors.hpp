@@ -91,6 +91,10 @@ class SafetensorsFile {
   const TensorInfo& tensor(std::string_view name) const;
   /// First byte of `info`'s data (valid while this object lives).
   const std::uint8_t* data(const TensorInfo& info) const;
+  /// Tells the kernel that `info`'s mapped pages are not needed any more (after copying them), so a
+  /// large checkpoint does not stay resident beside its copy. data() stays valid: the pages are read
+  /// from the file again when touched. No effect on an in-memory file.
+  void release(const TensorInfo& info) const;
 
  private:
   struct Storage;

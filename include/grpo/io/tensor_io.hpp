@@ -25,6 +25,12 @@ c10::ScalarType to_scalar_type(DType dtype, const std::string& tensor_name = "")
 /// The safetensors dtype of a torch dtype; throws std::invalid_argument for one it cannot store.
 DType from_scalar_type(c10::ScalarType type);
 
+/// Copies `info`'s data into `dst` (same shape; floating-point data converted to dst's dtype) with
+/// no intermediate tensor, then releases the file's pages of it (SafetensorsFile::release): loading a
+/// checkpoint this way peaks at the size of the model, not twice that. Throws std::runtime_error
+/// naming the tensor and file when the shapes differ.
+void copy_tensor_into(const SafetensorsFile& file, const TensorInfo& info, at::Tensor& dst);
+
 /// A CPU tensor holding a copy of `info`'s data. Floating-point data is converted to
 /// `float_dtype` when given (F16/BF16 checkpoints load as float32 that way).
 at::Tensor read_tensor(const SafetensorsFile& file, const TensorInfo& info,

@@ -67,6 +67,11 @@ struct AttentionContext {
   torch::Tensor mask;            ///< [B, 1, L, L] bool: m[b,i] && m[b,j].
   torch::Tensor rel_index;       ///< [L, L] int64: clamp(bucket(i - j) + S, 0, 2S - 1) (undefined without relative attention).
   torch::Tensor rel_embeddings;  ///< [2S, H]: the (layer-normed) relative embeddings (undefined without relative attention).
+  /// The rows of the relative embeddings this input can use: [rel_begin, rel_begin + rel_count) of
+  /// the 2S (a sequence of L tokens reaches at most 2L - 1 of them); rel_index counts from rel_begin.
+  /// Projecting or scoring only these rows gives the same values as all 2S.
+  std::int64_t rel_begin = 0;
+  std::int64_t rel_count = 0;
   /// Per layer index, precomputed projections (see RelativeProjections); a layer beyond the end,
   /// or with both tensors undefined, computes its own.
   std::vector<RelativeProjections> projections;
@@ -175,6 +180,9 @@ class DebertaEncoderImpl : public torch::nn::Module {
 
   /// The mask and relative-position tensors for a batch with mask [B, L].
   AttentionContext make_context(const torch::Tensor& mask);
+  /// Whether make_context keeps all 2S relative rows instead of the ones the length can use (same
+  /// values, more work: the straightforward way, for benchmarks and the equality tests). Default false.
+  void set_use_all_relative_rows(bool all) { all_relative_rows_ = all; }
   /// Every layer's relative projections with the current weights (no gradient; empty without
   /// relative attention); store them in AttentionContext::projections while the weights stay fixed.
   std::vector<RelativeProjections> relative_projections();
@@ -190,6 +198,7 @@ class DebertaEncoderImpl : public torch::nn::Module {
 
  private:
   DebertaConfig config_;
+  bool all_relative_rows_ = false;
 };
 TORCH_MODULE(DebertaEncoder);
 

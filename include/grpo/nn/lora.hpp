@@ -27,6 +27,12 @@
 
 namespace grpo::nn {
 
+/// y = x Wᵀ + b (x [..., in], weight [out, in], bias [out] or undefined) on the kernels
+/// grpo::matmul_kernels() selects: with oneDNN, a CPU float32/bfloat16 call whose weight and bias do
+/// not train runs through oneDNN, forward and (for the input's gradient) backward; anything else is
+/// at::linear. Every LoraLinear computes its base product with it.
+torch::Tensor linear(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias);
+
 /// Settings of one LoRA adapter. `LoraOptions(8).alpha(16).dropout(0.05).use_rslora(true)`.
 struct LoraOptions {
   explicit LoraOptions(std::int64_t r = 8) : r_(r) {}

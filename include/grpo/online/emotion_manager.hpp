@@ -71,6 +71,7 @@ struct OnlineOptions {
   std::uint64_t seed = 1;             ///< sampling RNG of a new state (a resumed state restores its own)
   std::string device = "cpu";
   int num_threads = 0;                ///< libtorch intra-op threads; 0 = one per core
+  std::string kernels = "auto";       ///< matmul kernels: auto | onednn | blas (grpo/runtime.hpp)
 };
 
 /// What decide() returns.

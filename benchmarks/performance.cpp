@@ -1,0 +1,530 @@
+#include "performance.hpp"
+
+#include "child_process.hpp"
+
+#include <grpo/data/labels.hpp>
+#include <grpo/model/deberta.hpp>
+#include <grpo/policy/adapters.hpp>
+#include <grpo/policy/emotion_policy.hpp>
+#include <grpo/policy/policy_io.hpp>
+#include <grpo/rl/loss.hpp>
+#include <grpo/rl/sampler.hpp>
+#include <grpo/runtime.hpp>
+
+#include <ATen/ATen.h>
+#include <ATen/CPUGeneratorImpl.h>
+#include <torch/csrc/autograd/grad_mode.h>
+#include <torch/nn/utils/clip_grad.h>
+#include <torch/optim/adamw.h>
+
+#include <sys/utsname.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <csignal>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <iostream>
+#include <random>
+#include <sstream>
+#include <thread>
+
+namespace grpo::bench {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using Clock = std::chrono::steady_clock;
+
+double ms_since(Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); }
+
+// Median, p95, p99 (nearest rank) and mean of a sample, in ms.
+json summary(std::vector<double> v) {
+  if (v.empty()) return json(nullptr);
+  std::sort(v.begin(), v.end());
+  const auto at = [&](double q) {
+    const auto i = static_cast<std::size_t>(std::ceil(q * static_cast<double>(v.size()))) - 1;
+    return v[std::min(v.size() - 1, std::max<std::size_t>(i, 0))];
+  };
+  double mean = 0;
+  for (double x : v) mean += x;
+  const double median = v.size() % 2 == 1 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
+  return {{"median", median}, {"p95", at(0.95)}, {"p99", at(0.99)}, {"mean", mean / static_cast<double>(v.size())},
+          {"runs", v.size()}};
+}
+
+double median_of(const json& s) { return s.is_null() ? 0.0 : s.at("median").get<double>(); }
+
+model::DebertaConfig shape_config(const std::string& shape) {
+  model::DebertaConfig c;
+  c.relative_attention = true;
+  c.position_biased_input = false;
+  c.c2p = c.p2c = true;
+  c.share_att_key = true;
+  c.norm_rel_ebd_layer_norm = true;
+  c.max_position_embeddings = 512;
+  if (shape == "base") {  // microsoft/deberta-v3-base
+    c.vocab_size = 128100;
+    c.hidden_size = 768;
+    c.num_hidden_layers = 12;
+    c.num_attention_heads = 12;
+    c.intermediate_size = 3072;
+    c.position_buckets = 256;
+  } else if (shape == "tiny") {  // the built-in default model (grpo default-model)
+    c.vocab_size = 842;
+    c.hidden_size = 64;
+    c.num_hidden_layers = 4;
+    c.num_attention_heads = 4;
+    c.intermediate_size = 256;
+    c.position_buckets = 32;
+  } else {
+    throw std::invalid_argument("unknown shape '" + shape + "' (use tiny or base)");
+  }
+  c.validate("bench shape " + shape);
+  return c;
+}
+
+// A policy with random weights and the online loop's adapters (top two layers, rank 8, head copy),
+// the adapters non-zero so that policy and reference differ.
+policy::EmotionPolicy make_policy(const model::DebertaConfig& c, std::uint64_t seed, policy::AdapterOptions* used) {
+  policy::EmotionPolicy p(c, 6);
+  policy::init_weights(*p, seed);
+  policy::AdapterOptions a;
+  policy::inject_adapters(*p, a);
+  {
+    at::NoGradGuard no_grad;
+    auto gen = at::make_generator<at::CPUGeneratorImpl>(seed + 1);
+    for (auto& [name, t] : policy::adapter_state(*p))
+      if (name.find("lora_B") != std::string::npos) t.normal_(0.0, 0.02, gen);
+  }
+  p->eval();
+  if (used != nullptr) *used = a;
+  return p;
+}
+
+at::Tensor random_ids(std::int64_t B, std::int64_t L, std::int64_t vocab, at::Generator& gen) {
+  auto ids = at::randint(5, vocab, {B, L}, gen, at::TensorOptions().dtype(at::kLong));
+  ids.select(1, 0).fill_(1);      // [CLS]
+  ids.select(1, L - 1).fill_(2);  // [SEP]
+  return ids;
+}
+
+// The encoder's linear layers one decision multiplies through (the relative projections are cached).
+std::vector<nn::LoraLinear> decision_linears(policy::EmotionPolicyImpl& p) {
+  std::vector<nn::LoraLinear> out;
+  for (auto& [name, lin] : p.lora_layers()) {
+    if (name.rfind("deberta.encoder.layer.", 0) != 0) continue;
+    if (name.find("pos_") != std::string::npos) continue;
+    out.push_back(lin);
+  }
+  return out;
+}
+
+double decision_gflop(policy::EmotionPolicyImpl& p, std::int64_t L) {
+  double f = 0;
+  for (auto& lin : decision_linears(p))
+    f += 2.0 * static_cast<double>(L) * static_cast<double>(lin->in_features()) * static_cast<double>(lin->out_features());
+  return f / 1e9;
+}
+
+struct Interleaved {
+  std::vector<std::string> names;
+  std::vector<std::function<double()>> runs;  // each returns its own timed ms
+};
+
+// Runs every variant `warmup` times, then `runs` rounds of one run each (so that a slow moment of
+// the machine hits every variant alike); returns a summary per name.
+std::map<std::string, json> interleave(const Interleaved& v, int runs, int warmup) {
+  for (int i = 0; i < warmup; ++i)
+    for (const auto& f : v.runs) f();
+  std::map<std::string, std::vector<double>> ms;
+  for (int i = 0; i < runs; ++i)
+    for (std::size_t k = 0; k < v.runs.size(); ++k) ms[v.names[k]].push_back(v.runs[k]());
+  std::map<std::string, json> out;
+  for (auto& [name, xs] : ms) out[name] = summary(xs);
+  return out;
+}
+
+json bench_decisions(policy::EmotionPolicyImpl& p, const model::DebertaConfig& c, const BenchOptions& o,
+                     at::Generator& gen) {
+  const auto first = policy::first_adapted_layer(p);
+  auto& encoder = *p.deberta->encoder;
+  const auto projections = encoder.relative_projections();  // at load time / once per published update
+  rl::SamplerOptions sopt;
+  sopt.group_size = o.group_size;
+  auto sample_gen = at::make_generator<at::CPUGeneratorImpl>(o.seed + 7);
+  json rows = json::array();
+  for (const auto L : o.lengths) {
+    if (L < 2 || L > c.max_position_embeddings) throw std::invalid_argument("decision length out of range: " + std::to_string(L));
+    const auto mask = at::ones({1, L}, at::kLong);
+    at::NoGradGuard no_grad;
+    // Same results: the probabilities of the two ways on one input.
+    {
+      auto ids = random_ids(1, L, c.vocab_size, gen);
+      auto cached = at::softmax(p.logits_from(p.hidden_below(ids, mask, first, projections), mask, first, projections), -1);
+      encoder.set_use_all_relative_rows(true);
+      auto naive = at::softmax(p.forward(ids, mask), -1);
+      encoder.set_use_all_relative_rows(false);
+      rows.push_back({{"length", L}, {"max_prob_diff", (cached - naive).abs().max().item<double>()}});
+    }
+    auto& row = rows.back();
+    const auto linears = decision_linears(p);
+    Interleaved v;
+    v.names = {"cached", "naive", "floor", "reference"};
+    v.runs.push_back([&] {  // what EmotionManager::decide does
+      auto ids = random_ids(1, L, c.vocab_size, gen);
+      const auto t0 = Clock::now();
+      auto hidden = p.hidden_below(ids, mask, first, projections);
+      auto logits = p.logits_from(hidden, mask, first, projections);
+      auto s = rl::sample_groups(logits, sopt, sample_gen);
+      (void)s.displayed_class[0].item<std::int64_t>();
+      return ms_since(t0);
+    });
+    v.runs.push_back([&] {  // the straightforward way: every projection, all rows, a reference pass
+      auto ids = random_ids(1, L, c.vocab_size, gen);
+      const auto t0 = Clock::now();
+      encoder.set_use_all_relative_rows(true);
+      auto logits = p.forward(ids, mask);
+      at::Tensor ref;
+      {
+        policy::AdaptersOff off(p);
+        ref = at::log_softmax(p.forward(ids, mask), -1);
+      }
+      encoder.set_use_all_relative_rows(false);
+      auto s = rl::sample_groups(logits, sopt, sample_gen);
+      (void)s.displayed_class[0].item<std::int64_t>();
+      (void)ref[0][0].item<float>();
+      return ms_since(t0);
+    });
+    v.runs.push_back([&] {  // the floor: the same linear products alone, same kernels and threads
+      std::vector<at::Tensor> inputs;
+      for (auto& lin : linears) inputs.push_back(at::randn({1, L, lin->in_features()}, gen));
+      const auto t0 = Clock::now();
+      at::Tensor y;
+      for (std::size_t i = 0; i < linears.size(); ++i) y = nn::linear(inputs[i], linears[i]->weight, linears[i]->bias);
+      (void)y[0][0][0].item<float>();
+      return ms_since(t0);
+    });
+    v.runs.push_back([&] {  // off the critical path: the reference's log-probabilities of a buffered turn
+      auto ids = random_ids(1, L, c.vocab_size, gen);
+      auto hidden = p.hidden_below(ids, mask, first, projections);
+      const auto t0 = Clock::now();
+      policy::AdaptersOff off(p);
+      auto ref = at::log_softmax(p.logits_from(hidden, mask, first), -1);
+      (void)ref[0][0].item<float>();
+      return ms_since(t0);
+    });
+    auto s = interleave(v, o.runs, o.warmup);
+    row["gflop"] = decision_gflop(p, L);
+    for (auto& [name, js] : s) row[name] = js;
+    row["naive_over_cached"] = median_of(s["naive"]) / median_of(s["cached"]);
+    row["cached_over_floor"] = median_of(s["cached"]) / median_of(s["floor"]);
+    row["floor_gflops"] = decision_gflop(p, L) / (median_of(s["floor"]) / 1000.0);
+    std::cerr << "  decision L=" << L << ": cached " << median_of(s["cached"]) << " ms, naive " << median_of(s["naive"])
+              << " ms, floor " << median_of(s["floor"]) << " ms\n";
+  }
+  return rows;
+}
+
+json bench_update(policy::EmotionPolicyImpl& p, const model::DebertaConfig& c, const BenchOptions& o,
+                  at::Generator& gen) {
+  const auto first = policy::first_adapted_layer(p);
+  auto& encoder = *p.deberta->encoder;
+  const auto projections = encoder.relative_projections();
+  const auto B = o.update_batch, L = o.update_length, G = o.group_size;
+  const auto mask = at::ones({B, L}, at::kLong);
+  const auto params = policy::adapter_parameters(p);
+  torch::optim::AdamW optimizer(params, torch::optim::AdamWOptions(1e-5));
+  rl::SamplerOptions sopt;
+  sopt.group_size = G;
+  rl::LossOptions lopt;
+  auto sample_gen = at::make_generator<at::CPUGeneratorImpl>(o.seed + 9);
+
+  // One batch of buffered turns as the loop keeps them: the frozen layers' output, the decision's
+  // sampling distribution and candidates, the rewards, and the reference's log-probabilities.
+  struct Batch {
+    at::Tensor ids, hidden, logp_old, candidates, advantages, logp_ref;
+  };
+  auto make_batch = [&] {
+    at::NoGradGuard no_grad;
+    Batch b;
+    b.ids = random_ids(B, L, c.vocab_size, gen);
+    b.hidden = p.hidden_below(b.ids, mask, first, projections);
+    auto logits = p.logits_from(b.hidden, mask, first, projections);
+    auto s = rl::sample_groups(logits, sopt, sample_gen);
+    b.candidates = s.candidates;
+    b.logp_old = s.logp;
+    auto rewards = at::randint(-1, 3, {B, G}, gen).to(at::kFloat);
+    b.advantages = rl::group_advantages(rewards).values;
+    policy::AdaptersOff off(p);
+    b.logp_ref = at::log_softmax(p.logits_from(b.hidden, mask, first, projections), -1);
+    return b;
+  };
+  auto step = [&](const at::Tensor& logp, const Batch& b, const at::Tensor& logp_ref) {
+    auto terms = rl::grpo_loss(logp, b.logp_old, b.candidates, b.advantages, logp_ref, lopt);
+    optimizer.zero_grad();
+    terms.loss.backward();
+    torch::nn::utils::clip_grad_norm_(params, 1.0);
+    optimizer.step();
+  };
+  Interleaved v;
+  v.names = {"cached", "naive"};
+  v.runs.push_back([&] {  // the trainable layers only, from the kept frozen outputs and reference
+    auto b = make_batch();
+    const auto t0 = Clock::now();
+    auto logp = at::log_softmax(p.logits_from(b.hidden, mask, first), -1);
+    step(logp, b, b.logp_ref);
+    return ms_since(t0);
+  });
+  v.runs.push_back([&] {  // the whole policy from the tokens, and the whole reference again
+    auto b = make_batch();
+    const auto t0 = Clock::now();
+    encoder.set_use_all_relative_rows(true);
+    auto logp = at::log_softmax(p.forward(b.ids, mask), -1);
+    at::Tensor ref;
+    {
+      at::NoGradGuard no_grad;
+      policy::AdaptersOff off(p);
+      ref = at::log_softmax(p.forward(b.ids, mask), -1);
+    }
+    encoder.set_use_all_relative_rows(false);
+    step(logp, b, ref);
+    return ms_since(t0);
+  });
+  const int runs = std::max(5, o.runs / 3);
+  auto s = interleave(v, runs, std::min(o.warmup, 2));
+  json out = {{"batch", B}, {"length", L}, {"group", G}, {"optimizer_steps", 1}, {"adapted_layers", c.num_hidden_layers - first}};
+  for (auto& [name, js] : s) out[name] = js;
+  out["naive_over_cached"] = median_of(s["naive"]) / median_of(s["cached"]);
+  std::cerr << "  update " << B << " x " << L << ": cached " << median_of(s["cached"]) << " ms, naive "
+            << median_of(s["naive"]) << " ms\n";
+  return out;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Sessions: `grpo online` as a robot stack drives it, in a fresh process.
+
+std::map<std::string, double> proc_status_kb(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/status");
+  std::map<std::string, double> out;
+  for (std::string line; std::getline(in, line);) {
+    const auto colon = line.find(':');
+    if (colon == std::string::npos) continue;
+    const auto key = line.substr(0, colon);
+    if (key == "VmHWM" || key == "VmRSS") out[key] = std::atof(line.c_str() + colon + 1);
+  }
+  return out;
+}
+
+std::string turn_text(std::mt19937_64& rng, int words) {
+  static const std::vector<std::string> vocab = {
+      "i",     "like",  "the",   "red",   "ball",   "we",    "can",    "play",  "together", "today", "look",
+      "at",    "my",    "new",   "drawing", "it",   "is",    "a",      "big",   "dog",      "that",  "runs",
+      "fast",  "why",   "did",   "you",   "stop",   "please", "come",  "here",  "tell",     "me",    "story",
+      "about", "space", "and",   "stars", "friends", "happy", "sad",   "wow",   "no",       "yes",   "again"};
+  std::string out;
+  for (int i = 0; i < words; ++i) {
+    if (i) out += ' ';
+    out += vocab[rng() % vocab.size()];
+  }
+  return out;
+}
+
+json run_session(const std::string& shape, const std::string& policy_dir, const BenchOptions& o) {
+  const auto state = (fs::path(o.work_dir) / (shape + "-state")).string();
+  fs::remove_all(state);
+  std::vector<std::string> argv = {o.grpo_binary, "online", "--mode", "jsonl", "--policy", policy_dir,
+                                   "--state", state, "--threads", std::to_string(o.threads), "--kernels", o.kernels};
+  std::mt19937_64 rng(o.seed);
+  auto turn = [&](int i) {
+    return json{{"type", "turn"}, {"id", "b" + std::to_string(i)}, {"human", turn_text(rng, 12)},
+                {"robot", turn_text(rng, 9)}};
+  };
+  const auto t0 = Clock::now();
+  apps::Child child(argv);
+  child.send(turn(0));
+  double ready_ms = 0, first_ms = 0;
+  std::vector<double> decision_ms, update_ms, round_trip_ms;
+  int updates = 0;
+  auto read_until = [&](const std::string& type) {
+    for (;;) {
+      auto j = child.receive();
+      const auto t = j.value("type", "");
+      if (t == "ready") ready_ms = ms_since(t0);
+      if (t == "update") {
+        ++updates;
+        update_ms.push_back(j.value("ms", 0.0));
+      }
+      if (t == "error") throw std::runtime_error("grpo online answered an error: " + j.dump());
+      if (t == type) return j;
+    }
+  };
+  auto first = read_until("decision");
+  first_ms = ms_since(t0);
+  decision_ms.push_back(first.value("latency_ms", 0.0));
+  const int n = o.session_decisions;
+  for (int i = 0; i < n; ++i) {
+    if (i > 0) {
+      const auto t1 = Clock::now();
+      child.send(turn(i));
+      auto d = read_until("decision");
+      round_trip_ms.push_back(ms_since(t1));
+      decision_ms.push_back(d.value("latency_ms", 0.0));
+    }
+    child.send({{"type", "feedback"}, {"id", "b" + std::to_string(i)}, {"approved", rng() % 3 != 0}});
+    read_until("ack");
+  }
+  const int expected = n / 8;  // the loop's batch
+  while (updates < expected) {
+    auto j = child.receive();
+    if (j.value("type", "") == "update") {
+      ++updates;
+      update_ms.push_back(j.value("ms", 0.0));
+    }
+  }
+  const auto mem = proc_status_kb(child.pid());
+  child.close_input();
+  read_until("summary");
+  const int status = child.wait();
+  fs::remove_all(state);
+  if (status != 0) throw std::runtime_error("grpo online exited with status " + std::to_string(status));
+  return {{"start_to_ready_ms", ready_ms}, {"start_to_first_decision_ms", first_ms},
+          {"decisions", n}, {"updates", updates},
+          {"decision_latency_ms", summary(decision_ms)}, {"decision_round_trip_ms", summary(round_trip_ms)},
+          {"update_ms", summary(update_ms)},
+          {"vmhwm_mb", mem.count("VmHWM") ? mem.at("VmHWM") / 1024.0 : 0.0},
+          {"vmrss_mb", mem.count("VmRSS") ? mem.at("VmRSS") / 1024.0 : 0.0}};
+}
+
+// ---------------------------------------------------------------------------------------------
+// The machine
+
+std::string cpu_model() {
+  std::ifstream in("/proc/cpuinfo");
+  for (std::string line; std::getline(in, line);)
+    if (line.rfind("model name", 0) == 0) return line.substr(line.find(':') + 2);
+  return "unknown";
+}
+
+std::string blas_in_use() {
+  std::ifstream in("/proc/self/maps");
+  std::string found;
+  for (std::string line; std::getline(in, line);) {
+    const auto slash = line.find('/');
+    if (slash == std::string::npos) continue;
+    const auto path = line.substr(slash);
+    if (path.find("blas") != std::string::npos && found.find(path) == std::string::npos)
+      found += (found.empty() ? "" : ", ") + path;
+  }
+  std::error_code ec;
+  const auto alt = fs::canonical("/usr/lib/x86_64-linux-gnu/libblas.so.3", ec);
+  if (!ec) found += (found.empty() ? "" : "; ") + std::string("libblas.so.3 -> ") + alt.string();
+  return found.empty() ? "unknown" : found;
+}
+
+json machine() {
+  const char* coretype = std::getenv("OPENBLAS_CORETYPE");
+  return {{"cpu", cpu_model()}, {"cores", std::thread::hardware_concurrency()}, {"threads", num_threads()},
+          {"kernels", matmul_kernels_name(matmul_kernels())}, {"blas", blas_in_use()},
+          {"OPENBLAS_CORETYPE", coretype ? json(coretype) : json(nullptr)}};
+}
+
+}  // namespace
+
+json run_benchmark(const BenchOptions& o) {
+  set_num_threads(o.threads);
+  set_matmul_kernels(parse_matmul_kernels(o.kernels));
+  if (o.runs < 1 || o.warmup < 0) throw std::invalid_argument("--runs must be >= 1 and --warmup >= 0");
+  json result = {{"machine", machine()}, {"shapes", json::array()}};
+  auto gen = at::make_generator<at::CPUGeneratorImpl>(o.seed);
+  for (const auto& shape : o.shapes) {
+    const auto c = shape_config(shape);
+    std::cerr << "grpo bench: " << shape << " shape (" << c.num_hidden_layers << " layers, hidden " << c.hidden_size
+              << ", vocabulary " << c.vocab_size << "), " << num_threads() << " thread(s), "
+              << matmul_kernels_name(matmul_kernels()) << " kernels\n";
+    json s = {{"shape", shape},
+              {"config", {{"layers", c.num_hidden_layers}, {"hidden", c.hidden_size}, {"heads", c.num_attention_heads},
+                          {"intermediate", c.intermediate_size}, {"vocabulary", c.vocab_size},
+                          {"position_buckets", c.position_buckets}}}};
+    {
+      policy::AdapterOptions adapters;
+      auto p = make_policy(c, o.seed, &adapters);
+      std::int64_t n = 0;
+      for (const auto& t : p->parameters()) n += t.numel();
+      s["parameters"] = n;
+      s["decision"] = bench_decisions(*p, c, o, gen);
+      s["update"] = bench_update(*p, c, o, gen);
+      if (o.session) {
+        if (o.spm_model.empty() || o.grpo_binary.empty() || o.work_dir.empty())
+          throw std::invalid_argument("a session needs the grpo binary, a tokenizer (--spm) and a work directory");
+        const auto dir = (fs::path(o.work_dir) / (shape + "-policy")).string();
+        fs::remove_all(dir);
+        policy::remove_adapters(*p);
+        policy::save_policy(*p, o.spm_model, data::LabelSet::paper_default(), 128, dir);
+        p = policy::EmotionPolicy(nullptr);  // the session's process is measured alone
+        std::cerr << "  session: " << o.session_decisions << " decisions through grpo online\n";
+        s["session"] = run_session(shape, dir, o);
+        fs::remove_all(dir);
+        std::cerr << "  session: first decision after " << s["session"]["start_to_first_decision_ms"].get<double>()
+                  << " ms, VmHWM " << s["session"]["vmhwm_mb"].get<double>() << " MB\n";
+      }
+    }
+    result["shapes"].push_back(s);
+  }
+  return result;
+}
+
+std::string format_tables(const json& r) {
+  std::ostringstream out;
+  out.setf(std::ios::fixed);
+  out.precision(1);
+  const auto& m = r.at("machine");
+  out << "Machine: " << m.at("cpu").get<std::string>() << ", " << m.at("cores").get<unsigned>() << " cores, "
+      << m.at("threads").get<int>() << " thread(s), " << m.at("kernels").get<std::string>() << " kernels, BLAS "
+      << m.at("blas").get<std::string>() << ", OPENBLAS_CORETYPE "
+      << (m.at("OPENBLAS_CORETYPE").is_null() ? std::string("unset") : m.at("OPENBLAS_CORETYPE").get<std::string>())
+      << "\n\n";
+  const auto ms = [](const json& s) { return s.is_null() ? 0.0 : s.at("median").get<double>(); };
+  const auto p95 = [](const json& s) { return s.is_null() ? 0.0 : s.at("p95").get<double>(); };
+  out << "| shape | figure | grpo (median / p95 ms) | naive (median / p95 ms) | naive / grpo | GEMM floor (ms) | grpo / floor |\n"
+      << "|---|---|---|---|---|---|---|\n";
+  for (const auto& s : r.at("shapes")) {
+    const auto shape = s.at("shape").get<std::string>();
+    for (const auto& d : s.at("decision")) {
+      out << "| " << shape << " | decision, L = " << d.at("length").get<std::int64_t>() << " | " << ms(d.at("cached")) << " / "
+          << p95(d.at("cached")) << " | " << ms(d.at("naive")) << " / " << p95(d.at("naive")) << " | "
+          << d.at("naive_over_cached").get<double>() << "x | " << ms(d.at("floor")) << " | "
+          << d.at("cached_over_floor").get<double>() << "x |\n";
+    }
+    const auto& u = s.at("update");
+    out << "| " << shape << " | update, " << u.at("batch").get<std::int64_t>() << " turns x " << u.at("length").get<std::int64_t>()
+        << " tokens, G = " << u.at("group").get<std::int64_t>() << " | " << ms(u.at("cached")) << " / " << p95(u.at("cached"))
+        << " | " << ms(u.at("naive")) << " / " << p95(u.at("naive")) << " | " << u.at("naive_over_cached").get<double>()
+        << "x | | |\n";
+  }
+  out << "\n| shape | start to first decision (ms) | VmHWM (MB) | decision in session (median / p99 ms) | update in session (median ms, 4 passes + checkpoint) | updates |\n"
+      << "|---|---|---|---|---|---|\n";
+  for (const auto& s : r.at("shapes")) {
+    if (!s.contains("session")) continue;
+    const auto& x = s.at("session");
+    out << "| " << s.at("shape").get<std::string>() << " | " << x.at("start_to_first_decision_ms").get<double>() << " | "
+        << x.at("vmhwm_mb").get<double>() << " | " << ms(x.at("decision_latency_ms")) << " / "
+        << x.at("decision_latency_ms").at("p99").get<double>() << " | " << ms(x.at("update_ms")) << " | "
+        << x.at("updates").get<int>() << " |\n";
+  }
+  out << "\nReference log-probabilities of a buffered turn (computed off the decision's path), median ms:";
+  for (const auto& s : r.at("shapes"))
+    for (const auto& d : s.at("decision"))
+      out << " " << s.at("shape").get<std::string>() << " L=" << d.at("length").get<std::int64_t>() << " "
+          << ms(d.at("reference")) << ";";
+  out << "\nMax |p_grpo - p_naive| over the decision inputs:";
+  for (const auto& s : r.at("shapes"))
+    for (const auto& d : s.at("decision")) out << " " << std::scientific << d.at("max_prob_diff").get<double>();
+  out << std::fixed << "\n";
+  return out.str();
+}
+
+}  // namespace grpo::bench

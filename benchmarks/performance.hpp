@@ -1,0 +1,40 @@
+#pragma once
+// `grpo bench`: decision and update latency, the GEMM floor, start-up time and peak memory of the
+// online loop, at the DeBERTa-v3-base shape (random weights, nothing downloaded) and the tiny
+// default shape. Every figure is measured twice in the same run: the way grpo does it ("cached")
+// and the straightforward way ("naive"), with the same threads and kernels; see docs/performance.md.
+
+#include <nlohmann/json.hpp>
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace grpo::bench {
+
+struct BenchOptions {
+  std::vector<std::string> shapes = {"tiny", "base"};  ///< "tiny" (the default model's shape), "base"
+  std::vector<std::int64_t> lengths = {16, 32, 64};     ///< decision lengths (tokens)
+  std::int64_t update_length = 32;                      ///< tokens per buffered turn in the update
+  std::int64_t update_batch = 8;                        ///< buffered turns per update
+  std::int64_t group_size = 4;                          ///< G
+  int runs = 30;                                        ///< timed runs per figure (after warm-up)
+  int warmup = 3;
+  int threads = 0;                                      ///< 0 = one per core
+  std::string kernels = "auto";                         ///< auto | onednn | blas
+  bool session = true;                                  ///< also run `grpo online` sessions (start-up, memory)
+  int session_decisions = 100;                          ///< answered decisions per session
+  std::string grpo_binary;                              ///< the grpo executable (for sessions)
+  std::string spm_model;                                ///< tokenizer for the session policies
+  std::string work_dir;                                 ///< where session policies and states go (removed after)
+  std::uint64_t seed = 1;
+};
+
+/// Runs everything `options` asks for and returns one JSON document (machine, threads, kernels,
+/// BLAS, every figure). Progress goes to stderr.
+nlohmann::json run_benchmark(const BenchOptions& options);
+
+/// The document as a readable Markdown table (the one docs/performance.md shows).
+std::string format_tables(const nlohmann::json& result);
+
+}  // namespace grpo::bench

@@ -1,0 +1,59 @@
+#include "grpo/nn/lora.hpp"
+
+#include "grpo/runtime.hpp"
+
+#include <ATen/ATen.h>
+#include <torch/autograd.h>
+
+namespace grpo::nn {
+namespace {
+
+// x [N, in] dense -> [N, out] dense through oneDNN's inner product.
+at::Tensor onednn_2d(const at::Tensor& x, const at::Tensor& weight, const at::Tensor& bias) {
+  const c10::optional<at::Tensor> b = bias.defined() ? c10::optional<at::Tensor>(bias) : c10::nullopt;
+  return at::mkldnn_linear(x.contiguous().to_mkldnn(), weight, b).to_dense();
+}
+
+at::Tensor onednn_nd(const at::Tensor& x, const at::Tensor& weight, const at::Tensor& bias) {
+  auto sizes = x.sizes().vec();
+  auto y = onednn_2d(x.reshape({-1, x.size(-1)}), weight, bias);
+  sizes.back() = weight.size(0);
+  return y.view(sizes);
+}
+
+// A frozen linear layer whose input needs a gradient: dL/dx = dL/dy W, also through oneDNN.
+struct FrozenLinear : torch::autograd::Function<FrozenLinear> {
+  static at::Tensor forward(torch::autograd::AutogradContext* ctx, const at::Tensor& x, const at::Tensor& weight,
+                            const at::Tensor& bias) {
+    ctx->saved_data["weight"] = weight;
+    return onednn_nd(x, weight, bias);
+  }
+  static torch::autograd::variable_list backward(torch::autograd::AutogradContext* ctx,
+                                                 torch::autograd::variable_list grads) {
+    const auto weight = ctx->saved_data["weight"].toTensor();
+    // grad [.., out] · W [out, in] = linear(grad, Wᵀ) with Wᵀ [in, out] contiguous.
+    auto grad_x = onednn_nd(grads[0].contiguous(), weight.t().contiguous(), at::Tensor());
+    return {grad_x, at::Tensor(), at::Tensor()};
+  }
+};
+
+bool onednn_applies(const at::Tensor& x, const at::Tensor& weight, const at::Tensor& bias) {
+  if (matmul_kernels() != MatmulKernels::kOneDnn) return false;
+  if (!x.device().is_cpu() || !weight.device().is_cpu() || x.numel() == 0 || x.dim() < 1) return false;
+  const auto t = weight.scalar_type();
+  if ((t != at::kFloat && t != at::kBFloat16) || x.scalar_type() != t) return false;
+  if (bias.defined() && bias.scalar_type() != t) return false;
+  if (!weight.is_contiguous()) return false;
+  const bool grad = at::GradMode::is_enabled();
+  return !(grad && (weight.requires_grad() || (bias.defined() && bias.requires_grad())));
+}
+
+}  // namespace
+
+at::Tensor linear(const at::Tensor& x, const at::Tensor& weight, const at::Tensor& bias) {
+  if (!onednn_applies(x, weight, bias)) return at::linear(x, weight, bias);
+  if (at::GradMode::is_enabled() && x.requires_grad()) return FrozenLinear::apply(x, weight, bias);
+  return onednn_nd(x, weight, bias);
+}
+
+}  // namespace grpo::nn

@@ -1,0 +1,159 @@
+// The fast paths give the straightforward results: cached relative projections and only the used
+// relative rows (what decisions do) against every projection over all 2S rows; oneDNN kernels
+// against BLAS, forward and backward; loading a checkpoint without a second copy.
+
+#include "torch_test_util.hpp"
+
+#include <grpo/io/safetensors.hpp>
+#include <grpo/io/tensor_io.hpp>
+#include <grpo/nn/lora.hpp>
+#include <grpo/policy/adapters.hpp>
+#include <grpo/policy/emotion_policy.hpp>
+#include <grpo/runtime.hpp>
+
+#include <ATen/CPUGeneratorImpl.h>
+#include <torch/csrc/autograd/grad_mode.h>
+
+#include <filesystem>
+
+using grpo::test::max_abs_diff;
+
+namespace {
+
+grpo::model::DebertaConfig small_config() {
+  grpo::model::DebertaConfig c;
+  c.vocab_size = 120;
+  c.hidden_size = 32;
+  c.num_hidden_layers = 3;
+  c.num_attention_heads = 4;
+  c.intermediate_size = 64;
+  c.relative_attention = true;
+  c.position_biased_input = false;
+  c.c2p = c.p2c = true;
+  c.share_att_key = true;
+  c.norm_rel_ebd_layer_norm = true;
+  c.position_buckets = 16;  // 2S = 32 relative rows; L = 5 uses 9 of them, L = 40 all (log buckets)
+  c.max_position_embeddings = 128;
+  return c;
+}
+
+// A policy whose adapters are not zero, so the policy and its reference differ.
+grpo::policy::EmotionPolicy adapted_policy(std::uint64_t seed) {
+  grpo::policy::EmotionPolicy p(small_config(), 6);
+  grpo::policy::init_weights(*p, seed);
+  grpo::policy::AdapterOptions a;
+  grpo::policy::inject_adapters(*p, a);
+  torch::NoGradGuard no_grad;
+  auto gen = at::make_generator<at::CPUGeneratorImpl>(seed + 1);
+  for (auto& [name, t] : grpo::policy::adapter_state(*p)) t.normal_(0.0, 0.05, gen);
+  p->eval();
+  return p;
+}
+
+struct KernelsGuard {
+  explicit KernelsGuard(grpo::MatmulKernels k) { grpo::set_matmul_kernels(k); }
+  ~KernelsGuard() { grpo::set_matmul_kernels(grpo::MatmulKernels::kAuto); }
+};
+
+}  // namespace
+
+TEST_CASE("cached projections over the used relative rows give the probabilities of the straightforward way") {
+  auto p = adapted_policy(3);
+  auto& encoder = *p->deberta->encoder;
+  const auto first = grpo::policy::first_adapted_layer(*p);
+  REQUIRE(first == 1);
+  torch::NoGradGuard no_grad;
+  const auto projections = encoder.relative_projections();
+  auto gen = at::make_generator<at::CPUGeneratorImpl>(11);
+  for (const std::int64_t L : {2, 5, 17, 40}) {
+    CAPTURE(L);
+    auto ids = at::randint(3, 120, {2, L}, gen, at::TensorOptions().dtype(at::kLong));
+    auto mask = at::ones({2, L}, at::kLong);
+    mask[1].slice(0, L / 2).fill_(0);  // a padded row too
+    auto ctx = encoder.make_context(mask);
+    CHECK(ctx.rel_count <= std::min<std::int64_t>(2 * L - 1, 32));
+    CHECK(ctx.rel_index.min().item<std::int64_t>() == 0);
+    CHECK(ctx.rel_index.max().item<std::int64_t>() == ctx.rel_count - 1);
+
+    const auto cached = at::softmax(p->logits_from(p->hidden_below(ids, mask, first, projections), mask, first, projections), -1);
+    encoder.set_use_all_relative_rows(true);
+    CHECK(encoder.make_context(mask).rel_count == 32);
+    const auto naive = at::softmax(p->forward(ids, mask), -1);
+    encoder.set_use_all_relative_rows(false);
+    CHECK(max_abs_diff(cached, naive) <= 1e-5);
+    // The reference (adapters off) the same way.
+    grpo::policy::AdaptersOff off(*p);
+    const auto ref_cached = at::softmax(p->logits_from(p->hidden_below(ids, mask, first), mask, first), -1);
+    encoder.set_use_all_relative_rows(true);
+    const auto ref_naive = at::softmax(p->forward(ids, mask), -1);
+    encoder.set_use_all_relative_rows(false);
+    CHECK(max_abs_diff(ref_cached, ref_naive) <= 1e-5);
+    CHECK(max_abs_diff(ref_cached, cached) > 1e-4);  // the adapters do change something
+  }
+}
+
+TEST_CASE("matmul kernels: names, and oneDNN and BLAS agree forward and in the adapters' gradients") {
+  CHECK(grpo::parse_matmul_kernels("auto") == grpo::MatmulKernels::kAuto);
+  CHECK(grpo::parse_matmul_kernels("blas") == grpo::MatmulKernels::kBlas);
+  CHECK(grpo::parse_matmul_kernels("onednn") == grpo::MatmulKernels::kOneDnn);
+  CHECK_THROWS_WITH_AS(grpo::parse_matmul_kernels("mkl"), "unknown matmul kernels 'mkl' (use auto, blas or onednn)",
+                       std::invalid_argument);
+  CHECK(grpo::matmul_kernels() != grpo::MatmulKernels::kAuto);
+  if (!at::hasMKLDNN()) return;
+
+  auto p = adapted_policy(5);
+  const auto first = grpo::policy::first_adapted_layer(*p);
+  auto gen = at::make_generator<at::CPUGeneratorImpl>(13);
+  auto ids = at::randint(3, 120, {3, 9}, gen, at::TensorOptions().dtype(at::kLong));
+  auto mask = at::ones({3, 9}, at::kLong);
+  const auto params = grpo::policy::adapter_parameters(*p);
+  auto run = [&](grpo::MatmulKernels k) {
+    KernelsGuard guard(k);
+    at::Tensor hidden;
+    {
+      torch::NoGradGuard no_grad;
+      hidden = p->hidden_below(ids, mask, first);
+    }
+    auto logp = at::log_softmax(p->logits_from(hidden, mask, first), -1);
+    for (auto& t : params) t.mutable_grad() = at::Tensor();
+    (logp[0][1] + logp[1][4] - logp[2][0]).backward();
+    std::vector<at::Tensor> grads;
+    for (auto& t : params) grads.push_back(t.grad().clone());
+    return std::make_pair(logp.detach(), grads);
+  };
+  const auto [logp_blas, grad_blas] = run(grpo::MatmulKernels::kBlas);
+  const auto [logp_dnn, grad_dnn] = run(grpo::MatmulKernels::kOneDnn);
+  CHECK(max_abs_diff(logp_blas, logp_dnn) <= 1e-5);
+  REQUIRE(grad_blas.size() == grad_dnn.size());
+  double worst = 0;
+  for (std::size_t i = 0; i < grad_blas.size(); ++i) {
+    const double scale = std::max(1e-3, grad_blas[i].abs().max().item<double>());
+    worst = std::max(worst, max_abs_diff(grad_blas[i], grad_dnn[i]) / scale);
+  }
+  CHECK(worst <= 1e-4);
+  // A linear layer whose weight trains keeps at::linear (oneDNN gets no weight gradient here).
+  KernelsGuard guard(grpo::MatmulKernels::kOneDnn);
+  grpo::nn::LoraLinear lin(6, 4);
+  auto x = torch::randn({3, 6});
+  CHECK(at::equal(lin(x), torch::linear(x, lin->weight, lin->bias)));
+}
+
+TEST_CASE("copy_tensor_into loads straight into a tensor, converting, and the file stays readable") {
+  grpo::test::TempDir dir;
+  const auto path = (dir / "w.safetensors").string();
+  auto a = at::randn({300, 700});  // more than a page
+  auto h = at::randn({5, 3}).to(at::kHalf);
+  grpo::io::save_tensors(path, {{"a", a}, {"h", h}});
+  const auto file = grpo::io::SafetensorsFile::open(path);
+  auto dst = at::empty({300, 700});
+  grpo::io::copy_tensor_into(file, file.tensor("a"), dst);
+  CHECK(at::equal(dst, a));
+  auto dst2 = at::empty({300, 700});
+  grpo::io::copy_tensor_into(file, file.tensor("a"), dst2);  // released pages are read again
+  CHECK(at::equal(dst2, a));
+  auto hf = at::empty({5, 3});
+  grpo::io::copy_tensor_into(file, file.tensor("h"), hf);
+  CHECK(at::equal(hf, h.to(at::kFloat)));
+  auto wrong = at::empty({3, 5});
+  CHECK_THROWS_AS(grpo::io::copy_tensor_into(file, file.tensor("h"), wrong), std::runtime_error);
+}
