@@ -97,6 +97,7 @@ add_library(grpo STATIC
   src/io/tensor_io.cpp
   src/nn/lora.cpp
   src/nn/linear.cpp
+  src/nn/packed_linear.cpp
   src/model/deberta.cpp
   src/model/weights.cpp
   src/runtime.cpp
@@ -114,6 +115,15 @@ target_compile_features(grpo PUBLIC cxx_std_17)
 target_include_directories(grpo
   PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+# oneDNN, the library libtorch itself runs on (libdnnl-dev): grpo calls it directly to keep frozen
+# weights in its blocked layout (src/nn/packed_linear.cpp).
+find_path(GRPO_DNNL_INCLUDE_DIR oneapi/dnnl/dnnl.hpp)
+find_library(GRPO_DNNL_LIBRARY dnnl)
+if(NOT GRPO_DNNL_INCLUDE_DIR OR NOT GRPO_DNNL_LIBRARY)
+  message(FATAL_ERROR "oneDNN not found (Debian: apt-get install libdnnl-dev; scripts/install-deps does it)")
+endif()
+target_include_directories(grpo SYSTEM PRIVATE ${GRPO_DNNL_INCLUDE_DIR})
+target_link_libraries(grpo PRIVATE ${GRPO_DNNL_LIBRARY})
 target_link_libraries(grpo PUBLIC grpo_core ${TORCH_LIBRARIES} Threads::Threads
                            PRIVATE nlohmann_json::nlohmann_json)
 set_target_properties(grpo PROPERTIES POSITION_INDEPENDENT_CODE ON EXPORT_NAME grpo)

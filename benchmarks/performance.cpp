@@ -101,6 +101,7 @@ policy::EmotionPolicy make_policy(const model::DebertaConfig& c, std::uint64_t s
       if (name.find("lora_B") != std::string::npos) t.normal_(0.0, 0.02, gen);
   }
   p->eval();
+  policy::pack_frozen_weights(*p);  // what the online loop does (no-op with BLAS kernels)
   if (used != nullptr) *used = a;
   return p;
 }
@@ -171,7 +172,7 @@ json bench_decisions(policy::EmotionPolicyImpl& p, const model::DebertaConfig& c
       rows.push_back({{"length", L}, {"max_prob_diff", (cached - naive).abs().max().item<double>()}});
     }
     auto& row = rows.back();
-    const auto linears = decision_linears(p);
+    auto linears = decision_linears(p);
     Interleaved v;
     v.names = {"cached", "naive", "floor", "reference"};
     v.runs.push_back([&] {  // what EmotionManager::decide does
@@ -204,7 +205,7 @@ json bench_decisions(policy::EmotionPolicyImpl& p, const model::DebertaConfig& c
       for (auto& lin : linears) inputs.push_back(at::randn({1, L, lin->in_features()}, gen));
       const auto t0 = Clock::now();
       at::Tensor y;
-      for (std::size_t i = 0; i < linears.size(); ++i) y = nn::linear(inputs[i], linears[i]->weight, linears[i]->bias);
+      for (std::size_t i = 0; i < linears.size(); ++i) y = linears[i]->base_forward(inputs[i]);
       (void)y[0][0][0].item<float>();
       return ms_since(t0);
     });

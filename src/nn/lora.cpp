@@ -1,5 +1,11 @@
 #include "grpo/nn/lora.hpp"
 
+#include "grpo/runtime.hpp"
+#include "packed_linear.hpp"
+
+#include <torch/csrc/autograd/function.h>
+#include <torch/csrc/autograd/functions/utils.h>
+
 #include <torch/nn/functional/dropout.h>
 #include <torch/nn/init.h>
 #include <torch/csrc/autograd/grad_mode.h>
@@ -14,20 +20,81 @@ double LoraOptions::scaling() const {
   return use_rslora_ ? alpha_ / std::sqrt(static_cast<double>(r_)) : alpha_ / static_cast<double>(r_);
 }
 
+namespace {
+thread_local bool skip_init = false;
+}  // namespace
+
+SkipInitGuard::SkipInitGuard() : previous_(skip_init) { skip_init = true; }
+SkipInitGuard::~SkipInitGuard() { skip_init = previous_; }
+
 LoraLinearImpl::LoraLinearImpl(std::int64_t in_features, std::int64_t out_features, bool with_bias)
     : in_features_(in_features), out_features_(out_features) {
-  // The same initialisation as torch::nn::Linear (and PyTorch's nn.Linear).
+  // The same initialisation as torch::nn::Linear (and PyTorch's nn.Linear), unless skipped.
   weight = register_parameter("weight", torch::empty({out_features, in_features}));
-  torch::nn::init::kaiming_uniform_(weight, std::sqrt(5.0));
+  if (!skip_init) torch::nn::init::kaiming_uniform_(weight, std::sqrt(5.0));
   if (with_bias) {
     bias = register_parameter("bias", torch::empty({out_features}));
     const double bound = in_features > 0 ? 1.0 / std::sqrt(static_cast<double>(in_features)) : 0.0;
-    torch::nn::init::uniform_(bias, -bound, bound);
+    if (!skip_init) torch::nn::init::uniform_(bias, -bound, bound);
   }
 }
 
+namespace {
+
+// The base product through a packed weight; its backward gives the input's gradient from the
+// same packed weight (the weight itself does not train).
+struct PackedBackward : torch::autograd::Node {
+  std::shared_ptr<detail::PackedLinear> packed;
+  torch::autograd::variable_list apply(torch::autograd::variable_list&& grads) override {
+    return {packed->backward_input(grads[0])};
+  }
+  std::string name() const override { return "grpo::PackedLinearBackward"; }
+};
+
+at::Tensor packed_product_with_grad(const at::Tensor& x, const std::shared_ptr<detail::PackedLinear>& packed) {
+  at::Tensor y;
+  {
+    at::NoGradGuard no_grad;
+    y = packed->forward(x);
+  }
+  auto node = std::shared_ptr<PackedBackward>(new PackedBackward(), torch::autograd::deleteNode);
+  node->packed = packed;
+  node->set_next_edges(torch::autograd::collect_next_edges(x));
+  torch::autograd::set_history(y, node);
+  return y;
+}
+
+}  // namespace
+
+bool LoraLinearImpl::pack() {
+  unpack();
+  if (matmul_kernels() != MatmulKernels::kOneDnn || merged_) return false;
+  if (!weight.device().is_cpu() || weight.scalar_type() != at::kFloat || weight.requires_grad()) return false;
+  if (bias.defined() && (bias.scalar_type() != at::kFloat || bias.requires_grad())) return false;
+  packed_ = std::make_shared<detail::PackedLinear>(weight, bias);
+  packed_weight_version_ = weight._version();
+  packed_bias_version_ = bias.defined() ? bias._version() : 0;
+  packed_weight_data_ = weight.data_ptr();
+  return true;
+}
+
+void LoraLinearImpl::unpack() { packed_.reset(); }
+
+bool LoraLinearImpl::packed_valid() const {
+  return packed_ && weight.data_ptr() == packed_weight_data_ && weight._version() == packed_weight_version_ &&
+         (!bias.defined() || bias._version() == packed_bias_version_) && !merged_ && weight.scalar_type() == at::kFloat;
+}
+
+torch::Tensor LoraLinearImpl::base_forward(const torch::Tensor& x) {
+  if (packed_valid() && x.scalar_type() == at::kFloat && x.device().is_cpu() && !weight.requires_grad()) {
+    if (at::GradMode::is_enabled() && x.requires_grad()) return packed_product_with_grad(x, packed_);
+    return packed_->forward(x);
+  }
+  return nn::linear(x, weight, bias);
+}
+
 torch::Tensor LoraLinearImpl::forward(const torch::Tensor& x) {
-  auto y = nn::linear(x, weight, bias);
+  auto y = base_forward(x);
   if (!has_adapter() || !enabled_ || merged_) return y;
   auto h = options_.dropout() > 0 ? torch::dropout(x, options_.dropout(), is_training()) : x;
   return y + lora_B(lora_A(h)) * options_.scaling();
@@ -80,6 +147,7 @@ torch::Tensor LoraLinearImpl::delta_weight() const {
 }
 
 void LoraLinearImpl::merge() {
+  unpack();
   if (!has_adapter() || merged_) return;
   if (!enabled_) throw std::logic_error("cannot merge a switched-off LoRA adapter");
   torch::NoGradGuard no_grad;
@@ -89,6 +157,7 @@ void LoraLinearImpl::merge() {
 }
 
 void LoraLinearImpl::unmerge() {
+  unpack();
   if (!has_adapter() || !merged_) return;
   torch::NoGradGuard no_grad;
   weight.copy_(unmerged_weight_);

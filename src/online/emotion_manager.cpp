@@ -342,7 +342,14 @@ void EmotionManager::Impl::open_state() {
   serving.set_adapters_enabled(true);
 
   // The trainer: same base tensors, its own adapters (a copy of the serving ones) and optimizer.
-  trainer = policy::EmotionPolicy(serving.config(), serving.num_classes(), serving.head_dropout());
+  {
+    // Built small and uninitialised: every base tensor is replaced by the serving copy's. A
+    // one-row vocabulary keeps the placeholder word embeddings from costing their full size.
+    nn::SkipInitGuard shared_next;
+    auto skeleton = serving.config();
+    skeleton.vocab_size = 1;
+    trainer = policy::EmotionPolicy(skeleton, serving.num_classes(), serving.head_dropout());
+  }
   share_base_weights(*trainer, serving);
   policy::inject_adapters(*trainer, adapter_options);
   {
@@ -352,6 +359,10 @@ void EmotionManager::Impl::open_state() {
   }
   trainer->to(serving.classifier->weight.device());
   trainer->eval();  // dropout off: the ratios of an update are not noise
+  // oneDNN's layout for every frozen product: the deciding copy's whole encoder (decisions), the
+  // trainer's adapted layers (updates run only those). No-ops with BLAS kernels or on a GPU.
+  policy::pack_frozen_weights(serving);
+  policy::pack_frozen_weights(*trainer, first);
   optimizer = std::make_unique<torch::optim::AdamW>(
       policy::adapter_parameters(*trainer),
       torch::optim::AdamWOptions(options.learning_rate).weight_decay(options.weight_decay));

@@ -80,6 +80,18 @@ void EmotionPolicyImpl::set_adapters_enabled(bool enabled) {
   adapters_enabled_ = enabled;
 }
 
+std::size_t pack_frozen_weights(EmotionPolicyImpl& policy, std::int64_t first_layer) {
+  static const std::string prefix = "deberta.encoder.layer.";
+  std::size_t bytes = 0;
+  for (auto& [name, lin] : policy.lora_layers()) {
+    if (name.rfind(prefix, 0) != 0) continue;
+    const auto layer = std::stoll(name.substr(prefix.size(), name.find('.', prefix.size()) - prefix.size()));
+    if (layer < first_layer) continue;
+    if (lin->pack()) bytes += static_cast<std::size_t>(lin->weight.numel()) * sizeof(float);
+  }
+  return bytes;
+}
+
 void init_weights(EmotionPolicyImpl& policy, std::uint64_t seed) {
   torch::NoGradGuard no_grad;
   auto gen = at::make_generator<at::CPUGeneratorImpl>(seed);

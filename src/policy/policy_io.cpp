@@ -126,7 +126,11 @@ LoadedPolicy load_policy(const std::string& dir, const std::string& device) {
   if (num_labels != static_cast<std::int64_t>(labels.size()))
     throw std::runtime_error(config_path + ": num_labels " + std::to_string(num_labels) + " but labels.json has " +
                              std::to_string(labels.size()) + " classes");
-  EmotionPolicy policy(encoder_config, num_labels, head_dropout);
+  EmotionPolicy policy{nullptr};
+  {
+    nn::SkipInitGuard loaded_next;  // every parameter is read from the file below, strictly
+    policy = EmotionPolicy(encoder_config, num_labels, head_dropout);
+  }
 
   const auto weights_path = (d / "model.safetensors").string();
   const auto file = io::SafetensorsFile::open(weights_path);

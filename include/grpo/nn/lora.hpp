@@ -27,11 +27,30 @@
 
 namespace grpo::nn {
 
+namespace detail {
+class PackedLinear;
+}
+
 /// y = x Wᵀ + b (x [..., in], weight [out, in], bias [out] or undefined) on the kernels
 /// grpo::matmul_kernels() selects: with oneDNN, a CPU float32/bfloat16 call whose weight and bias do
 /// not train runs through oneDNN, forward and (for the input's gradient) backward; anything else is
 /// at::linear. Every LoraLinear computes its base product with it.
 torch::Tensor linear(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias);
+
+/// While one lives on a thread, the LoraLinear layers constructed there leave weight and bias
+/// uninitialised (torch::empty, whose pages the system maps only when written): for models whose
+/// weights are loaded or shared right after, so that building one costs neither the random
+/// initialisation's time nor, for shared weights, memory.
+class SkipInitGuard {
+ public:
+  SkipInitGuard();
+  ~SkipInitGuard();
+  SkipInitGuard(const SkipInitGuard&) = delete;
+  SkipInitGuard& operator=(const SkipInitGuard&) = delete;
+
+ private:
+  bool previous_;
+};
 
 /// Settings of one LoRA adapter. `LoraOptions(8).alpha(16).dropout(0.05).use_rslora(true)`.
 struct LoraOptions {
@@ -79,6 +98,18 @@ class LoraLinearImpl : public torch::nn::Module {
   void unmerge();
   bool merged() const { return merged_; }
 
+  /// Reorders the frozen weight once into oneDNN's blocked layout, so that forward (and the input's
+  /// gradient) skip the reorder oneDNN does on every call otherwise: the fast path for decisions.
+  /// Only with oneDNN kernels, a float32 CPU weight that does not train, and no merged adapter;
+  /// returns whether it packed. The packed copy costs the weight's size again. While weight and
+  /// bias are unchanged forward uses it; after any change (copy_, merge) it falls back to
+  /// nn::linear until pack() is called again.
+  bool pack();
+  void unpack();
+  bool packed() const { return static_cast<bool>(packed_); }
+  /// x Wᵀ + b alone (no adapter branch), through the packed weight when it is valid.
+  torch::Tensor base_forward(const torch::Tensor& x);
+
   std::int64_t in_features() const { return in_features_; }
   std::int64_t out_features() const { return out_features_; }
 
@@ -93,6 +124,10 @@ class LoraLinearImpl : public torch::nn::Module {
   bool enabled_ = true;
   bool merged_ = false;
   torch::Tensor unmerged_weight_;  // weight before merge()
+  std::shared_ptr<detail::PackedLinear> packed_;
+  std::uint32_t packed_weight_version_ = 0, packed_bias_version_ = 0;
+  const void* packed_weight_data_ = nullptr;
+  bool packed_valid() const;
 };
 TORCH_MODULE(LoraLinear);
 

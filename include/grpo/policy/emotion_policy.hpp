@@ -91,6 +91,12 @@ class AdaptersOff {
   bool was_enabled_;
 };
 
+/// Packs (nn::LoraLinearImpl::pack) the frozen linear layers of encoder layers >= `first_layer`,
+/// for fast decisions and updates with oneDNN kernels; returns the bytes the packed copies take
+/// (0 with BLAS kernels). Call it after the weights are loaded; a weight changed later falls back
+/// to the unpacked product until packed again.
+std::size_t pack_frozen_weights(EmotionPolicyImpl& policy, std::int64_t first_layer = 0);
+
 /// Hugging Face's initialisation of a fresh model (`_init_weights`): linear weights and
 /// embeddings N(0, initializer_range), biases 0, LayerNorm weight 1 and bias 0, the padding row
 /// of the word embeddings 0. Used for from-scratch presets.

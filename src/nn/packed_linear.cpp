@@ -1,0 +1,131 @@
+#include "packed_linear.hpp"
+
+#include <ATen/ATen.h>
+#include <oneapi/dnnl/dnnl.hpp>
+
+#include <stdexcept>
+
+namespace grpo::nn::detail {
+namespace {
+
+using tag = dnnl::memory::format_tag;
+using dt = dnnl::memory::data_type;
+using dims = dnnl::memory::dims;
+
+const dnnl::engine& cpu_engine() {
+  static const dnnl::engine engine(dnnl::engine::kind::cpu, 0);
+  return engine;
+}
+
+}  // namespace
+
+struct PackedLinear::State {
+  std::int64_t in = 0, out = 0;
+  dnnl::memory weights;  // blocked, chosen by oneDNN for this shape
+  dnnl::memory bias;     // [out], undefined without bias
+  at::Tensor bias_copy;
+  mutable std::mutex mutex;  // guards the primitive caches
+  mutable std::map<std::int64_t, dnnl::inner_product_forward> forward;
+  mutable std::map<std::int64_t, dnnl::inner_product_backward_data> backward;
+
+  dnnl::inner_product_forward::desc forward_desc(std::int64_t rows, const dnnl::memory::desc& w, dnnl::prop_kind kind) const {
+    const dnnl::memory::desc src({rows, in}, dt::f32, tag::ab), dst({rows, out}, dt::f32, tag::ab);
+    if (bias_copy.defined())
+      return dnnl::inner_product_forward::desc(kind, src, w, dnnl::memory::desc({out}, dt::f32, tag::a), dst);
+    return dnnl::inner_product_forward::desc(kind, src, w, dst);
+  }
+
+  const dnnl::inner_product_forward& forward_for(std::int64_t rows) const {
+    std::lock_guard<std::mutex> lock(mutex);
+    auto it = forward.find(rows);
+    if (it == forward.end()) {
+      dnnl::inner_product_forward::primitive_desc pd(
+          forward_desc(rows, weights.get_desc(), dnnl::prop_kind::forward_inference), cpu_engine());
+      it = forward.emplace(rows, dnnl::inner_product_forward(pd)).first;
+    }
+    return it->second;
+  }
+
+  const dnnl::inner_product_backward_data& backward_for(std::int64_t rows) const {
+    std::lock_guard<std::mutex> lock(mutex);
+    auto it = backward.find(rows);
+    if (it == backward.end()) {
+      dnnl::inner_product_forward::primitive_desc hint(
+          forward_desc(rows, weights.get_desc(), dnnl::prop_kind::forward_training), cpu_engine());
+      dnnl::inner_product_backward_data::primitive_desc pd(
+          dnnl::inner_product_backward_data::desc(dnnl::memory::desc({rows, in}, dt::f32, tag::ab), weights.get_desc(),
+                                                  dnnl::memory::desc({rows, out}, dt::f32, tag::ab)),
+          cpu_engine(), hint);
+      if (pd.weights_desc() != weights.get_desc())
+        throw std::runtime_error("oneDNN wants another weight layout for the backward pass");
+      it = backward.emplace(rows, dnnl::inner_product_backward_data(pd)).first;
+    }
+    return it->second;
+  }
+};
+
+PackedLinear::PackedLinear(const at::Tensor& weight, const at::Tensor& bias) : state_(std::make_unique<State>()) {
+  if (weight.dim() != 2 || weight.scalar_type() != at::kFloat || !weight.device().is_cpu())
+    throw std::invalid_argument("PackedLinear needs a float32 CPU weight [out, in]");
+  auto& s = *state_;
+  s.out = weight.size(0);
+  s.in = weight.size(1);
+  if (bias.defined()) s.bias_copy = bias.detach().to(at::kFloat).contiguous().clone();
+  // The layout oneDNN picks for decision-sized inputs; the same serves any row count (checked
+  // when each primitive is made).
+  dnnl::inner_product_forward::primitive_desc pd(
+      s.forward_desc(32, dnnl::memory::desc({s.out, s.in}, dt::f32, tag::any), dnnl::prop_kind::forward_inference),
+      cpu_engine());
+  s.weights = dnnl::memory(pd.weights_desc(), cpu_engine());
+  auto plain_weight = weight.detach().contiguous();
+  dnnl::memory plain({{s.out, s.in}, dt::f32, tag::ab}, cpu_engine(), plain_weight.data_ptr<float>());
+  dnnl::stream stream(cpu_engine());
+  dnnl::reorder(plain, s.weights).execute(stream, plain, s.weights);
+  stream.wait();
+  if (s.bias_copy.defined()) s.bias = dnnl::memory({{s.out}, dt::f32, tag::a}, cpu_engine(), s.bias_copy.data_ptr<float>());
+}
+
+PackedLinear::~PackedLinear() = default;
+
+std::size_t PackedLinear::bytes() const { return state_->weights.get_desc().get_size(); }
+
+at::Tensor PackedLinear::forward(const at::Tensor& x) const {
+  const auto& s = *state_;
+  if (x.dim() < 1 || x.size(-1) != s.in) throw std::invalid_argument("PackedLinear: input width differs from the weight's");
+  const auto xc = x.contiguous();
+  const auto rows = s.in > 0 ? xc.numel() / s.in : 0;
+  auto sizes = x.sizes().vec();
+  sizes.back() = s.out;
+  auto y = at::empty(sizes, xc.options());  // not a view: autograd may attach to it
+  if (rows > 0) {
+    const auto& prim = s.forward_for(rows);
+    dnnl::memory src({{rows, s.in}, dt::f32, tag::ab}, cpu_engine(), xc.data_ptr<float>());
+    dnnl::memory dst({{rows, s.out}, dt::f32, tag::ab}, cpu_engine(), y.data_ptr<float>());
+    std::unordered_map<int, dnnl::memory> args = {{DNNL_ARG_SRC, src}, {DNNL_ARG_WEIGHTS, s.weights}, {DNNL_ARG_DST, dst}};
+    if (s.bias_copy.defined()) args.emplace(DNNL_ARG_BIAS, s.bias);
+    dnnl::stream stream(cpu_engine());
+    prim.execute(stream, args);
+    stream.wait();
+  }
+  return y;
+}
+
+at::Tensor PackedLinear::backward_input(const at::Tensor& grad_y) const {
+  const auto& s = *state_;
+  const auto gc = grad_y.contiguous();
+  const auto rows = s.out > 0 ? gc.numel() / s.out : 0;
+  auto sizes = grad_y.sizes().vec();
+  sizes.back() = s.in;
+  auto gx = at::empty(sizes, gc.options());
+  if (rows > 0) {
+    const auto& prim = s.backward_for(rows);
+    dnnl::memory diff_dst({{rows, s.out}, dt::f32, tag::ab}, cpu_engine(), gc.data_ptr<float>());
+    dnnl::memory diff_src({{rows, s.in}, dt::f32, tag::ab}, cpu_engine(), gx.data_ptr<float>());
+    dnnl::stream stream(cpu_engine());
+    prim.execute(stream, {{DNNL_ARG_DIFF_DST, diff_dst}, {DNNL_ARG_WEIGHTS, s.weights}, {DNNL_ARG_DIFF_SRC, diff_src}});
+    stream.wait();
+  }
+  return gx;
+}
+
+}  // namespace grpo::nn::detail

@@ -1,0 +1,38 @@
+#pragma once
+// A frozen linear layer's weight reordered once into oneDNN's blocked layout (private to src/nn).
+//
+// oneDNN multiplies fastest with weights in its own blocked format; given plain row-major weights it
+// reorders them on every call, which costs more than the product itself at decision sizes (32 rows).
+// A PackedLinear does that reorder once, then serves y = x Wᵀ + b for any number of rows, and the
+// input's gradient dL/dx = dL/dy W, from the same packed copy.
+
+#include <ATen/core/Tensor.h>
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <mutex>
+
+namespace grpo::nn::detail {
+
+class PackedLinear {
+ public:
+  /// weight [out, in] float32 CPU, bias [out] or undefined. Copies both.
+  PackedLinear(const at::Tensor& weight, const at::Tensor& bias);
+  ~PackedLinear();
+  PackedLinear(const PackedLinear&) = delete;
+  PackedLinear& operator=(const PackedLinear&) = delete;
+
+  /// x [..., in] float32 -> [..., out]. Thread-safe.
+  at::Tensor forward(const at::Tensor& x) const;
+  /// grad_y [..., out] -> grad_x [..., in]. Thread-safe.
+  at::Tensor backward_input(const at::Tensor& grad_y) const;
+  /// Bytes of the packed weight.
+  std::size_t bytes() const;
+
+ private:
+  struct State;
+  std::unique_ptr<State> state_;
+};
+
+}  // namespace grpo::nn::detail
