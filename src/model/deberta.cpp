@@ -237,13 +237,14 @@ AttentionContext DebertaEncoderImpl::make_context(const torch::Tensor& mask) {
   return ctx;
 }
 
-std::vector<RelativeProjections> DebertaEncoderImpl::relative_projections() {
+std::vector<RelativeProjections> DebertaEncoderImpl::relative_projections(std::int64_t from_layer) {
   std::vector<RelativeProjections> out;
   if (!config_.relative_attention || !(config_.c2p || config_.p2c)) return out;
   at::NoGradGuard no_grad;
   auto R = rel_embeddings->weight;
   R = LayerNorm ? LayerNorm(R) : R;
-  for (std::int64_t i = 0; i < num_layers(); ++i) out.push_back(layer_at(i)->attention->self->relative_projections(R));
+  for (std::int64_t i = 0; i < num_layers(); ++i)
+    out.push_back(i < from_layer ? RelativeProjections{} : layer_at(i)->attention->self->relative_projections(R));
   return out;
 }
 

@@ -67,6 +67,7 @@ at::Tensor packed_product_with_grad(const at::Tensor& x, const std::shared_ptr<d
 }  // namespace
 
 bool LoraLinearImpl::pack() {
+  if (dense_released_) return static_cast<bool>(packed_);
   unpack();
   if (matmul_kernels() != MatmulKernels::kOneDnn || merged_) return false;
   if (!weight.device().is_cpu() || weight.scalar_type() != at::kFloat || weight.requires_grad()) return false;
@@ -78,9 +79,30 @@ bool LoraLinearImpl::pack() {
   return true;
 }
 
-void LoraLinearImpl::unpack() { packed_.reset(); }
+void LoraLinearImpl::unpack() {
+  if (dense_released_) throw std::logic_error("cannot unpack a LoraLinear whose dense weight was released");
+  packed_.reset();
+}
+
+void LoraLinearImpl::share_pack(const LoraLinearImpl& other) {
+  if (!other.packed_ || other.weight.data_ptr() != weight.data_ptr())
+    throw std::logic_error("share_pack: the other layer has no pack of this layer's weight");
+  packed_ = other.packed_;
+  packed_weight_version_ = weight._version();
+  packed_bias_version_ = bias.defined() ? bias._version() : 0;
+  packed_weight_data_ = weight.data_ptr();
+}
+
+void LoraLinearImpl::release_dense_weight() {
+  if (merged_) throw std::logic_error("cannot release the weight of a merged LoraLinear");
+  if (packed_ && !packed_valid()) throw std::logic_error("cannot release a weight whose pack is stale");
+  torch::NoGradGuard no_grad;
+  weight.set_data(torch::empty({0}, weight.options()));
+  dense_released_ = true;
+}
 
 bool LoraLinearImpl::packed_valid() const {
+  if (dense_released_) return static_cast<bool>(packed_);
   return packed_ && weight.data_ptr() == packed_weight_data_ && weight._version() == packed_weight_version_ &&
          (!bias.defined() || bias._version() == packed_bias_version_) && !merged_ && weight.scalar_type() == at::kFloat;
 }
@@ -90,6 +112,8 @@ torch::Tensor LoraLinearImpl::base_forward(const torch::Tensor& x) {
     if (at::GradMode::is_enabled() && x.requires_grad()) return packed_product_with_grad(x, packed_);
     return packed_->forward(x);
   }
+  if (dense_released_)
+    throw std::logic_error("this layer's dense weight was released and its packed copy cannot compute this product");
   return nn::linear(x, weight, bias);
 }
 
@@ -147,6 +171,7 @@ torch::Tensor LoraLinearImpl::delta_weight() const {
 }
 
 void LoraLinearImpl::merge() {
+  if (dense_released_) throw std::logic_error("cannot merge into a released weight");
   unpack();
   if (!has_adapter() || merged_) return;
   if (!enabled_) throw std::logic_error("cannot merge a switched-off LoRA adapter");
@@ -157,8 +182,8 @@ void LoraLinearImpl::merge() {
 }
 
 void LoraLinearImpl::unmerge() {
-  unpack();
   if (!has_adapter() || !merged_) return;
+  unpack();
   torch::NoGradGuard no_grad;
   weight.copy_(unmerged_weight_);
   unmerged_weight_ = torch::Tensor();

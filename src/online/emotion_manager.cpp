@@ -362,7 +362,23 @@ void EmotionManager::Impl::open_state() {
   // oneDNN's layout for every frozen product: the deciding copy's whole encoder (decisions), the
   // trainer's adapted layers (updates run only those). No-ops with BLAS kernels or on a GPU.
   policy::pack_frozen_weights(serving);
-  policy::pack_frozen_weights(*trainer, first);
+  {
+    std::map<std::string, nn::LoraLinear> trainer_layers;
+    for (auto& [name, lin] : trainer->lora_layers()) trainer_layers.emplace(name, lin);
+    for (auto& [name, lin] : serving.lora_layers()) {
+      const auto layer = policy::encoder_layer_of(name);
+      if (layer < 0 || !lin->packed()) continue;
+      auto& twin = trainer_layers.at(name);
+      if (layer >= first) {
+        twin->share_pack(*lin);  // the same frozen weight: one packed copy for both
+      } else {
+        // Below the adapted layers only decisions run, through the packs: the dense copies go
+        // (from both policies, which share them). export_policy reloads the base from disk.
+        lin->release_dense_weight();
+        twin->release_dense_weight();
+      }
+    }
+  }
   optimizer = std::make_unique<torch::optim::AdamW>(
       policy::adapter_parameters(*trainer),
       torch::optim::AdamWOptions(options.learning_rate).weight_decay(options.weight_decay));
@@ -709,12 +725,14 @@ UpdateReport EmotionManager::Impl::run_update(std::vector<Turn> batch) {
   // locked copy into the deciding policy.
   auto& policy = *trainer;
   auto named = policy::adapter_state(policy);
-  auto new_proj = policy.deberta->encoder->relative_projections();
+  auto new_proj = policy.deberta->encoder->relative_projections(first);  // the frozen layers' never change
   {
     at::NoGradGuard no_grad;
     std::lock_guard<std::mutex> lock(serving_mutex);
     auto serving_state = policy::adapter_state(*loaded.policy);
     for (auto& [k, t] : named) serving_state.at(k).copy_(t);
+    for (std::int64_t i = 0; i < first && static_cast<std::size_t>(i) < projections.size(); ++i)
+      new_proj[static_cast<std::size_t>(i)] = projections[static_cast<std::size_t>(i)];
     projections = std::move(new_proj);
     ++published_step;
   }
@@ -928,19 +946,20 @@ std::string EmotionManager::export_policy(const std::string& out_dir, bool merge
   auto& impl = *impl_;
   std::lock_guard<std::mutex> lock(impl.serving_mutex);
   auto& s = *impl.loaded.policy;
-  policy::EmotionPolicy copy(s.config(), s.num_classes(), s.head_dropout());
+  // The base comes from the policy's directory again: the deciding copy keeps some frozen weights
+  // only in oneDNN's packed layout. The fingerprint proves it is the base this session learned on.
+  auto base = policy::load_policy(impl.loaded.dir, "cpu");
+  if (base.fingerprint != impl.loaded.fingerprint)
+    throw std::runtime_error("cannot export: " + impl.loaded.dir + " changed since this session loaded it (fingerprint " +
+                             base.fingerprint + ", loaded " + impl.loaded.fingerprint + ")");
+  auto copy = base.policy;
   {
     at::NoGradGuard no_grad;
-    auto src = s.named_parameters(true);
-    for (auto& item : copy->named_parameters(true)) item.value().copy_(src[item.key()]);
-    auto src_buffers = s.named_buffers(true);
-    for (auto& item : copy->named_buffers(true))
-      if (const auto* b = src_buffers.find(item.key())) item.value().copy_(*b);
     if (merge) {
       std::map<std::string, nn::LoraLinear> targets;
       for (auto& [name, lin] : copy->lora_layers()) targets.emplace(name, lin);
       for (auto& [name, lin] : s.lora_layers())
-        if (name != "trainable_classifier" && lin->has_adapter()) targets.at(name)->weight.add_(lin->delta_weight());
+        if (name != "trainable_classifier" && lin->has_adapter()) targets.at(name)->weight.add_(lin->delta_weight().to(at::kCPU));
       if (s.trainable_classifier) {
         copy->classifier->weight.copy_(s.trainable_classifier->weight);
         copy->classifier->bias.copy_(s.trainable_classifier->bias);

@@ -80,13 +80,20 @@ void EmotionPolicyImpl::set_adapters_enabled(bool enabled) {
   adapters_enabled_ = enabled;
 }
 
-std::size_t pack_frozen_weights(EmotionPolicyImpl& policy, std::int64_t first_layer) {
+std::int64_t encoder_layer_of(const std::string& name) {
   static const std::string prefix = "deberta.encoder.layer.";
+  if (name.rfind(prefix, 0) != 0) return -1;
+  const auto end = name.find('.', prefix.size());
+  const auto digits = name.substr(prefix.size(), end == std::string::npos ? std::string::npos : end - prefix.size());
+  if (digits.empty() || digits.find_first_not_of("0123456789") != std::string::npos) return -1;
+  return std::stoll(digits);
+}
+
+std::size_t pack_frozen_weights(EmotionPolicyImpl& policy, std::int64_t first_layer) {
   std::size_t bytes = 0;
   for (auto& [name, lin] : policy.lora_layers()) {
-    if (name.rfind(prefix, 0) != 0) continue;
-    const auto layer = std::stoll(name.substr(prefix.size(), name.find('.', prefix.size()) - prefix.size()));
-    if (layer < first_layer) continue;
+    const auto layer = encoder_layer_of(name);
+    if (layer < 0 || layer < first_layer) continue;
     if (lin->pack()) bytes += static_cast<std::size_t>(lin->weight.numel()) * sizeof(float);
   }
   return bytes;

@@ -157,3 +157,55 @@ TEST_CASE("copy_tensor_into loads straight into a tensor, converting, and the fi
   auto wrong = at::empty({3, 5});
   CHECK_THROWS_AS(grpo::io::copy_tensor_into(file, file.tensor("h"), wrong), std::runtime_error);
 }
+
+TEST_CASE("packed frozen weights give the unpacked results, forward and in the adapters' gradients") {
+  if (!at::hasMKLDNN()) return;
+  KernelsGuard guard(grpo::MatmulKernels::kOneDnn);
+  auto p = adapted_policy(7);
+  const auto first = grpo::policy::first_adapted_layer(*p);
+  auto gen = at::make_generator<at::CPUGeneratorImpl>(17);
+  auto ids = at::randint(3, 120, {2, 11}, gen, at::TensorOptions().dtype(at::kLong));
+  auto mask = at::ones({2, 11}, at::kLong);
+  const auto params = grpo::policy::adapter_parameters(*p);
+  auto run = [&] {
+    at::Tensor hidden;
+    {
+      torch::NoGradGuard no_grad;
+      hidden = p->hidden_below(ids, mask, first);
+    }
+    auto logp = at::log_softmax(p->logits_from(hidden, mask, first), -1);
+    for (auto& t : params) t.mutable_grad() = at::Tensor();
+    (logp[0][2] - logp[1][5]).backward();
+    std::vector<at::Tensor> grads;
+    for (auto& t : params) grads.push_back(t.grad().clone());
+    return std::make_pair(logp.detach(), grads);
+  };
+  const auto [logp_plain, grad_plain] = run();
+  const auto bytes = grpo::policy::pack_frozen_weights(*p);
+  // 3 layers x (4 x 32x32 + 2 x 32x64) floats: every frozen product of the encoder.
+  CHECK(bytes == 3 * (4 * 32 * 32 + 2 * 32 * 64) * sizeof(float));
+  auto q = p->deberta->encoder->layer_at(0)->attention->self->query_proj;
+  CHECK(q->packed());
+  const auto [logp_packed, grad_packed] = run();
+  CHECK(max_abs_diff(logp_plain, logp_packed) <= 1e-5);
+  for (std::size_t i = 0; i < grad_plain.size(); ++i) {
+    const double scale = std::max(1e-3, grad_plain[i].abs().max().item<double>());
+    CHECK(max_abs_diff(grad_plain[i], grad_packed[i]) / scale <= 1e-4);
+  }
+  // A weight changed after packing is used as it is now (the packed copy is stale, not used).
+  auto x = at::randn({4, 32}, gen);
+  {
+    torch::NoGradGuard no_grad;
+    q->weight.mul_(2.0);
+  }
+  torch::NoGradGuard no_grad;
+  CHECK(max_abs_diff(q->base_forward(x), at::linear(x, q->weight, q->bias)) <= 1e-5);
+  CHECK(q->pack());
+  CHECK(max_abs_diff(q->base_forward(x), at::linear(x, q->weight, q->bias)) <= 1e-5);
+  // Weights that train are never packed; nor with BLAS kernels.
+  grpo::nn::LoraLinear trainable(8, 4);
+  CHECK_FALSE(trainable->pack());
+  grpo::set_matmul_kernels(grpo::MatmulKernels::kBlas);
+  CHECK_FALSE(q->pack());
+  CHECK_FALSE(q->packed());
+}

@@ -185,7 +185,8 @@ class DebertaEncoderImpl : public torch::nn::Module {
   void set_use_all_relative_rows(bool all) { all_relative_rows_ = all; }
   /// Every layer's relative projections with the current weights (no gradient; empty without
   /// relative attention); store them in AttentionContext::projections while the weights stay fixed.
-  std::vector<RelativeProjections> relative_projections();
+  /// `from_layer`: layers below it get undefined entries (for a caller that keeps theirs).
+  std::vector<RelativeProjections> relative_projections(std::int64_t from_layer = 0);
   /// Runs layers [first, last) on x [B, L, H]; appends each layer's output to `all` when given.
   torch::Tensor forward_layers(torch::Tensor x, const AttentionContext& ctx, std::int64_t first, std::int64_t last,
                                std::vector<torch::Tensor>* all = nullptr);

@@ -109,6 +109,13 @@ class LoraLinearImpl : public torch::nn::Module {
   bool packed() const { return static_cast<bool>(packed_); }
   /// x Wᵀ + b alone (no adapter branch), through the packed weight when it is valid.
   torch::Tensor base_forward(const torch::Tensor& x);
+  /// Lets go of the dense weight (it becomes an empty tensor) to save its memory when the packed copy
+  /// is all that will be used: forward then runs only through the pack (and throws std::logic_error
+  /// without one, or for a product the pack cannot do). Saving or merging such a layer is not possible.
+  void release_dense_weight();
+  bool dense_weight_released() const { return dense_released_; }
+  /// Uses `other`'s packed weight (the same frozen weight, shared storage) instead of packing again.
+  void share_pack(const LoraLinearImpl& other);
 
   std::int64_t in_features() const { return in_features_; }
   std::int64_t out_features() const { return out_features_; }
@@ -127,6 +134,7 @@ class LoraLinearImpl : public torch::nn::Module {
   std::shared_ptr<detail::PackedLinear> packed_;
   std::uint32_t packed_weight_version_ = 0, packed_bias_version_ = 0;
   const void* packed_weight_data_ = nullptr;
+  bool dense_released_ = false;
   bool packed_valid() const;
 };
 TORCH_MODULE(LoraLinear);

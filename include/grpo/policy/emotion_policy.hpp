@@ -91,6 +91,9 @@ class AdaptersOff {
   bool was_enabled_;
 };
 
+/// The encoder layer a lora_layers() name belongs to ("deberta.encoder.layer.3.attention..." -> 3), or -1.
+std::int64_t encoder_layer_of(const std::string& lora_layer_name);
+
 /// Packs (nn::LoraLinearImpl::pack) the frozen linear layers of encoder layers >= `first_layer`,
 /// for fast decisions and updates with oneDNN kernels; returns the bytes the packed copies take
 /// (0 with BLAS kernels). Call it after the weights are loaded; a weight changed later falls back
