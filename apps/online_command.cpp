@@ -351,6 +351,8 @@ void add_online_command(CLI::App& app) {
   cmd->add_option("--threads", o.num_threads, "libtorch threads (0 = one per core)")->check(non_negative_integer());
   cmd->add_option("--kernels", o.kernels, "matmul kernels: auto (oneDNN when available), onednn or blas")
       ->check(CLI::IsMember({"auto", "onednn", "blas"}));
+  cmd->add_option("--embeddings", o.embeddings, "Word-embedding storage: float16 (half the memory) or float32 (exact)")
+      ->check(CLI::IsMember({"float16", "float32"}))->capture_default_str();
   cmd->callback([a] {
     if (a->o.state_dir.empty() && !a->o.no_update)
       throw std::invalid_argument("--state is required (only --no-update runs without one)");

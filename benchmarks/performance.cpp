@@ -230,6 +230,21 @@ json bench_decisions(policy::EmotionPolicyImpl& p, const model::DebertaConfig& c
   return rows;
 }
 
+// How far 16-bit word embeddings (the online loop's default) move the probabilities: 32 random
+// turns of 32 tokens, the policy with its adapters.
+double embeddings16_effect(policy::EmotionPolicyImpl& p, const model::DebertaConfig& c, at::Generator& gen) {
+  at::NoGradGuard no_grad;
+  auto ids = random_ids(32, 32, c.vocab_size, gen);
+  auto mask = at::ones({32, 32}, at::kLong);
+  auto& words = p.deberta->embeddings->word_embeddings->weight;
+  const auto exact = at::softmax(p.forward(ids, mask), -1);
+  auto fp32 = words.detach().clone();
+  words.set_data(fp32.to(at::kHalf));
+  const auto half = at::softmax(p.forward(ids, mask), -1);
+  words.set_data(fp32);
+  return (exact - half).abs().max().item<double>();
+}
+
 json bench_update(policy::EmotionPolicyImpl& p, const model::DebertaConfig& c, const BenchOptions& o,
                   at::Generator& gen) {
   const auto first = policy::first_adapted_layer(p);
@@ -457,6 +472,7 @@ json run_benchmark(const BenchOptions& o) {
       for (const auto& t : p->parameters()) n += t.numel();
       s["parameters"] = n;
       s["decision"] = bench_decisions(*p, c, o, gen);
+      s["embeddings16_max_prob_diff"] = embeddings16_effect(*p, c, gen);
       s["update"] = bench_update(*p, c, o, gen);
       if (o.session) {
         if (o.spm_model.empty() || o.grpo_binary.empty() || o.work_dir.empty())
@@ -521,6 +537,10 @@ std::string format_tables(const json& r) {
     for (const auto& d : s.at("decision"))
       out << " " << s.at("shape").get<std::string>() << " L=" << d.at("length").get<std::int64_t>() << " "
           << ms(d.at("reference")) << ";";
+  out << "\nMax |p_float16 embeddings - p_float32| over 32 turns:";
+  for (const auto& s : r.at("shapes"))
+    out << " " << s.at("shape").get<std::string>() << " " << std::scientific << s.at("embeddings16_max_prob_diff").get<double>()
+        << std::fixed << ";";
   out << "\nMax |p_grpo - p_naive| over the decision inputs:";
   for (const auto& s : r.at("shapes"))
     for (const auto& d : s.at("decision")) out << " " << std::scientific << d.at("max_prob_diff").get<double>();

@@ -69,6 +69,7 @@ DebertaEmbeddingsImpl::DebertaEmbeddingsImpl(const DebertaConfig& config) : conf
 torch::Tensor DebertaEmbeddingsImpl::forward(const torch::Tensor& input_ids, const torch::Tensor& mask,
                                              const torch::Tensor& token_type_ids) {
   auto x = word_embeddings(input_ids);  // [B, L, E]
+  if (x.scalar_type() != at::kFloat && x.scalar_type() != at::kDouble) x = x.to(at::kFloat);  // a 16-bit table
   if (position_embeddings) {
     const auto L = input_ids.size(1);
     if (L > config_.max_position_embeddings)

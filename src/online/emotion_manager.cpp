@@ -63,6 +63,8 @@ rl::AdvantageScaling parse_scaling(const std::string& s) {
 }
 
 void check_options(const OnlineOptions& o) {
+  if (o.embeddings != "float32" && o.embeddings != "float16")
+    throw std::invalid_argument("embeddings must be float32 or float16, got '" + o.embeddings + "'");
   auto fail = [](const std::string& m) { throw std::invalid_argument("online: " + m); };
   if (o.policy_dir.empty()) fail("a policy directory is needed");
   if (o.state_dir.empty() && !o.no_update) fail("a state directory is needed (only an evaluation with no_update runs without one)");
@@ -205,7 +207,10 @@ policy::LoadedPolicy load_checked(const OnlineOptions& o) {
   set_num_threads(o.num_threads);
   set_matmul_kernels(parse_matmul_kernels(o.kernels));
   check_device(o.device);
-  return policy::load_policy(o.policy_dir, o.device);
+  policy::LoadOptions lo;
+  lo.device = o.device;
+  lo.float16_word_embeddings = o.embeddings == "float16";  // read as float16: never a float32 copy in memory
+  return policy::load_policy(o.policy_dir, lo);
 }
 }  // namespace
 
@@ -361,13 +366,12 @@ void EmotionManager::Impl::open_state() {
   trainer->eval();  // dropout off: the ratios of an update are not noise
   // oneDNN's layout for every frozen product: the deciding copy's whole encoder (decisions), the
   // trainer's adapted layers (updates run only those). No-ops with BLAS kernels or on a GPU.
-  policy::pack_frozen_weights(serving);
   {
     std::map<std::string, nn::LoraLinear> trainer_layers;
     for (auto& [name, lin] : trainer->lora_layers()) trainer_layers.emplace(name, lin);
-    for (auto& [name, lin] : serving.lora_layers()) {
+    for (auto& [name, lin] : serving.lora_layers()) {  // one layer at a time: memory never holds both copies
       const auto layer = policy::encoder_layer_of(name);
-      if (layer < 0 || !lin->packed()) continue;
+      if (layer < 0 || !lin->pack()) continue;
       auto& twin = trainer_layers.at(name);
       if (layer >= first) {
         twin->share_pack(*lin);  // the same frozen weight: one packed copy for both

@@ -39,7 +39,11 @@ bool is_adapter_param(const std::string& name) {
 
 }  // namespace
 
-std::string policy_fingerprint(EmotionPolicyImpl& policy) {
+namespace {
+constexpr const char* kWordEmbeddings = "deberta.embeddings.word_embeddings.weight";
+
+// `file`: where a 16-bit word-embedding table's sampled values are read at their stored precision.
+std::string fingerprint_of(EmotionPolicyImpl& policy, const io::SafetensorsFile* file) {
   Fnv1a f;
   f.add(policy.config().to_json());
   f.add(std::to_string(policy.num_classes()));
@@ -48,17 +52,28 @@ std::string policy_fingerprint(EmotionPolicyImpl& policy) {
     if (is_adapter_param(name)) continue;
     f.add(name);
     f.add(detail::shape_string(item.value().sizes()));
-    auto flat = item.value().detach().to(at::kCPU, at::kFloat).contiguous().view(-1);
+    at::Tensor flat;
+    const auto* info = file != nullptr && name == kWordEmbeddings && item.value().scalar_type() != at::kFloat
+                           ? file->find(name) : nullptr;
+    if (info != nullptr)  // a view of the mapped file, not a copy
+      flat = at::from_blob(const_cast<std::uint8_t*>(file->data(*info)), {info->numel()},
+                           at::TensorOptions().dtype(io::to_scalar_type(info->dtype, name)));
+    else
+      flat = item.value().detach().to(at::kCPU).contiguous().view(-1);
     if (name.compare(0, 11, "classifier.") != 0 && flat.numel() > 256) {
       const auto stride = flat.numel() / 256;
-      flat = flat.slice(0, 0, stride * 256, stride).contiguous();
+      flat = flat.slice(0, 0, stride * 256, stride);
     }
+    flat = flat.to(at::kFloat).contiguous();
     f.add(flat.data_ptr<float>(), static_cast<std::size_t>(flat.numel()) * sizeof(float));
   }
   char hex[17];
   std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(f.h));
   return hex;
 }
+}  // namespace
+
+std::string policy_fingerprint(EmotionPolicyImpl& policy) { return fingerprint_of(policy, nullptr); }
 
 std::string save_policy(EmotionPolicyImpl& policy, const std::string& spm_model_path, const data::LabelSet& labels,
                  std::int64_t max_length, const std::string& dir) {
@@ -97,6 +112,13 @@ std::string save_policy(EmotionPolicyImpl& policy, const std::string& spm_model_
 }
 
 LoadedPolicy load_policy(const std::string& dir, const std::string& device) {
+  LoadOptions options;
+  options.device = device;
+  return load_policy(dir, options);
+}
+
+LoadedPolicy load_policy(const std::string& dir, const LoadOptions& options) {
+  const auto& device = options.device;
   check_device(device);
   const fs::path d(dir);
   for (const char* f : {"config.json", "model.safetensors", "spm.model", "labels.json"})
@@ -130,6 +152,11 @@ LoadedPolicy load_policy(const std::string& dir, const std::string& device) {
   {
     nn::SkipInitGuard loaded_next;  // every parameter is read from the file below, strictly
     policy = EmotionPolicy(encoder_config, num_labels, head_dropout);
+  }
+  if (options.float16_word_embeddings) {
+    torch::NoGradGuard no_grad;
+    auto& words = policy->deberta->embeddings->word_embeddings->weight;
+    words.set_data(at::empty(words.sizes(), words.options().dtype(at::kHalf)));
   }
 
   const auto weights_path = (d / "model.safetensors").string();
@@ -173,7 +200,7 @@ LoadedPolicy load_policy(const std::string& dir, const std::string& device) {
                              " tokens but the encoder's vocabulary is " + std::to_string(encoder_config.vocab_size));
   policy->eval();
   policy->to(c10::Device(device));
-  auto fingerprint = policy_fingerprint(*policy);
+  auto fingerprint = fingerprint_of(*policy, &file);
   if (fs::is_regular_file(d / "fingerprint.json")) {
     const auto fp_path = (d / "fingerprint.json").string();
     const auto fp = json::parse(io::read_text_file(fp_path), nullptr, false);

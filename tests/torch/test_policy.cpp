@@ -350,3 +350,25 @@ TEST_CASE("run_sft fine-tunes a Hugging Face snapshot (--base-model) and writes 
   CHECK(max_abs_diff(w, base.at("deberta.encoder.layer.1.attention.self.query_proj.weight")) < 1e-2);
   CHECK(fs::is_regular_file(dir / "policy" / "metrics.json"));
 }
+
+TEST_CASE("a policy loaded with float16 word embeddings: the same fingerprint, half the table, probabilities within 1e-3") {
+  TempDir dir;
+  const auto records = data::generate_synthetic({200, 5}).records;
+  const auto spm = small_tokenizer(dir, records);
+  auto p = make_policy(13);
+  policy::save_policy(*p, spm, data::LabelSet::paper_default(), 64, (dir / "policy").string());
+  policy::LoadOptions lo;
+  lo.float16_word_embeddings = true;
+  auto half = policy::load_policy((dir / "policy").string(), lo);
+  const auto& words = half.policy->deberta->embeddings->word_embeddings->weight;
+  CHECK((words.scalar_type() == at::kHalf));
+  CHECK(half.fingerprint == policy::policy_fingerprint(*p));  // fingerprint.json was checked on load too
+  auto [ids, mask] = some_batch();
+  torch::NoGradGuard no_grad;
+  const auto exact = at::softmax(p->forward(ids, mask), -1);
+  const auto approx = at::softmax(half.policy->forward(ids, mask), -1);
+  CHECK((approx.scalar_type() == at::kFloat));
+  const auto d = max_abs_diff(exact, approx);
+  CHECK(d <= 1e-3);
+  CHECK(d > 0);  // it is 16-bit storage, not a copy of the float32 table
+}

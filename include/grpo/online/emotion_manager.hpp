@@ -72,6 +72,9 @@ struct OnlineOptions {
   std::string device = "cpu";
   int num_threads = 0;                ///< libtorch intra-op threads; 0 = one per core
   std::string kernels = "auto";       ///< matmul kernels: auto | onednn | blas (grpo/runtime.hpp)
+  /// Storage of the word-embedding table: float16 halves its memory (rows are converted to float32
+  /// on lookup; probabilities move by < 1e-3, docs/performance.md), float32 keeps it exact.
+  std::string embeddings = "float16";
 };
 
 /// What decide() returns.

@@ -44,6 +44,15 @@ std::string save_policy(EmotionPolicyImpl& policy, const std::string& spm_model_
 /// policy is in eval mode on `device`.
 LoadedPolicy load_policy(const std::string& dir, const std::string& device = "cpu");
 
+struct LoadOptions {
+  std::string device = "cpu";
+  /// Keep the word-embedding table in float16 (converted from the file as it is read, never held in
+  /// float32): half its memory; DebertaEmbeddings converts the rows it looks up to float32. The
+  /// fingerprint is that of the file's values, as with float32.
+  bool float16_word_embeddings = false;
+};
+LoadedPolicy load_policy(const std::string& dir, const LoadOptions& options);
+
 /// A cheap identity of a base policy: a 64-bit FNV-1a hash of the config, every parameter's name
 /// and shape, the whole head, and a strided sample of at most 256 values of every other tensor,
 /// as 16 hex digits. Adapters and online states record it so that they are refused by another
