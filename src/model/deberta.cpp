@@ -121,7 +121,7 @@ torch::Tensor DebertaSelfAttentionImpl::forward(const torch::Tensor& x, const At
 
   // Same order of operations as transformers 4.27.1: Q (K^T / scale), then + c2p / scale + p2c / scale.
   const float scale = std::sqrt(static_cast<float>(q.size(-1)) * static_cast<float>(config_.scale_factor()));
-  auto scores = torch::matmul(q, k.transpose(-1, -2) / scale);  // [B, nh, L, L]
+  auto scores = grpo::nn::matmul(q, k.transpose(-1, -2) / scale);  // [B, nh, L, L]
 
   if (config_.relative_attention && (config_.c2p || config_.p2c)) {
     // Only the rows [rel_begin, rel_begin + rel_count) this length can reach: R' [n, H], n <= 2S.
@@ -133,13 +133,13 @@ torch::Tensor DebertaSelfAttentionImpl::forward(const torch::Tensor& x, const At
     auto bias = torch::zeros_like(scores);
     if (config_.c2p) {
       const auto pk = rows(rel.pos_key);                                             // [1, nh, n, d]
-      auto c2p = torch::matmul(q, pk.transpose(-1, -2));                            // [B, nh, L, n]
+      auto c2p = grpo::nn::matmul(q, pk.transpose(-1, -2));                            // [B, nh, L, n]
       c2p = torch::gather(c2p, -1, ctx.rel_index.expand({B, nh, L, L}));            // [B, nh, L, L]
       bias = bias + c2p / scale;
     }
     if (config_.p2c) {
       const auto pq = rows(rel.pos_query);                                                 // [1, nh, n, d]
-      auto p2c = torch::matmul(k, pq.transpose(-1, -2));                                 // [B, nh, L(key), n]
+      auto p2c = grpo::nn::matmul(k, pq.transpose(-1, -2));                                 // [B, nh, L(key), n]
       // p2c[b, h, j, i] = K_j . PQ[clamp(-bucket(j - i) + S)], gathered with rel_index^T (bucket is odd), then
       // transposed to [.., i, j].
       p2c = torch::gather(p2c, -1, ctx.rel_index.t().expand({B, nh, L, L})).transpose(-1, -2);
@@ -154,7 +154,7 @@ torch::Tensor DebertaSelfAttentionImpl::forward(const torch::Tensor& x, const At
   scores = scores.masked_fill(masked, std::numeric_limits<float>::lowest());
   auto probs = torch::softmax(scores, -1).masked_fill(masked, 0.0);
   if (probs_out != nullptr) *probs_out = probs;
-  auto context = torch::matmul(probs, v);                   // [B, nh, L, d]
+  auto context = grpo::nn::matmul(probs, v);                   // [B, nh, L, d]
   return context.permute({0, 2, 1, 3}).reshape({B, L, -1});  // [B, L, nh*d]
 }
 

@@ -1,6 +1,7 @@
 #include "grpo/nn/lora.hpp"
 
 #include "grpo/runtime.hpp"
+#include "packed_linear.hpp"
 
 #include <ATen/ATen.h>
 #include <torch/autograd.h>
@@ -54,6 +55,20 @@ at::Tensor linear(const at::Tensor& x, const at::Tensor& weight, const at::Tenso
   if (!onednn_applies(x, weight, bias)) return at::linear(x, weight, bias);
   if (at::GradMode::is_enabled() && x.requires_grad()) return FrozenLinear::apply(x, weight, bias);
   return onednn_nd(x, weight, bias);
+}
+
+torch::Tensor matmul(const torch::Tensor& a, const torch::Tensor& b) {
+  const bool grad = at::GradMode::is_enabled() && (a.requires_grad() || b.requires_grad());
+  if (grad || matmul_kernels() != MatmulKernels::kOneDnn || a.dim() != b.dim() || a.dim() < 2 ||
+      a.scalar_type() != at::kFloat || b.scalar_type() != at::kFloat || !a.device().is_cpu() || !b.device().is_cpu() ||
+      a.size(-1) != b.size(-2))
+    return at::matmul(a, b);
+  for (std::int64_t i = 0; i < a.dim(); ++i)
+    if (a.stride(i) < 0 || b.stride(i) < 0 || (a.stride(i) == 0 && a.size(i) > 1) || (b.stride(i) == 0 && b.size(i) > 1))
+      return at::matmul(a, b);  // expanded views: oneDNN wants real strides
+  for (std::int64_t i = 0; i < a.dim() - 2; ++i)
+    if (a.size(i) != b.size(i) && a.size(i) != 1 && b.size(i) != 1) return at::matmul(a, b);
+  return detail::onednn_matmul(a, b);
 }
 
 }  // namespace grpo::nn

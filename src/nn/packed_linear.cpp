@@ -4,6 +4,8 @@
 #include <oneapi/dnnl/dnnl.hpp>
 
 #include <stdexcept>
+#include <tuple>
+#include <vector>
 
 namespace grpo::nn::detail {
 namespace {
@@ -126,6 +128,62 @@ at::Tensor PackedLinear::backward_input(const at::Tensor& grad_y) const {
     stream.wait();
   }
   return gx;
+}
+
+namespace {
+
+struct MatmulKey {
+  std::vector<std::int64_t> a_dims, a_strides, b_dims, b_strides;
+  bool operator<(const MatmulKey& o) const {
+    return std::tie(a_dims, a_strides, b_dims, b_strides) < std::tie(o.a_dims, o.a_strides, o.b_dims, o.b_strides);
+  }
+};
+
+std::mutex matmul_mutex;
+std::map<MatmulKey, dnnl::matmul>& matmul_cache() {
+  static std::map<MatmulKey, dnnl::matmul> cache;
+  return cache;
+}
+
+}  // namespace
+
+at::Tensor onednn_matmul(const at::Tensor& a, const at::Tensor& b) {
+  if (a.dim() != b.dim() || a.dim() < 2 || a.size(-1) != b.size(-2))
+    throw std::invalid_argument("onednn_matmul: shapes do not multiply");
+  const auto n = a.dim();
+  std::vector<std::int64_t> out_dims(a.sizes().begin(), a.sizes().end());
+  for (std::int64_t i = 0; i < n - 2; ++i) {
+    if (a.size(i) != b.size(i) && a.size(i) != 1 && b.size(i) != 1)
+      throw std::invalid_argument("onednn_matmul: batch dimensions do not broadcast");
+    out_dims[i] = std::max(a.size(i), b.size(i));
+  }
+  out_dims[n - 1] = b.size(-1);
+  auto out = at::empty(out_dims, a.options());
+  if (out.numel() == 0) return out;
+  MatmulKey key{a.sizes().vec(), a.strides().vec(), b.sizes().vec(), b.strides().vec()};
+  dnnl::matmul prim;
+  {
+    std::lock_guard<std::mutex> lock(matmul_mutex);
+    auto& cache = matmul_cache();
+    auto it = cache.find(key);
+    if (it == cache.end()) {
+      if (cache.size() > 4096) cache.clear();  // bounded: shapes come and go with turn lengths
+      dnnl::matmul::primitive_desc pd(
+          dnnl::matmul::desc(dnnl::memory::desc(key.a_dims, dt::f32, key.a_strides),
+                             dnnl::memory::desc(key.b_dims, dt::f32, key.b_strides),
+                             dnnl::memory::desc(out_dims, dt::f32, out.strides().vec())),
+          cpu_engine());
+      it = cache.emplace(key, dnnl::matmul(pd)).first;
+    }
+    prim = it->second;
+  }
+  dnnl::memory ma({key.a_dims, dt::f32, key.a_strides}, cpu_engine(), a.data_ptr<float>());
+  dnnl::memory mb({key.b_dims, dt::f32, key.b_strides}, cpu_engine(), b.data_ptr<float>());
+  dnnl::memory mo({out_dims, dt::f32, out.strides().vec()}, cpu_engine(), out.data_ptr<float>());
+  dnnl::stream stream(cpu_engine());
+  prim.execute(stream, {{DNNL_ARG_SRC, ma}, {DNNL_ARG_WEIGHTS, mb}, {DNNL_ARG_DST, mo}});
+  stream.wait();
+  return out;
 }
 
 }  // namespace grpo::nn::detail

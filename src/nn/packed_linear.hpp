@@ -35,4 +35,8 @@ class PackedLinear {
   std::unique_ptr<State> state_;
 };
 
+/// a [..., M, K] · b [..., K, N] -> [..., M, N] float32 CPU through oneDNN's matmul, any strides (no
+/// copies of permuted or transposed views), batch dimensions of size 1 broadcast. No gradient.
+at::Tensor onednn_matmul(const at::Tensor& a, const at::Tensor& b);
+
 }  // namespace grpo::nn::detail

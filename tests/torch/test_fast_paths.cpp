@@ -209,3 +209,17 @@ TEST_CASE("packed frozen weights give the unpacked results, forward and in the a
   CHECK_FALSE(q->pack());
   CHECK_FALSE(q->packed());
 }
+
+TEST_CASE("nn::matmul through oneDNN equals torch::matmul on permuted, transposed and broadcast views") {
+  KernelsGuard guard(grpo::MatmulKernels::kOneDnn);
+  torch::NoGradGuard no_grad;
+  auto x = torch::randn({2, 7, 4, 8});             // [B, L, nh, d]
+  auto q = x.permute({0, 2, 1, 3});                // [B, nh, L, d], not contiguous
+  auto k = torch::randn({2, 4, 7, 8});
+  CHECK(max_abs_diff(grpo::nn::matmul(q, k.transpose(-1, -2)), torch::matmul(q, k.transpose(-1, -2))) <= 1e-5);
+  auto r = torch::randn({1, 4, 13, 8}).narrow(2, 3, 9);  // shared over the batch, a row window
+  CHECK(max_abs_diff(grpo::nn::matmul(q, r.transpose(-1, -2)), torch::matmul(q, r.transpose(-1, -2))) <= 1e-5);
+  auto e = torch::randn({1, 4, 8, 5}).expand({2, 4, 8, 5});  // stride 0: falls back, same result
+  CHECK(max_abs_diff(grpo::nn::matmul(q, e), torch::matmul(q, e)) <= 1e-5);
+  CHECK(grpo::nn::matmul(q, k.transpose(-1, -2)).sizes() == at::IntArrayRef({2, 4, 7, 7}));
+}

@@ -52,6 +52,12 @@ class SkipInitGuard {
   bool previous_;
 };
 
+/// a [..., M, K] · b [..., K, N] (torch::matmul for tensors of equal rank >= 2) on the selected kernels:
+/// with oneDNN, float32 CPU and no gradient needed, oneDNN's matmul on the tensors' own strides
+/// (permuted or transposed views are not copied); anything else is torch::matmul. The attention
+/// products of the encoder use it.
+torch::Tensor matmul(const torch::Tensor& a, const torch::Tensor& b);
+
 /// Settings of one LoRA adapter. `LoraOptions(8).alpha(16).dropout(0.05).use_rslora(true)`.
 struct LoraOptions {
   explicit LoraOptions(std::int64_t r = 8) : r_(r) {}
