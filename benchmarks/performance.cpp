@@ -380,7 +380,7 @@ json run_session(const std::string& shape, const std::string& policy_dir, const 
   };
   auto first = read_until("decision");
   first_ms = ms_since(t0);
-  decision_ms.push_back(first.value("latency_ms", 0.0));
+  const double first_latency = first.value("latency_ms", 0.0);  // cold: reported apart from the others
   const int n = o.session_decisions;
   for (int i = 0; i < n; ++i) {
     if (i > 0) {
@@ -408,7 +408,7 @@ json run_session(const std::string& shape, const std::string& policy_dir, const 
   fs::remove_all(state);
   if (status != 0) throw std::runtime_error("grpo online exited with status " + std::to_string(status));
   return {{"start_to_ready_ms", ready_ms}, {"start_to_first_decision_ms", first_ms},
-          {"decisions", n}, {"updates", updates},
+          {"decisions", n}, {"updates", updates}, {"first_decision_latency_ms", first_latency},
           {"decision_latency_ms", summary(decision_ms)}, {"decision_round_trip_ms", summary(round_trip_ms)},
           {"update_ms", summary(update_ms)},
           {"vmhwm_mb", mem.count("VmHWM") ? mem.at("VmHWM") / 1024.0 : 0.0},
@@ -451,6 +451,7 @@ json machine() {
 }  // namespace
 
 json run_benchmark(const BenchOptions& o) {
+  std::signal(SIGPIPE, SIG_IGN);  // a session child that died is reported by the failed write
   set_num_threads(o.threads);
   set_matmul_kernels(parse_matmul_kernels(o.kernels));
   if (o.runs < 1 || o.warmup < 0) throw std::invalid_argument("--runs must be >= 1 and --warmup >= 0");

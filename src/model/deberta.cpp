@@ -229,8 +229,9 @@ AttentionContext DebertaEncoderImpl::make_context(const torch::Tensor& mask) {
     auto rel = build_relative_position(L, L, config_.position_buckets, config_.max_relative());
     auto index = (rel + S).clamp(0, 2 * S - 1);
     // bucket() is monotone: the extremes are the distances -(L - 1) and L - 1.
-    ctx.rel_begin = all_relative_rows_ ? 0 : index.min().item<std::int64_t>();
-    ctx.rel_count = all_relative_rows_ ? 2 * S : index.max().item<std::int64_t>() - ctx.rel_begin + 1;
+    const bool all = all_relative_rows_ || index.numel() == 0;
+    ctx.rel_begin = all ? 0 : index.min().item<std::int64_t>();
+    ctx.rel_count = all ? 2 * S : index.max().item<std::int64_t>() - ctx.rel_begin + 1;
     ctx.rel_index = (index - ctx.rel_begin).to(mask.device());
     auto R = rel_embeddings->weight;
     ctx.rel_embeddings = LayerNorm ? LayerNorm(R) : R;

@@ -46,6 +46,7 @@ namespace {
 struct PackedBackward : torch::autograd::Node {
   std::shared_ptr<detail::PackedLinear> packed;
   torch::autograd::variable_list apply(torch::autograd::variable_list&& grads) override {
+    if (!grads[0].defined()) return {at::Tensor()};
     return {packed->backward_input(grads[0])};
   }
   std::string name() const override { return "grpo::PackedLinearBackward"; }

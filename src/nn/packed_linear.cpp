@@ -5,6 +5,7 @@
 
 #include <stdexcept>
 #include <tuple>
+#include <unordered_map>
 #include <vector>
 
 namespace grpo::nn::detail {
@@ -19,6 +20,35 @@ const dnnl::engine& cpu_engine() {
   return engine;
 }
 
+// Every primitive gets its scratchpad from the caller (scratchpad_mode::user): with the library's
+// default mode, primitives share one scratchpad and must not run concurrently, while here a decision
+// and an update run the same (shared) primitives on two threads at once.
+dnnl::primitive_attr user_scratchpad() {
+  dnnl::primitive_attr attr;
+  attr.set_scratchpad_mode(dnnl::scratchpad_mode::user);
+  return attr;
+}
+
+// A primitive with the scratchpad layout its execution needs.
+template <class Primitive>
+struct Prepared {
+  Primitive primitive;
+  dnnl::memory::desc scratchpad;
+};
+
+// Runs `p` with a scratchpad of its own (a fresh buffer per call, usually empty or small).
+template <class Primitive>
+void run(const Prepared<Primitive>& p, std::unordered_map<int, dnnl::memory> args) {
+  at::Tensor buffer;
+  if (p.scratchpad.get_size() > 0) {
+    buffer = at::empty({static_cast<std::int64_t>(p.scratchpad.get_size())}, at::kByte);
+    args.emplace(DNNL_ARG_SCRATCHPAD, dnnl::memory(p.scratchpad, cpu_engine(), buffer.data_ptr()));
+  }
+  dnnl::stream stream(cpu_engine());
+  p.primitive.execute(stream, args);
+  stream.wait();
+}
+
 }  // namespace
 
 struct PackedLinear::State {
@@ -27,8 +57,8 @@ struct PackedLinear::State {
   dnnl::memory bias;     // [out], undefined without bias
   at::Tensor bias_copy;
   mutable std::mutex mutex;  // guards the primitive caches
-  mutable std::map<std::int64_t, dnnl::inner_product_forward> forward;
-  mutable std::map<std::int64_t, dnnl::inner_product_backward_data> backward;
+  mutable std::map<std::int64_t, Prepared<dnnl::inner_product_forward>> forward;
+  mutable std::map<std::int64_t, Prepared<dnnl::inner_product_backward_data>> backward;
 
   dnnl::inner_product_forward::desc forward_desc(std::int64_t rows, const dnnl::memory::desc& w, dnnl::prop_kind kind) const {
     const dnnl::memory::desc src({rows, in}, dt::f32, tag::ab), dst({rows, out}, dt::f32, tag::ab);
@@ -37,18 +67,20 @@ struct PackedLinear::State {
     return dnnl::inner_product_forward::desc(kind, src, w, dst);
   }
 
-  const dnnl::inner_product_forward& forward_for(std::int64_t rows) const {
+  // The caches hold a copy of each primitive (a handle): callers run it without the lock.
+  Prepared<dnnl::inner_product_forward> forward_for(std::int64_t rows) const {
     std::lock_guard<std::mutex> lock(mutex);
     auto it = forward.find(rows);
     if (it == forward.end()) {
       dnnl::inner_product_forward::primitive_desc pd(
-          forward_desc(rows, weights.get_desc(), dnnl::prop_kind::forward_inference), cpu_engine());
-      it = forward.emplace(rows, dnnl::inner_product_forward(pd)).first;
+          forward_desc(rows, weights.get_desc(), dnnl::prop_kind::forward_inference), user_scratchpad(), cpu_engine());
+      it = forward.emplace(rows, Prepared<dnnl::inner_product_forward>{dnnl::inner_product_forward(pd), pd.scratchpad_desc()})
+               .first;
     }
     return it->second;
   }
 
-  const dnnl::inner_product_backward_data& backward_for(std::int64_t rows) const {
+  Prepared<dnnl::inner_product_backward_data> backward_for(std::int64_t rows) const {
     std::lock_guard<std::mutex> lock(mutex);
     auto it = backward.find(rows);
     if (it == backward.end()) {
@@ -57,10 +89,13 @@ struct PackedLinear::State {
       dnnl::inner_product_backward_data::primitive_desc pd(
           dnnl::inner_product_backward_data::desc(dnnl::memory::desc({rows, in}, dt::f32, tag::ab), weights.get_desc(),
                                                   dnnl::memory::desc({rows, out}, dt::f32, tag::ab)),
-          cpu_engine(), hint);
+          user_scratchpad(), cpu_engine(), hint);
       if (pd.weights_desc() != weights.get_desc())
         throw std::runtime_error("oneDNN wants another weight layout for the backward pass");
-      it = backward.emplace(rows, dnnl::inner_product_backward_data(pd)).first;
+      it = backward
+               .emplace(rows, Prepared<dnnl::inner_product_backward_data>{dnnl::inner_product_backward_data(pd),
+                                                                           pd.scratchpad_desc()})
+               .first;
     }
     return it->second;
   }
@@ -81,9 +116,9 @@ PackedLinear::PackedLinear(const at::Tensor& weight, const at::Tensor& bias) : s
   s.weights = dnnl::memory(pd.weights_desc(), cpu_engine());
   auto plain_weight = weight.detach().contiguous();
   dnnl::memory plain({{s.out, s.in}, dt::f32, tag::ab}, cpu_engine(), plain_weight.data_ptr<float>());
-  dnnl::stream stream(cpu_engine());
-  dnnl::reorder(plain, s.weights).execute(stream, plain, s.weights);
-  stream.wait();
+  dnnl::reorder::primitive_desc reorder_pd(plain, s.weights, user_scratchpad());
+  run(Prepared<dnnl::reorder>{dnnl::reorder(reorder_pd), reorder_pd.scratchpad_desc()},
+      {{DNNL_ARG_FROM, plain}, {DNNL_ARG_TO, s.weights}});
   if (s.bias_copy.defined()) s.bias = dnnl::memory({{s.out}, dt::f32, tag::a}, cpu_engine(), s.bias_copy.data_ptr<float>());
 }
 
@@ -100,14 +135,12 @@ at::Tensor PackedLinear::forward(const at::Tensor& x) const {
   sizes.back() = s.out;
   auto y = at::empty(sizes, xc.options());  // not a view: autograd may attach to it
   if (rows > 0) {
-    const auto& prim = s.forward_for(rows);
+    const auto prim = s.forward_for(rows);
     dnnl::memory src({{rows, s.in}, dt::f32, tag::ab}, cpu_engine(), xc.data_ptr<float>());
     dnnl::memory dst({{rows, s.out}, dt::f32, tag::ab}, cpu_engine(), y.data_ptr<float>());
     std::unordered_map<int, dnnl::memory> args = {{DNNL_ARG_SRC, src}, {DNNL_ARG_WEIGHTS, s.weights}, {DNNL_ARG_DST, dst}};
     if (s.bias_copy.defined()) args.emplace(DNNL_ARG_BIAS, s.bias);
-    dnnl::stream stream(cpu_engine());
-    prim.execute(stream, args);
-    stream.wait();
+    run(prim, std::move(args));
   }
   return y;
 }
@@ -120,12 +153,10 @@ at::Tensor PackedLinear::backward_input(const at::Tensor& grad_y) const {
   sizes.back() = s.in;
   auto gx = at::empty(sizes, gc.options());
   if (rows > 0) {
-    const auto& prim = s.backward_for(rows);
+    const auto prim = s.backward_for(rows);
     dnnl::memory diff_dst({{rows, s.out}, dt::f32, tag::ab}, cpu_engine(), gc.data_ptr<float>());
     dnnl::memory diff_src({{rows, s.in}, dt::f32, tag::ab}, cpu_engine(), gx.data_ptr<float>());
-    dnnl::stream stream(cpu_engine());
-    prim.execute(stream, {{DNNL_ARG_DIFF_DST, diff_dst}, {DNNL_ARG_WEIGHTS, s.weights}, {DNNL_ARG_DIFF_SRC, diff_src}});
-    stream.wait();
+    run(prim, {{DNNL_ARG_DIFF_DST, diff_dst}, {DNNL_ARG_WEIGHTS, s.weights}, {DNNL_ARG_DIFF_SRC, diff_src}});
   }
   return gx;
 }
@@ -140,8 +171,8 @@ struct MatmulKey {
 };
 
 std::mutex matmul_mutex;
-std::map<MatmulKey, dnnl::matmul>& matmul_cache() {
-  static std::map<MatmulKey, dnnl::matmul> cache;
+std::map<MatmulKey, Prepared<dnnl::matmul>>& matmul_cache() {
+  static std::map<MatmulKey, Prepared<dnnl::matmul>> cache;
   return cache;
 }
 
@@ -161,7 +192,7 @@ at::Tensor onednn_matmul(const at::Tensor& a, const at::Tensor& b) {
   auto out = at::empty(out_dims, a.options());
   if (out.numel() == 0) return out;
   MatmulKey key{a.sizes().vec(), a.strides().vec(), b.sizes().vec(), b.strides().vec()};
-  dnnl::matmul prim;
+  Prepared<dnnl::matmul> prim;
   {
     std::lock_guard<std::mutex> lock(matmul_mutex);
     auto& cache = matmul_cache();
@@ -172,17 +203,15 @@ at::Tensor onednn_matmul(const at::Tensor& a, const at::Tensor& b) {
           dnnl::matmul::desc(dnnl::memory::desc(key.a_dims, dt::f32, key.a_strides),
                              dnnl::memory::desc(key.b_dims, dt::f32, key.b_strides),
                              dnnl::memory::desc(out_dims, dt::f32, out.strides().vec())),
-          cpu_engine());
-      it = cache.emplace(key, dnnl::matmul(pd)).first;
+          user_scratchpad(), cpu_engine());
+      it = cache.emplace(key, Prepared<dnnl::matmul>{dnnl::matmul(pd), pd.scratchpad_desc()}).first;
     }
     prim = it->second;
   }
   dnnl::memory ma({key.a_dims, dt::f32, key.a_strides}, cpu_engine(), a.data_ptr<float>());
   dnnl::memory mb({key.b_dims, dt::f32, key.b_strides}, cpu_engine(), b.data_ptr<float>());
   dnnl::memory mo({out_dims, dt::f32, out.strides().vec()}, cpu_engine(), out.data_ptr<float>());
-  dnnl::stream stream(cpu_engine());
-  prim.execute(stream, {{DNNL_ARG_SRC, ma}, {DNNL_ARG_WEIGHTS, mb}, {DNNL_ARG_DST, mo}});
-  stream.wait();
+  run(prim, {{DNNL_ARG_SRC, ma}, {DNNL_ARG_WEIGHTS, mb}, {DNNL_ARG_DST, mo}});
   return out;
 }
 

@@ -353,6 +353,7 @@ void EmotionManager::Impl::open_state() {
     nn::SkipInitGuard shared_next;
     auto skeleton = serving.config();
     skeleton.vocab_size = 1;
+    skeleton.pad_token_id = 0;  // valid for the one-row table (the config is checked)
     trainer = policy::EmotionPolicy(skeleton, serving.num_classes(), serving.head_dropout());
   }
   share_base_weights(*trainer, serving);
