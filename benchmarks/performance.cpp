@@ -10,6 +10,7 @@
 #include <grpo/rl/loss.hpp>
 #include <grpo/rl/sampler.hpp>
 #include <grpo/runtime.hpp>
+#include <grpo/train/presets.hpp>
 
 #include <ATen/ATen.h>
 #include <ATen/CPUGeneratorImpl.h>
@@ -58,31 +59,12 @@ json summary(std::vector<double> v) {
 
 double median_of(const json& s) { return s.is_null() ? 0.0 : s.at("median").get<double>(); }
 
+// The encoder presets' shapes (grpo/train/presets.hpp) with the vocabulary of the model they stand
+// for: microsoft/deberta-v3-base's 128,100, and the built-in default model's trained 842.
 model::DebertaConfig shape_config(const std::string& shape) {
-  model::DebertaConfig c;
-  c.relative_attention = true;
-  c.position_biased_input = false;
-  c.c2p = c.p2c = true;
-  c.share_att_key = true;
-  c.norm_rel_ebd_layer_norm = true;
-  c.max_position_embeddings = 512;
-  if (shape == "base") {  // microsoft/deberta-v3-base
-    c.vocab_size = 128100;
-    c.hidden_size = 768;
-    c.num_hidden_layers = 12;
-    c.num_attention_heads = 12;
-    c.intermediate_size = 3072;
-    c.position_buckets = 256;
-  } else if (shape == "tiny") {  // the built-in default model (grpo default-model)
-    c.vocab_size = 842;
-    c.hidden_size = 64;
-    c.num_hidden_layers = 4;
-    c.num_attention_heads = 4;
-    c.intermediate_size = 256;
-    c.position_buckets = 32;
-  } else {
-    throw std::invalid_argument("unknown shape '" + shape + "' (use tiny or base)");
-  }
+  if (shape != "tiny" && shape != "base") throw std::invalid_argument("unknown shape '" + shape + "' (use tiny or base)");
+  auto c = train::preset(shape).encoder;
+  c.vocab_size = shape == "base" ? 128100 : 842;
   c.validate("bench shape " + shape);
   return c;
 }
