@@ -19,7 +19,7 @@ namespace grpo::apps {
 namespace {
 
 struct EvalArgs {
-  std::string policy_dir, adapters, data, split = "test";
+  std::string policy_dir, adapters, data, split = "test", precision = "float32";
   bool json = false, baseline = true;
   int threads = 0;
 };
@@ -30,6 +30,13 @@ void run_eval(const EvalArgs& a) {
   if (!a.adapters.empty()) {
     policy::load_adapters(*loaded.policy, a.adapters, loaded.fingerprint);
     loaded.policy->eval();
+  }
+  if (parse_precision(a.precision) == Precision::kBFloat16) {
+    // The online loop's opt-in reduced precision: every frozen linear layer packed in bfloat16.
+    set_matmul_kernels(MatmulKernels::kOneDnn);
+    for (auto& p : loaded.policy->parameters()) p.set_requires_grad(false);  // evaluation never trains
+    if (policy::pack_frozen_weights(*loaded.policy, 0, Precision::kBFloat16) == 0)
+      throw std::runtime_error("--precision bfloat16: this libtorch has no oneDNN kernels to run it");
   }
   if (!std::filesystem::is_directory(a.data) && a.split != "test")
     throw std::runtime_error("--split applies to a data directory; " + a.data + " is a file");
@@ -55,13 +62,15 @@ void run_eval(const EvalArgs& a) {
     j["adapters"] = a.adapters;
     j["data"] = a.data;
     j["split"] = is_dir ? a.split : "file";
+    j["precision"] = a.precision;
     j["policy_report"] = nlohmann::json::parse(report.to_json());
     if (nb_report) j["naive_bayes_report"] = nlohmann::json::parse(nb_report->to_json());
     std::cout << j.dump(2) << "\n";
     return;
   }
  std::cout << "policy " << a.policy_dir << (a.adapters.empty() ? "" : " + adapters " + a.adapters) << " on " << records.size() << " records of " << a.data
-            << (is_dir ? " (" + a.split + " split)" : "") << "\n"
+            << (is_dir ? " (" + a.split + " split)" : "") << (a.precision == "float32" ? "" : ", " + a.precision + " frozen weights")
+            << "\n"
             << report.to_table() << "\n";
   if (nb_report)
     std::cout << "naive Bayes baseline (bag of words, trained on sft+grpo): accuracy " << nb_report->accuracy
@@ -81,6 +90,8 @@ void add_eval_command(CLI::App& app) {
   cmd->add_flag("--json", a->json, "Print JSON");
   cmd->add_flag("!--no-baseline", a->baseline, "Skip the naive Bayes baseline");
   cmd->add_option("--threads", a->threads, "libtorch threads (0 = one per core)")->check(non_negative_integer())->capture_default_str();
+  cmd->add_option("--precision", a->precision, "Frozen linear layers: float32 (exact) or bfloat16 (the online loop's opt-in mode)")
+      ->check(CLI::IsMember({"float32", "bfloat16"}))->capture_default_str();
   cmd->callback([a] { run_eval(*a); });
 }
 

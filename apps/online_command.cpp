@@ -353,6 +353,9 @@ void add_online_command(CLI::App& app) {
       ->check(CLI::IsMember({"auto", "onednn", "blas"}));
   cmd->add_option("--embeddings", o.embeddings, "Word-embedding storage: float16 (half the memory) or float32 (exact)")
       ->check(CLI::IsMember({"float16", "float32"}))->capture_default_str();
+  cmd->add_option("--precision", o.precision,
+                  "Frozen layers' weights: float32 (exact) or bfloat16 (faster, probabilities move by ~1e-2)")
+      ->check(CLI::IsMember({"float32", "bfloat16"}))->capture_default_str();
   cmd->callback([a] {
     if (a->o.state_dir.empty() && !a->o.no_update)
       throw std::invalid_argument("--state is required (only --no-update runs without one)");

@@ -46,6 +46,14 @@ std::string matmul_kernels_name(MatmulKernels kernels) {
   return resolve(kernels) == MatmulKernels::kOneDnn ? "onednn" : "blas";
 }
 
+Precision parse_precision(const std::string& name) {
+  if (name == "float32") return Precision::kFloat32;
+  if (name == "bfloat16") return Precision::kBFloat16;
+  throw std::invalid_argument("unknown precision '" + name + "' (use float32 or bfloat16)");
+}
+
+std::string precision_name(Precision precision) { return precision == Precision::kBFloat16 ? "bfloat16" : "float32"; }
+
 bool cuda_available() { return torch::cuda::is_available(); }
 
 void check_device(const std::string& device) {

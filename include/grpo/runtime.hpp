@@ -26,6 +26,17 @@ MatmulKernels parse_matmul_kernels(const std::string& name);
 /// "blas" or "onednn" (kAuto resolves first).
 std::string matmul_kernels_name(MatmulKernels kernels);
 
+/// How the frozen linear layers' weights are packed for oneDNN (nn::LoraLinearImpl::pack):
+///  - kFloat32: exact, the same products as the unpacked layers to float32 rounding. The default.
+///  - kBFloat16: the opt-in reduced precision: weights stored in bfloat16 (half the memory and the
+///    bytes each product streams), inputs rounded to bfloat16, products accumulated in float32 on
+///    oneDNN's AVX-512 BF16 kernels. Probabilities move by about 1e-2 (docs/performance.md).
+enum class Precision { kFloat32, kBFloat16 };
+/// "float32", "bfloat16" -> the enum; throws std::invalid_argument naming the choices otherwise.
+Precision parse_precision(const std::string& name);
+/// "float32" or "bfloat16".
+std::string precision_name(Precision precision);
+
 /// Whether libtorch sees a CUDA device.
 bool cuda_available();
 /// Checks a device string ("cpu", "cuda", "cuda:1") and that it is usable here; throws

@@ -67,18 +67,29 @@ at::Tensor packed_product_with_grad(const at::Tensor& x, const std::shared_ptr<d
 
 }  // namespace
 
-bool LoraLinearImpl::pack() {
-  if (dense_released_) return static_cast<bool>(packed_);
+bool LoraLinearImpl::pack(Precision precision) {
+  if (dense_released_) {
+    if (packed_ && packed_precision() != precision)
+      throw std::logic_error("cannot repack a LoraLinear in another precision after its dense weight was released");
+    return static_cast<bool>(packed_);
+  }
   unpack();
   if (matmul_kernels() != MatmulKernels::kOneDnn || merged_) return false;
   if (!weight.device().is_cpu() || weight.scalar_type() != at::kFloat || weight.requires_grad()) return false;
   if (bias.defined() && (bias.scalar_type() != at::kFloat || bias.requires_grad())) return false;
-  packed_ = std::make_shared<detail::PackedLinear>(weight, bias);
+  packed_ = std::make_shared<detail::PackedLinear>(weight, bias,
+                                                   precision == Precision::kBFloat16 ? at::kBFloat16 : at::kFloat);
   packed_weight_version_ = weight._version();
   packed_bias_version_ = bias.defined() ? bias._version() : 0;
   packed_weight_data_ = weight.data_ptr();
   return true;
 }
+
+Precision LoraLinearImpl::packed_precision() const {
+  return packed_ && packed_->storage() == at::kBFloat16 ? Precision::kBFloat16 : Precision::kFloat32;
+}
+
+std::size_t LoraLinearImpl::packed_bytes() const { return packed_ ? packed_->bytes() : 0; }
 
 void LoraLinearImpl::unpack() {
   if (dense_released_) throw std::logic_error("cannot unpack a LoraLinear whose dense weight was released");

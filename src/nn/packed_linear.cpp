@@ -53,6 +53,8 @@ void run(const Prepared<Primitive>& p, std::unordered_map<int, dnnl::memory> arg
 
 struct PackedLinear::State {
   std::int64_t in = 0, out = 0;
+  dt type = dt::f32;     // of the packed weight and of the inputs the primitives take
+  at::ScalarType storage = at::kFloat;
   dnnl::memory weights;  // blocked, chosen by oneDNN for this shape
   dnnl::memory bias;     // [out], undefined without bias
   at::Tensor bias_copy;
@@ -61,7 +63,7 @@ struct PackedLinear::State {
   mutable std::map<std::int64_t, Prepared<dnnl::inner_product_backward_data>> backward;
 
   dnnl::inner_product_forward::desc forward_desc(std::int64_t rows, const dnnl::memory::desc& w, dnnl::prop_kind kind) const {
-    const dnnl::memory::desc src({rows, in}, dt::f32, tag::ab), dst({rows, out}, dt::f32, tag::ab);
+    const dnnl::memory::desc src({rows, in}, type, tag::ab), dst({rows, out}, dt::f32, tag::ab);
     if (bias_copy.defined())
       return dnnl::inner_product_forward::desc(kind, src, w, dnnl::memory::desc({out}, dt::f32, tag::a), dst);
     return dnnl::inner_product_forward::desc(kind, src, w, dst);
@@ -88,7 +90,7 @@ struct PackedLinear::State {
           forward_desc(rows, weights.get_desc(), dnnl::prop_kind::forward_training), cpu_engine());
       dnnl::inner_product_backward_data::primitive_desc pd(
           dnnl::inner_product_backward_data::desc(dnnl::memory::desc({rows, in}, dt::f32, tag::ab), weights.get_desc(),
-                                                  dnnl::memory::desc({rows, out}, dt::f32, tag::ab)),
+                                                  dnnl::memory::desc({rows, out}, type, tag::ab)),
           user_scratchpad(), cpu_engine(), hint);
       if (pd.weights_desc() != weights.get_desc())
         throw std::runtime_error("oneDNN wants another weight layout for the backward pass");
@@ -101,17 +103,22 @@ struct PackedLinear::State {
   }
 };
 
-PackedLinear::PackedLinear(const at::Tensor& weight, const at::Tensor& bias) : state_(std::make_unique<State>()) {
+PackedLinear::PackedLinear(const at::Tensor& weight, const at::Tensor& bias, at::ScalarType storage)
+    : state_(std::make_unique<State>()) {
   if (weight.dim() != 2 || weight.scalar_type() != at::kFloat || !weight.device().is_cpu())
     throw std::invalid_argument("PackedLinear needs a float32 CPU weight [out, in]");
+  if (storage != at::kFloat && storage != at::kBFloat16)
+    throw std::invalid_argument("PackedLinear stores its weight as float32 or bfloat16");
   auto& s = *state_;
+  s.storage = storage;
+  s.type = storage == at::kBFloat16 ? dt::bf16 : dt::f32;
   s.out = weight.size(0);
   s.in = weight.size(1);
   if (bias.defined()) s.bias_copy = bias.detach().to(at::kFloat).contiguous().clone();
   // The layout oneDNN picks for decision-sized inputs; the same serves any row count (checked
   // when each primitive is made).
   dnnl::inner_product_forward::primitive_desc pd(
-      s.forward_desc(32, dnnl::memory::desc({s.out, s.in}, dt::f32, tag::any), dnnl::prop_kind::forward_inference),
+      s.forward_desc(32, dnnl::memory::desc({s.out, s.in}, s.type, tag::any), dnnl::prop_kind::forward_inference),
       cpu_engine());
   s.weights = dnnl::memory(pd.weights_desc(), cpu_engine());
   auto plain_weight = weight.detach().contiguous();
@@ -125,18 +132,20 @@ PackedLinear::PackedLinear(const at::Tensor& weight, const at::Tensor& bias) : s
 PackedLinear::~PackedLinear() = default;
 
 std::size_t PackedLinear::bytes() const { return state_->weights.get_desc().get_size(); }
+at::ScalarType PackedLinear::storage() const { return state_->storage; }
 
 at::Tensor PackedLinear::forward(const at::Tensor& x) const {
   const auto& s = *state_;
   if (x.dim() < 1 || x.size(-1) != s.in) throw std::invalid_argument("PackedLinear: input width differs from the weight's");
-  const auto xc = x.contiguous();
+  if (x.scalar_type() != at::kFloat) throw std::invalid_argument("PackedLinear: the input is not float32");
+  const auto xc = s.storage == at::kFloat ? x.contiguous() : x.to(s.storage).contiguous();
   const auto rows = s.in > 0 ? xc.numel() / s.in : 0;
   auto sizes = x.sizes().vec();
   sizes.back() = s.out;
-  auto y = at::empty(sizes, xc.options());  // not a view: autograd may attach to it
+  auto y = at::empty(sizes, x.options());  // not a view: autograd may attach to it
   if (rows > 0) {
     const auto prim = s.forward_for(rows);
-    dnnl::memory src({{rows, s.in}, dt::f32, tag::ab}, cpu_engine(), xc.data_ptr<float>());
+    dnnl::memory src({{rows, s.in}, s.type, tag::ab}, cpu_engine(), xc.data_ptr());
     dnnl::memory dst({{rows, s.out}, dt::f32, tag::ab}, cpu_engine(), y.data_ptr<float>());
     std::unordered_map<int, dnnl::memory> args = {{DNNL_ARG_SRC, src}, {DNNL_ARG_WEIGHTS, s.weights}, {DNNL_ARG_DST, dst}};
     if (s.bias_copy.defined()) args.emplace(DNNL_ARG_BIAS, s.bias);
@@ -147,14 +156,15 @@ at::Tensor PackedLinear::forward(const at::Tensor& x) const {
 
 at::Tensor PackedLinear::backward_input(const at::Tensor& grad_y) const {
   const auto& s = *state_;
-  const auto gc = grad_y.contiguous();
+  if (grad_y.scalar_type() != at::kFloat) throw std::invalid_argument("PackedLinear: the gradient is not float32");
+  const auto gc = s.storage == at::kFloat ? grad_y.contiguous() : grad_y.to(s.storage).contiguous();
   const auto rows = s.out > 0 ? gc.numel() / s.out : 0;
   auto sizes = grad_y.sizes().vec();
   sizes.back() = s.in;
-  auto gx = at::empty(sizes, gc.options());
+  auto gx = at::empty(sizes, grad_y.options());
   if (rows > 0) {
     const auto prim = s.backward_for(rows);
-    dnnl::memory diff_dst({{rows, s.out}, dt::f32, tag::ab}, cpu_engine(), gc.data_ptr<float>());
+    dnnl::memory diff_dst({{rows, s.out}, s.type, tag::ab}, cpu_engine(), gc.data_ptr());
     dnnl::memory diff_src({{rows, s.in}, dt::f32, tag::ab}, cpu_engine(), gx.data_ptr<float>());
     run(prim, {{DNNL_ARG_DIFF_DST, diff_dst}, {DNNL_ARG_WEIGHTS, s.weights}, {DNNL_ARG_DIFF_SRC, diff_src}});
   }

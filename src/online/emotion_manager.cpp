@@ -67,6 +67,9 @@ void check_options(const OnlineOptions& o) {
     throw std::invalid_argument("embeddings must be float32 or float16, got '" + o.embeddings + "'");
   auto fail = [](const std::string& m) { throw std::invalid_argument("online: " + m); };
   if (o.policy_dir.empty()) fail("a policy directory is needed");
+  if (parse_precision(o.precision) == Precision::kBFloat16 &&
+      (parse_matmul_kernels(o.kernels) == MatmulKernels::kBlas || o.device.rfind("cpu", 0) != 0))
+    fail("bfloat16 precision runs on oneDNN's CPU kernels: use it with device cpu and kernels auto or onednn");
   if (o.state_dir.empty() && !o.no_update) fail("a state directory is needed (only an evaluation with no_update runs without one)");
   if (o.group_size < 2) fail("group size must be at least 2, got " + std::to_string(o.group_size));
   if (!(o.temperature > 0)) fail("temperature must be positive");
@@ -113,6 +116,14 @@ void share_base_weights(policy::EmotionPolicyImpl& copy, policy::EmotionPolicyIm
 }
 
 // Everything a buffered turn needs for its update.
+// The frozen layers' output of a batch of turns, right-padded to the longest.
+struct FrozenBatch {
+  at::Tensor hidden;                  // [B, L, H]
+  at::Tensor mask;                    // [B, L], 1 on each turn's own tokens
+  std::vector<std::int64_t> lengths;  // tokens of each turn
+  std::vector<bool> truncated;        // longer than the policy's max_length
+};
+
 struct Turn {
   std::string id, key;
   std::int64_t session = 0, seq = 0;
@@ -186,8 +197,9 @@ struct EmotionManager::Impl {
 
   void open_state();
   void open_log_and_rebuild(const detail::LearnerState* learner);
-  at::Tensor frozen_hidden(const std::string& text, bool* truncated);
-  Decision decide(const std::string& human, const std::optional<std::string>& robot, const std::string& id);
+  FrozenBatch frozen_hidden(const std::vector<std::string>& texts);  // the frozen layers, batched
+  at::Tensor frozen_hidden(const std::string& text);                  // one turn: [L, H]
+  std::vector<Decision> decide(const std::vector<TurnInput>& turns);
   FeedbackResult feedback(const std::string& id, bool approved);
   void maybe_start_locked(std::unique_lock<std::mutex>& lock);
   void start_updates(std::unique_lock<std::mutex>& lock);  // m held
@@ -372,7 +384,7 @@ void EmotionManager::Impl::open_state() {
     for (auto& [name, lin] : trainer->lora_layers()) trainer_layers.emplace(name, lin);
     for (auto& [name, lin] : serving.lora_layers()) {  // one layer at a time: memory never holds both copies
       const auto layer = policy::encoder_layer_of(name);
-      if (layer < 0 || !lin->pack()) continue;
+      if (layer < 0 || !lin->pack(parse_precision(options.precision))) continue;
       auto& twin = trainer_layers.at(name);
       if (layer >= first) {
         twin->share_pack(*lin);  // the same frozen weight: one packed copy for both
@@ -408,21 +420,42 @@ void EmotionManager::Impl::open_state() {
   report.session = session;
 }
 
-at::Tensor EmotionManager::Impl::frozen_hidden(const std::string& text, bool* truncated) {
-  const auto ids = loaded.tokenizer.encode(text);
-  if (truncated != nullptr)
-    *truncated = static_cast<std::int64_t>(loaded.tokenizer.token_ids(text).size()) + 2 > loaded.tokenizer.options().max_length;
+FrozenBatch EmotionManager::Impl::frozen_hidden(const std::vector<std::string>& texts) {
+  FrozenBatch out;
+  std::vector<std::vector<std::int64_t>> ids;
+  std::size_t longest = 0;
+  for (const auto& text : texts) {
+    ids.push_back(loaded.tokenizer.encode(text));
+    longest = std::max(longest, ids.back().size());
+    out.lengths.push_back(static_cast<std::int64_t>(ids.back().size()));
+    out.truncated.push_back(static_cast<std::int64_t>(loaded.tokenizer.token_ids(text).size()) + 2 >
+                            loaded.tokenizer.options().max_length);
+  }
+  const auto B = static_cast<std::int64_t>(texts.size());
+  const auto L = static_cast<std::int64_t>(longest);
+  // Right-padded to the longest turn; the padded keys are masked out, so each turn's rows equal
+  // its own forward alone (to float32 rounding).
+  auto input = at::full({B, L}, loaded.tokenizer.pad_id(), at::kLong);
+  auto mask = at::zeros({B, L}, at::kLong);
+  for (std::int64_t b = 0; b < B; ++b) {
+    const auto& row = ids[static_cast<std::size_t>(b)];
+    const auto n = static_cast<std::int64_t>(row.size());
+    input[b].slice(0, 0, n).copy_(at::tensor(row, at::kLong));
+    mask[b].slice(0, 0, n).fill_(1);
+  }
   const auto device = loaded.policy->classifier->weight.device();
-  auto input = at::tensor(ids, at::kLong).unsqueeze(0).to(device);
-  auto mask = at::ones_like(input);
+  out.mask = mask.to(device);
   std::vector<model::RelativeProjections> proj;
   {
     std::lock_guard<std::mutex> lock(serving_mutex);  // publish replaces the vector
     proj = projections;
   }
   at::NoGradGuard no_grad;
-  return loaded.policy->hidden_below(input, mask, first, proj)[0];  // frozen layers: no lock needed
+  out.hidden = loaded.policy->hidden_below(input.to(device), out.mask, first, proj);  // frozen layers: no lock needed
+  return out;
 }
+
+at::Tensor EmotionManager::Impl::frozen_hidden(const std::string& text) { return frozen_hidden(std::vector<std::string>{text}).hidden[0]; }
 
 void EmotionManager::Impl::open_log_and_rebuild(const detail::LearnerState* learner) {
   std::string path = options.log_path;
@@ -480,7 +513,7 @@ void EmotionManager::Impl::open_log_and_rebuild(const detail::LearnerState* lear
         throw std::runtime_error("its candidates or probabilities do not fit this policy");
       t.logp_old = at::tensor(logp, at::kDouble).to(at::kFloat);
       t.approved = approved;
-      t.hidden = frozen_hidden(r.at("text").get<std::string>(), nullptr);
+      t.hidden = frozen_hidden(r.at("text").get<std::string>());
       buffer.push_back(std::move(t));
     } catch (const std::exception& e) {
       report.notes.push_back("answered turn " + key + " could not be rebuilt from the log: " + e.what());
@@ -491,79 +524,108 @@ void EmotionManager::Impl::open_log_and_rebuild(const detail::LearnerState* lear
     report.notes.push_back(std::to_string(buffer.size()) + " answered turn(s) not applied by the checkpoint were put back into the buffer");
 }
 
-Decision EmotionManager::Impl::decide(const std::string& raw_human, const std::optional<std::string>& raw_robot,
-                                      const std::string& given_id) {
+std::vector<Decision> EmotionManager::Impl::decide(const std::vector<TurnInput>& inputs) {
   const auto t0 = Clock::now();
-  const std::string human = trim(raw_human);
-  std::optional<std::string> robot;
-  if (raw_robot && !trim(*raw_robot).empty()) robot = trim(*raw_robot);
-  if (human.empty()) throw OnlineError("empty_utterance", "the human utterance is empty");
-  std::string id = given_id;
+  if (inputs.empty()) return {};
+  // Every turn is checked before any is decided: a batch is decided whole or not at all.
+  struct Prepared {
+    std::string id, human, text;
+    std::optional<std::string> robot;
+  };
+  std::vector<Prepared> turns;
+  for (const auto& in : inputs) {
+    Prepared p;
+    p.human = trim(in.human);
+    if (in.robot && !trim(*in.robot).empty()) p.robot = trim(*in.robot);
+    if (p.human.empty()) throw OnlineError("empty_utterance", "the human utterance is empty");
+    p.id = in.id;
+    p.text = p.robot ? "HUMAN: " + p.human + " ROBOT: " + *p.robot : "HUMAN: " + p.human + " ROBOT:";
+    turns.push_back(std::move(p));
+  }
   {
     std::unique_lock<std::mutex> lock(m);
     if (finished) throw OnlineError("bad_request", "the session is finished");
     start_updates(lock);  // e.g. a full batch rebuilt from the log at start
-    if (id.empty()) {
-      do id = "s" + std::to_string(session) + "-t" + std::to_string(++assigned);
-      while (seen_ids.count(id));
-    } else if (seen_ids.count(id)) {
-      throw OnlineError("duplicate_id", "turn id '" + id + "' was already used in this session");
+    std::unordered_set<std::string> given;
+    for (const auto& p : turns) {
+      if (p.id.empty()) continue;
+      if (seen_ids.count(p.id) || !given.insert(p.id).second)
+        throw OnlineError("duplicate_id", "turn id '" + p.id + "' was already used in this session");
+    }
+    for (auto& p : turns) {
+      if (!p.id.empty()) continue;
+      do p.id = "s" + std::to_string(session) + "-t" + std::to_string(++assigned);
+      while (seen_ids.count(p.id) || given.count(p.id));
     }
   }
-  const std::string text = robot ? "HUMAN: " + human + " ROBOT: " + *robot : "HUMAN: " + human + " ROBOT:";
-  bool truncated = false;
-  Turn turn;
-  turn.id = id;
-  turn.session = session;
-  turn.key = turn_key(session, id);
+  std::vector<std::string> texts;
+  for (const auto& p : turns) texts.push_back(p.text);
   std::int64_t step = 0;
   rl::GroupSample sample;
-  at::Tensor probs;
+  auto frozen = frozen_hidden(texts);
   {
-    auto hidden = frozen_hidden(text, &truncated).unsqueeze(0);
-    auto mask = at::ones({1, hidden.size(1)}, at::TensorOptions().dtype(at::kLong).device(hidden.device()));
     at::NoGradGuard no_grad;
     std::lock_guard<std::mutex> lock(serving_mutex);
-    auto logits = loaded.policy->logits_from(hidden, mask, first, projections);
+    auto logits = loaded.policy->logits_from(frozen.hidden, frozen.mask, first, projections);
     sample = rl::sample_groups(logits.to(at::kCPU), sampler, gen);  // the generator is a CPU one
     step = published_step;
-    turn.hidden = hidden[0];
   }
-  turn.logp_old = sample.log_probs[0].to(at::kCPU).to(at::kFloat);
-  probs = turn.logp_old.exp();
-  const auto cand = sample.candidates[0].to(at::kCPU);
-  for (std::int64_t g = 0; g < cand.size(0); ++g) turn.candidates.push_back(cand[g].item<std::int64_t>());
-  turn.shown = static_cast<int>(sample.displayed[0].item<std::int64_t>());
+  const auto log_probs = sample.log_probs.to(at::kCPU).to(at::kFloat);
+  const auto candidates = sample.candidates.to(at::kCPU);
+  const auto displayed = sample.displayed.to(at::kCPU);
 
-  Decision d;
-  d.id = id;
-  d.emotion_index = static_cast<int>(turn.candidates[static_cast<std::size_t>(turn.shown)]);
-  d.emotion = label_names[static_cast<std::size_t>(d.emotion_index)];
-  for (auto c : turn.candidates) {
-    d.candidate_ids.push_back(static_cast<int>(c));
-    d.candidates.push_back(label_names[static_cast<std::size_t>(c)]);
+  std::vector<Decision> decisions;
+  std::vector<Turn> decided;
+  for (std::size_t b = 0; b < turns.size(); ++b) {
+    const auto row = static_cast<std::int64_t>(b);
+    Turn turn;
+    turn.id = turns[b].id;
+    turn.session = session;
+    turn.key = turn_key(session, turn.id);
+    turn.hidden = frozen.hidden[row].slice(0, 0, frozen.lengths[b]).clone();  // its own rows, not a view of the batch
+    turn.logp_old = log_probs[row].clone();
+    for (std::int64_t g = 0; g < candidates.size(1); ++g) turn.candidates.push_back(candidates[row][g].item<std::int64_t>());
+    turn.shown = static_cast<int>(displayed[row].item<std::int64_t>());
+
+    Decision d;
+    d.id = turn.id;
+    d.emotion_index = static_cast<int>(turn.candidates[static_cast<std::size_t>(turn.shown)]);
+    d.emotion = label_names[static_cast<std::size_t>(d.emotion_index)];
+    for (auto c : turn.candidates) {
+      d.candidate_ids.push_back(static_cast<int>(c));
+      d.candidates.push_back(label_names[static_cast<std::size_t>(c)]);
+    }
+    d.shown = turn.shown;
+    d.labels = label_names;
+    const auto probs = turn.logp_old.exp();
+    for (std::int64_t k = 0; k < probs.size(0); ++k) d.probs.push_back(probs[k].item<double>());
+    d.policy_step = step;
+    d.truncated = frozen.truncated[b];
+    decisions.push_back(std::move(d));
+    decided.push_back(std::move(turn));
   }
-  d.shown = turn.shown;
-  d.labels = label_names;
-  for (std::int64_t k = 0; k < probs.size(0); ++k) d.probs.push_back(probs[k].item<double>());
-  d.policy_step = step;
-  d.truncated = truncated;
 
-  std::vector<double> logp;
-  for (std::int64_t k = 0; k < turn.logp_old.size(0); ++k) logp.push_back(turn.logp_old[k].item<double>());
-  {
-    std::lock_guard<std::mutex> lock(m);
-    if (seen_ids.count(id)) throw OnlineError("duplicate_id", "turn id '" + id + "' was already used in this session");
+  std::lock_guard<std::mutex> lock(m);
+  for (const auto& d : decisions)
+    if (seen_ids.count(d.id)) throw OnlineError("duplicate_id", "turn id '" + d.id + "' was already used in this session");
+  const double latency = ms_since(t0);
+  for (std::size_t b = 0; b < decided.size(); ++b) {
+    auto& turn = decided[b];
+    auto& d = decisions[b];
+    const auto& p = turns[b];
     turn.seq = next_seq;
-    d.latency_ms = ms_since(t0);
-    json record = {{"type", "turn"}, {"session", session}, {"id", id}, {"seq", turn.seq}, {"human", human},
-                   {"robot", robot ? json(*robot) : json(nullptr)}, {"text", text}, {"candidates", d.candidates},
+    d.latency_ms = latency;
+    std::vector<double> logp;
+    for (std::int64_t k = 0; k < turn.logp_old.size(0); ++k) logp.push_back(turn.logp_old[k].item<double>());
+    json record = {{"type", "turn"}, {"session", session}, {"id", d.id}, {"seq", turn.seq}, {"human", p.human},
+                   {"robot", p.robot ? json(*p.robot) : json(nullptr)}, {"text", p.text}, {"candidates", d.candidates},
                    {"candidate_ids", d.candidate_ids}, {"shown", d.shown}, {"emotion", d.emotion}, {"logp", logp},
-                   {"policy_step", step}, {"truncated", truncated}, {"latency_ms", d.latency_ms}};
+                   {"policy_step", step}, {"truncated", d.truncated}, {"latency_ms", d.latency_ms}};
+    if (decided.size() > 1) record["batch"] = decided.size();
     if (options.no_update) record["no_update"] = true;
-    log_record(record);  // on record first: a failed write changes nothing
+    log_record(record);  // on record first: a failed write changes nothing for this turn
     ++next_seq;
-    seen_ids.insert(id);
+    seen_ids.insert(d.id);
     session_counts.turns++;
     all_counts.turns++;
     // Turns older than the feedback window lose their cached data.
@@ -572,10 +634,10 @@ Decision EmotionManager::Impl::decide(const std::string& raw_human, const std::o
       pending_order.pop_front();
       if (pending.erase(old) > 0) expired_ids.insert(old);
     }
-    pending_order.emplace_back(turn.seq, id);
-    pending.emplace(id, std::move(turn));
+    pending_order.emplace_back(turn.seq, d.id);
+    pending.emplace(d.id, std::move(turn));
   }
-  return d;
+  return decisions;
 }
 
 FeedbackResult EmotionManager::Impl::feedback(const std::string& id, bool approved) {
@@ -914,8 +976,10 @@ const OnlineOptions& EmotionManager::options() const { return impl_->options; }
 const std::vector<std::string>& EmotionManager::labels() const { return impl_->label_names; }
 
 Decision EmotionManager::decide(const std::string& human, const std::optional<std::string>& robot, const std::string& id) {
-  return impl_->decide(human, robot, id);
+  return impl_->decide({TurnInput{human, robot, id}}).front();
 }
+
+std::vector<Decision> EmotionManager::decide_batch(const std::vector<TurnInput>& turns) { return impl_->decide(turns); }
 
 FeedbackResult EmotionManager::feedback(const std::string& id, bool approved) { return impl_->feedback(id, approved); }
 
@@ -923,7 +987,7 @@ std::vector<double> EmotionManager::probabilities(const std::string& human, cons
   auto& impl = *impl_;
   if (trim(human).empty()) throw OnlineError("empty_utterance", "the human utterance is empty");
   const std::string text = robot ? "HUMAN: " + human + " ROBOT: " + *robot : "HUMAN: " + human + " ROBOT:";
-  auto hidden = impl.frozen_hidden(text, nullptr).unsqueeze(0);
+  auto hidden = impl.frozen_hidden(text).unsqueeze(0);
   auto mask = at::ones({1, hidden.size(1)}, at::TensorOptions().dtype(at::kLong).device(hidden.device()));
   at::NoGradGuard no_grad;
   std::lock_guard<std::mutex> lock(impl.serving_mutex);

@@ -89,12 +89,12 @@ std::int64_t encoder_layer_of(const std::string& name) {
   return std::stoll(digits);
 }
 
-std::size_t pack_frozen_weights(EmotionPolicyImpl& policy, std::int64_t first_layer) {
+std::size_t pack_frozen_weights(EmotionPolicyImpl& policy, std::int64_t first_layer, Precision precision) {
   std::size_t bytes = 0;
   for (auto& [name, lin] : policy.lora_layers()) {
     const auto layer = encoder_layer_of(name);
     if (layer < 0 || layer < first_layer) continue;
-    if (lin->pack()) bytes += static_cast<std::size_t>(lin->weight.numel()) * sizeof(float);
+    if (lin->pack(precision)) bytes += lin->packed_bytes();
   }
   return bytes;
 }

@@ -95,6 +95,72 @@ TEST_CASE("online: a decision samples G candidates, shows one of them and answer
   CHECK(m.decide(long_text).truncated);
 }
 
+TEST_CASE("online: a batch of pending turns is decided in one pass, each as if alone") {
+  TempDir tmp;
+  auto o = grpo::test::model_options(tmp / "state");
+  EmotionManager m(o);
+  const std::vector<grpo::online::TurnInput> turns = {
+      {"Should we draw a circle?", std::string("Together? Yes! Let's color them!"), "b1"},
+      {"Hi", std::nullopt, ""},  // the shortest: padded the most
+      {"I lost my red crayon and now I cannot finish the picture of the big house", std::string("Oh no! Look there!"), "b3"}};
+  const auto batch = m.decide_batch(turns);
+  REQUIRE(batch.size() == 3);
+  CHECK(batch[0].id == "b1");
+  CHECK(batch[1].id == "s1-t1");
+  CHECK(batch[2].id == "b3");
+  for (std::size_t i = 0; i < turns.size(); ++i) {
+    CHECK(max_diff(batch[i].probs, m.probabilities(turns[i].human, turns[i].robot)) < 1e-5);
+    CHECK(batch[i].candidates.size() == 4);
+    CHECK(batch[i].emotion == batch[i].candidates[static_cast<std::size_t>(batch[i].shown)]);
+  }
+  CHECK(m.stats().this_session.turns == 3);
+  CHECK(m.stats().pending == 3);
+  m.feedback("b3", true);  // each is an ordinary pending turn
+
+  // Checked whole before anything is decided: one bad turn decides none.
+  CHECK(code_of([&] { m.decide_batch({{"fine", std::nullopt, "c1"}, {"  ", std::nullopt, "c2"}}); }) == "empty_utterance");
+  CHECK(code_of([&] { m.decide_batch({{"fine", std::nullopt, "c1"}, {"again", std::nullopt, "c1"}}); }) == "duplicate_id");
+  CHECK(code_of([&] { m.decide_batch({{"fine", std::nullopt, "c1"}, {"again", std::nullopt, "b1"}}); }) == "duplicate_id");
+  CHECK(m.stats().this_session.turns == 3);
+  CHECK(m.decide("fine", std::nullopt, "c1").id == "c1");  // c1 was never taken
+  CHECK(m.decide_batch({}).empty());
+  m.finish();
+  const auto logged = grpo::test::of_type(grpo::test::read_jsonl(tmp / "state" / "log.jsonl"), "turn");
+  REQUIRE(logged.size() == 4);
+  CHECK(logged[0].at("batch") == 3);
+  CHECK(logged[2].at("id") == "b3");
+  CHECK_FALSE(logged[3].contains("batch"));
+}
+
+TEST_CASE("online: bfloat16 frozen weights move the probabilities a little, and need oneDNN") {
+  TempDir tmp;
+  auto o = grpo::test::model_options(tmp / "state");
+  o.no_update = true;
+  o.state_dir.clear();
+  EmotionManager exact(o);
+  o.precision = "bfloat16";
+  EmotionManager reduced(o);
+  static const auto records = grpo::test::split_records("test");
+  double worst = 0;
+  int agree = 0, n = 0;
+  for (std::size_t i = 0; i < records.size() && i < 40; ++i, ++n) {
+    const auto human = records[i].at("human").get<std::string>();
+    const std::optional<std::string> robot = records[i].at("robot").get<std::string>();
+    const auto a = exact.probabilities(human, robot), b = reduced.probabilities(human, robot);
+    worst = std::max(worst, max_diff(a, b));
+    agree += std::max_element(a.begin(), a.end()) - a.begin() == std::max_element(b.begin(), b.end()) - b.begin();
+  }
+  MESSAGE("bfloat16 vs float32: largest probability difference " << worst << ", argmax agrees on " << agree << "/" << n);
+  CHECK(worst > 0);     // it is another computation
+  CHECK(worst < 1e-2);  // but close
+  CHECK(agree >= n - 1);
+  o.kernels = "blas";
+  CHECK_THROWS_WITH_AS(EmotionManager{o}, doctest::Contains("bfloat16 precision runs on oneDNN"), std::invalid_argument);
+  o.kernels = "auto";
+  o.precision = "float16";
+  CHECK_THROWS_WITH_AS(EmotionManager{o}, doctest::Contains("unknown precision 'float16'"), std::invalid_argument);
+}
+
 TEST_CASE("online: bad requests get a coded error and change nothing") {
   TempDir tmp;
   auto o = grpo::test::model_options(tmp / "state");

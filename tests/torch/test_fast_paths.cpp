@@ -210,6 +210,43 @@ TEST_CASE("packed frozen weights give the unpacked results, forward and in the a
   CHECK_FALSE(q->packed());
 }
 
+TEST_CASE("bfloat16 packs hold half the bytes and compute the products of the bfloat16-rounded operands") {
+  if (!at::hasMKLDNN()) return;
+  KernelsGuard guard(grpo::MatmulKernels::kOneDnn);
+  grpo::nn::LoraLinear lin(256, 128);
+  lin->weight.set_requires_grad(false);
+  lin->bias.set_requires_grad(false);
+  REQUIRE(lin->pack(grpo::Precision::kFloat32));
+  const auto f32_bytes = lin->packed_bytes();
+  CHECK(f32_bytes == 256 * 128 * sizeof(float));
+  REQUIRE(lin->pack(grpo::Precision::kBFloat16));
+  CHECK(lin->packed_precision() == grpo::Precision::kBFloat16);
+  CHECK(lin->packed_bytes() * 2 == f32_bytes);
+  auto gen = at::make_generator<at::CPUGeneratorImpl>(5);
+  auto x = at::randn({7, 256}, gen);
+  const auto round = [](const at::Tensor& t) { return t.to(at::kBFloat16).to(at::kFloat); };
+  at::Tensor y;
+  {
+    torch::NoGradGuard no_grad;
+    y = lin->base_forward(x);
+    // Exactly the float32 product of the rounded input and weight (float32 accumulation), bias in float32 ...
+    CHECK(max_abs_diff(y, at::linear(round(x), round(lin->weight), lin->bias)) <= 1e-4);
+    // ... which is not the float32 layer's result.
+    CHECK(max_abs_diff(y, at::linear(x, lin->weight, lin->bias)) > 1e-4);
+  }
+  // The input's gradient comes from the same bfloat16 weight.
+  auto xg = x.clone().set_requires_grad(true);
+  auto gy = at::randn({7, 128}, gen);
+  (lin->base_forward(xg) * gy).sum().backward();
+  CHECK(max_abs_diff(xg.grad(), at::matmul(round(gy), round(lin->weight))) <= 1e-4);
+  // Once the dense weight is gone the precision cannot change.
+  lin->release_dense_weight();
+  CHECK(lin->pack(grpo::Precision::kBFloat16));
+  CHECK_THROWS_AS(lin->pack(grpo::Precision::kFloat32), std::logic_error);
+  CHECK(grpo::parse_precision("bfloat16") == grpo::Precision::kBFloat16);
+  CHECK_THROWS_WITH_AS(grpo::parse_precision("int8"), "unknown precision 'int8' (use float32 or bfloat16)", std::invalid_argument);
+}
+
 TEST_CASE("nn::matmul through oneDNN equals torch::matmul on permuted, transposed and broadcast views") {
   KernelsGuard guard(grpo::MatmulKernels::kOneDnn);
   torch::NoGradGuard no_grad;

@@ -25,6 +25,8 @@
 #include <torch/nn/modules/linear.h>
 #include <torch/nn/pimpl.h>
 
+#include "grpo/runtime.hpp"
+
 namespace grpo::nn {
 
 namespace detail {
@@ -107,12 +109,16 @@ class LoraLinearImpl : public torch::nn::Module {
   /// Reorders the frozen weight once into oneDNN's blocked layout, so that forward (and the input's
   /// gradient) skip the reorder oneDNN does on every call otherwise: the fast path for decisions.
   /// Only with oneDNN kernels, a float32 CPU weight that does not train, and no merged adapter;
-  /// returns whether it packed. The packed copy costs the weight's size again. While weight and
-  /// bias are unchanged forward uses it; after any change (copy_, merge) it falls back to
-  /// nn::linear until pack() is called again.
-  bool pack();
+  /// returns whether it packed. The packed copy costs the weight's size again (half of it in
+  /// bfloat16, see grpo::Precision). While weight and bias are unchanged forward uses it; after any
+  /// change (copy_, merge) it falls back to nn::linear (float32) until pack() is called again.
+  bool pack(Precision precision = Precision::kFloat32);
   void unpack();
   bool packed() const { return static_cast<bool>(packed_); }
+  /// The precision of the packed copy (kFloat32 when there is none).
+  Precision packed_precision() const;
+  /// Bytes of the packed copy (0 when there is none).
+  std::size_t packed_bytes() const;
   /// x Wᵀ + b alone (no adapter branch), through the packed weight when it is valid.
   torch::Tensor base_forward(const torch::Tensor& x);
   /// Lets go of the dense weight (it becomes an empty tensor) to save its memory when the packed copy

@@ -75,6 +75,10 @@ struct OnlineOptions {
   /// Storage of the word-embedding table: float16 halves its memory (rows are converted to float32
   /// on lookup; probabilities move by < 1e-3, docs/performance.md), float32 keeps it exact.
   std::string embeddings = "float16";
+  /// The frozen linear layers' packed weights (grpo/runtime.hpp Precision): float32 (exact) or
+  /// bfloat16 (opt-in: about twice as fast a decision at base size, probabilities move by about 1e-2;
+  /// CPU with oneDNN kernels only; docs/performance.md).
+  std::string precision = "float32";
 };
 
 /// What decide() returns.
@@ -90,6 +94,13 @@ struct Decision {
   std::int64_t policy_step = 0;         ///< updates published when the decision was made
   bool truncated = false;               ///< the turn was longer than the policy's max_length
   double latency_ms = 0;
+};
+
+/// One turn of decide_batch().
+struct TurnInput {
+  std::string human;
+  std::optional<std::string> robot;
+  std::string id;  ///< "" = assigned
 };
 
 /// What feedback() returns.
@@ -173,6 +184,15 @@ class EmotionManager {
   /// `id` gets one assigned. Throws OnlineError (empty_utterance, duplicate_id).
   Decision decide(const std::string& human, const std::optional<std::string>& robot = std::nullopt,
                   const std::string& id = "");
+  /// Decides several pending turns at once (several robots or users waiting, as in `grpo serve`):
+  /// one forward pass over the turns right-padded to the longest, so the frozen layers' weights are
+  /// streamed once for all of them. Each decision equals deciding its turn alone (probabilities to
+  /// float32 rounding, 1e-5; the candidates are drawn from the same generator, in turn order, but
+  /// from one batched draw, so a batch and single calls sample differently). Every turn is checked
+  /// before any is decided: one bad turn (empty utterance, an id used before or twice in the batch)
+  /// throws OnlineError and decides none. Returns the decisions in the turns' order; each
+  /// latency_ms is the batch's.
+  std::vector<Decision> decide_batch(const std::vector<TurnInput>& turns);
   /// The current policy's probabilities over the classes for a turn, without sampling, logging or
   /// any other effect (for evaluation and display).
   std::vector<double> probabilities(const std::string& human, const std::optional<std::string>& robot = std::nullopt);

@@ -95,10 +95,11 @@ class AdaptersOff {
 std::int64_t encoder_layer_of(const std::string& lora_layer_name);
 
 /// Packs (nn::LoraLinearImpl::pack) the frozen linear layers of encoder layers >= `first_layer`,
-/// for fast decisions and updates with oneDNN kernels; returns the bytes the packed copies take
-/// (0 with BLAS kernels). Call it after the weights are loaded; a weight changed later falls back
-/// to the unpacked product until packed again.
-std::size_t pack_frozen_weights(EmotionPolicyImpl& policy, std::int64_t first_layer = 0);
+/// for fast decisions and updates with oneDNN kernels, in `precision` (grpo/runtime.hpp); returns
+/// the bytes the packed copies take (0 with BLAS kernels). Call it after the weights are loaded; a
+/// weight changed later falls back to the unpacked product until packed again.
+std::size_t pack_frozen_weights(EmotionPolicyImpl& policy, std::int64_t first_layer = 0,
+                                Precision precision = Precision::kFloat32);
 
 /// Hugging Face's initialisation of a fresh model (`_init_weights`): linear weights and
 /// embeddings N(0, initializer_range), biases 0, LayerNorm weight 1 and bias 0, the padding row
