@@ -74,6 +74,9 @@ void add_bench_command(CLI::App& app) {
   cmd->add_option("--decisions", a->o.session_decisions, "Answered decisions per grpo online session")
       ->check(CLI::Range(8, 1000000))->capture_default_str();
   cmd->add_flag("--no-session", a->no_session, "Skip the grpo online sessions (start-up time, memory)");
+  cmd->add_flag("!--no-bfloat16", a->o.bfloat16, "Skip the opt-in bfloat16 frozen weights (decisions and a session)");
+  cmd->add_option("--batch", a->o.decision_batch, "Pending turns decided in one pass (decide_batch); 0 or 1 = not measured")
+      ->check(CLI::Range(0, 256))->capture_default_str();
   cmd->add_option("--spm", a->o.spm_model, "Tokenizer of the session policies (default models/default/policy/spm.model)")
       ->check(CLI::ExistingFile);
   cmd->add_option("--work-dir", a->work_dir, "Where session policies are written (default: a temporary directory)");

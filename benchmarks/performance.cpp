@@ -71,7 +71,8 @@ model::DebertaConfig shape_config(const std::string& shape) {
 
 // A policy with random weights and the online loop's adapters (top two layers, rank 8, head copy),
 // the adapters non-zero so that policy and reference differ.
-policy::EmotionPolicy make_policy(const model::DebertaConfig& c, std::uint64_t seed, policy::AdapterOptions* used) {
+policy::EmotionPolicy make_policy(const model::DebertaConfig& c, std::uint64_t seed, policy::AdapterOptions* used,
+                                  Precision precision = Precision::kFloat32) {
   policy::EmotionPolicy p(c, 6);
   policy::init_weights(*p, seed);
   policy::AdapterOptions a;
@@ -83,7 +84,7 @@ policy::EmotionPolicy make_policy(const model::DebertaConfig& c, std::uint64_t s
       if (name.find("lora_B") != std::string::npos) t.normal_(0.0, 0.02, gen);
   }
   p->eval();
-  policy::pack_frozen_weights(*p);  // what the online loop does (no-op with BLAS kernels)
+  policy::pack_frozen_weights(*p, 0, precision);  // what the online loop does (no-op with BLAS kernels)
   if (used != nullptr) *used = a;
   return p;
 }
@@ -131,8 +132,9 @@ std::map<std::string, json> interleave(const Interleaved& v, int runs, int warmu
   return out;
 }
 
-json bench_decisions(policy::EmotionPolicyImpl& p, const model::DebertaConfig& c, const BenchOptions& o,
-                     at::Generator& gen) {
+// `reduced`: the same policy with bfloat16 packs, or null.
+json bench_decisions(policy::EmotionPolicyImpl& p, policy::EmotionPolicyImpl* reduced, const model::DebertaConfig& c,
+                     const BenchOptions& o, at::Generator& gen) {
   const auto first = policy::first_adapted_layer(p);
   auto& encoder = *p.deberta->encoder;
   const auto projections = encoder.relative_projections();  // at load time / once per published update
@@ -152,11 +154,58 @@ json bench_decisions(policy::EmotionPolicyImpl& p, const model::DebertaConfig& c
       auto naive = at::softmax(p.forward(ids, mask), -1);
       encoder.set_use_all_relative_rows(false);
       rows.push_back({{"length", L}, {"max_prob_diff", (cached - naive).abs().max().item<double>()}});
+      if (reduced != nullptr) {  // 32 turns: how far bfloat16 moves the probabilities
+        auto many = random_ids(32, L, c.vocab_size, gen);
+        const auto m32 = at::ones({32, L}, at::kLong);
+        auto exact = at::softmax(p.logits_from(p.hidden_below(many, m32, first, projections), m32, first, projections), -1);
+        auto bf = at::softmax(reduced->forward(many, m32), -1);
+        rows.back()["bfloat16_max_prob_diff"] = (exact - bf).abs().max().item<double>();
+        rows.back()["bfloat16_argmax_agreement"] = (exact.argmax(-1) == bf.argmax(-1)).to(at::kFloat).mean().item<double>();
+      }
     }
     auto& row = rows.back();
     auto linears = decision_linears(p);
     Interleaved v;
     v.names = {"cached", "naive", "floor", "reference"};
+    Interleaved extra;  // the opt-in variants, after the four above
+    const auto reduced_projections = reduced != nullptr ? reduced->deberta->encoder->relative_projections()
+                                                        : std::vector<model::RelativeProjections>{};
+    if (reduced != nullptr) {
+      extra.names.push_back("bfloat16");
+      extra.runs.push_back([&] {  // grpo's decision with the opt-in bfloat16 frozen weights
+        auto ids = random_ids(1, L, c.vocab_size, gen);
+        const auto t0 = Clock::now();
+        auto hidden = reduced->hidden_below(ids, mask, first, reduced_projections);
+        auto logits = reduced->logits_from(hidden, mask, first, reduced_projections);
+        auto s = rl::sample_groups(logits, sopt, sample_gen);
+        (void)s.displayed_class[0].item<std::int64_t>();
+        return ms_since(t0);
+      });
+      extra.names.push_back("bfloat16_floor");
+      extra.runs.push_back([&, reduced_linears = decision_linears(*reduced)]() mutable {
+        std::vector<at::Tensor> inputs;
+        for (auto& lin : reduced_linears) inputs.push_back(at::randn({1, L, lin->in_features()}, gen));
+        const auto t0 = Clock::now();
+        at::Tensor y;
+        for (std::size_t i = 0; i < reduced_linears.size(); ++i) y = reduced_linears[i]->base_forward(inputs[i]);
+        (void)y[0][0][0].item<float>();
+        return ms_since(t0);
+      });
+    }
+    const auto nb = o.decision_batch;
+    if (nb > 1) {
+      extra.names.push_back("batched");
+      extra.runs.push_back([&, nb] {  // decide_batch: nb pending turns in one pass; the time per decision
+        auto ids = random_ids(nb, L, c.vocab_size, gen);
+        const auto mb = at::ones({nb, L}, at::kLong);
+        const auto t0 = Clock::now();
+        auto hidden = p.hidden_below(ids, mb, first, projections);
+        auto logits = p.logits_from(hidden, mb, first, projections);
+        auto s = rl::sample_groups(logits, sopt, sample_gen);
+        (void)s.displayed_class[0].item<std::int64_t>();
+        return ms_since(t0) / static_cast<double>(nb);
+      });
+    }
     v.runs.push_back([&] {  // what EmotionManager::decide does
       auto ids = random_ids(1, L, c.vocab_size, gen);
       const auto t0 = Clock::now();
@@ -200,14 +249,27 @@ json bench_decisions(policy::EmotionPolicyImpl& p, const model::DebertaConfig& c
       (void)ref[0][0].item<float>();
       return ms_since(t0);
     });
+    v.names.insert(v.names.end(), extra.names.begin(), extra.names.end());
+    v.runs.insert(v.runs.end(), extra.runs.begin(), extra.runs.end());
     auto s = interleave(v, o.runs, o.warmup);
     row["gflop"] = decision_gflop(p, L);
     for (auto& [name, js] : s) row[name] = js;
     row["naive_over_cached"] = median_of(s["naive"]) / median_of(s["cached"]);
     row["cached_over_floor"] = median_of(s["cached"]) / median_of(s["floor"]);
     row["floor_gflops"] = decision_gflop(p, L) / (median_of(s["floor"]) / 1000.0);
+    if (reduced != nullptr) {
+      row["float32_over_bfloat16"] = median_of(s["cached"]) / median_of(s["bfloat16"]);
+      row["bfloat16_over_floor"] = median_of(s["bfloat16"]) / median_of(s["bfloat16_floor"]);
+    }
+    if (nb > 1) {
+      row["batch"] = nb;
+      row["single_over_batched"] = median_of(s["cached"]) / median_of(s["batched"]);
+    }
     std::cerr << "  decision L=" << L << ": cached " << median_of(s["cached"]) << " ms, naive " << median_of(s["naive"])
-              << " ms, floor " << median_of(s["floor"]) << " ms\n";
+              << " ms, floor " << median_of(s["floor"]) << " ms";
+    if (reduced != nullptr) std::cerr << ", bfloat16 " << median_of(s["bfloat16"]) << " ms";
+    if (nb > 1) std::cerr << ", batched " << median_of(s["batched"]) << " ms per decision";
+    std::cerr << "\n";
   }
   return rows;
 }
@@ -331,11 +393,12 @@ std::string turn_text(std::mt19937_64& rng, int words) {
   return out;
 }
 
-json run_session(const std::string& shape, const std::string& policy_dir, const BenchOptions& o) {
+json run_session(const std::string& shape, const std::string& policy_dir, const BenchOptions& o, Precision precision) {
   const auto state = (fs::path(o.work_dir) / (shape + "-state")).string();
   fs::remove_all(state);
   std::vector<std::string> argv = {o.grpo_binary, "online", "--mode", "jsonl", "--policy", policy_dir,
-                                   "--state", state, "--threads", std::to_string(o.threads), "--kernels", o.kernels};
+                                   "--state", state, "--threads", std::to_string(o.threads), "--kernels", o.kernels,
+                                   "--precision", precision_name(precision)};
   std::mt19937_64 rng(o.seed);
   auto turn = [&](int i) {
     return json{{"type", "turn"}, {"id", "b" + std::to_string(i)}, {"human", turn_text(rng, 12)},
@@ -389,7 +452,7 @@ json run_session(const std::string& shape, const std::string& policy_dir, const 
   const int status = child.wait();
   fs::remove_all(state);
   if (status != 0) throw std::runtime_error("grpo online exited with status " + std::to_string(status));
-  return {{"start_to_ready_ms", ready_ms}, {"start_to_first_decision_ms", first_ms},
+  return {{"precision", precision_name(precision)}, {"start_to_ready_ms", ready_ms}, {"start_to_first_decision_ms", first_ms},
           {"decisions", n}, {"updates", updates}, {"first_decision_latency_ms", first_latency},
           {"decision_latency_ms", summary(decision_ms)}, {"decision_round_trip_ms", summary(round_trip_ms)},
           {"update_ms", summary(update_ms)},
@@ -454,7 +517,11 @@ json run_benchmark(const BenchOptions& o) {
       std::int64_t n = 0;
       for (const auto& t : p->parameters()) n += t.numel();
       s["parameters"] = n;
-      s["decision"] = bench_decisions(*p, c, o, gen);
+      policy::EmotionPolicy reduced{nullptr};
+      if (o.bfloat16 && matmul_kernels() == MatmulKernels::kOneDnn)  // the same weights (same seed), bfloat16 packs
+        reduced = make_policy(c, o.seed, nullptr, Precision::kBFloat16);
+      s["decision"] = bench_decisions(*p, reduced ? reduced.get() : nullptr, c, o, gen);
+      reduced = policy::EmotionPolicy(nullptr);
       s["embeddings16_max_prob_diff"] = embeddings16_effect(*p, c, gen);
       s["update"] = bench_update(*p, c, o, gen);
       if (o.session) {
@@ -466,10 +533,16 @@ json run_benchmark(const BenchOptions& o) {
         policy::save_policy(*p, o.spm_model, data::LabelSet::paper_default(), 128, dir);
         p = policy::EmotionPolicy(nullptr);  // the session's process is measured alone
         std::cerr << "  session: " << o.session_decisions << " decisions through grpo online\n";
-        s["session"] = run_session(shape, dir, o);
-        fs::remove_all(dir);
+        s["session"] = run_session(shape, dir, o, Precision::kFloat32);
         std::cerr << "  session: first decision after " << s["session"]["start_to_first_decision_ms"].get<double>()
                   << " ms, VmHWM " << s["session"]["vmhwm_mb"].get<double>() << " MB\n";
+        if (o.bfloat16 && matmul_kernels() == MatmulKernels::kOneDnn) {
+          s["session_bfloat16"] = run_session(shape, dir, o, Precision::kBFloat16);
+          std::cerr << "  session, bfloat16: first decision after "
+                    << s["session_bfloat16"]["start_to_first_decision_ms"].get<double>() << " ms, VmHWM "
+                    << s["session_bfloat16"]["vmhwm_mb"].get<double>() << " MB\n";
+        }
+        fs::remove_all(dir);
       }
     }
     result["shapes"].push_back(s);
@@ -505,16 +578,43 @@ std::string format_tables(const json& r) {
         << " | " << ms(u.at("naive")) << " / " << p95(u.at("naive")) << " | " << u.at("naive_over_cached").get<double>()
         << "x | | |\n";
   }
-  out << "\n| shape | start to first decision (ms) | VmHWM (MB) | decision in session (median / p99 ms) | update in session (median ms, 4 passes + checkpoint) | updates |\n"
-      << "|---|---|---|---|---|---|\n";
-  for (const auto& s : r.at("shapes")) {
-    if (!s.contains("session")) continue;
-    const auto& x = s.at("session");
-    out << "| " << s.at("shape").get<std::string>() << " | " << x.at("start_to_first_decision_ms").get<double>() << " | "
-        << x.at("vmhwm_mb").get<double>() << " | " << ms(x.at("decision_latency_ms")) << " / "
-        << x.at("decision_latency_ms").at("p99").get<double>() << " | " << ms(x.at("update_ms")) << " | "
-        << x.at("updates").get<int>() << " |\n";
+  bool opt_in = false;
+  for (const auto& s : r.at("shapes"))
+    for (const auto& d : s.at("decision")) opt_in = opt_in || d.contains("bfloat16") || d.contains("batched");
+  if (opt_in) {
+    out << "\n| shape | decision | float32 (median ms) | bfloat16 (median / p95 ms) | float32 / bfloat16 | bfloat16 floor (ms) | "
+           "bfloat16 / floor | max abs p diff | argmax agrees | batched, per decision (median ms) | single / batched |\n"
+        << "|---|---|---|---|---|---|---|---|---|---|---|\n";
+    for (const auto& s : r.at("shapes"))
+      for (const auto& d : s.at("decision")) {
+        out << "| " << s.at("shape").get<std::string>() << " | L = " << d.at("length").get<std::int64_t>() << " | "
+            << ms(d.at("cached")) << " | ";
+        if (d.contains("bfloat16")) {
+          out << ms(d.at("bfloat16")) << " / " << p95(d.at("bfloat16")) << " | " << d.at("float32_over_bfloat16").get<double>()
+              << "x | " << ms(d.at("bfloat16_floor")) << " | " << d.at("bfloat16_over_floor").get<double>() << "x | "
+              << std::scientific << d.at("bfloat16_max_prob_diff").get<double>() << std::fixed << " | "
+              << 100.0 * d.at("bfloat16_argmax_agreement").get<double>() << "% | ";
+        } else {
+          out << "| | | | | | ";
+        }
+        if (d.contains("batched"))
+          out << ms(d.at("batched")) << " (B = " << d.at("batch").get<std::int64_t>() << ") | "
+              << d.at("single_over_batched").get<double>() << "x |\n";
+        else
+          out << " | |\n";
+      }
   }
+  out << "\n| shape | precision | start to first decision (ms) | VmHWM (MB) | decision in session (median / p99 ms) | update in session (median ms, 4 passes + checkpoint) | updates |\n"
+      << "|---|---|---|---|---|---|---|\n";
+  for (const auto& s : r.at("shapes"))
+    for (const char* key : {"session", "session_bfloat16"}) {
+      if (!s.contains(key)) continue;
+      const auto& x = s.at(key);
+      out << "| " << s.at("shape").get<std::string>() << " | " << x.value("precision", "float32") << " | "
+          << x.at("start_to_first_decision_ms").get<double>() << " | " << x.at("vmhwm_mb").get<double>() << " | "
+          << ms(x.at("decision_latency_ms")) << " / " << x.at("decision_latency_ms").at("p99").get<double>() << " | "
+          << ms(x.at("update_ms")) << " | " << x.at("updates").get<int>() << " |\n";
+    }
   out << "\nReference log-probabilities of a buffered turn (computed off the decision's path), median ms:";
   for (const auto& s : r.at("shapes"))
     for (const auto& d : s.at("decision"))

@@ -22,6 +22,8 @@ struct BenchOptions {
   int warmup = 3;
   int threads = 0;                                      ///< 0 = one per core
   std::string kernels = "auto";                         ///< auto | onednn | blas
+  bool bfloat16 = true;                                 ///< also measure the opt-in bfloat16 frozen weights
+  std::int64_t decision_batch = 4;                      ///< pending turns decided in one pass (0 = not measured)
   bool session = true;                                  ///< also run `grpo online` sessions (start-up, memory)
   int session_decisions = 100;                          ///< answered decisions per session
   std::string grpo_binary;                              ///< the grpo executable (for sessions)
