@@ -386,14 +386,12 @@ void EmotionManager::Impl::open_state() {
       const auto layer = policy::encoder_layer_of(name);
       if (layer < 0 || !lin->pack(parse_precision(options.precision))) continue;
       auto& twin = trainer_layers.at(name);
-      if (layer >= first) {
-        twin->share_pack(*lin);  // the same frozen weight: one packed copy for both
-      } else {
-        // Below the adapted layers only decisions run, through the packs: the dense copies go
-        // (from both policies, which share them). export_policy reloads the base from disk.
-        lin->release_dense_weight();
-        twin->release_dense_weight();
-      }
+      if (layer >= first) twin->share_pack(*lin);  // the same frozen weight: one packed copy for both
+      // Decisions and updates multiply only through the packs (updates run the adapted layers,
+      // forward and, for the input's gradient, backward): the dense copies go, from both policies,
+      // which share them. export_policy reloads the base from disk.
+      lin->release_dense_weight();
+      twin->release_dense_weight();
     }
   }
   optimizer = std::make_unique<torch::optim::AdamW>(
