@@ -266,13 +266,40 @@ const std::uint8_t* SafetensorsFile::data(const TensorInfo& info) const {
 }
 
 void SafetensorsFile::release(const TensorInfo& info) const {
-  if (storage_->mapping == nullptr) return;
+  release(info, 0, static_cast<std::size_t>(info.end - info.begin));
+}
+
+namespace {
+#ifndef MADV_POPULATE_READ
+constexpr int MADV_POPULATE_READ = 22;  // Linux 5.14; older kernels answer EINVAL, which is ignored
+#endif
+}  // namespace
+
+// The whole pages of the mapping that hold bytes [offset, offset + length) of `info`'s data.
+static std::pair<std::uint8_t*, std::size_t> page_span(void* mapping, std::size_t size, const std::uint8_t* base,
+                                                       const std::uint8_t* data, std::uint64_t tensor_bytes,
+                                                       std::size_t offset, std::size_t length) {
   static const auto page = static_cast<std::size_t>(::sysconf(_SC_PAGESIZE));
-  const auto begin = static_cast<std::size_t>(data(info) - storage_->bytes);
-  const auto end = std::min(storage_->size, begin + static_cast<std::size_t>(info.end - info.begin));
+  const auto tensor_begin = static_cast<std::size_t>(data - base);
+  const auto begin = tensor_begin + std::min<std::size_t>(offset, tensor_bytes);
+  const auto end = std::min({size, tensor_begin + static_cast<std::size_t>(tensor_bytes), begin + length});
   const auto first = begin / page * page;
-  if (end > first)  // advice only: a failure leaves the pages resident, nothing else
-    (void)::madvise(static_cast<std::uint8_t*>(storage_->mapping) + first, end - first, MADV_DONTNEED);
+  if (end <= first) return {nullptr, 0};
+  return {static_cast<std::uint8_t*>(mapping) + first, end - first};
+}
+
+void SafetensorsFile::release(const TensorInfo& info, std::size_t offset, std::size_t length) const {
+  if (storage_->mapping == nullptr) return;
+  const auto [p, n] = page_span(storage_->mapping, storage_->size, storage_->bytes, data(info), info.end - info.begin,
+                                offset, length);
+  if (n > 0) (void)::madvise(p, n, MADV_DONTNEED);  // advice only: a failure leaves the pages resident
+}
+
+void SafetensorsFile::prefetch(const TensorInfo& info, std::size_t offset, std::size_t length) const {
+  if (storage_->mapping == nullptr) return;
+  const auto [p, n] = page_span(storage_->mapping, storage_->size, storage_->bytes, data(info), info.end - info.begin,
+                                offset, length);
+  if (n > 0) (void)::madvise(p, n, MADV_POPULATE_READ);
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -1,10 +1,22 @@
 #include "grpo/io/tensor_io.hpp"
 
 #include <ATen/ATen.h>
+#include <sys/mman.h>
+
+#include <algorithm>
+#include <cstdint>
 #include <stdexcept>
 #include <vector>
 
 namespace grpo::io {
+
+void advise_huge_pages(void* data, std::size_t bytes) {
+  constexpr std::size_t huge = std::size_t{2} << 20;
+  if (data == nullptr || bytes < 2 * huge) return;
+  const auto begin = (reinterpret_cast<std::uintptr_t>(data) + huge - 1) / huge * huge;
+  const auto end = (reinterpret_cast<std::uintptr_t>(data) + bytes) / huge * huge;
+  if (end > begin) (void)::madvise(reinterpret_cast<void*>(begin), end - begin, MADV_HUGEPAGE);
+}
 
 c10::ScalarType to_scalar_type(DType dtype, const std::string& tensor_name) {
   switch (dtype) {
@@ -59,8 +71,26 @@ void copy_tensor_into(const SafetensorsFile& file, const TensorInfo& info, at::T
   if (!at::isFloatingType(type) && type != dst.scalar_type())
     throw std::runtime_error(file.path() + ": tensor '" + info.name + "' is not of the destination's dtype");
   auto view = at::from_blob(const_cast<std::uint8_t*>(file.data(info)), info.shape, at::TensorOptions().dtype(type));
-  dst.copy_(view);
-  file.release(info);
+  if (dst.is_contiguous() && dst.device().is_cpu()) advise_huge_pages(dst.data_ptr(), dst.nbytes());
+  // In slices of about 16 MB along the first dimension: the file's pages of a slice are mapped in
+  // one call, copied, and let go, so a large table never has all its file pages resident at once.
+  const auto bytes = static_cast<std::size_t>(info.end - info.begin);
+  const std::int64_t rows = info.shape.empty() ? 1 : info.shape.front();
+  const std::size_t row_bytes = rows > 0 ? bytes / static_cast<std::size_t>(rows) : bytes;
+  const auto step = std::max<std::int64_t>(1, static_cast<std::int64_t>((std::size_t{16} << 20) / std::max<std::size_t>(row_bytes, 1)));
+  if (info.shape.empty() || rows <= step) {
+    file.prefetch(info, 0, bytes);
+    dst.copy_(view);
+    file.release(info);
+    return;
+  }
+  for (std::int64_t r = 0; r < rows; r += step) {
+    const auto n = std::min(step, rows - r);
+    const auto offset = static_cast<std::size_t>(r) * row_bytes, length = static_cast<std::size_t>(n) * row_bytes;
+    file.prefetch(info, offset, length);
+    dst.narrow(0, r, n).copy_(view.narrow(0, r, n));
+    file.release(info, offset, length);
+  }
 }
 
 TensorMap load_tensors(const std::string& path, std::optional<c10::ScalarType> float_dtype) {

@@ -51,16 +51,27 @@ torch::Tensor mean_pool(const torch::Tensor& hidden, const torch::Tensor& mask) 
 // ---------------------------------------------------------------------------------------------
 // Embeddings
 
+namespace {
+// torch::nn::Embedding draws N(0, 1) for every entry; under nn::SkipInitGuard (a model about to be
+// loaded) the table is left uninitialised instead: at DeBERTa-v3-base's vocabulary that is 98M
+// random numbers and 393 MB of pages not written for nothing.
+torch::nn::Embedding make_embedding(std::int64_t count, std::int64_t dim) {
+  torch::nn::EmbeddingOptions options(count, dim);
+  if (grpo::nn::SkipInitGuard::active()) options._weight(torch::empty({count, dim}));
+  return torch::nn::Embedding(options);
+}
+}  // namespace
+
 DebertaEmbeddingsImpl::DebertaEmbeddingsImpl(const DebertaConfig& config) : config_(config) {
   const auto E = config.embedding_dim(), H = config.hidden_size;
   word_embeddings = register_module(
-      "word_embeddings", torch::nn::Embedding(torch::nn::EmbeddingOptions(config.vocab_size, E)));
+      "word_embeddings", make_embedding(config.vocab_size, E));
   if (config.position_biased_input)
     position_embeddings = register_module(
-        "position_embeddings", torch::nn::Embedding(torch::nn::EmbeddingOptions(config.max_position_embeddings, E)));
+        "position_embeddings", make_embedding(config.max_position_embeddings, E));
   if (config.type_vocab_size > 0)
     token_type_embeddings = register_module(
-        "token_type_embeddings", torch::nn::Embedding(torch::nn::EmbeddingOptions(config.type_vocab_size, E)));
+        "token_type_embeddings", make_embedding(config.type_vocab_size, E));
   if (E != H) embed_proj = register_module("embed_proj", grpo::nn::LoraLinear(E, H, /*bias=*/false));
   LayerNorm = register_module(
       "LayerNorm", torch::nn::LayerNorm(torch::nn::LayerNormOptions({H}).eps(config.layer_norm_eps)));
@@ -212,7 +223,7 @@ DebertaEncoderImpl::DebertaEncoderImpl(const DebertaConfig& config) : config_(co
   for (std::int64_t i = 0; i < config.num_hidden_layers; ++i) layer->push_back(DebertaLayer(config));
   if (config.relative_attention) {
     rel_embeddings = register_module(
-        "rel_embeddings", torch::nn::Embedding(torch::nn::EmbeddingOptions(2 * config.attention_span(), config.hidden_size)));
+        "rel_embeddings", make_embedding(2 * config.attention_span(), config.hidden_size));
     if (config.norm_rel_ebd_layer_norm)
       LayerNorm = register_module("LayerNorm", torch::nn::LayerNorm(torch::nn::LayerNormOptions({config.hidden_size})
                                                                         .eps(config.layer_norm_eps)

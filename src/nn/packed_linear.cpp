@@ -3,6 +3,8 @@
 #include <ATen/ATen.h>
 #include <oneapi/dnnl/dnnl.hpp>
 
+#include "grpo/io/tensor_io.hpp"
+
 #include <stdexcept>
 #include <tuple>
 #include <unordered_map>
@@ -55,6 +57,7 @@ struct PackedLinear::State {
   std::int64_t in = 0, out = 0;
   dt type = dt::f32;     // of the packed weight and of the inputs the primitives take
   at::ScalarType storage = at::kFloat;
+  at::Tensor weight_buffer;  // the blocked weight's bytes (ours, so that they can sit on huge pages)
   dnnl::memory weights;  // blocked, chosen by oneDNN for this shape
   dnnl::memory bias;     // [out], undefined without bias
   at::Tensor bias_copy;
@@ -120,7 +123,11 @@ PackedLinear::PackedLinear(const at::Tensor& weight, const at::Tensor& bias, at:
   dnnl::inner_product_forward::primitive_desc pd(
       s.forward_desc(32, dnnl::memory::desc({s.out, s.in}, s.type, tag::any), dnnl::prop_kind::forward_inference),
       cpu_engine());
-  s.weights = dnnl::memory(pd.weights_desc(), cpu_engine());
+  const auto packed_bytes = static_cast<std::int64_t>(pd.weights_desc().get_size());
+  s.weight_buffer = at::empty({packed_bytes + 64}, at::kByte);
+  io::advise_huge_pages(s.weight_buffer.data_ptr(), static_cast<std::size_t>(packed_bytes));
+  auto* aligned = reinterpret_cast<void*>((reinterpret_cast<std::uintptr_t>(s.weight_buffer.data_ptr()) + 63) / 64 * 64);
+  s.weights = dnnl::memory(pd.weights_desc(), cpu_engine(), aligned);
   auto plain_weight = weight.detach().contiguous();
   dnnl::memory plain({{s.out, s.in}, dt::f32, tag::ab}, cpu_engine(), plain_weight.data_ptr<float>());
   dnnl::reorder::primitive_desc reorder_pd(plain, s.weights, user_scratchpad());

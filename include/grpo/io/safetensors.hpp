@@ -95,6 +95,11 @@ class SafetensorsFile {
   /// large checkpoint does not stay resident beside its copy. data() stays valid: the pages are read
   /// from the file again when touched. No effect on an in-memory file.
   void release(const TensorInfo& info) const;
+  /// The byte range [offset, offset + length) of a tensor's data: release() of that range, and
+  /// prefetch(), which maps the range's pages in one call (MADV_POPULATE_READ where the kernel has
+  /// it) instead of one page fault per page. Both are advice: nothing changes when they fail.
+  void release(const TensorInfo& info, std::size_t offset, std::size_t length) const;
+  void prefetch(const TensorInfo& info, std::size_t offset, std::size_t length) const;
 
  private:
   struct Storage;

@@ -25,6 +25,11 @@ c10::ScalarType to_scalar_type(DType dtype, const std::string& tensor_name = "")
 /// The safetensors dtype of a torch dtype; throws std::invalid_argument for one it cannot store.
 DType from_scalar_type(c10::ScalarType type);
 
+/// Asks the kernel to back the whole 2 MB pages inside [data, data + bytes) with transparent huge
+/// pages (madvise MADV_HUGEPAGE; advice only, ignored where unsupported), before they are first
+/// written: filling a large tensor then costs one page fault per 2 MB instead of per 4 KB.
+void advise_huge_pages(void* data, std::size_t bytes);
+
 /// Copies `info`'s data into `dst` (same shape; floating-point data converted to dst's dtype) with
 /// no intermediate tensor, then releases the file's pages of it (SafetensorsFile::release): loading a
 /// checkpoint this way peaks at the size of the model, not twice that. Throws std::runtime_error

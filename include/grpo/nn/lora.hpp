@@ -39,14 +39,16 @@ class PackedLinear;
 /// at::linear. Every LoraLinear computes its base product with it.
 torch::Tensor linear(const torch::Tensor& x, const torch::Tensor& weight, const torch::Tensor& bias);
 
-/// While one lives on a thread, the LoraLinear layers constructed there leave weight and bias
-/// uninitialised (torch::empty, whose pages the system maps only when written): for models whose
+/// While one lives on a thread, the LoraLinear layers (and the encoder's embedding tables)
+/// constructed there leave their weights uninitialised (torch::empty, whose pages the system maps only when written): for models whose
 /// weights are loaded or shared right after, so that building one costs neither the random
 /// initialisation's time nor, for shared weights, memory.
 class SkipInitGuard {
  public:
   SkipInitGuard();
   ~SkipInitGuard();
+  /// Whether one lives on this thread (the encoder's embedding tables skip their initialisation too).
+  static bool active();
   SkipInitGuard(const SkipInitGuard&) = delete;
   SkipInitGuard& operator=(const SkipInitGuard&) = delete;
 
