@@ -158,6 +158,26 @@ TEST_CASE("copy_tensor_into loads straight into a tensor, converting, and the fi
   CHECK_THROWS_AS(grpo::io::copy_tensor_into(file, file.tensor("h"), wrong), std::runtime_error);
 }
 
+TEST_CASE("copy_tensor_into copies a large table slice by slice, converting, to the same values") {
+  grpo::test::TempDir dir;
+  const auto path = (dir / "big.safetensors").string();
+  auto gen = at::make_generator<at::CPUGeneratorImpl>(3);
+  auto big = at::randn({5000, 1024}, gen);  // 20 MB: two slices of at most 16 MB
+  grpo::io::save_tensors(path, {{"big", big}});
+  const auto file = grpo::io::SafetensorsFile::open(path);
+  auto exact = at::empty({5000, 1024});
+  grpo::io::copy_tensor_into(file, file.tensor("big"), exact);
+  CHECK(at::equal(exact, big));
+  auto half = at::empty({5000, 1024}, at::kHalf);
+  grpo::io::copy_tensor_into(file, file.tensor("big"), half);
+  CHECK(at::equal(half, big.to(at::kHalf)));
+  // Advice on ranges outside the data changes nothing.
+  file.prefetch(file.tensor("big"), 1u << 30, 4096);
+  file.release(file.tensor("big"), 0, 0);
+  grpo::io::advise_huge_pages(nullptr, 1u << 30);
+  CHECK(at::equal(exact, big));
+}
+
 TEST_CASE("packed frozen weights give the unpacked results, forward and in the adapters' gradients") {
   if (!at::hasMKLDNN()) return;
   KernelsGuard guard(grpo::MatmulKernels::kOneDnn);
