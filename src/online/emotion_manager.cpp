@@ -18,6 +18,8 @@
 #include <torch/nn/utils/clip_grad.h>
 #include <torch/optim/adamw.h>
 
+#include <malloc.h>
+
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -733,6 +735,10 @@ void EmotionManager::Impl::worker_loop() {
       rep.discarded = true;
       rep.error = std::string("update failed: ") + e.what();
     }
+    // An update frees tensors of sizes that change with every batch; glibc keeps the freed pages
+    // inside its heaps, fragmented, so the resident size ratchets up over a session. Handing the
+    // free pages back once per update (off the decision's path) keeps it flat.
+    ::malloc_trim(0);
     lock.lock();
     auto cb = callback;
     lock.unlock();

@@ -55,16 +55,32 @@ std::string fingerprint_of(EmotionPolicyImpl& policy, const io::SafetensorsFile*
     at::Tensor flat;
     const auto* info = file != nullptr && name == kWordEmbeddings && item.value().scalar_type() != at::kFloat
                            ? file->find(name) : nullptr;
-    if (info != nullptr)  // a view of the mapped file, not a copy
-      flat = at::from_blob(const_cast<std::uint8_t*>(file->data(*info)), {info->numel()},
-                           at::TensorOptions().dtype(io::to_scalar_type(info->dtype, name)));
-    else
+    const bool sampled = name.compare(0, 11, "classifier.") != 0 && item.value().numel() > 256;
+    if (info != nullptr) {
+      // The file's values, one at a time with its page let go at once: a page cache may hold a
+      // freshly written file in large folios, which a read maps whole, and 256 reads spread over a
+      // 393 MB table would otherwise map most of it.
+      const auto type = io::to_scalar_type(info->dtype, name);
+      const auto elem = static_cast<std::size_t>(c10::elementSize(type));
+      const auto n = info->numel();
+      const std::int64_t count = sampled ? 256 : n, stride = sampled ? n / 256 : 1;
+      flat = at::empty({count}, at::kFloat);
+      for (std::int64_t i = 0; i < count; ++i) {
+        const auto offset = static_cast<std::size_t>(i * stride) * elem;
+        flat[i] = at::from_blob(const_cast<std::uint8_t*>(file->data(*info) + offset), {1}, at::TensorOptions().dtype(type))
+                      .to(at::kFloat)[0];
+        constexpr std::size_t window = std::size_t{2} << 20;  // the largest folio a read maps
+        const auto from = offset > window ? offset - window : 0;
+        file->release(*info, from, 2 * window);
+      }
+    } else {
       flat = item.value().detach().to(at::kCPU).contiguous().view(-1);
-    if (name.compare(0, 11, "classifier.") != 0 && flat.numel() > 256) {
-      const auto stride = flat.numel() / 256;
-      flat = flat.slice(0, 0, stride * 256, stride);
+      if (sampled) {
+        const auto stride = flat.numel() / 256;
+        flat = flat.slice(0, 0, stride * 256, stride);
+      }
+      flat = flat.to(at::kFloat).contiguous();
     }
-    flat = flat.to(at::kFloat).contiguous();
     f.add(flat.data_ptr<float>(), static_cast<std::size_t>(flat.numel()) * sizeof(float));
   }
   char hex[17];
