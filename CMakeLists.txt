@@ -72,6 +72,8 @@ add_library(grpo_core STATIC
   src/robot/behavior.cpp
   src/robot/behavior_library.cpp
   src/robot/executor.cpp
+  src/robot/retico_wire.cpp
+  src/robot/spoken_feedback.cpp
 )
 # The tokenizer sources (everything under src/text except the sentencepiece module).
 file(GLOB GRPO_TEXT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/text/*.cpp)

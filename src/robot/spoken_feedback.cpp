@@ -1,0 +1,64 @@
+#include "grpo/robot/spoken_feedback.hpp"
+
+#include <array>
+#include <cctype>
+
+namespace grpo::robot {
+namespace {
+
+constexpr std::array<std::string_view, 24> kYes = {
+    "yes", "yeah", "yep", "yup", "yes it was", "right", "thats right", "that was right", "that is right",
+    "correct", "thats correct", "that was correct", "exactly", "good", "good job", "well done", "yes good",
+    "that fits", "it fits", "yes that was right", "yes thats right", "perfect", "spot on", "you got it"};
+constexpr std::array<std::string_view, 20> kNo = {
+    "no", "nope", "nah", "no it wasnt", "wrong", "thats wrong", "that was wrong", "that is wrong",
+    "not right", "thats not right", "that was not right", "that wasnt right", "incorrect", "no thats wrong",
+    "no that was wrong", "not really", "it doesnt fit", "that doesnt fit", "no wrong", "not at all"};
+constexpr std::array<std::string_view, 4> kOpeners = {"oh ", "um ", "uh ", "well "};
+constexpr std::array<std::string_view, 2> kClosers = {" robot", " cozmo"};
+
+template <std::size_t N>
+bool listed(const std::array<std::string_view, N>& list, std::string_view s) {
+  for (auto p : list)
+    if (p == s) return true;
+  return false;
+}
+
+}  // namespace
+
+std::string normalize_utterance(std::string_view u) {
+  std::string out;
+  bool space = false;
+  for (char c : u) {
+    const auto uc = static_cast<unsigned char>(c);
+    if (std::isalnum(uc) && uc < 0x80) {
+      if (space && !out.empty()) out += ' ';
+      space = false;
+      out += static_cast<char>(std::tolower(uc));
+    } else if (c == '\'') {
+      // "that's" -> "thats": an apostrophe joins its word
+    } else {
+      space = true;
+    }
+  }
+  return out;
+}
+
+std::optional<bool> spoken_feedback(std::string_view utterance) {
+  std::string s = normalize_utterance(utterance);
+  for (auto o : kOpeners)
+    if (s.size() > o.size() && s.compare(0, o.size(), o) == 0) {
+      s.erase(0, o.size());
+      break;
+    }
+  for (auto c : kClosers)
+    if (s.size() > c.size() && s.compare(s.size() - c.size(), c.size(), c) == 0) {
+      s.erase(s.size() - c.size());
+      break;
+    }
+  if (listed(kYes, s)) return true;
+  if (listed(kNo, s)) return false;
+  return std::nullopt;
+}
+
+}  // namespace grpo::robot

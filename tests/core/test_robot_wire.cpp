@@ -1,0 +1,105 @@
+// Retico's ZeroMQ wire format, byte for byte as Retico's own bridge writes it (the exact frames of
+// ../shared/notes/ecosystem.md), and spoken yes/no answers told apart from dialogue turns.
+
+#include <grpo/robot/retico_wire.hpp>
+#include <grpo/robot/spoken_feedback.hpp>
+
+#include <doctest/doctest.h>
+
+using grpo::robot::format_retico_frame;
+using grpo::robot::parse_retico_frame;
+using grpo::robot::ReticoMessage;
+using grpo::robot::UpdateType;
+
+namespace {
+
+std::string parse_error(const std::string& frame) {
+  try {
+    parse_retico_frame(frame);
+  } catch (const std::invalid_argument& e) {
+    return e.what();
+  }
+  return "(parsed)";
+}
+
+}  // namespace
+
+TEST_CASE("retico: Retico's exact frames parse and are written back byte for byte") {
+  const std::string frame =
+      R"(asr_!_{"originatingTime": "2026-12-13T00:14:51.697636", "message": "hello", "update_type": "UpdateType.ADD"})";
+  const auto m = parse_retico_frame(frame);
+  CHECK(m.topic == "asr");
+  CHECK(m.originating_time == "2026-12-13T00:14:51.697636");
+  CHECK(m.message == "hello");
+  CHECK(m.update_type == UpdateType::kAdd);
+  CHECK(format_retico_frame(m) == frame);
+
+  // Non-ASCII is escaped as Python's json.dumps does.
+  ReticoMessage h{"asr", "2026-12-13T00:14:51.697636", "h\xc3\xa9llo", UpdateType::kCommit};
+  CHECK(format_retico_frame(h) ==
+        R"(asr_!_{"originatingTime": "2026-12-13T00:14:51.697636", "message": "h\u00e9llo", "update_type": "UpdateType.COMMIT"})");
+  CHECK(parse_retico_frame(format_retico_frame(h)).message == "h\xc3\xa9llo");
+
+  // A rich payload keeps its key order and Python's separators; floats are written as Python does.
+  ReticoMessage rich{"emotion", "2026-12-13T00:14:52.000001",
+                     nlohmann::ordered_json{{"id", "t7"}, {"emotion", "Joy/Hope"}, {"p", 1.0}, {"c", {1, 2}}},
+                     UpdateType::kAdd};
+  const auto text = format_retico_frame(rich);
+  CHECK(text ==
+        R"(emotion_!_{"originatingTime": "2026-12-13T00:14:52.000001", "message": {"id": "t7", "emotion": "Joy/Hope", "p": 1.0, "c": [1, 2]}, "update_type": "UpdateType.ADD"})");
+  CHECK(format_retico_frame(parse_retico_frame(text)) == text);
+  CHECK(grpo::robot::python_json_dumps(nlohmann::ordered_json{{"a", "line\nbreak \"q\""}}) == R"({"a": "line\nbreak \"q\""})");
+
+  // Split on the first _!_ only (what Retico's reader does); topics match by prefix, not here.
+  CHECK(parse_retico_frame(R"(refer_!_{"message": "a_!_b", "update_type": "UpdateType.REVOKE"})").message == "a_!_b");
+  CHECK(parse_retico_frame(R"(refer_!_{"message": "x", "update_type": "UpdateType.UPDATE"})").update_type == UpdateType::kUpdate);
+  const auto now = grpo::robot::retico_time_now();
+  CHECK(now.size() == 26);
+  CHECK(now[10] == 'T');
+  CHECK(now[19] == '.');
+}
+
+TEST_CASE("retico: malformed frames are refused with the reason, and unsafe frames are never written") {
+  CHECK(parse_error("no separator") == "Retico frame without the '_!_' separator");
+  CHECK(parse_error(R"(_!_{"message": "x", "update_type": "UpdateType.ADD"})") == "Retico frame with an empty topic");
+  CHECK(parse_error("asr_!_{oops") == "Retico frame on topic 'asr': the part after '_!_' is not JSON");
+  CHECK(parse_error("asr_!_[1, 2]") == "Retico frame on topic 'asr': not a JSON object");
+  CHECK(parse_error(R"(asr_!_{"message": "x"})") == "Retico frame on topic 'asr': no update_type");
+  CHECK(parse_error(R"(asr_!_{"update_type": "UpdateType.ADD"})") == "Retico frame on topic 'asr': no message");
+  CHECK(parse_error(R"(asr_!_{"message": "x", "update_type": "ADD"})").find("unknown update_type 'ADD'") == 0);
+  CHECK(parse_error("asr_!_{\"message\": \"\xff\", \"update_type\": \"UpdateType.ADD\"}").find("is not JSON") != std::string::npos);
+
+  ReticoMessage bad{"asr", "2026-12-13T00:14:51.697636", "a_!_b", UpdateType::kAdd};
+  CHECK_THROWS_WITH_AS(format_retico_frame(bad), "a Retico payload must not hold '_!_' (Retico's reader splits on it and dies)",
+                       std::invalid_argument);
+  bad.message = "fine";
+  bad.topic = "a_!_b";
+  CHECK_THROWS_AS(format_retico_frame(bad), std::invalid_argument);
+  bad.topic = "";
+  CHECK_THROWS_AS(format_retico_frame(bad), std::invalid_argument);
+  bad.topic = "asr";
+  bad.message = "\xff";
+  CHECK_THROWS_WITH_AS(format_retico_frame(bad), "a Retico frame's text is not valid UTF-8", std::invalid_argument);
+  bad.message = std::nan("");
+  CHECK_THROWS_AS(format_retico_frame(bad), std::invalid_argument);
+}
+
+TEST_CASE("spoken feedback: whole-utterance answers are recognised, everything else is a turn") {
+  using grpo::robot::spoken_feedback;
+  for (const char* yes : {"yes", "Yes!", "yeah", "That was right.", "that's right", "THAT'S RIGHT, robot", "um, yes",
+                          "correct", "Good job!", "you got it"}) {
+    CAPTURE(yes);
+    CHECK(spoken_feedback(yes) == std::optional<bool>(true));
+  }
+  for (const char* no : {"no", "No.", "nope", "wrong", "That was wrong!", "that's not right", "oh no, that was wrong",
+                         "not really", "Wrong, Cozmo"}) {
+    CAPTURE(no);
+    CHECK(spoken_feedback(no) == std::optional<bool>(false));
+  }
+  for (const char* turn : {"no I want the red one", "yes let's play again", "is that right?x", "", "   ", "what?",
+                           "right now I am sad", "robot"}) {
+    CAPTURE(turn);
+    CHECK_FALSE(spoken_feedback(turn).has_value());
+  }
+  CHECK(grpo::robot::normalize_utterance("  That's   RIGHT!! ") == "thats right");
+}
