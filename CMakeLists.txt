@@ -74,6 +74,7 @@ add_library(grpo_core STATIC
   src/robot/executor.cpp
   src/robot/retico_wire.cpp
   src/robot/spoken_feedback.cpp
+  src/robot/responder.cpp
 )
 # The tokenizer sources (everything under src/text except the sentencepiece module).
 file(GLOB GRPO_TEXT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/text/*.cpp)

@@ -1,10 +1,15 @@
 // Retico's ZeroMQ wire format, byte for byte as Retico's own bridge writes it (the exact frames of
-// ../shared/notes/ecosystem.md), and spoken yes/no answers told apart from dialogue turns.
+// ../shared/notes/ecosystem.md), spoken yes/no answers told apart from dialogue turns, and the
+// robot's reply responders.
 
+#include <grpo/robot/responder.hpp>
 #include <grpo/robot/retico_wire.hpp>
 #include <grpo/robot/spoken_feedback.hpp>
 
 #include <doctest/doctest.h>
+
+#include <cmath>
+#include <sstream>
 
 using grpo::robot::format_retico_frame;
 using grpo::robot::parse_retico_frame;
@@ -102,4 +107,36 @@ TEST_CASE("spoken feedback: whole-utterance answers are recognised, everything e
     CHECK_FALSE(spoken_feedback(turn).has_value());
   }
   CHECK(grpo::robot::normalize_utterance("  That's   RIGHT!! ") == "thats right");
+}
+
+TEST_CASE("responders: toddler replies are short and fit the utterance; a command's first line is the reply") {
+  grpo::robot::ToddlerResponder toddler(3);
+  for (const char* human : {"Should we draw a circle?", "I lost my red crayon", "Look at the big dog", "Hi!",
+                            "Can we play with the ball together today, please, robot, can we, can we?"}) {
+    CAPTURE(human);
+    const auto r = toddler.reply(human);
+    std::istringstream words(r);
+    std::size_t n = 0;
+    for (std::string w; words >> w;) ++n;
+    CHECK(n >= 1);
+    CHECK(n <= 10);
+  }
+  grpo::robot::ToddlerResponder a(9), b(9);
+  CHECK(a.reply("Look at the big dog") == b.reply("Look at the big dog"));  // seeded
+  const auto sad = grpo::robot::ToddlerResponder(1).reply("I lost my red crayon");
+  CHECK((sad == "Oh no... Hug?" || sad == "Sad? Me help!" || sad == "Oh no. Poor you." || sad == "Aww. Me sad too."));
+  CHECK(grpo::robot::ToddlerResponder(1).reply("the big dog").find("Dog") != std::string::npos);
+  CHECK(grpo::robot::first_words("  one two   three four ", 3) == "one two three");
+
+  // An external command (ChildLM's place): the utterance on stdin, the first output line back.
+  grpo::robot::CommandResponder echo({"sh", "-c", "read line; echo \"Yes! $line and more words than ten here now ok cut\""});
+  CHECK(echo.reply("Ball?") == "Yes! Ball? and more words than ten here now ok");  // ten words
+  grpo::robot::CommandResponder failing({"sh", "-c", "exit 3"});
+  CHECK_THROWS_WITH_AS(failing.reply("hi"), "reply command 'sh': exited with status 3", std::runtime_error);
+  grpo::robot::CommandResponder silent({"sh", "-c", "echo"});
+  CHECK_THROWS_WITH_AS(silent.reply("hi"), "reply command 'sh': printed no reply", std::runtime_error);
+  grpo::robot::CommandResponder slow({"sh", "-c", "sleep 5"}, 200);
+  CHECK_THROWS_WITH_AS(slow.reply("hi"), "reply command 'sh': no reply within 200 ms", std::runtime_error);
+  grpo::robot::CommandResponder missing({"/nonexistent/childlm"});
+  CHECK_THROWS_WITH_AS(missing.reply("hi"), "reply command '/nonexistent/childlm': exited with status 127", std::runtime_error);
 }
