@@ -282,7 +282,8 @@ static std::pair<std::uint8_t*, std::size_t> page_span(void* mapping, std::size_
   static const auto page = static_cast<std::size_t>(::sysconf(_SC_PAGESIZE));
   const auto tensor_begin = static_cast<std::size_t>(data - base);
   const auto begin = tensor_begin + std::min<std::size_t>(offset, tensor_bytes);
-  const auto end = std::min({size, tensor_begin + static_cast<std::size_t>(tensor_bytes), begin + length});
+  const auto tensor_end = std::min(size, tensor_begin + static_cast<std::size_t>(tensor_bytes));
+  const auto end = length > tensor_end - std::min(begin, tensor_end) ? tensor_end : begin + length;  // no overflow
   const auto first = begin / page * page;
   if (end <= first) return {nullptr, 0};
   return {static_cast<std::uint8_t*>(mapping) + first, end - first};

@@ -68,7 +68,7 @@ void copy_tensor_into(const SafetensorsFile& file, const TensorInfo& info, at::T
   if (at::IntArrayRef(info.shape) != dst.sizes())
     throw std::runtime_error(file.path() + ": tensor '" + info.name + "' has the wrong shape for its destination");
   const auto type = to_scalar_type(info.dtype, info.name);
-  if (!at::isFloatingType(type) && type != dst.scalar_type())
+  if (type != dst.scalar_type() && !(at::isFloatingType(type) && at::isFloatingType(dst.scalar_type())))
     throw std::runtime_error(file.path() + ": tensor '" + info.name + "' is not of the destination's dtype");
   auto view = at::from_blob(const_cast<std::uint8_t*>(file.data(info)), info.shape, at::TensorOptions().dtype(type));
   if (dst.is_contiguous() && dst.device().is_cpu()) advise_huge_pages(dst.data_ptr(), dst.nbytes());

@@ -989,8 +989,10 @@ FeedbackResult EmotionManager::feedback(const std::string& id, bool approved) { 
 
 std::vector<double> EmotionManager::probabilities(const std::string& human, const std::optional<std::string>& robot) {
   auto& impl = *impl_;
-  if (trim(human).empty()) throw OnlineError("empty_utterance", "the human utterance is empty");
-  const std::string text = robot ? "HUMAN: " + human + " ROBOT: " + *robot : "HUMAN: " + human + " ROBOT:";
+  const auto h = trim(human);
+  if (h.empty()) throw OnlineError("empty_utterance", "the human utterance is empty");
+  const auto r = robot ? trim(*robot) : std::string();
+  const std::string text = !r.empty() ? "HUMAN: " + h + " ROBOT: " + r : "HUMAN: " + h + " ROBOT:";  // as decide() builds it
   auto hidden = impl.frozen_hidden(text).unsqueeze(0);
   auto mask = at::ones({1, hidden.size(1)}, at::TensorOptions().dtype(at::kLong).device(hidden.device()));
   at::NoGradGuard no_grad;

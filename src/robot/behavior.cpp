@@ -1,6 +1,7 @@
 #include "grpo/robot/behavior.hpp"
 
 #include <algorithm>
+#include <charconv>
 #include <cctype>
 #include <cmath>
 #include <cstdio>
@@ -34,14 +35,11 @@ bool parse_number(std::string_view s, double* out) {
   return std::isfinite(*out);
 }
 
-// The shortest fixed-point text that reads back to `v` (at most 10 decimals).
+// The shortest fixed-point text that reads back to `v` exactly.
 std::string number_text(double v) {
-  char buf[64];
-  for (int decimals = 0; decimals <= 10; ++decimals) {
-    std::snprintf(buf, sizeof buf, "%.*f", decimals, v);
-    if (std::strtod(buf, nullptr) == v) break;
-  }
-  std::string s = buf;
+  char buf[512];
+  const auto r = std::to_chars(buf, buf + sizeof buf, v, std::chars_format::fixed);
+  std::string s(buf, r.ptr);
   if (s == "-0") s = "0";
   return s;
 }
@@ -223,12 +221,15 @@ std::vector<std::string> clamp_behavior(Behavior& b, const CozmoLimits& lim) {
         break;
       }
       case ActionKind::kSay:
-        if (a.text.size() > lim.text_max_chars) {
-          auto cut = a.text.rfind(' ', lim.text_max_chars);
-          if (cut == std::string::npos || cut == 0) cut = lim.text_max_chars;
-          while (cut > 0 && (static_cast<unsigned char>(a.text[cut]) & 0xC0) == 0x80) --cut;  // not inside a UTF-8 character
-          notes.push_back(what + ": " + std::to_string(a.text.size()) + " characters -> " + std::to_string(cut));
+        if (a.text.size() > std::max<std::size_t>(lim.text_max_chars, 1)) {
+          const auto limit = std::max<std::size_t>(lim.text_max_chars, 1);  // speech is never cut to nothing
+          auto cut = a.text.rfind(' ', limit);
+          if (cut == std::string::npos || cut == 0) cut = limit;
+          while (cut > 1 && (static_cast<unsigned char>(a.text[cut]) & 0xC0) == 0x80) --cut;  // not inside a UTF-8 character
+          const auto before = a.text.size();
           a.text.resize(cut);
+          while (a.text.size() > 1 && a.text.back() == ' ') a.text.pop_back();  // reads back the same
+          notes.push_back(what + ": " + std::to_string(before) + " characters -> " + std::to_string(a.text.size()));
         }
         break;
       case ActionKind::kTurn:

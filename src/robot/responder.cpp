@@ -1,6 +1,8 @@
 #include "grpo/robot/responder.hpp"
 
+#include <fcntl.h>
 #include <poll.h>
+#include <pthread.h>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -98,46 +100,60 @@ CommandResponder::CommandResponder(std::vector<std::string> argv, int timeout_ms
 std::string CommandResponder::reply(const std::string& human) {
   const std::string name = "reply command '" + argv_.front() + "'";
   int in_pipe[2], out_pipe[2];
-  if (::pipe(in_pipe) != 0) throw std::runtime_error(name + ": cannot make a pipe: " + std::strerror(errno));
-  if (::pipe(out_pipe) != 0) {
+  // Close-on-exec: a command started at the same time by another thread must not inherit these.
+  if (::pipe2(in_pipe, O_CLOEXEC) != 0) throw std::runtime_error(name + ": cannot make a pipe: " + std::strerror(errno));
+  if (::pipe2(out_pipe, O_CLOEXEC) != 0) {
+    const int e = errno;
     ::close(in_pipe[0]);
     ::close(in_pipe[1]);
-    throw std::runtime_error(name + ": cannot make a pipe: " + std::strerror(errno));
+    throw std::runtime_error(name + ": cannot make a pipe: " + std::strerror(e));
   }
   std::vector<char*> args;
   for (auto& a : argv_) args.push_back(a.data());
   args.push_back(nullptr);
   const pid_t pid = ::fork();
-  if (pid < 0) throw std::runtime_error(name + ": cannot start: " + std::strerror(errno));
+  if (pid < 0) {
+    const int e = errno;
+    for (int fd : {in_pipe[0], in_pipe[1], out_pipe[0], out_pipe[1]}) ::close(fd);
+    throw std::runtime_error(name + ": cannot start: " + std::strerror(e));
+  }
   if (pid == 0) {
+    ::setpgid(0, 0);  // its own process group: a timeout kills what it started too
     ::dup2(in_pipe[0], 0);
     ::dup2(out_pipe[1], 1);
-    ::close(in_pipe[0]);
-    ::close(in_pipe[1]);
-    ::close(out_pipe[0]);
-    ::close(out_pipe[1]);
     ::execvp(args[0], args.data());
     ::_exit(127);
   }
   ::close(in_pipe[0]);
   ::close(out_pipe[1]);
-  // The utterance, one line (a child that does not read it must not stop us: SIGPIPE is ignored here).
-  struct sigaction ignore {}, previous {};
-  ignore.sa_handler = SIG_IGN;
-  ::sigaction(SIGPIPE, &ignore, &previous);
-  std::string line = human;
+
+  // The utterance, one line of at most 4 KB (what fits a pipe at once: the write never blocks). A
+  // command that exits without reading must not kill us with SIGPIPE: it is blocked on this thread
+  // for the write and a pending one consumed, so other threads and the process's setting are untouched.
+  std::string line = human.substr(0, 4095);
   for (auto& c : line)
     if (c == '\n' || c == '\r') c = ' ';
   line += '\n';
+  sigset_t pipe_set, old_set;
+  sigemptyset(&pipe_set);
+  sigaddset(&pipe_set, SIGPIPE);
+  ::pthread_sigmask(SIG_BLOCK, &pipe_set, &old_set);
+  ::fcntl(in_pipe[1], F_SETFL, O_NONBLOCK);
   (void)!::write(in_pipe[1], line.data(), line.size());
   ::close(in_pipe[1]);
-  ::sigaction(SIGPIPE, &previous, nullptr);
+  const timespec zero{0, 0};
+  while (::sigtimedwait(&pipe_set, nullptr, &zero) == SIGPIPE) {
+  }
+  ::pthread_sigmask(SIG_SETMASK, &old_set, nullptr);
 
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms_);
+  const auto ms_left = [&] {
+    return std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now()).count();
+  };
   std::string out;
   bool timed_out = false;
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms_);
   for (;;) {
-    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now()).count();
+    const auto left = ms_left();
     if (left <= 0) {
       timed_out = true;
       break;
@@ -156,12 +172,27 @@ std::string CommandResponder::reply(const std::string& human) {
     if (out.find('\n') != std::string::npos || out.size() > 65536) break;
   }
   ::close(out_pipe[0]);
-  if (timed_out) ::kill(pid, SIGKILL);
+  // Reaped within the deadline too: a command that printed its line and hangs is killed.
   int status = 0;
-  while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+  bool exited = false;
+  while (!timed_out) {
+    const pid_t w = ::waitpid(pid, &status, WNOHANG);
+    if (w == pid || (w < 0 && errno != EINTR)) {
+      exited = w == pid;
+      break;
+    }
+    if (ms_left() <= 0) break;
+    ::usleep(2000);
   }
-  if (timed_out) throw std::runtime_error(name + ": no reply within " + std::to_string(timeout_ms_) + " ms");
+  if (!exited) {
+    ::kill(-pid, SIGKILL);
+    ::kill(pid, SIGKILL);
+    while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+    }
+  }
   const bool newline = out.find('\n') != std::string::npos;
+  if (timed_out || (!exited && !newline))
+    throw std::runtime_error(name + ": no reply within " + std::to_string(timeout_ms_) + " ms");
   if (!newline && (!WIFEXITED(status) || WEXITSTATUS(status) != 0))
     throw std::runtime_error(name + ": " +
                              (WIFEXITED(status) ? "exited with status " + std::to_string(WEXITSTATUS(status))

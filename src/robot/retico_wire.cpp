@@ -1,5 +1,6 @@
 #include "grpo/robot/retico_wire.hpp"
 
+#include <charconv>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -19,6 +20,37 @@ void append_python_string(std::string& out, const std::string& s) {
   } catch (const nlohmann::json::exception&) {
     throw std::invalid_argument("a Retico frame's text is not valid UTF-8");
   }
+}
+
+// Python's repr of a float: the shortest digits that read back, fixed notation when the decimal
+// exponent is in [-4, 16), else d.ddde+XX (at least two exponent digits).
+std::string python_float_repr(double d) {
+  if (!std::isfinite(d)) throw std::invalid_argument("a Retico payload cannot hold NaN or infinity");
+  if (d == 0) return std::signbit(d) ? "-0.0" : "0.0";
+  char buf[64];
+  const auto r = std::to_chars(buf, buf + sizeof buf, d, std::chars_format::scientific);
+  std::string sci(buf, r.ptr);  // "-1.2345e+05"
+  const auto e_pos = sci.find('e');
+  const int exponent = std::stoi(sci.substr(e_pos + 1));
+  std::string sign = sci[0] == '-' ? "-" : "";
+  std::string digits;
+  for (std::size_t i = sign.size(); i < e_pos; ++i)
+    if (sci[i] != '.') digits += sci[i];
+  if (exponent >= -4 && exponent < 16) {
+    std::string fixed;
+    if (exponent < 0) {
+      fixed = "0." + std::string(static_cast<std::size_t>(-exponent - 1), '0') + digits;
+    } else if (static_cast<std::size_t>(exponent) + 1 >= digits.size()) {
+      fixed = digits + std::string(static_cast<std::size_t>(exponent) + 1 - digits.size(), '0') + ".0";
+    } else {
+      fixed = digits.substr(0, static_cast<std::size_t>(exponent) + 1) + "." + digits.substr(static_cast<std::size_t>(exponent) + 1);
+    }
+    return sign + fixed;
+  }
+  std::string mantissa = digits.substr(0, 1) + (digits.size() > 1 ? "." + digits.substr(1) : "");
+  char exp_text[16];
+  std::snprintf(exp_text, sizeof exp_text, "e%c%02d", exponent < 0 ? '-' : '+', std::abs(exponent));
+  return sign + mantissa + exp_text;
 }
 
 void dump(std::string& out, const nlohmann::ordered_json& v) {
@@ -43,11 +75,7 @@ void dump(std::string& out, const nlohmann::ordered_json& v) {
   } else if (v.is_string()) {
     append_python_string(out, v.get<std::string>());
   } else if (v.is_number_float()) {
-    const double d = v.get<double>();
-    if (!std::isfinite(d)) throw std::invalid_argument("a Retico payload cannot hold NaN or infinity");
-    auto text = v.dump();
-    if (text.find_first_of(".eE") == std::string::npos) text += ".0";  // Python writes 1.0, not 1
-    out += text;
+    out += python_float_repr(v.get<double>());
   } else {
     out += v.dump();  // null, true, false, integers: the same in both
   }
@@ -117,7 +145,11 @@ std::string format_retico_frame(const ReticoMessage& m) {
   body += "\"}";
   if (body.find(kSeparator) != std::string::npos)
     throw std::invalid_argument("a Retico payload must not hold '_!_' (Retico's reader splits on it and dies)");
-  return m.topic + std::string(kSeparator) + body;
+  auto frame = m.topic + std::string(kSeparator) + body;
+  // A topic ending in "_" or "_!" would move the first separator into the topic.
+  if (frame.find(kSeparator) != m.topic.size() || frame.find(kSeparator, m.topic.size() + 1) != std::string::npos)
+    throw std::invalid_argument("Retico topic '" + m.topic + "' would not split where it ends");
+  return frame;
 }
 
 std::string retico_time_now() {

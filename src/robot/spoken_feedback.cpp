@@ -2,6 +2,7 @@
 
 #include <array>
 #include <cctype>
+#include <vector>
 
 namespace grpo::robot {
 namespace {
@@ -45,19 +46,20 @@ std::string normalize_utterance(std::string_view u) {
 }
 
 std::optional<bool> spoken_feedback(std::string_view utterance) {
-  std::string s = normalize_utterance(utterance);
+  const std::string s = normalize_utterance(utterance);
+  // The phrase itself, or after an opener and/or before a closer ("well done" is a phrase, "well,
+  // yes" an opener and a phrase).
+  std::vector<std::string> forms = {s};
   for (auto o : kOpeners)
-    if (s.size() > o.size() && s.compare(0, o.size(), o) == 0) {
-      s.erase(0, o.size());
-      break;
-    }
-  for (auto c : kClosers)
-    if (s.size() > c.size() && s.compare(s.size() - c.size(), c.size(), c) == 0) {
-      s.erase(s.size() - c.size());
-      break;
-    }
-  if (listed(kYes, s)) return true;
-  if (listed(kNo, s)) return false;
+    if (s.size() > o.size() && s.compare(0, o.size(), o) == 0) forms.push_back(s.substr(o.size()));
+  for (std::size_t i = 0, n = forms.size(); i < n; ++i)
+    for (auto c : kClosers)
+      if (forms[i].size() > c.size() && forms[i].compare(forms[i].size() - c.size(), c.size(), c) == 0)
+        forms.push_back(forms[i].substr(0, forms[i].size() - c.size()));
+  for (const auto& f : forms) {
+    if (listed(kYes, f)) return true;
+    if (listed(kNo, f)) return false;
+  }
   return std::nullopt;
 }
 

@@ -84,6 +84,10 @@ TEST_CASE("behaviour: the text form reads back to the same behaviour") {
   const auto b = parse_behavior(text);
   CHECK(grpo::robot::to_string(b) == text);
   CHECK(parse_behavior(grpo::robot::to_string(b)) == b);
+  // Any decimal the parser takes reads back exactly.
+  const auto tiny = parse_behavior("turn_in_place_0.00000000001_100 set_head_angle_-12.3456789012345_0.25");
+  CHECK(parse_behavior(grpo::robot::to_string(tiny)) == tiny);
+  CHECK(grpo::robot::to_string(tiny).find("0.00000000001") != std::string::npos);
   for (std::size_t k = 0; k < 6; ++k) {
     const auto f = grpo::robot::fallback_behavior(k);
     CHECK(parse_behavior(grpo::robot::to_string(f)) == f);
@@ -153,6 +157,11 @@ TEST_CASE("behaviour: values are clamped to Cozmo's ranges, each change noted, a
   grpo::robot::clamp_behavior(c, lim);
   REQUIRE(c.actions.size() == 3);
   CHECK(c.actions[0].text == "hello there");
+  auto spaced = parse_behavior("say_text_hi    there you_1_1");
+  lim.text_max_chars = 5;
+  grpo::robot::clamp_behavior(spaced, lim);
+  CHECK(spaced.actions[0].text == "hi");  // no trailing spaces: it reads back the same
+  CHECK(parse_behavior(grpo::robot::to_string(spaced)) == spaced);
   CHECK(c.actions[1].amount == 30);
   CHECK(c.actions[2].amount == -30);  // turned back
 

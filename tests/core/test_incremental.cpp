@@ -18,6 +18,7 @@ namespace {
 class Utterances : public grpo::robot::Module<std::string, std::string> {
  public:
   Utterances() : Module("utterances") {}
+  ~Utterances() override { stop(); }
 
  protected:
   void process(const Update<std::string>& u) override {
@@ -42,6 +43,7 @@ class Utterances : public grpo::robot::Module<std::string, std::string> {
 class Lengths : public grpo::robot::Module<std::string, std::size_t> {
  public:
   Lengths() : Module("lengths") {}
+  ~Lengths() override { stop(); }
 
  protected:
   void process(const Update<std::string>& u) override {
@@ -104,4 +106,31 @@ TEST_CASE("incremental units: words in, one revoked, the committed utterance out
   utterances.stop();
   lengths.stop();
   utterances.stop();  // idempotent
+  // Not running: drain returns at once (nothing would process what is queued).
+  asr.add("late");
+  utterances.drain();
+  CHECK(said.back().unit.payload == "again");
+  // Restarted, it processes what was queued; destroyed while running, the derived destructor stops it.
+  utterances.start();
+  asr.emit(UpdateType::kCommit, asr.create("z"));
+  utterances.drain();
+  CHECK(said.back().unit.payload == "late");
+}
+
+TEST_CASE("incremental units: a module destroyed while running is stopped by its derived destructor, processing its queue") {
+  std::vector<std::string> out;
+  grpo::robot::CallbackSink<std::string> sink([&](const Update<std::string>& u) {
+    if (u.type == UpdateType::kCommit) out.push_back(u.unit.payload);
+  });
+  grpo::robot::Source<std::string> asr("asr");
+  {
+    Utterances u;
+    asr.subscribe(u);
+    u.subscribe(sink);
+    u.start();
+    asr.add("bye");
+    asr.emit(UpdateType::kCommit, asr.create("end"));
+  }  // ~Utterances: stop() processes the queue first
+  REQUIRE(out.size() == 1);
+  CHECK(out[0] == "bye");
 }

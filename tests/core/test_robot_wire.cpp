@@ -8,6 +8,7 @@
 
 #include <doctest/doctest.h>
 
+#include <chrono>
 #include <cmath>
 #include <sstream>
 
@@ -54,6 +55,14 @@ TEST_CASE("retico: Retico's exact frames parse and are written back byte for byt
         R"(emotion_!_{"originatingTime": "2026-12-13T00:14:52.000001", "message": {"id": "t7", "emotion": "Joy/Hope", "p": 1.0, "c": [1, 2]}, "update_type": "UpdateType.ADD"})");
   CHECK(format_retico_frame(parse_retico_frame(text)) == text);
   CHECK(grpo::robot::python_json_dumps(nlohmann::ordered_json{{"a", "line\nbreak \"q\""}}) == R"({"a": "line\nbreak \"q\""})");
+  // Floats as Python's repr writes them: fixed from 1e-4 up to 1e16, exponent form outside.
+  const std::vector<std::pair<double, std::string>> floats = {
+      {1.0, "1.0"}, {0.1, "0.1"}, {-2.5, "-2.5"}, {1e15, "1000000000000000.0"}, {1e16, "1e+16"},
+      {1.5e-5, "1.5e-05"}, {0.0001, "0.0001"}, {123456.789, "123456.789"}, {1e22, "1e+22"}, {-1e-7, "-1e-07"}};
+  for (const auto& [v, text] : floats) {
+    CAPTURE(text);
+    CHECK(grpo::robot::python_json_dumps(nlohmann::ordered_json(v)) == text);
+  }
 
   // Split on the first _!_ only (what Retico's reader does); topics match by prefix, not here.
   CHECK(parse_retico_frame(R"(refer_!_{"message": "a_!_b", "update_type": "UpdateType.REVOKE"})").message == "a_!_b");
@@ -80,6 +89,8 @@ TEST_CASE("retico: malformed frames are refused with the reason, and unsafe fram
   bad.message = "fine";
   bad.topic = "a_!_b";
   CHECK_THROWS_AS(format_retico_frame(bad), std::invalid_argument);
+  bad.topic = "x_!";  // with the separator it would read x_!_!_{...}: split after "x"
+  CHECK_THROWS_AS(format_retico_frame(bad), std::invalid_argument);
   bad.topic = "";
   CHECK_THROWS_AS(format_retico_frame(bad), std::invalid_argument);
   bad.topic = "asr";
@@ -92,7 +103,7 @@ TEST_CASE("retico: malformed frames are refused with the reason, and unsafe fram
 TEST_CASE("spoken feedback: whole-utterance answers are recognised, everything else is a turn") {
   using grpo::robot::spoken_feedback;
   for (const char* yes : {"yes", "Yes!", "yeah", "That was right.", "that's right", "THAT'S RIGHT, robot", "um, yes",
-                          "correct", "Good job!", "you got it"}) {
+                          "correct", "Good job!", "you got it", "Well done!", "well done, robot", "well, yes"}) {
     CAPTURE(yes);
     CHECK(spoken_feedback(yes) == std::optional<bool>(true));
   }
@@ -137,6 +148,14 @@ TEST_CASE("responders: toddler replies are short and fit the utterance; a comman
   CHECK_THROWS_WITH_AS(silent.reply("hi"), "reply command 'sh': printed no reply", std::runtime_error);
   grpo::robot::CommandResponder slow({"sh", "-c", "sleep 5"}, 200);
   CHECK_THROWS_WITH_AS(slow.reply("hi"), "reply command 'sh': no reply within 200 ms", std::runtime_error);
+  // A command that prints its line and then hangs is killed at the deadline; the line still counts.
+  grpo::robot::CommandResponder lingering({"sh", "-c", "echo Hi there; sleep 30"}, 300);
+  const auto t0 = std::chrono::steady_clock::now();
+  CHECK(lingering.reply("hi") == "Hi there");
+  CHECK(std::chrono::steady_clock::now() - t0 < std::chrono::seconds(5));
+  // One that never reads its input is no problem either.
+  grpo::robot::CommandResponder deaf({"sh", "-c", "exec 0<&-; echo Ok"});
+  CHECK(deaf.reply(std::string(100000, 'a')) == "Ok");
   grpo::robot::CommandResponder missing({"/nonexistent/childlm"});
   CHECK_THROWS_WITH_AS(missing.reply("hi"), "reply command '/nonexistent/childlm': exited with status 127", std::runtime_error);
 }

@@ -191,7 +191,8 @@ class EmotionManager {
   /// from one batched draw, so a batch and single calls sample differently). Every turn is checked
   /// before any is decided: one bad turn (empty utterance, an id used before or twice in the batch)
   /// throws OnlineError and decides none. Returns the decisions in the turns' order; each
-  /// latency_ms is the batch's.
+  /// latency_ms is the batch's. A log write that fails part-way throws: the turns logged before it
+  /// are decided and pending (answerable by their ids), the rest are not.
   std::vector<Decision> decide_batch(const std::vector<TurnInput>& turns);
   /// The current policy's probabilities over the classes for a turn, without sampling, logging or
   /// any other effect (for evaluation and display).

@@ -15,6 +15,7 @@
 ///     class Utterances : public grpo::robot::Module<std::string, std::string> {
 ///      public:
 ///       Utterances() : Module("utterances") {}
+///       ~Utterances() override { stop(); }
 ///      protected:
 ///       void process(const grpo::robot::Update<std::string>& u) override {
 ///         if (u.type == grpo::robot::UpdateType::kAdd) words_.push_back(u.unit);
@@ -26,12 +27,15 @@
 ///     utterances.start();
 ///
 /// Subscribers are held by reference: they must outlive the modules that feed them (stop the
-/// pipeline from its source to its sink).
+/// pipeline from its source to its sink). A derived module calls stop() in its destructor.
 
 #include "grpo/robot/retico_wire.hpp"
 
 #include <atomic>
 #include <condition_variable>
+#include <cstdio>
+#include <exception>
+#include <stdexcept>
 #include <cstdint>
 #include <deque>
 #include <functional>
@@ -138,7 +142,17 @@ template <class In, class Out>
 class Module : public Sink<In>, public Source<Out> {
  public:
   explicit Module(std::string name) : Source<Out>(std::move(name)) {}
-  ~Module() override { stop(); }
+  /// A module must be stopped before it is destroyed, from the derived class's destructor at the
+  /// latest (by then ~Module could no longer call the derived process()); one still running here is
+  /// a programming error, reported on stderr before std::terminate.
+  ~Module() override {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (thread_.joinable()) {
+      std::fprintf(stderr, "grpo::robot::Module '%s' destroyed while running: call stop() in the derived destructor\n",
+                   this->name().c_str());
+      std::terminate();
+    }
+  }
   Module(const Module&) = delete;
   Module& operator=(const Module&) = delete;
 
@@ -148,20 +162,29 @@ class Module : public Sink<In>, public Source<Out> {
     stopping_ = false;
     thread_ = std::thread([this] { run(); });
   }
-  /// Processes what is queued, then stops the thread. Idempotent.
+  /// Processes what is queued, then stops the thread. Idempotent; not from the module's own thread
+  /// (std::logic_error).
   void stop() {
+    std::thread t;
     {
       std::lock_guard<std::mutex> lock(mutex_);
       if (!thread_.joinable()) return;
+      if (thread_.get_id() == std::this_thread::get_id())
+        throw std::logic_error("module " + this->name() + ": stop() from its own thread");
       stopping_ = true;
+      t = std::move(thread_);
     }
     cv_.notify_all();
-    thread_.join();
+    t.join();
   }
-  /// Waits until everything received so far is processed.
+  /// Waits until everything received so far is processed; returns at once when the module is not
+  /// running (nothing would process it). Not from the module's own thread (std::logic_error).
   void drain() {
     std::unique_lock<std::mutex> lock(mutex_);
-    idle_cv_.wait(lock, [&] { return queue_.empty() && !busy_; });
+    if (!thread_.joinable()) return;
+    if (thread_.get_id() == std::this_thread::get_id())
+      throw std::logic_error("module " + this->name() + ": drain() from its own thread");
+    idle_cv_.wait(lock, [&] { return (queue_.empty() && !busy_) || !thread_.joinable(); });
   }
   void receive(const Update<In>& update) override {
     {
