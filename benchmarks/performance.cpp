@@ -164,57 +164,36 @@ json bench_decisions(policy::EmotionPolicyImpl& p, policy::EmotionPolicyImpl* re
       }
     }
     auto& row = rows.back();
-    auto linears = decision_linears(p);
-    Interleaved v;
-    v.names = {"cached", "naive", "floor", "reference"};
-    Interleaved extra;  // the opt-in variants, after the four above
-    const auto reduced_projections = reduced != nullptr ? reduced->deberta->encoder->relative_projections()
-                                                        : std::vector<model::RelativeProjections>{};
-    if (reduced != nullptr) {
-      extra.names.push_back("bfloat16");
-      extra.runs.push_back([&] {  // grpo's decision with the opt-in bfloat16 frozen weights
-        auto ids = random_ids(1, L, c.vocab_size, gen);
+    // grpo's decision of B turns of L tokens through `q` (EmotionManager::decide, or decide_batch
+    // for B > 1), in ms per turn.
+    const auto decision_run = [&](policy::EmotionPolicyImpl& q, const std::vector<model::RelativeProjections>& proj,
+                                  std::int64_t B) {
+      return [&, B] {
+        auto ids = random_ids(B, L, c.vocab_size, gen);
+        const auto mb = at::ones({B, L}, at::kLong);
         const auto t0 = Clock::now();
-        auto hidden = reduced->hidden_below(ids, mask, first, reduced_projections);
-        auto logits = reduced->logits_from(hidden, mask, first, reduced_projections);
+        auto hidden = q.hidden_below(ids, mb, first, proj);
+        auto logits = q.logits_from(hidden, mb, first, proj);
         auto s = rl::sample_groups(logits, sopt, sample_gen);
         (void)s.displayed_class[0].item<std::int64_t>();
-        return ms_since(t0);
-      });
-      extra.names.push_back("bfloat16_floor");
-      extra.runs.push_back([&, reduced_linears = decision_linears(*reduced)]() mutable {
+        return ms_since(t0) / static_cast<double>(B);
+      };
+    };
+    // The floor: the same linear products alone, same kernels and threads.
+    const auto floor_run = [&](std::vector<nn::LoraLinear> linears) {
+      return [&, linears]() mutable {
         std::vector<at::Tensor> inputs;
-        for (auto& lin : reduced_linears) inputs.push_back(at::randn({1, L, lin->in_features()}, gen));
+        for (auto& lin : linears) inputs.push_back(at::randn({1, L, lin->in_features()}, gen));
         const auto t0 = Clock::now();
         at::Tensor y;
-        for (std::size_t i = 0; i < reduced_linears.size(); ++i) y = reduced_linears[i]->base_forward(inputs[i]);
+        for (std::size_t i = 0; i < linears.size(); ++i) y = linears[i]->base_forward(inputs[i]);
         (void)y[0][0][0].item<float>();
         return ms_since(t0);
-      });
-    }
-    const auto nb = o.decision_batch;
-    if (nb > 1) {
-      extra.names.push_back("batched");
-      extra.runs.push_back([&, nb] {  // decide_batch: nb pending turns in one pass; the time per decision
-        auto ids = random_ids(nb, L, c.vocab_size, gen);
-        const auto mb = at::ones({nb, L}, at::kLong);
-        const auto t0 = Clock::now();
-        auto hidden = p.hidden_below(ids, mb, first, projections);
-        auto logits = p.logits_from(hidden, mb, first, projections);
-        auto s = rl::sample_groups(logits, sopt, sample_gen);
-        (void)s.displayed_class[0].item<std::int64_t>();
-        return ms_since(t0) / static_cast<double>(nb);
-      });
-    }
-    v.runs.push_back([&] {  // what EmotionManager::decide does
-      auto ids = random_ids(1, L, c.vocab_size, gen);
-      const auto t0 = Clock::now();
-      auto hidden = p.hidden_below(ids, mask, first, projections);
-      auto logits = p.logits_from(hidden, mask, first, projections);
-      auto s = rl::sample_groups(logits, sopt, sample_gen);
-      (void)s.displayed_class[0].item<std::int64_t>();
-      return ms_since(t0);
-    });
+      };
+    };
+    Interleaved v;
+    v.names = {"cached", "naive", "floor", "reference"};
+    v.runs.push_back(decision_run(p, projections, 1));  // what EmotionManager::decide does
     v.runs.push_back([&] {  // the straightforward way: every projection, all rows, a reference pass
       auto ids = random_ids(1, L, c.vocab_size, gen);
       const auto t0 = Clock::now();
@@ -231,15 +210,7 @@ json bench_decisions(policy::EmotionPolicyImpl& p, policy::EmotionPolicyImpl* re
       (void)ref[0][0].item<float>();
       return ms_since(t0);
     });
-    v.runs.push_back([&] {  // the floor: the same linear products alone, same kernels and threads
-      std::vector<at::Tensor> inputs;
-      for (auto& lin : linears) inputs.push_back(at::randn({1, L, lin->in_features()}, gen));
-      const auto t0 = Clock::now();
-      at::Tensor y;
-      for (std::size_t i = 0; i < linears.size(); ++i) y = linears[i]->base_forward(inputs[i]);
-      (void)y[0][0][0].item<float>();
-      return ms_since(t0);
-    });
+    v.runs.push_back(floor_run(decision_linears(p)));
     v.runs.push_back([&] {  // off the critical path: the reference's log-probabilities of a buffered turn
       auto ids = random_ids(1, L, c.vocab_size, gen);
       auto hidden = p.hidden_below(ids, mask, first, projections);
@@ -249,8 +220,20 @@ json bench_decisions(policy::EmotionPolicyImpl& p, policy::EmotionPolicyImpl* re
       (void)ref[0][0].item<float>();
       return ms_since(t0);
     });
-    v.names.insert(v.names.end(), extra.names.begin(), extra.names.end());
-    v.runs.insert(v.runs.end(), extra.runs.begin(), extra.runs.end());
+    // The opt-in variants.
+    const auto reduced_projections = reduced != nullptr ? reduced->deberta->encoder->relative_projections()
+                                                        : std::vector<model::RelativeProjections>{};
+    if (reduced != nullptr) {
+      v.names.push_back("bfloat16");  // grpo's decision with the bfloat16 frozen weights
+      v.runs.push_back(decision_run(*reduced, reduced_projections, 1));
+      v.names.push_back("bfloat16_floor");
+      v.runs.push_back(floor_run(decision_linears(*reduced)));
+    }
+    const auto nb = o.decision_batch;
+    if (nb > 1) {
+      v.names.push_back("batched");  // decide_batch: nb pending turns in one pass; the time per turn
+      v.runs.push_back(decision_run(p, projections, nb));
+    }
     auto s = interleave(v, o.runs, o.warmup);
     row["gflop"] = decision_gflop(p, L);
     for (auto& [name, js] : s) row[name] = js;

@@ -50,6 +50,21 @@ std::string trim(const std::string& s) {
   return s.substr(b, s.find_last_not_of(" \t\r\n\f\v") - b + 1);
 }
 
+// A turn as the policy reads it: utterance and reply trimmed, an empty reply none. Throws
+// OnlineError(empty_utterance).
+struct TurnText {
+  std::string human, text;
+  std::optional<std::string> robot;
+};
+TurnText turn_text(const std::string& human, const std::optional<std::string>& robot) {
+  TurnText t;
+  t.human = trim(human);
+  if (t.human.empty()) throw OnlineError("empty_utterance", "the human utterance is empty");
+  if (robot && !trim(*robot).empty()) t.robot = trim(*robot);
+  t.text = t.robot ? "HUMAN: " + t.human + " ROBOT: " + *t.robot : "HUMAN: " + t.human + " ROBOT:";
+  return t;
+}
+
 rl::DisplayRule parse_display(const std::string& s) {
   if (s == "uniform") return rl::DisplayRule::kUniform;
   if (s == "most-probable") return rl::DisplayRule::kMostProbable;
@@ -382,11 +397,12 @@ void EmotionManager::Impl::open_state() {
   // oneDNN's layout for every frozen product: the deciding copy's whole encoder (decisions), the
   // trainer's adapted layers (updates run only those). No-ops with BLAS kernels or on a GPU.
   {
+    const auto precision = parse_precision(options.precision);
     std::map<std::string, nn::LoraLinear> trainer_layers;
     for (auto& [name, lin] : trainer->lora_layers()) trainer_layers.emplace(name, lin);
     for (auto& [name, lin] : serving.lora_layers()) {  // one layer at a time: memory never holds both copies
       const auto layer = policy::encoder_layer_of(name);
-      if (layer < 0 || !lin->pack(parse_precision(options.precision))) continue;
+      if (layer < 0 || !lin->pack(precision)) continue;
       auto& twin = trainer_layers.at(name);
       if (layer >= first) twin->share_pack(*lin);  // the same frozen weight: one packed copy for both
       // Decisions and updates multiply only through the packs (updates run the adapted layers,
@@ -528,20 +544,11 @@ std::vector<Decision> EmotionManager::Impl::decide(const std::vector<TurnInput>&
   const auto t0 = Clock::now();
   if (inputs.empty()) return {};
   // Every turn is checked before any is decided: a batch is decided whole or not at all.
-  struct Prepared {
-    std::string id, human, text;
-    std::optional<std::string> robot;
+  struct Prepared : TurnText {
+    std::string id;
   };
   std::vector<Prepared> turns;
-  for (const auto& in : inputs) {
-    Prepared p;
-    p.human = trim(in.human);
-    if (in.robot && !trim(*in.robot).empty()) p.robot = trim(*in.robot);
-    if (p.human.empty()) throw OnlineError("empty_utterance", "the human utterance is empty");
-    p.id = in.id;
-    p.text = p.robot ? "HUMAN: " + p.human + " ROBOT: " + *p.robot : "HUMAN: " + p.human + " ROBOT:";
-    turns.push_back(std::move(p));
-  }
+  for (const auto& in : inputs) turns.push_back({turn_text(in.human, in.robot), in.id});
   {
     std::unique_lock<std::mutex> lock(m);
     if (finished) throw OnlineError("bad_request", "the session is finished");
@@ -582,7 +589,8 @@ std::vector<Decision> EmotionManager::Impl::decide(const std::vector<TurnInput>&
     turn.id = turns[b].id;
     turn.session = session;
     turn.key = turn_key(session, turn.id);
-    turn.hidden = frozen.hidden[row].slice(0, 0, frozen.lengths[b]).clone();  // its own rows, not a view of the batch
+    // Its own rows; copied out of a batch so that a kept turn does not hold the whole batch alive.
+    turn.hidden = turns.size() == 1 ? frozen.hidden[0] : frozen.hidden[row].slice(0, 0, frozen.lengths[b]).clone();
     turn.logp_old = log_probs[row].clone();
     for (std::int64_t g = 0; g < candidates.size(1); ++g) turn.candidates.push_back(candidates[row][g].item<std::int64_t>());
     turn.shown = static_cast<int>(displayed[row].item<std::int64_t>());
@@ -989,11 +997,7 @@ FeedbackResult EmotionManager::feedback(const std::string& id, bool approved) { 
 
 std::vector<double> EmotionManager::probabilities(const std::string& human, const std::optional<std::string>& robot) {
   auto& impl = *impl_;
-  const auto h = trim(human);
-  if (h.empty()) throw OnlineError("empty_utterance", "the human utterance is empty");
-  const auto r = robot ? trim(*robot) : std::string();
-  const std::string text = !r.empty() ? "HUMAN: " + h + " ROBOT: " + r : "HUMAN: " + h + " ROBOT:";  // as decide() builds it
-  auto hidden = impl.frozen_hidden(text).unsqueeze(0);
+  auto hidden = impl.frozen_hidden(turn_text(human, robot).text).unsqueeze(0);
   auto mask = at::ones({1, hidden.size(1)}, at::TensorOptions().dtype(at::kLong).device(hidden.device()));
   at::NoGradGuard no_grad;
   std::lock_guard<std::mutex> lock(impl.serving_mutex);

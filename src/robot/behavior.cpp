@@ -77,6 +77,19 @@ void clamp_value(double& v, double lo, double hi, const std::string& what, const
     notes.push_back(what + ": " + number_text(before) + unit + " -> " + number_text(v));
 }
 
+// A turn or drive: the signed amount within ±max_amount, the speed positive (the amount carries
+// the direction) within [speed_min, speed_max].
+void clamp_move(Action& a, double max_amount, double speed_min, double speed_max, const std::string& what,
+                const std::string& unit, const char* amount_name, std::vector<std::string>& notes) {
+  clamp_value(a.amount, -max_amount, max_amount, what, unit.c_str(), notes);
+  if (a.rate < 0) {
+    notes.push_back(what + ": speed " + number_text(a.rate) + " -> " + number_text(-a.rate) + " (the sign is the " + amount_name +
+                    "'s)");
+    a.rate = -a.rate;
+  }
+  clamp_value(a.rate, speed_min, speed_max, what + " speed", (unit + "/s").c_str(), notes);
+}
+
 }  // namespace
 
 const char* action_name(ActionKind kind) {
@@ -233,22 +246,12 @@ std::vector<std::string> clamp_behavior(Behavior& b, const CozmoLimits& lim) {
         }
         break;
       case ActionKind::kTurn:
-        clamp_value(a.amount, -lim.turn_degrees_max, lim.turn_degrees_max, what, " degrees", notes);
-        if (a.rate < 0) {
-          notes.push_back(what + ": speed " + number_text(a.rate) + " -> " + number_text(-a.rate) + " (the sign is the angle's)");
-          a.rate = -a.rate;
-        }
-        clamp_value(a.rate, lim.turn_speed_min, lim.turn_speed_max, what + " speed", " degrees/s", notes);
+        clamp_move(a, lim.turn_degrees_max, lim.turn_speed_min, lim.turn_speed_max, what, " degrees", "angle", notes);
         heading += a.amount;
         last_turn_speed = a.rate;
         break;
       case ActionKind::kDrive:
-        clamp_value(a.amount, -lim.drive_mm_max, lim.drive_mm_max, what, " mm", notes);
-        if (a.rate < 0) {
-          notes.push_back(what + ": speed " + number_text(a.rate) + " -> " + number_text(-a.rate) + " (the sign is the distance's)");
-          a.rate = -a.rate;
-        }
-        clamp_value(a.rate, lim.drive_speed_min, lim.drive_speed_max, what + " speed", " mm/s", notes);
+        clamp_move(a, lim.drive_mm_max, lim.drive_speed_min, lim.drive_speed_max, what, " mm", "distance", notes);
         break;
       case ActionKind::kHead:
         clamp_value(a.amount, lim.head_min, lim.head_max, what, " degrees", notes);
