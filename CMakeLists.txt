@@ -69,12 +69,15 @@ add_library(grpo_core STATIC
   src/study/wilcoxon.cpp
   src/study/study_report.cpp
   src/online/tutor.cpp
+  src/online/update_thread.cpp
   src/robot/behavior.cpp
   src/robot/behavior_library.cpp
   src/robot/executor.cpp
   src/robot/retico_wire.cpp
   src/robot/spoken_feedback.cpp
   src/robot/responder.cpp
+  src/robot/command.cpp
+  src/robot/cozmo_commands.cpp
 )
 # The tokenizer sources (everything under src/text except the sentencepiece module).
 file(GLOB GRPO_TEXT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/text/*.cpp)

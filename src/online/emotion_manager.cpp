@@ -2,6 +2,7 @@
 
 #include "grpo/online/checkpoint_store.hpp"
 #include "grpo/online/interaction_log.hpp"
+#include "grpo/online/update_thread.hpp"
 #include "grpo/policy/adapters.hpp"
 #include "grpo/policy/policy_io.hpp"
 #include "grpo/rl/loss.hpp"
@@ -221,6 +222,7 @@ struct EmotionManager::Impl {
   void maybe_start_locked(std::unique_lock<std::mutex>& lock);
   void start_updates(std::unique_lock<std::mutex>& lock);  // m held
   void worker_loop();
+  void run_job();  // the queued job: update, callback, the next job if one is due
   UpdateReport run_update(std::vector<Turn> batch);        // never throws
   void train_step(const std::vector<Turn>& batch, UpdateReport& rep);  // train_mutex held
   void write_checkpoint_locked();  // train_mutex held
@@ -724,6 +726,10 @@ void EmotionManager::Impl::maybe_start_locked(std::unique_lock<std::mutex>& /*lo
   job.assign(std::make_move_iterator(buffer.begin()), std::make_move_iterator(buffer.begin() + options.batch_turns));
   buffer.erase(buffer.begin(), buffer.begin() + options.batch_turns);
   running = true;
+  if (options.update_thread) {  // a thread shared with other managers (grpo serve): wait_idle() waits for the job
+    options.update_thread->post([this] { run_job(); });
+    return;
+  }
   if (!worker.joinable()) worker = std::thread([this] { worker_loop(); });
   work_cv.notify_all();
 }
@@ -733,34 +739,41 @@ void EmotionManager::Impl::worker_loop() {
   for (;;) {
     work_cv.wait(lock, [&] { return stopping || !job.empty(); });
     if (job.empty()) return;  // stopping
-    auto batch = std::move(job);
-    job.clear();
     lock.unlock();
-    UpdateReport rep;
-    try {
-      rep = run_update(std::move(batch));
-    } catch (const std::exception& e) {
-      rep.discarded = true;
-      rep.error = std::string("update failed: ") + e.what();
-    }
-    // An update frees tensors of sizes that change with every batch; glibc keeps the freed pages
-    // inside its heaps, fragmented, so the resident size ratchets up over a session. Handing the
-    // free pages back once per update (off the decision's path) keeps it flat.
-    ::malloc_trim(0);
+    run_job();
     lock.lock();
-    auto cb = callback;
-    lock.unlock();
-    if (cb) {
-      try {
-        cb(rep);
-      } catch (...) {  // a caller's callback must not stop the update thread
-      }
-    }
-    lock.lock();
-    running = false;
-    maybe_start_locked(lock);  // a full batch may have accumulated meanwhile
-    idle_cv.notify_all();
   }
+}
+
+void EmotionManager::Impl::run_job() {
+  std::unique_lock<std::mutex> lock(m);
+  auto batch = std::move(job);
+  job.clear();
+  lock.unlock();
+  UpdateReport rep;
+  try {
+    rep = run_update(std::move(batch));
+  } catch (const std::exception& e) {
+    rep.discarded = true;
+    rep.error = std::string("update failed: ") + e.what();
+  }
+  // An update frees tensors of sizes that change with every batch; glibc keeps the freed pages
+  // inside its heaps, fragmented, so the resident size ratchets up over a session. Handing the
+  // free pages back once per update (off the decision's path) keeps it flat.
+  ::malloc_trim(0);
+  lock.lock();
+  auto cb = callback;
+  lock.unlock();
+  if (cb) {
+    try {
+      cb(rep);
+    } catch (...) {  // a caller's callback must not stop the update thread
+    }
+  }
+  lock.lock();
+  running = false;
+  maybe_start_locked(lock);  // a full batch may have accumulated meanwhile
+  idle_cv.notify_all();
 }
 
 namespace {

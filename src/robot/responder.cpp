@@ -1,17 +1,9 @@
 #include "grpo/robot/responder.hpp"
 
-#include <fcntl.h>
-#include <poll.h>
-#include <pthread.h>
-#include <signal.h>
-#include <sys/wait.h>
-#include <unistd.h>
+#include "grpo/robot/command.hpp"
 
 #include <array>
 #include <cctype>
-#include <cerrno>
-#include <chrono>
-#include <cstring>
 #include <set>
 #include <sstream>
 #include <stdexcept>
@@ -98,107 +90,11 @@ CommandResponder::CommandResponder(std::vector<std::string> argv, int timeout_ms
 }
 
 std::string CommandResponder::reply(const std::string& human) {
-  const std::string name = "reply command '" + argv_.front() + "'";
-  int in_pipe[2], out_pipe[2];
-  // Close-on-exec: a command started at the same time by another thread must not inherit these.
-  if (::pipe2(in_pipe, O_CLOEXEC) != 0) throw std::runtime_error(name + ": cannot make a pipe: " + std::strerror(errno));
-  if (::pipe2(out_pipe, O_CLOEXEC) != 0) {
-    const int e = errno;
-    ::close(in_pipe[0]);
-    ::close(in_pipe[1]);
-    throw std::runtime_error(name + ": cannot make a pipe: " + std::strerror(e));
-  }
-  std::vector<char*> args;
-  for (auto& a : argv_) args.push_back(a.data());
-  args.push_back(nullptr);
-  const pid_t pid = ::fork();
-  if (pid < 0) {
-    const int e = errno;
-    for (int fd : {in_pipe[0], in_pipe[1], out_pipe[0], out_pipe[1]}) ::close(fd);
-    throw std::runtime_error(name + ": cannot start: " + std::strerror(e));
-  }
-  if (pid == 0) {
-    ::setpgid(0, 0);  // its own process group: a timeout kills what it started too
-    ::dup2(in_pipe[0], 0);
-    ::dup2(out_pipe[1], 1);
-    ::execvp(args[0], args.data());
-    ::_exit(127);
-  }
-  ::close(in_pipe[0]);
-  ::close(out_pipe[1]);
-
-  // The utterance, one line of at most 4 KB (what fits a pipe at once: the write never blocks). A
-  // command that exits without reading must not kill us with SIGPIPE: it is blocked on this thread
-  // for the write and a pending one consumed, so other threads and the process's setting are untouched.
-  std::string line = human.substr(0, 4095);
-  for (auto& c : line)
-    if (c == '\n' || c == '\r') c = ' ';
-  line += '\n';
-  sigset_t pipe_set, old_set;
-  sigemptyset(&pipe_set);
-  sigaddset(&pipe_set, SIGPIPE);
-  ::pthread_sigmask(SIG_BLOCK, &pipe_set, &old_set);
-  ::fcntl(in_pipe[1], F_SETFL, O_NONBLOCK);
-  (void)!::write(in_pipe[1], line.data(), line.size());
-  ::close(in_pipe[1]);
-  const timespec zero{0, 0};
-  while (::sigtimedwait(&pipe_set, nullptr, &zero) == SIGPIPE) {
-  }
-  ::pthread_sigmask(SIG_SETMASK, &old_set, nullptr);
-
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms_);
-  const auto ms_left = [&] {
-    return std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now()).count();
-  };
-  std::string out;
-  bool timed_out = false;
-  for (;;) {
-    const auto left = ms_left();
-    if (left <= 0) {
-      timed_out = true;
-      break;
-    }
-    pollfd p{out_pipe[0], POLLIN, 0};
-    const int r = ::poll(&p, 1, static_cast<int>(left));
-    if (r < 0 && errno == EINTR) continue;
-    if (r <= 0) {
-      timed_out = r == 0;
-      break;
-    }
-    char buf[4096];
-    const auto n = ::read(out_pipe[0], buf, sizeof buf);
-    if (n <= 0) break;
-    out.append(buf, static_cast<std::size_t>(n));
-    if (out.find('\n') != std::string::npos || out.size() > 65536) break;
-  }
-  ::close(out_pipe[0]);
-  // Reaped within the deadline too: a command that printed its line and hangs is killed.
-  int status = 0;
-  bool exited = false;
-  while (!timed_out) {
-    const pid_t w = ::waitpid(pid, &status, WNOHANG);
-    if (w == pid || (w < 0 && errno != EINTR)) {
-      exited = w == pid;
-      break;
-    }
-    if (ms_left() <= 0) break;
-    ::usleep(2000);
-  }
-  if (!exited) {
-    ::kill(-pid, SIGKILL);
-    ::kill(pid, SIGKILL);
-    while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
-    }
-  }
-  const bool newline = out.find('\n') != std::string::npos;
-  if (timed_out || (!exited && !newline))
-    throw std::runtime_error(name + ": no reply within " + std::to_string(timeout_ms_) + " ms");
-  if (!newline && (!WIFEXITED(status) || WEXITSTATUS(status) != 0))
-    throw std::runtime_error(name + ": " +
-                             (WIFEXITED(status) ? "exited with status " + std::to_string(WEXITSTATUS(status))
-                                                : "killed by signal " + std::to_string(WTERMSIG(status))));
-  const auto reply = first_words(out.substr(0, out.find('\n')), max_words_);
-  if (reply.empty()) throw std::runtime_error(name + ": printed no reply");
+  CommandOptions o;
+  o.timeout_ms = timeout_ms_;
+  o.what = "reply command";
+  const auto reply = first_words(run_command(argv_, human, o), max_words_);
+  if (reply.empty()) throw std::runtime_error("reply command '" + argv_.front() + "': printed no reply");
   return reply;
 }
 

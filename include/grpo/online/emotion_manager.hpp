@@ -38,6 +38,8 @@
 
 namespace grpo::online {
 
+class UpdateThread;
+
 /// Settings of an online run. The defaults are the paper's Experiment 2 (G = 4, one candidate shown
 /// uniformly at random, KL coefficient 0.04, LoRA on the top two layers) with an update batch of 8
 /// turns and a learning rate chosen for the built-in model (docs/online.md).
@@ -79,6 +81,9 @@ struct OnlineOptions {
   /// bfloat16 (opt-in: about twice as fast a decision at base size, probabilities move by about 1e-2;
   /// CPU with oneDNN kernels only; docs/performance.md).
   std::string precision = "float32";
+  /// Run this manager's updates on a thread shared with other managers (grpo/online/update_thread.hpp;
+  /// grpo serve: one learner for every user) instead of a thread of its own; null = its own.
+  std::shared_ptr<UpdateThread> update_thread;
 };
 
 /// What decide() returns.
