@@ -1,0 +1,285 @@
+#pragma once
+// grpo-robot's ZeroMQ links: Retico ASR words and feedback in (SUB), behaviours out to a pycozmo
+// bridge (PUB), a reply peer (REQ) and a GRED peer (PUB request, SUB answer). docs/robot.md.
+
+#include "stages.hpp"
+
+#include <grpo/robot/cozmo_commands.hpp>
+#include <grpo/robot/retico_wire.hpp>
+
+#include <zmq.hpp>
+
+#include <atomic>
+#include <chrono>
+#include <functional>
+#include <thread>
+
+namespace grpo::robot_app {
+
+// A frame's payload as text: Retico's text IUs are strings; anything else is kept as JSON text.
+inline std::string payload_text(const nlohmann::ordered_json& m) { return m.is_string() ? m.get<std::string>() : m.dump(); }
+
+// A `feedback` message: "yes" / "no" / "that was right" (as spoken), true / false, or an object
+// (or a JSON string of one) {"id": "s1-t3", "approved": true} / {"answer": "no"}. Throws
+// std::invalid_argument for anything else.
+inline TurnEvent parse_feedback_message(const nlohmann::ordered_json& m) {
+  TurnEvent ev;
+  ev.kind = TurnEvent::Kind::kFeedback;
+  ev.feedback_via = "zmq";
+  nlohmann::ordered_json v = m;
+  if (m.is_string()) {
+    const auto s = m.get<std::string>();
+    if (s.find_first_not_of(" \t") != std::string::npos && s[s.find_first_not_of(" \t")] == '{')
+      v = nlohmann::ordered_json::parse(s, nullptr, /*allow_exceptions=*/false);
+  }
+  if (v.is_boolean()) {
+    ev.approved = v.get<bool>();
+  } else if (v.is_string()) {
+    ev.feedback_text = v.get<std::string>();
+    std::string via;
+    const auto a = answer_of(ev.feedback_text, /*typed=*/true, via);
+    if (!a) throw std::invalid_argument("feedback \"" + ev.feedback_text + "\" is not a yes or a no");
+    ev.approved = *a;
+  } else if (v.is_object()) {
+    if (v.contains("id") && v["id"].is_string()) ev.id = v["id"].get<std::string>();
+    if (v.contains("approved") && v["approved"].is_boolean()) {
+      ev.approved = v["approved"].get<bool>();
+    } else if (v.contains("answer") && v["answer"].is_string()) {
+      ev.feedback_text = v["answer"].get<std::string>();
+      std::string via;
+      const auto a = answer_of(ev.feedback_text, true, via);
+      if (!a) throw std::invalid_argument("feedback \"" + ev.feedback_text + "\" is not a yes or a no");
+      ev.approved = *a;
+    } else {
+      throw std::invalid_argument("feedback object needs \"approved\" (true/false) or \"answer\" (yes/no)");
+    }
+  } else {
+    throw std::invalid_argument("feedback message must be yes/no text, a boolean or an object, got " + m.dump());
+  }
+  if (ev.feedback_text.empty()) ev.feedback_text = ev.approved ? "yes" : "no";
+  return ev;
+}
+
+// Reads Retico frames from a SUB socket on its own thread: words of `asr_topic` become units of
+// `words` (ADD adds, REVOKE revokes the last uncommitted word with that text, COMMIT commits the
+// first one; only the payload ties them, as on Retico's wire), `feedback_topic` frames go to
+// `on_feedback`. Bad frames are reported and skipped.
+class ReticoInput {
+ public:
+  ReticoInput(zmq::context_t& ctx, const std::string& endpoint, std::string asr_topic, std::string feedback_topic,
+              robot::Source<std::string>& words, std::function<void(TurnEvent)> on_feedback, Console& console)
+      : socket_(ctx, zmq::socket_type::sub), asr_(std::move(asr_topic)), feedback_(std::move(feedback_topic)),
+        words_(words), on_feedback_(std::move(on_feedback)), console_(console) {
+    socket_.connect(endpoint);  // Retico's writer binds its PUB: its readers connect
+    socket_.set(zmq::sockopt::subscribe, asr_ + "_!_");
+    if (!feedback_.empty()) socket_.set(zmq::sockopt::subscribe, feedback_ + "_!_");
+  }
+  ~ReticoInput() { stop(); }
+
+  void start() { thread_ = std::thread([this] { run(); }); }
+  void stop() {
+    stopping_ = true;
+    if (thread_.joinable()) thread_.join();
+  }
+  std::size_t frames() const { return frames_; }
+
+ private:
+  void run() {
+    while (!stopping_) {
+      zmq::pollitem_t item{socket_.handle(), 0, ZMQ_POLLIN, 0};
+      zmq::poll(&item, 1, std::chrono::milliseconds(50));
+      if ((item.revents & ZMQ_POLLIN) == 0) continue;
+      zmq::message_t msg;
+      if (!socket_.recv(msg, zmq::recv_flags::dontwait)) continue;
+      ++frames_;
+      try {
+        handle(robot::parse_retico_frame(msg.to_string_view()));
+      } catch (const std::exception& e) {
+        console_.error("retico frame skipped: " + std::string(e.what()));
+      }
+    }
+  }
+
+  void handle(const robot::ReticoMessage& m) {
+    if (m.topic == feedback_) {
+      if (m.update_type == robot::UpdateType::kAdd) on_feedback_(parse_feedback_message(m.message));
+      return;
+    }
+    if (m.topic != asr_) return;  // a longer topic with the same prefix
+    const auto text = payload_text(m.message);
+    switch (m.update_type) {
+      case robot::UpdateType::kAdd:
+        open_.push_back(words_.add(text));
+        break;
+      case robot::UpdateType::kUpdate:
+        break;  // Retico's reader ignores UPDATE too
+      case robot::UpdateType::kRevoke:
+        for (auto it = open_.rbegin(); it != open_.rend(); ++it)
+          if (it->payload == text) {
+            words_.emit(robot::UpdateType::kRevoke, *it);
+            open_.erase(std::next(it).base());
+            return;
+          }
+        console_.error("retico: revoke of \"" + text + "\", which is not an open word: ignored");
+        break;
+      case robot::UpdateType::kCommit:
+        for (auto it = open_.begin(); it != open_.end(); ++it)
+          if (it->payload == text) {
+            words_.emit(robot::UpdateType::kCommit, *it);
+            open_.erase(it);
+            return;
+          }
+        console_.error("retico: commit of \"" + text + "\", which is not an open word: ignored");
+        break;
+    }
+  }
+
+  zmq::socket_t socket_;
+  std::string asr_, feedback_;
+  robot::Source<std::string>& words_;
+  std::function<void(TurnEvent)> on_feedback_;
+  Console& console_;
+  std::vector<robot::IncrementalUnit<std::string>> open_;
+  std::atomic<bool> stopping_{false};
+  std::atomic<std::size_t> frames_{0};
+  std::thread thread_;
+};
+
+// Publishes each action of a behaviour as a pycozmo command: two-part messages [topic, JSON], in
+// order; the bridge on the robot's host runs them one after another (docs/robot.md).
+class ZmqExecutor : public robot::Executor {
+ public:
+  ZmqExecutor(zmq::context_t& ctx, const std::string& endpoint, std::string topic, robot::PycozmoOptions options,
+              robot::SpeechFunction speech, int wait_after_bind_ms)
+      : socket_(ctx, zmq::socket_type::pub), topic_(std::move(topic)), options_(options), speech_(std::move(speech)) {
+    socket_.bind(endpoint);
+    // The slow joiner: a bridge's subscription takes a moment to arrive after the bind.
+    std::this_thread::sleep_for(std::chrono::milliseconds(wait_after_bind_ms));
+  }
+  std::vector<robot::TimedAction> execute(const robot::Behavior& behavior) override {
+    const auto commands = robot::pycozmo_commands(behavior, options_, speech_);
+    auto timed = robot::timeline(behavior);
+    ++behaviors_;
+    for (std::size_t i = 0; i < commands.size(); ++i) {
+      auto c = commands[i];
+      c["behavior"] = behaviors_;
+      c["seq"] = i;
+      c["count"] = commands.size();
+      const auto text = c.dump();
+      socket_.send(zmq::buffer(topic_), zmq::send_flags::sndmore);
+      socket_.send(zmq::buffer(text), zmq::send_flags::none);
+      timed[i].start = c["start"].get<double>();
+      timed[i].duration = c["duration"].get<double>();
+    }
+    return timed;
+  }
+
+ private:
+  zmq::socket_t socket_;
+  std::string topic_;
+  robot::PycozmoOptions options_;
+  robot::SpeechFunction speech_;
+  std::int64_t behaviors_ = 0;
+};
+
+// A reply peer (where ChildLM runs): a REQ socket, the utterance out, the reply back. A peer that
+// does not answer within the timeout is an error; the socket is then made anew (a REQ socket that
+// lost its answer cannot send again).
+class ZmqResponder : public robot::Responder {
+ public:
+  ZmqResponder(zmq::context_t& ctx, std::string endpoint, int timeout_ms, std::size_t max_words = 10)
+      : ctx_(ctx), endpoint_(std::move(endpoint)), timeout_ms_(timeout_ms), max_words_(max_words) {
+    connect();
+  }
+  std::string reply(const std::string& human) override {
+    socket_->send(zmq::buffer(human), zmq::send_flags::none);
+    zmq::pollitem_t item{socket_->handle(), 0, ZMQ_POLLIN, 0};
+    zmq::poll(&item, 1, std::chrono::milliseconds(timeout_ms_));
+    zmq::message_t msg;
+    if ((item.revents & ZMQ_POLLIN) == 0 || !socket_->recv(msg, zmq::recv_flags::dontwait)) {
+      connect();
+      throw std::runtime_error("reply peer " + endpoint_ + ": no reply within " + std::to_string(timeout_ms_) + " ms");
+    }
+    const auto r = robot::first_words(msg.to_string(), max_words_);
+    if (r.empty()) throw std::runtime_error("reply peer " + endpoint_ + ": sent an empty reply");
+    return r;
+  }
+
+ private:
+  void connect() {
+    socket_ = std::make_unique<zmq::socket_t>(ctx_, zmq::socket_type::req);
+    socket_->set(zmq::sockopt::linger, 0);
+    socket_->connect(endpoint_);
+  }
+  zmq::context_t& ctx_;
+  std::string endpoint_;
+  int timeout_ms_;
+  std::size_t max_words_;
+  std::unique_ptr<zmq::socket_t> socket_;
+};
+
+// A GRED model as a Retico peer: each decided turn is published as an `emotion` frame (Retico's
+// wire format; the message a JSON string {"turn", "emotion", "prompt"}), and the behaviour text is
+// the next `gred` frame (its message the behaviour, or a JSON string with "behavior"). No answer in
+// time: a synthesized behaviour, with a note.
+class GredTopicBehaviors : public BehaviorMaker {
+ public:
+  GredTopicBehaviors(zmq::context_t& ctx, const std::string& request_bind, const std::string& answer_connect,
+                     std::string answer_topic, int timeout_ms, robot::CozmoLimits limits,
+                     std::unique_ptr<BehaviorMaker> when_silent)
+      : pub_(ctx, zmq::socket_type::pub), sub_(ctx, zmq::socket_type::sub), topic_(std::move(answer_topic)),
+        timeout_ms_(timeout_ms), limits_(limits), when_silent_(std::move(when_silent)) {
+    pub_.bind(request_bind);
+    sub_.connect(answer_connect);
+    sub_.set(zmq::sockopt::subscribe, topic_ + "_!_");
+  }
+  void make(TurnEvent& ev) override {
+    zmq::message_t stale;
+    while (sub_.recv(stale, zmq::recv_flags::dontwait)) {  // answers to turns already done
+    }
+    robot::ReticoMessage req;
+    req.topic = "emotion";
+    req.originating_time = robot::retico_time_now();
+    req.message = nlohmann::ordered_json({{"turn", ev.id}, {"emotion", ev.decision->emotion},
+                                          {"prompt", gred_prompt(ev.decision->emotion)}}).dump();
+    req.update_type = robot::UpdateType::kAdd;
+    const auto frame = robot::format_retico_frame(req);
+    pub_.send(zmq::buffer(frame), zmq::send_flags::none);
+    const auto deadline = Clock::now() + std::chrono::milliseconds(timeout_ms_);
+    for (;;) {
+      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now());
+      if (left.count() <= 0) break;
+      zmq::pollitem_t item{sub_.handle(), 0, ZMQ_POLLIN, 0};
+      zmq::poll(&item, 1, left);
+      zmq::message_t msg;
+      if ((item.revents & ZMQ_POLLIN) == 0 || !sub_.recv(msg, zmq::recv_flags::dontwait)) continue;
+      robot::ReticoMessage m;
+      try {
+        m = robot::parse_retico_frame(msg.to_string_view());
+      } catch (const std::exception& e) {
+        ev.behavior_notes.push_back(std::string("GRED frame skipped: ") + e.what());
+        continue;
+      }
+      if (m.topic != topic_ || m.update_type != robot::UpdateType::kAdd) continue;
+      std::string text = payload_text(m.message);
+      const auto inner = nlohmann::json::parse(text, nullptr, false);
+      if (inner.is_object() && inner.contains("behavior") && inner["behavior"].is_string()) {
+        if (inner.contains("turn") && inner["turn"] != ev.id) continue;  // another turn's answer
+        text = inner["behavior"].get<std::string>();
+      }
+      use_gred_text(ev, text, limits_);
+      return;
+    }
+    ev.behavior_notes.push_back("GRED peer: no behaviour within " + std::to_string(timeout_ms_) + " ms; a synthesized behaviour is used");
+    when_silent_->make(ev);
+  }
+
+ private:
+  zmq::socket_t pub_, sub_;
+  std::string topic_;
+  int timeout_ms_;
+  robot::CozmoLimits limits_;
+  std::unique_ptr<BehaviorMaker> when_silent_;
+};
+
+}  // namespace grpo::robot_app
