@@ -141,6 +141,7 @@ grpo_set_warnings(grpo)
 # ---------------------------------------------------------------------------------------------
 if(GRPO_BUILD_APPS)
   find_package(CLI11 REQUIRED)
+  find_package(cppzmq REQUIRED)  # grpo serve, grpo-robot and their tests
   add_subdirectory(apps)
 endif()
 if(GRPO_BUILD_TESTS)

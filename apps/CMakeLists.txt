@@ -14,14 +14,14 @@ add_executable(grpo_cli
   report_command.cpp
   study_command.cpp
   bench_command.cpp
+  serve_command.cpp
 )
 set_target_properties(grpo_cli PROPERTIES OUTPUT_NAME grpo)
-target_link_libraries(grpo_cli PRIVATE grpo grpo_perf CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_link_libraries(grpo_cli PRIVATE grpo grpo_perf CLI11::CLI11 nlohmann_json::nlohmann_json cppzmq)
 grpo_set_warnings(grpo_cli)
 install(TARGETS grpo_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 
 # The robot pipeline example (docs/robot.md): Retico/ZeroMQ in, pycozmo commands out.
-find_package(cppzmq REQUIRED)
 add_executable(grpo_robot robot_pipeline/main.cpp)
 set_target_properties(grpo_robot PROPERTIES OUTPUT_NAME grpo-robot)
 target_compile_definitions(grpo_robot PRIVATE GRPO_DEFAULT_BEHAVIORS="${PROJECT_SOURCE_DIR}/datasets/behaviors/cozmo.jsonl")

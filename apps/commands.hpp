@@ -3,6 +3,10 @@
 
 #include <CLI/CLI.hpp>
 
+namespace grpo::online {
+struct OnlineOptions;
+}
+
 namespace grpo::apps {
 
 /// Accepts 0, 1, 2, ... (seeds, thread counts); a clear message otherwise.
@@ -30,5 +34,10 @@ void add_simulate_command(CLI::App& app);
 void add_report_command(CLI::App& app);
 void add_study_command(CLI::App& app);
 void add_bench_command(CLI::App& app);
+void add_serve_command(CLI::App& app);
+
+/// The options of the online loop shared by grpo online and grpo serve (group size, batch, learning
+/// rate, KL, adapters, sync updates, no-update, seed, threads, kernels, embeddings, precision).
+void add_learning_options(CLI::App* cmd, online::OnlineOptions& o);
 
 }  // namespace grpo::apps

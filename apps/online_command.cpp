@@ -2,6 +2,7 @@
 // grpo export: the adapted policy of an online state as a policy directory. See docs/protocol.md.
 
 #include "commands.hpp"
+#include "protocol_json.hpp"
 #include "questionnaire_prompt.hpp"
 
 #include <grpo/online/emotion_manager.hpp>
@@ -91,47 +92,6 @@ class LineWriter {
   std::mutex mutex_;
 };
 
-json decision_json(const online::Decision& d) {
-  json probs = json::object();
-  for (std::size_t k = 0; k < d.labels.size(); ++k) probs[d.labels[k]] = d.probs[k];
-  return {{"type", "decision"}, {"id", d.id}, {"emotion", d.emotion}, {"candidates", d.candidates},
-          {"shown", d.shown}, {"probs", probs}, {"policy_step", d.policy_step}, {"truncated", d.truncated},
-          {"latency_ms", d.latency_ms}};
-}
-
-json update_json(const online::UpdateReport& r) {
-  json j = {{"type", "update"}, {"step", r.step}, {"turns", r.turns}, {"batch", r.batch}, {"loss", r.loss},
-            {"kl", r.kl}, {"kl_max", r.kl_max}, {"clip_frac", r.clip_frac}, {"entropy", r.entropy},
-            {"zero_std_frac", r.zero_std_frac}, {"grad_norm", r.grad_norm}, {"reward_mean", r.reward_mean},
-            {"ms", r.ms}};
-  if (r.discarded) j["discarded"] = true;
-  if (!r.error.empty()) j["error"] = r.error;
-  return j;
-}
-
-json counts_json(const online::Counts& c) {
-  return {{"turns", c.turns}, {"answered", c.answered}, {"approved", c.approved}, {"approval", c.approval()}};
-}
-
-json stats_json(const online::Stats& s, const char* type) {
-  return {{"type", type},           {"session", s.session},           {"this_session", counts_json(s.this_session)},
-          {"all_sessions", counts_json(s.all_sessions)}, {"updates", s.updates}, {"applied_turns", s.applied_turns},
-          {"buffered", s.buffered}, {"pending", s.pending},           {"kl", s.last_kl}};
-}
-
-// libtorch's messages carry a stack trace after the first line.
-std::string first_line(const char* what) {
-  std::string s = what;
-  const auto nl = s.find('\n');
-  return nl == std::string::npos ? s : s.substr(0, nl);
-}
-
-json error_json(const std::string& id, std::int64_t line, const std::string& code, const std::string& message) {
-  json j = {{"type", "error"}, {"line", line}, {"code", code}, {"message", message}};
-  if (!id.empty()) j["id"] = id;
-  return j;
-}
-
 void run_jsonl(online::EmotionManager& manager) {
   LineWriter out;
   manager.on_update([&out](const online::UpdateReport& r) { out.write(update_json(r)); });
@@ -156,8 +116,7 @@ void run_jsonl(online::EmotionManager& manager) {
           break;
         case online::RequestType::kFeedback: {
           const auto r = manager.feedback(req.id, req.approved);
-          out.write({{"type", "ack"}, {"id", r.id}, {"approved", r.approved}, {"rewards", r.rewards},
-                     {"buffered", r.buffered}, {"update_started", r.update_started}});
+          out.write(ack_json(r));
           break;
         }
         case online::RequestType::kSave: {
@@ -308,18 +267,7 @@ void run_online(const OnlineArgs& a) {
 
 }  // namespace
 
-void add_online_command(CLI::App& app) {
-  auto a = std::make_shared<OnlineArgs>();
-  auto& o = a->o;
-  auto* cmd = app.add_subcommand("online", "Live online GRPO: decide an emotion per turn, learn from yes/no answers");
-  cmd->add_option("--policy", o.policy_dir, "SFT policy directory (also the frozen reference)")
-      ->required()->check(CLI::ExistingDirectory);
-  cmd->add_option("--init-adapters", o.init_adapters, "Adapters to start from (e.g. grpo train's output)")
-      ->check(CLI::ExistingDirectory);
-  cmd->add_option("--state", o.state_dir, "State directory: checkpoints and log.jsonl (resumed when it exists)");
-  cmd->add_option("--log", o.log_path, "Interaction log (JSONL); default STATE/log.jsonl (none with --no-update unless given)");
-  cmd->add_option("--mode", a->mode, "jsonl, interactive, or auto (interactive on a terminal)")
-      ->check(CLI::IsMember({"auto", "jsonl", "interactive"}))->capture_default_str();
+void add_learning_options(CLI::App* cmd, online::OnlineOptions& o) {
   cmd->add_option("--group-size", o.group_size, "Candidates per turn (G)")->check(CLI::Range(2, 1000))->capture_default_str();
   cmd->add_option("--display", o.display, "Which candidate is shown")
       ->check(CLI::IsMember({"uniform", "most-probable", "sampled"}))->capture_default_str();
@@ -340,11 +288,6 @@ void add_online_command(CLI::App& app) {
   cmd->add_option("--lora-alpha", o.lora_alpha, "Alpha of fresh adapters")->check(CLI::PositiveNumber)->capture_default_str();
   cmd->add_option("--top-layers", o.top_layers, "Encoder layers (from the top) of fresh adapters")
       ->check(CLI::Range(1, 1000))->capture_default_str();
-  cmd->add_option("--questionnaire", a->questionnaire, "Questionnaire JSON to ask during the run (interactive mode)")
-      ->check(CLI::ExistingFile);
-  cmd->add_option("--every-turns", a->every_turns, "Ask the questionnaire after every N turns")->check(CLI::NonNegativeNumber);
-  cmd->add_option("--every-sessions", a->every_sessions, "Ask it at the end of every N-th session (default 1 with --questionnaire)")
-      ->check(CLI::NonNegativeNumber);
   cmd->add_flag("--sync-updates", o.sync_updates, "Run each update before the next decision (reproducible runs)");
   cmd->add_flag("--no-update", o.no_update, "Evaluate only: never learn, never write the state");
   cmd->add_option("--seed", o.seed, "Sampling seed of a new state")->check(non_negative_integer())->capture_default_str();
@@ -356,6 +299,26 @@ void add_online_command(CLI::App& app) {
   cmd->add_option("--precision", o.precision,
                   "Frozen layers' weights: float32 (exact) or bfloat16 (faster, probabilities move by ~1e-2)")
       ->check(CLI::IsMember({"float32", "bfloat16"}))->capture_default_str();
+}
+
+void add_online_command(CLI::App& app) {
+  auto a = std::make_shared<OnlineArgs>();
+  auto& o = a->o;
+  auto* cmd = app.add_subcommand("online", "Live online GRPO: decide an emotion per turn, learn from yes/no answers");
+  cmd->add_option("--policy", o.policy_dir, "SFT policy directory (also the frozen reference)")
+      ->required()->check(CLI::ExistingDirectory);
+  cmd->add_option("--init-adapters", o.init_adapters, "Adapters to start from (e.g. grpo train's output)")
+      ->check(CLI::ExistingDirectory);
+  cmd->add_option("--state", o.state_dir, "State directory: checkpoints and log.jsonl (resumed when it exists)");
+  cmd->add_option("--log", o.log_path, "Interaction log (JSONL); default STATE/log.jsonl (none with --no-update unless given)");
+  cmd->add_option("--mode", a->mode, "jsonl, interactive, or auto (interactive on a terminal)")
+      ->check(CLI::IsMember({"auto", "jsonl", "interactive"}))->capture_default_str();
+  add_learning_options(cmd, o);
+  cmd->add_option("--questionnaire", a->questionnaire, "Questionnaire JSON to ask during the run (interactive mode)")
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--every-turns", a->every_turns, "Ask the questionnaire after every N turns")->check(CLI::NonNegativeNumber);
+  cmd->add_option("--every-sessions", a->every_sessions, "Ask it at the end of every N-th session (default 1 with --questionnaire)")
+      ->check(CLI::NonNegativeNumber);
   cmd->callback([a] {
     if (a->o.state_dir.empty() && !a->o.no_update)
       throw std::invalid_argument("--state is required (only --no-update runs without one)");

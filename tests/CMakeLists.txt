@@ -59,3 +59,13 @@ if(TARGET grpo_cli)
     FIXTURES_REQUIRED default_model TIMEOUT 900
     ENVIRONMENT "GRPO_CLI=$<TARGET_FILE:grpo_cli>;GRPO_TEST_MODEL_DIR=${GRPO_TEST_MODEL_DIR}")
 endif()
+
+# The robot pipeline (grpo-robot) and the ZeroMQ service (grpo serve), each as a separate process
+# driven over stdin and loopback ZeroMQ, on the shared trained model.
+if(TARGET grpo_cli AND TARGET grpo_robot)
+  grpo_add_test_binary(grpo_robot_tests ${CMAKE_CURRENT_SOURCE_DIR}/robot/*.cpp)
+  target_link_libraries(grpo_robot_tests PRIVATE grpo_core cppzmq)
+  set_tests_properties(grpo_robot_tests PROPERTIES
+    FIXTURES_REQUIRED default_model TIMEOUT 900
+    ENVIRONMENT "GRPO_CLI=$<TARGET_FILE:grpo_cli>;GRPO_ROBOT=$<TARGET_FILE:grpo_robot>;GRPO_TEST_MODEL_DIR=${GRPO_TEST_MODEL_DIR};GRPO_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
+endif()

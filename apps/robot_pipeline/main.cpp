@@ -340,6 +340,7 @@ int main(int argc, char** argv) {
   app.add_flag("--sync-updates", o.sync_updates, "Run each update before the next turn (reproducible runs, tests)");
   app.add_option("--precision", o.precision, "float32 or bfloat16")->check(CLI::IsMember({"float32", "bfloat16"}))->capture_default_str();
   app.add_option("--seed", a.seed, "Seed of the responder and the behaviour synthesis")->capture_default_str();
+  app.add_option("--threads", o.num_threads, "libtorch threads (0 = one per core)")->check(CLI::NonNegativeNumber);
   app.add_option("--input", a.input, "stdin, or retico (Retico ASR words over ZeroMQ; stdin still takes answers)")
       ->check(CLI::IsMember({"stdin", "retico"}))->capture_default_str();
   app.add_option("--retico-connect", a.retico_connect, "Retico's PUB endpoint (its writer binds)")->capture_default_str();

@@ -10,11 +10,25 @@
 #include <zmq.hpp>
 
 #include <atomic>
+#include <cerrno>
 #include <chrono>
 #include <functional>
 #include <thread>
 
 namespace grpo::robot_app {
+
+// Whether `socket` has a message within `timeout`; a signal (SIGINT, SIGTERM) interrupting the wait
+// counts as none (zmq::poll throws for EINTR, which on a stage's thread would end the process).
+inline bool readable(zmq::socket_t& socket, std::chrono::milliseconds timeout) {
+  zmq::pollitem_t item{socket.handle(), 0, ZMQ_POLLIN, 0};
+  try {
+    zmq::poll(&item, 1, timeout);
+  } catch (const zmq::error_t& e) {
+    if (e.num() == EINTR) return false;
+    throw;
+  }
+  return (item.revents & ZMQ_POLLIN) != 0;
+}
 
 // A frame's payload as text: Retico's text IUs are strings; anything else is kept as JSON text.
 inline std::string payload_text(const nlohmann::ordered_json& m) { return m.is_string() ? m.get<std::string>() : m.dump(); }
@@ -86,9 +100,7 @@ class ReticoInput {
  private:
   void run() {
     while (!stopping_) {
-      zmq::pollitem_t item{socket_.handle(), 0, ZMQ_POLLIN, 0};
-      zmq::poll(&item, 1, std::chrono::milliseconds(50));
-      if ((item.revents & ZMQ_POLLIN) == 0) continue;
+      if (!readable(socket_, std::chrono::milliseconds(50))) continue;
       zmq::message_t msg;
       if (!socket_.recv(msg, zmq::recv_flags::dontwait)) continue;
       ++frames_;
@@ -193,10 +205,12 @@ class ZmqResponder : public robot::Responder {
   }
   std::string reply(const std::string& human) override {
     socket_->send(zmq::buffer(human), zmq::send_flags::none);
-    zmq::pollitem_t item{socket_->handle(), 0, ZMQ_POLLIN, 0};
-    zmq::poll(&item, 1, std::chrono::milliseconds(timeout_ms_));
+    const auto deadline = Clock::now() + std::chrono::milliseconds(timeout_ms_);
+    bool ready = false;
+    while (!ready && Clock::now() < deadline)
+      ready = readable(*socket_, std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now()));
     zmq::message_t msg;
-    if ((item.revents & ZMQ_POLLIN) == 0 || !socket_->recv(msg, zmq::recv_flags::dontwait)) {
+    if (!ready || !socket_->recv(msg, zmq::recv_flags::dontwait)) {
       connect();
       throw std::runtime_error("reply peer " + endpoint_ + ": no reply within " + std::to_string(timeout_ms_) + " ms");
     }
@@ -249,10 +263,8 @@ class GredTopicBehaviors : public BehaviorMaker {
     for (;;) {
       const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now());
       if (left.count() <= 0) break;
-      zmq::pollitem_t item{sub_.handle(), 0, ZMQ_POLLIN, 0};
-      zmq::poll(&item, 1, left);
       zmq::message_t msg;
-      if ((item.revents & ZMQ_POLLIN) == 0 || !sub_.recv(msg, zmq::recv_flags::dontwait)) continue;
+      if (!readable(sub_, left) || !sub_.recv(msg, zmq::recv_flags::dontwait)) continue;
       robot::ReticoMessage m;
       try {
         m = robot::parse_retico_frame(msg.to_string_view());

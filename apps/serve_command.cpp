@@ -1,0 +1,398 @@
+// grpo serve: the emotion manager as a ZeroMQ service for several robots and users (docs/protocol.md,
+// "grpo serve"). A ROUTER socket takes the protocol's requests, each with a required "user", and
+// answers each with one reply; a PUB socket sends every user's update events. Each user has an
+// emotion manager of their own (adapters, state directory, log); their updates run one at a time
+// on one shared update thread; a user's first request loads their state on a loader thread, so
+// that nobody else's decisions wait; pending turns of a user are decided in one batched pass.
+
+#include "commands.hpp"
+#include "protocol_json.hpp"
+
+#include <grpo/online/emotion_manager.hpp>
+#include <grpo/online/protocol.hpp>
+#include <grpo/online/update_thread.hpp>
+
+#include <zmq.hpp>
+
+#include <atomic>
+#include <condition_variable>
+#include <csignal>
+#include <deque>
+#include <filesystem>
+#include <iostream>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <thread>
+
+namespace fs = std::filesystem;
+
+namespace grpo::apps {
+namespace {
+
+std::atomic<bool> g_stop{false};
+extern "C" void on_stop_signal(int) { g_stop = true; }
+
+struct ServeArgs {
+  online::OnlineOptions o;
+  std::string state_root;
+  std::string router = "tcp://*:5570", pub = "tcp://*:5571";
+  int max_users = 16;
+  int max_batch = 32;
+};
+
+// A user name is a directory name under STATE_ROOT/users: 1..64 of [A-Za-z0-9._-], not starting
+// with '.', so that no request can reach outside the state root.
+std::string check_user(const json& j) {
+  if (!j.contains("user") || j["user"].is_null()) throw online::ProtocolError("missing \"user\" (grpo serve needs it in every request)");
+  if (!j["user"].is_string()) throw online::ProtocolError("\"user\" must be a string, got " + j["user"].dump());
+  const auto u = j["user"].get<std::string>();
+  if (u.empty() || u.size() > 64 || u.front() == '.' ||
+      u.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789._-") != std::string::npos)
+    throw online::ProtocolError("bad user name \"" + u + "\" (1..64 letters, digits, '.', '_', '-'; not starting with '.')");
+  return u;
+}
+
+// One request waiting to be served: the ROUTER envelope to answer to, and the request.
+struct Pending {
+  std::vector<zmq::message_t> envelope;  // the peer's identity frame(s) and a REQ client's empty delimiter
+  online::Request request;
+  std::string user;
+};
+
+struct User {
+  std::unique_ptr<online::EmotionManager> manager;
+  std::string load_error;  // the state could not be opened: every request gets it
+  bool loading = true;
+  std::deque<Pending> queue;
+};
+
+class Server {
+ public:
+  explicit Server(ServeArgs a)
+      : args_(std::move(a)), router_(ctx_, zmq::socket_type::router), pub_(ctx_, zmq::socket_type::pub),
+        learner_(std::make_shared<online::UpdateThread>()) {
+    router_.bind(args_.router);
+    pub_.bind(args_.pub);
+    loader_ = std::thread([this] { load_loop(); });
+  }
+  ~Server() {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      loader_stop_ = true;
+    }
+    loader_cv_.notify_all();
+    if (loader_.joinable()) loader_.join();
+  }
+
+  std::string router_endpoint() { return router_.get(zmq::sockopt::last_endpoint); }
+  std::string pub_endpoint() { return pub_.get(zmq::sockopt::last_endpoint); }
+
+  void run() {
+    while (!g_stop) {
+      zmq::pollitem_t item{router_.handle(), 0, ZMQ_POLLIN, 0};
+      try {
+        zmq::poll(&item, 1, std::chrono::milliseconds(10));
+      } catch (const zmq::error_t& e) {
+        if (e.num() == EINTR) continue;  // SIGINT / SIGTERM: the loop condition sees it
+        throw;
+      }
+      publish_events();
+      take_loaded();
+      if (item.revents & ZMQ_POLLIN) receive_all();
+      serve_queues();
+    }
+  }
+
+  // Finishes every user: running updates, last checkpoints, the logs' end records.
+  int finish() {
+    {
+      std::unique_lock<std::mutex> lock(mutex_);
+      loader_cv_.wait(lock, [&] { return to_load_.empty() && !loader_busy_; });
+    }
+    take_loaded();
+    int status = 0;
+    for (auto& [name, u] : users_) {
+      if (!u.manager) continue;
+      const auto s = u.manager->finish();
+      if (!s.checkpoint_error.empty()) {
+        std::cerr << "grpo serve: user " << name << ": the final checkpoint failed: " << s.checkpoint_error << "\n";
+        status = 1;
+      }
+    }
+    publish_events();
+    return status;
+  }
+
+ private:
+  // ---- update events: from the update thread, published by the main thread (sockets are not shared)
+  void publish_events() {
+    std::deque<std::pair<std::string, json>> events;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      events.swap(events_);
+    }
+    for (auto& [user, j] : events) {
+      const std::string topic = "update/" + user;
+      const auto text = j.dump(-1, ' ', false, json::error_handler_t::replace);
+      pub_.send(zmq::buffer(topic), zmq::send_flags::sndmore);
+      pub_.send(zmq::buffer(text), zmq::send_flags::none);
+    }
+  }
+
+  // ---- loading users off the main thread
+  void load_loop() {
+    std::unique_lock<std::mutex> lock(mutex_);
+    for (;;) {
+      loader_cv_.wait(lock, [&] { return loader_stop_ || !to_load_.empty(); });
+      if (to_load_.empty()) return;
+      const auto name = to_load_.front();
+      to_load_.pop_front();
+      loader_busy_ = true;
+      lock.unlock();
+      Loaded result{name, nullptr, ""};
+      try {
+        auto o = args_.o;
+        o.state_dir = (fs::path(args_.state_root) / "users" / name).string();
+        o.update_thread = learner_;
+        result.manager = std::make_unique<online::EmotionManager>(o);
+        result.manager->on_update([this, name](const online::UpdateReport& r) {
+          auto j = update_json(r);
+          j["user"] = name;
+          std::lock_guard<std::mutex> l(mutex_);
+          events_.emplace_back(name, std::move(j));
+        });
+      } catch (const std::exception& e) {
+        result.error = first_line(e.what());
+      }
+      lock.lock();
+      loaded_.push_back(std::move(result));
+      loader_busy_ = false;
+      loader_cv_.notify_all();
+    }
+  }
+
+  void take_loaded() {
+    std::deque<Loaded> done;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      done.swap(loaded_);
+    }
+    for (auto& l : done) {
+      auto& u = users_[l.name];
+      u.loading = false;
+      u.manager = std::move(l.manager);
+      u.load_error = l.error;
+      if (u.manager)
+        std::cerr << "grpo serve: user " << l.name << " ready (session " << u.manager->open_report().session << ", "
+                  << u.manager->stats().updates << " updates)\n";
+      else
+        std::cerr << "grpo serve: user " << l.name << ": " << l.error << "\n";
+    }
+  }
+
+  // ---- requests
+  void reply(std::vector<zmq::message_t>& envelope, const json& j) {
+    for (auto& frame : envelope) router_.send(frame, zmq::send_flags::sndmore);
+    const auto text = j.dump(-1, ' ', false, json::error_handler_t::replace);
+    router_.send(zmq::buffer(text), zmq::send_flags::none);
+  }
+
+  void reply_error(std::vector<zmq::message_t>& envelope, const std::string& id, const std::string& user,
+                   const std::string& code, const std::string& message) {
+    json j = {{"type", "error"}, {"code", code}, {"message", message}};
+    if (!id.empty()) j["id"] = id;
+    if (!user.empty()) j["user"] = user;
+    reply(envelope, j);
+  }
+
+  void receive_all() {
+    for (int n = 0; n < 1024; ++n) {
+      std::vector<zmq::message_t> frames;
+      for (;;) {
+        zmq::message_t m;
+        if (!router_.recv(m, zmq::recv_flags::dontwait)) break;
+        const bool more = m.more();
+        frames.push_back(std::move(m));
+        if (!more) break;
+      }
+      if (frames.empty()) return;
+      if (frames.size() < 2) continue;  // no envelope: nobody to answer
+      Pending p;
+      const std::string body = frames.back().to_string();
+      frames.pop_back();
+      p.envelope = std::move(frames);
+      std::string id;
+      try {
+        const auto j = json::parse(body, nullptr, /*allow_exceptions=*/false);
+        if (j.is_object() && j.contains("id") && j["id"].is_string()) id = j["id"].get<std::string>();
+        p.request = online::parse_request(body);  // the one-line errors of grpo online's protocol
+        id = p.request.id;
+        p.user = check_user(j);
+      } catch (const online::ProtocolError& e) {
+        reply_error(p.envelope, e.id().empty() ? id : e.id(), "", "bad_request", e.what());
+        continue;
+      }
+      auto it = users_.find(p.user);
+      if (it == users_.end()) {
+        if (static_cast<int>(users_.size()) >= args_.max_users) {
+          reply_error(p.envelope, id, p.user, "too_many_users",
+                      "this server holds " + std::to_string(args_.max_users) + " users (--max-users)");
+          continue;
+        }
+        it = users_.emplace(p.user, User{}).first;
+        {
+          std::lock_guard<std::mutex> lock(mutex_);
+          to_load_.push_back(p.user);
+        }
+        loader_cv_.notify_all();
+      }
+      it->second.queue.push_back(std::move(p));
+    }
+  }
+
+  void serve_queues() {
+    for (auto& [name, u] : users_) {
+      if (u.loading || u.queue.empty()) continue;
+      if (!u.manager) {
+        for (auto& p : u.queue) reply_error(p.envelope, p.request.id, name, "internal", "user state: " + u.load_error);
+        u.queue.clear();
+        continue;
+      }
+      while (!u.queue.empty()) {
+        if (u.queue.front().request.type == online::RequestType::kTurn) {
+          decide_turns(name, u);
+        } else {
+          serve_one(name, *u.manager, u.queue.front());
+          u.queue.pop_front();
+        }
+      }
+    }
+  }
+
+  // The turns at the head of a user's queue, decided in one pass (a batch that fails, because one
+  // of its turns is refused, is decided turn by turn so that each gets its own reply).
+  void decide_turns(const std::string& name, User& u) {
+    std::vector<Pending> turns;
+    while (!u.queue.empty() && u.queue.front().request.type == online::RequestType::kTurn &&
+           static_cast<int>(turns.size()) < args_.max_batch) {
+      turns.push_back(std::move(u.queue.front()));
+      u.queue.pop_front();
+    }
+    std::vector<online::TurnInput> inputs;
+    for (const auto& p : turns)
+      inputs.push_back({p.request.human, p.request.has_robot ? std::optional<std::string>(p.request.robot) : std::nullopt,
+                        p.request.id});
+    if (turns.size() > 1) {
+      try {
+        const auto decisions = u.manager->decide_batch(inputs);
+        for (std::size_t i = 0; i < turns.size(); ++i) {
+          auto j = decision_json(decisions[i]);
+          j["user"] = name;
+          j["batch"] = turns.size();
+          reply(turns[i].envelope, j);
+        }
+        return;
+      } catch (const online::OnlineError&) {  // nothing was decided: one by one below
+      } catch (const std::exception& e) {
+        for (auto& p : turns) reply_error(p.envelope, p.request.id, name, "internal", first_line(e.what()));
+        return;
+      }
+    }
+    for (auto& p : turns) serve_one(name, *u.manager, p);
+  }
+
+  void serve_one(const std::string& name, online::EmotionManager& m, Pending& p) {
+    const auto& req = p.request;
+    try {
+      json j;
+      switch (req.type) {
+        case online::RequestType::kTurn:
+          j = decision_json(m.decide(req.human, req.has_robot ? std::optional<std::string>(req.robot) : std::nullopt, req.id));
+          break;
+        case online::RequestType::kFeedback:
+          j = ack_json(m.feedback(req.id, req.approved));
+          break;
+        case online::RequestType::kSave:
+          m.save();
+          j = {{"type", "ack"}, {"saved", !m.options().no_update}, {"updates", m.stats().updates}};
+          if (!req.id.empty()) j["id"] = req.id;
+          break;
+        case online::RequestType::kStats:
+          j = stats_json(m.stats(), "stats");
+          if (!req.id.empty()) j["id"] = req.id;
+          break;
+      }
+      j["user"] = name;
+      reply(p.envelope, j);
+    } catch (const online::OnlineError& e) {
+      reply_error(p.envelope, req.id, name, e.code(), e.what());
+    } catch (const std::exception& e) {
+      reply_error(p.envelope, req.id, name, "internal", first_line(e.what()));
+    }
+  }
+
+  struct Loaded {
+    std::string name;
+    std::unique_ptr<online::EmotionManager> manager;
+    std::string error;
+  };
+
+  ServeArgs args_;
+  zmq::context_t ctx_;
+  zmq::socket_t router_, pub_;
+  std::shared_ptr<online::UpdateThread> learner_;
+  std::map<std::string, User> users_;  // main thread only
+
+  std::mutex mutex_;  // guards what follows
+  std::condition_variable loader_cv_;
+  std::deque<std::string> to_load_;
+  std::deque<Loaded> loaded_;
+  bool loader_busy_ = false, loader_stop_ = false;
+  std::deque<std::pair<std::string, json>> events_;
+  std::thread loader_;
+};
+
+void run_serve(const ServeArgs& a) {
+  struct sigaction sa {};
+  sa.sa_handler = on_stop_signal;
+  sigemptyset(&sa.sa_mask);
+  sigaction(SIGINT, &sa, nullptr);
+  sigaction(SIGTERM, &sa, nullptr);
+  fs::create_directories(fs::path(a.state_root) / "users");
+  Server server(a);
+  // The ready line (stdout, one JSON object): the endpoints as bound (a port given as * is resolved).
+  std::cout << json{{"type", "ready"}, {"protocol", online::kProtocolVersion}, {"router", server.router_endpoint()},
+                    {"pub", server.pub_endpoint()}, {"state_root", a.state_root}}
+                   .dump()
+            << std::endl;
+  server.run();
+  std::cerr << "grpo serve: stopping, saving every user\n";
+  const int status = server.finish();
+  std::cout << json{{"type", "summary"}, {"stopped", true}}.dump() << std::endl;
+  if (status != 0) throw std::runtime_error("a final checkpoint failed (see above)");
+}
+
+}  // namespace
+
+void add_serve_command(CLI::App& app) {
+  auto a = std::make_shared<ServeArgs>();
+  auto& o = a->o;
+  auto* cmd = app.add_subcommand("serve", "The emotion manager as a ZeroMQ service: many robots and users, one learner");
+  cmd->add_option("--policy", o.policy_dir, "SFT policy directory (also the frozen reference)")
+      ->required()->check(CLI::ExistingDirectory);
+  cmd->add_option("--init-adapters", o.init_adapters, "Adapters every new user starts from (e.g. models/default/grpo)")
+      ->check(CLI::ExistingDirectory);
+  cmd->add_option("--state-root", a->state_root, "Directory of the users' states (STATE_ROOT/users/NAME)")->required();
+  cmd->add_option("--router", a->router, "ROUTER endpoint for requests (tcp://127.0.0.1:* picks a free port)")->capture_default_str();
+  cmd->add_option("--pub", a->pub, "PUB endpoint for update events (topic update/USER)")->capture_default_str();
+  cmd->add_option("--max-users", a->max_users, "Users held at once (each holds a model)")->check(CLI::Range(1, 100000))->capture_default_str();
+  cmd->add_option("--max-batch", a->max_batch, "Pending turns of a user decided in one pass")->check(CLI::Range(1, 4096))->capture_default_str();
+  add_learning_options(cmd, o);
+  cmd->callback([a] {
+    if (a->o.sync_updates) throw std::invalid_argument("--sync-updates would make every decision wait: grpo serve runs updates in the background");
+    run_serve(*a);
+  });
+}
+
+}  // namespace grpo::apps

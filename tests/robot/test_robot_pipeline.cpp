@@ -1,0 +1,245 @@
+// grpo-robot end to end: typed turns and answers through every stage to the dry run with learning
+// on; GRED commands through the strict parser; Retico ASR frames in and pycozmo commands out over
+// loopback ZeroMQ, the frames written exactly as Retico's writer writes them.
+
+#include "robot/robot_test_util.hpp"
+
+#include <grpo/robot/behavior.hpp>
+#include <grpo/robot/cozmo_commands.hpp>
+
+#include <doctest/doctest.h>
+
+#include <set>
+
+using namespace grpo;
+using grpo::test::TempDir;
+using nlohmann::json;
+
+namespace {
+
+std::vector<std::string> robot_args(const TempDir& tmp, const std::string& state) {
+  const auto m = test::test_model_dir();
+  return {test::robot_app(), "--policy", (m / "policy").string(), "--init-adapters", (m / "grpo").string(),
+          "--state", (tmp / state).string(), "--batch", "2", "--sync-updates", "--threads", "1"};
+}
+
+std::string shell_join(const std::vector<std::string>& args) {
+  std::string s;
+  for (const auto& a : args) s += "'" + a + "' ";
+  return s;
+}
+
+const std::set<std::string> kLabels = {"Anger/Frustration", "Confusion/Sorrow/Boredom", "Disgust/Surprise/Fear",
+                                       "Interest/Desire", "Joy/Hope", "Understanding/Gratitude"};
+
+void check_turn_record(const json& r) {
+  INFO(r.dump());
+  CHECK(r["type"] == "robot_turn");
+  CHECK(!r["id"].get<std::string>().empty());
+  CHECK(!r["words"].empty());
+  CHECK(!r["utterance"].get<std::string>().empty());
+  const auto reply = r["reply"].get<std::string>();
+  CHECK(!reply.empty());
+  CHECK(std::count(reply.begin(), reply.end(), ' ') < 10);  // at most ten words
+  REQUIRE(r["decision"].is_object());
+  CHECK(kLabels.count(r["decision"]["emotion"].get<std::string>()) == 1);
+  CHECK(r["decision"]["candidates"].size() == 4);
+  const auto behavior = robot::parse_behavior(r["behavior"].get<std::string>());  // parses
+  REQUIRE(r["executed"].size() == behavior.actions.size());
+  double t = 0;
+  for (std::size_t i = 0; i < behavior.actions.size(); ++i) {
+    CHECK(r["executed"][i]["token"] == robot::to_string(behavior.actions[i]));
+    CHECK(r["executed"][i]["start"].get<double>() == doctest::Approx(t));
+    t += r["executed"][i]["duration"].get<double>();
+  }
+}
+
+}  // namespace
+
+TEST_CASE("grpo-robot: typed turns and answers, stdin to the dry run, learning on") {
+  TempDir tmp;
+  test::write_file(tmp / "in.txt",
+                   "Look, a rainbow!\n"
+                   "y\n"
+                   "My dog died yesterday.\n"
+                   "that was wrong\n"
+                   "\n"
+                   "Can we play with the ball?\n"
+                   "yes\n"
+                   "I am so angry at you\n"
+                   "oh no, that was wrong, robot\n"
+                   "no I want the red one\n");  // a turn, not an answer; never answered
+  const auto cmd = shell_join(robot_args(tmp, "state")) + "< " + test::quote(tmp / "in.txt") + " > " +
+                   test::quote(tmp / "out.txt") + " 2> " + test::quote(tmp / "err.txt");
+  REQUIRE_MESSAGE(test::run_shell(cmd).exit_code == 0, test::read_file(tmp / "err.txt"));
+  const auto out = test::read_file(tmp / "out.txt");
+  const auto err = test::read_file(tmp / "err.txt");
+  CHECK(out.find("robot says: ") != std::string::npos);
+  CHECK(out.find("  0.00 s  +") != std::string::npos);  // the dry-run timeline
+  CHECK(out.find("[update 1 learned from 2 turns") != std::string::npos);
+  CHECK(out.find("[update 2 learned from 2 turns") != std::string::npos);
+  CHECK(err.find("5 turns, 4 answered, approval 50%, 2 updates") != std::string::npos);
+
+  const auto records = test::read_jsonl(tmp / "state" / "robot.jsonl");
+  REQUIRE(records.size() == 6);
+  CHECK(records[0]["type"] == "robot_session");
+  const std::vector<std::pair<std::string, std::string>> answers = {{"keyboard", "y"}, {"spoken", "that was wrong"},
+                                                                     {"keyboard", "yes"}, {"spoken", "oh no, that was wrong, robot"}};
+  const std::vector<bool> approved = {true, false, true, false};
+  for (std::size_t i = 1; i < records.size(); ++i) {
+    const auto& r = records[i];
+    check_turn_record(r);
+    CHECK(r["behavior_source"] == "synthesized");
+    CHECK(r["input"] == "stdin");
+    if (i <= 4) {
+      REQUIRE(r["feedback"].is_object());
+      CHECK(r["feedback"]["approved"] == approved[i - 1]);
+      CHECK(r["feedback"]["via"] == answers[i - 1].first);
+      CHECK(r["feedback"]["text"] == answers[i - 1].second);
+      CHECK(r["feedback"]["rewards"].size() == 4);
+    } else {
+      CHECK(r["feedback"].is_null());
+    }
+  }
+  CHECK(records[1]["utterance"] == "Look, a rainbow!");
+  CHECK(records[1]["words"] == json({"Look,", "a", "rainbow!"}));
+  CHECK(records[5]["utterance"] == "no I want the red one");
+  // Learning happened between the turns: the last ones were decided by an updated policy.
+  CHECK(records[1]["decision"]["policy_step"] == 0);
+  CHECK(records[3]["decision"]["policy_step"] == 1);
+  CHECK(records[5]["decision"]["policy_step"] == 2);
+  // The emotion manager's own log and checkpoints are in the state, and the next run resumes it.
+  CHECK(test::of_type(test::read_jsonl(tmp / "state" / "log.jsonl"), "update").size() == 2);
+  test::write_file(tmp / "in2.txt", "Hello again!\n");
+  const auto cmd2 = shell_join(robot_args(tmp, "state")) + "--quiet < " + test::quote(tmp / "in2.txt") + " > /dev/null 2> " +
+                    test::quote(tmp / "err2.txt");
+  REQUIRE(test::run_shell(cmd2).exit_code == 0);
+  const auto again = test::read_jsonl(tmp / "state" / "robot.jsonl");
+  REQUIRE(again.size() == 8);
+  CHECK(again[6]["type"] == "robot_session");
+  CHECK(again[6]["session"] == 2);
+  CHECK(again[7]["decision"]["policy_step"] == 2);
+  CHECK(again[7]["id"] == "s2-t1");
+}
+
+TEST_CASE("grpo-robot: a GRED model's text goes through the strict parser") {
+  TempDir tmp;
+  // A "GRED model" that answers every prompt with a behaviour whose head angle is out of range.
+  test::write_file(tmp / "gred.sh",
+                   "#!/bin/sh\nread prompt\ncase \"$prompt\" in *'Emotion: '*' <|endoftext|> Behaviors:') ;; *) exit 2;; esac\n"
+                   "echo 'say_text_oh! oh!_1_1 display_oled_face_image_face17_0.2 set_head_angle_60_1 turn_in_place_90_200'\n");
+  test::write_file(tmp / "broken.sh", "#!/bin/sh\necho 'say_text_woot!_1_1 turn_in_place_30'\n");  // incomplete, as GRED's can be
+  test::write_file(tmp / "in.txt", "Look, a rainbow!\n");
+  test::run_shell("chmod +x " + test::quote(tmp / "gred.sh") + " " + test::quote(tmp / "broken.sh"));
+
+  struct Case {
+    std::string command, source;
+  };
+  for (const auto& c : {Case{(tmp / "gred.sh").string(), "gred"}, Case{(tmp / "broken.sh").string(), "fallback"},
+                        Case{(tmp / "missing.sh").string(), "synthesized"}}) {
+    CAPTURE(c.command);
+    auto args = robot_args(tmp, "state-" + c.source);
+    args.insert(args.end(), {"--gred-command", c.command, "--quiet"});
+    const auto cmd = shell_join(args) + "< " + test::quote(tmp / "in.txt") + " > /dev/null 2> " + test::quote(tmp / "err.txt");
+    REQUIRE_MESSAGE(test::run_shell(cmd).exit_code == 0, test::read_file(tmp / "err.txt"));
+    const auto records = test::read_jsonl(tmp / ("state-" + c.source) / "robot.jsonl");
+    REQUIRE(records.size() == 2);
+    const auto& r = records[1];
+    check_turn_record(r);
+    CHECK(r["behavior_source"] == c.source);
+    const auto notes = r["behavior_notes"].dump();
+    if (c.source == "gred") {
+      // clamped (head 60 -> 44.5) and turned back to the person
+      CHECK(r["behavior"] == "say_text_oh! oh!_1_1 display_oled_face_image_face17_0.2 set_head_angle_44.5_1 turn_in_place_90_200 turn_in_place_-90_200");
+      CHECK(notes.find("60 degrees -> 44.5") != std::string::npos);
+    } else if (c.source == "fallback") {
+      CHECK(r["gred_text"] == "say_text_woot!_1_1 turn_in_place_30");
+      CHECK(notes.find("behaviour token 2 'turn_in_place_30'") != std::string::npos);
+      CHECK(notes.find("the fallback behaviour is used") != std::string::npos);
+    } else {
+      CHECK(notes.find("GRED command '" + c.command + "': exited with status 127; a synthesized behaviour is used") != std::string::npos);
+    }
+  }
+}
+
+TEST_CASE("grpo-robot: Retico ASR frames in, feedback over ZeroMQ, pycozmo commands out (loopback)") {
+  TempDir tmp;
+  zmq::context_t ctx;
+  // Our stand-in for Retico's ZeroMQ writer: it binds, and an XPUB tells us when the reader has subscribed.
+  zmq::socket_t asr(ctx, zmq::socket_type::xpub);
+  asr.bind("tcp://127.0.0.1:*");
+  const auto asr_ep = asr.get(zmq::sockopt::last_endpoint);
+  const auto robot_ep = test::free_endpoint(ctx);
+  zmq::socket_t bridge(ctx, zmq::socket_type::sub);  // the pycozmo bridge
+  bridge.set(zmq::sockopt::subscribe, "cozmo");
+  bridge.connect(robot_ep);
+
+  auto args = robot_args(tmp, "state");
+  args.insert(args.end(), {"--input", "retico", "--retico-connect", asr_ep, "--executor", "zmq", "--robot-bind", robot_ep,
+                           "--robot-wait-ms", "300", "--speech", "text"});
+  test::Process robot(args, tmp / "err.txt");
+
+  // Both subscriptions (asr, feedback) arrive as XPUB messages "\x01TOPIC_!_".
+  std::set<std::string> subs;
+  asr.set(zmq::sockopt::rcvtimeo, 60000);
+  while (subs.size() < 2) {
+    zmq::message_t m;
+    REQUIRE_MESSAGE(asr.recv(m), test::read_file(tmp / "err.txt"));
+    const auto s = m.to_string();
+    if (!s.empty() && s[0] == '\x01') subs.insert(s.substr(1));
+  }
+  CHECK(subs == std::set<std::string>{"asr_!_", "feedback_!_"});
+
+  auto frame = [&](const std::string& text) { asr.send(zmq::buffer(text), zmq::send_flags::none); };
+  // Exactly what Retico's writer sends: one frame per IU, keys in this order, Python's separators.
+  frame(R"(asr_!_{"originatingTime": "2026-12-13T00:14:51.697636", "message": "look", "update_type": "UpdateType.ADD"})");
+  frame(R"(asr_!_{"originatingTime": "2026-12-13T00:14:51.797636", "message": "a", "update_type": "UpdateType.ADD"})");
+  frame(R"(asr_!_{"originatingTime": "2026-12-13T00:14:51.897636", "message": "rainbox", "update_type": "UpdateType.ADD"})");
+  frame(R"(asr_!_{"originatingTime": "2026-12-13T00:14:51.997636", "message": "rainbox", "update_type": "UpdateType.REVOKE"})");
+  frame(R"(asr_!_{"originatingTime": "2026-12-13T00:14:52.097636", "message": "rainbow", "update_type": "UpdateType.ADD"})");
+  frame(R"(asrx_!_{"originatingTime": "2026-12-13T00:14:52.107636", "message": "other topic", "update_type": "UpdateType.ADD"})");
+  frame(R"(asr_!_{"originatingTime": "2026-12-13T00:14:52.197636", "message": "look", "update_type": "UpdateType.COMMIT"})");
+  frame(R"(asr_!_{"originatingTime": "2026-12-13T00:14:52.197636", "message": "a", "update_type": "UpdateType.COMMIT"})");
+  frame(R"(asr_!_{"originatingTime": "2026-12-13T00:14:52.197636", "message": "rainbow", "update_type": "UpdateType.COMMIT"})");
+
+  // The bridge receives the behaviour, one command per action, in pycozmo's units.
+  bridge.set(zmq::sockopt::rcvtimeo, 60000);
+  std::vector<json> commands;
+  do {
+    zmq::message_t topic, body;
+    REQUIRE_MESSAGE(bridge.recv(topic), test::read_file(tmp / "err.txt"));
+    CHECK(topic.to_string() == "cozmo");
+    REQUIRE(topic.more());
+    REQUIRE(bridge.recv(body));
+    commands.push_back(json::parse(body.to_string()));
+  } while (commands.back()["seq"].get<std::size_t>() + 1 < commands.back()["count"].get<std::size_t>());
+  const std::set<std::string> known = {"display_image", "say_text", "drive_wheels", "set_head_angle", "set_lift_height"};
+  for (const auto& c : commands) {
+    INFO(c.dump());
+    CHECK(known.count(c["cmd"].get<std::string>()) == 1);
+    if (c["cmd"] == "display_image") CHECK(robot::base64_decode(c["image"].get<std::string>()).size() == 512);
+    if (c["cmd"] == "set_lift_height") CHECK((c["height"] >= 32.0 && c["height"] <= 92.0));
+    if (c["cmd"] == "set_head_angle") CHECK((c["angle"] >= -0.44 && c["angle"] <= 0.78));
+    if (c["cmd"] == "drive_wheels") CHECK(std::abs(c["lwheel_speed"].get<double>()) <= 200);
+  }
+
+  // A feedback message on its topic answers the turn.
+  frame(R"(feedback_!_{"originatingTime": "2026-12-13T00:14:55.000000", "message": "that was right", "update_type": "UpdateType.ADD"})");
+  const auto log = tmp / "state" / "robot.jsonl";
+  auto turns = test::wait_for_records(log, "robot_turn", 1);
+  robot.signal(SIGTERM);
+  CHECK(robot.wait() == 0);
+  turns = test::wait_for_records(log, "robot_turn", 1, 0);
+  REQUIRE(turns.size() == 1);
+  const auto& r = turns[0];
+  check_turn_record(r);
+  CHECK(r["input"] == "retico");
+  CHECK(r["words"] == json({"look", "a", "rainbow"}));  // the revoked word is gone, the other topic ignored
+  CHECK(r["utterance"] == "look a rainbow");
+  REQUIRE(r["feedback"].is_object());
+  CHECK(r["feedback"]["approved"] == true);
+  CHECK(r["feedback"]["via"] == "zmq");
+  CHECK(r["executed"].size() == commands.size());
+  for (std::size_t i = 0; i < commands.size(); ++i)
+    CHECK(r["executed"][i]["start"].get<double>() == doctest::Approx(commands[i]["start"].get<double>()));
+}

@@ -1,0 +1,161 @@
+// grpo serve on loopback: a second process, several users with their own states, requests over a
+// DEALER socket, update events over SUB, batched pending turns, errors that keep it serving.
+
+#include "robot/robot_test_util.hpp"
+
+#include <doctest/doctest.h>
+
+#include <set>
+
+using namespace grpo;
+using grpo::test::TempDir;
+using nlohmann::json;
+
+namespace {
+
+struct Client {
+  zmq::socket_t dealer, events;
+  Client(zmq::context_t& ctx, const std::string& router, const std::string& pub)
+      : dealer(ctx, zmq::socket_type::dealer), events(ctx, zmq::socket_type::sub) {
+    dealer.set(zmq::sockopt::rcvtimeo, 60000);
+    dealer.connect(router);
+    events.set(zmq::sockopt::subscribe, "update/");
+    events.set(zmq::sockopt::rcvtimeo, 60000);
+    events.connect(pub);
+  }
+  void send(const std::string& text) { dealer.send(zmq::buffer(text), zmq::send_flags::none); }
+  void send(const json& j) { send(j.dump()); }
+  json receive() {
+    zmq::message_t m;
+    if (!dealer.recv(m)) throw std::runtime_error("no reply from grpo serve within 60 s");
+    return json::parse(m.to_string());
+  }
+  std::pair<std::string, json> event() {
+    zmq::message_t topic, body;
+    if (!events.recv(topic) || !events.recv(body)) throw std::runtime_error("no update event within 60 s");
+    return {topic.to_string(), json::parse(body.to_string())};
+  }
+};
+
+json turn(const std::string& user, const std::string& id, const std::string& human) {
+  return {{"type", "turn"}, {"user", user}, {"id", id}, {"human", human}, {"robot", "Wow!"}};
+}
+json feedback(const std::string& user, const std::string& id, bool approved) {
+  return {{"type", "feedback"}, {"user", user}, {"id", id}, {"approved", approved}};
+}
+
+std::vector<std::string> serve_args(const TempDir& tmp) {
+  const auto m = test::test_model_dir();
+  return {test::cli(), "serve", "--policy", (m / "policy").string(), "--init-adapters", (m / "grpo").string(),
+          "--state-root", (tmp / "root").string(), "--router", "tcp://127.0.0.1:*", "--pub", "tcp://127.0.0.1:*",
+          "--batch", "2", "--threads", "1"};
+}
+
+}  // namespace
+
+TEST_CASE("grpo serve: two users, their own states and updates, batched turns, errors, restart") {
+  TempDir tmp;
+  zmq::context_t ctx;
+  {
+    test::Process server(serve_args(tmp), tmp / "err.txt");
+    const auto ready = json::parse(server.read_line());
+    REQUIRE(ready["type"] == "ready");
+    CHECK(ready["protocol"] == 1);
+    Client c(ctx, ready["router"], ready["pub"]);
+
+    // Bad requests get one error each and the server goes on.
+    c.send(std::string("{not json"));
+    auto e = c.receive();
+    CHECK(e["type"] == "error");
+    CHECK(e["code"] == "bad_request");
+    c.send(json{{"type", "turn"}, {"id", "x1"}, {"human", "hi"}});
+    e = c.receive();
+    CHECK(e["code"] == "bad_request");
+    CHECK(e["id"] == "x1");
+    CHECK(e["message"] == "missing \"user\" (grpo serve needs it in every request)");
+    c.send(turn("../evil", "x2", "hi"));
+    e = c.receive();
+    CHECK(e["code"] == "bad_request");
+    CHECK(e["message"].get<std::string>().find("bad user name \"../evil\"") == 0);
+    CHECK_FALSE(std::filesystem::exists(tmp / "evil"));
+
+    // Two turns per user sent at once: each user's are decided in one pass.
+    for (const auto& user : {"ann", "ben"}) {
+      c.send(turn(user, "t1", "Look, a rainbow!"));
+      c.send(turn(user, "t2", "My dog died yesterday."));
+    }
+    std::map<std::string, std::vector<json>> decisions;
+    for (int i = 0; i < 4; ++i) {
+      const auto d = c.receive();
+      INFO(d.dump());
+      REQUIRE(d["type"] == "decision");
+      decisions[d["user"]].push_back(d);
+    }
+    for (const auto& user : {"ann", "ben"}) {
+      REQUIRE(decisions[user].size() == 2);
+      CHECK(decisions[user][0]["id"] == "t1");  // in order
+      CHECK(decisions[user][1]["id"] == "t2");
+      CHECK(decisions[user][0]["candidates"].size() == 4);
+      CHECK(decisions[user][0]["policy_step"] == 0);
+    }
+    // The same turn id is another user's own.
+    c.send(turn("ann", "t1", "again"));
+    CHECK(c.receive()["code"] == "duplicate_id");
+    c.send(feedback("ben", "nope", true));
+    e = c.receive();
+    CHECK(e["code"] == "unknown_turn");
+    CHECK(e["user"] == "ben");
+
+    // Answers: a batch of two per user starts each user's update; the events name the user.
+    for (const auto& user : {"ann", "ben"}) {
+      c.send(feedback(user, "t1", true));
+      c.send(feedback(user, "t2", false));
+    }
+    std::set<std::string> acked;
+    for (int i = 0; i < 4; ++i) {
+      const auto a = c.receive();
+      REQUIRE(a["type"] == "ack");
+      acked.insert(a["user"].get<std::string>() + "/" + a["id"].get<std::string>());
+      CHECK(a["rewards"].size() == 4);
+    }
+    CHECK(acked == std::set<std::string>{"ann/t1", "ann/t2", "ben/t1", "ben/t2"});
+    std::set<std::string> updated;
+    for (int i = 0; i < 2; ++i) {
+      const auto [topic, ev] = c.event();
+      CHECK(ev["type"] == "update");
+      CHECK(topic == "update/" + ev["user"].get<std::string>());
+      CHECK(ev["step"] == 1);
+      CHECK(ev["batch"] == 2);
+      updated.insert(ev["user"].get<std::string>());
+    }
+    CHECK(updated == std::set<std::string>{"ann", "ben"});
+
+    c.send(json{{"type", "stats"}, {"user", "ann"}, {"id", "q"}});
+    const auto s = c.receive();
+    CHECK(s["type"] == "stats");
+    CHECK(s["user"] == "ann");
+    CHECK(s["this_session"]["turns"] == 2);
+    CHECK(s["this_session"]["approved"] == 1);
+    CHECK(s["updates"] == 1);
+    c.send(turn("ann", "t3", "Can we play with the ball?"));
+    CHECK(c.receive()["policy_step"] == 1);  // decided by ann's updated adapters
+
+    server.signal(SIGTERM);
+    CHECK(server.wait() == 0);
+  }
+  // Each user has a state directory of their own; a restart resumes them.
+  for (const auto& user : {"ann", "ben"}) {
+    CHECK(std::filesystem::exists(tmp / "root" / "users" / user / "log.jsonl"));
+    CHECK(test::of_type(test::read_jsonl(tmp / "root" / "users" / user / "log.jsonl"), "update").size() == 1);
+  }
+  test::Process server(serve_args(tmp), tmp / "err2.txt");
+  const auto ready = json::parse(server.read_line());
+  Client c(ctx, ready["router"], ready["pub"]);
+  c.send(json{{"type", "stats"}, {"user", "ann"}});
+  const auto s = c.receive();
+  CHECK(s["session"] == 2);
+  CHECK(s["updates"] == 1);
+  CHECK(s["all_sessions"]["turns"] == 3);
+  server.signal(SIGTERM);
+  CHECK(server.wait() == 0);
+}
