@@ -4,10 +4,12 @@
 #include "online/online_test_util.hpp"
 
 #include <grpo/data/labels.hpp>
+#include <grpo/online/update_thread.hpp>
 
 #include <doctest/doctest.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <thread>
@@ -368,4 +370,35 @@ TEST_CASE("online: decisions keep flowing while a slow update runs") {
   CHECK(m.stats().updates == 1);
   CHECK(m.decide("And now?").policy_step == 1);  // published
   m.finish();
+}
+
+TEST_CASE("online: managers sharing one update thread learn each on their own, one update at a time") {
+  TempDir tmp;
+  auto learner = std::make_shared<grpo::online::UpdateThread>();
+  auto oa = grpo::test::model_options(tmp / "ann");
+  auto ob = grpo::test::model_options(tmp / "ben");
+  oa.batch_turns = ob.batch_turns = 2;
+  oa.update_thread = ob.update_thread = learner;
+  EmotionManager ann(oa), ben(ob);
+  std::atomic<int> updates{0};
+  ann.on_update([&](const grpo::online::UpdateReport& r) { updates += r.discarded ? 0 : 1; });
+  ben.on_update([&](const grpo::online::UpdateReport& r) { updates += r.discarded ? 0 : 1; });
+  for (auto* m : {&ann, &ben}) {  // the same turns, opposite answers
+    const bool yes = m == &ann;
+    const auto a = m->decide("Look, a rainbow!");
+    const auto b = m->decide("My dog died yesterday.");
+    m->feedback(a.id, yes);
+    CHECK(m->feedback(b.id, !yes).update_started);
+  }
+  ann.save();  // waits for ann's update, queued on the shared thread
+  ben.save();
+  CHECK(ann.stats().updates == 1);
+  CHECK(ben.stats().updates == 1);
+  CHECK(updates == 2);
+  CHECK(learner->done() == 2);
+  CHECK(learner->queued() == 0);
+  // Each state has its own adapters: ann's answers moved ann's policy, not ben's.
+  CHECK(max_diff(ann.probabilities("Look, a rainbow!"), ben.probabilities("Look, a rainbow!")) > 1e-6);
+  ann.finish();
+  ben.finish();
 }
