@@ -36,10 +36,14 @@ extern "C" void on_stop_signal(int) { g_stop = true; }
 struct ServeArgs {
   online::OnlineOptions o;
   std::string state_root;
-  std::string router = "tcp://*:5570", pub = "tcp://*:5571";
+  std::string router = "tcp://127.0.0.1:5570", pub = "tcp://127.0.0.1:5571";
   int max_users = 16;
   int max_batch = 32;
+  int max_queue = 1024;  // requests waiting for one user
 };
+
+// The largest request the ROUTER takes (ZeroMQ drops a longer message and the peer's connection).
+constexpr std::int64_t kMaxRequestBytes = 1 << 20;
 
 // A user name is a directory name under STATE_ROOT/users: 1..64 of [A-Za-z0-9._-], not starting
 // with '.', so that no request can reach outside the state root.
@@ -62,7 +66,6 @@ struct Pending {
 
 struct User {
   std::unique_ptr<online::EmotionManager> manager;
-  std::string load_error;  // the state could not be opened: every request gets it
   bool loading = true;
   std::deque<Pending> queue;
 };
@@ -72,17 +75,26 @@ class Server {
   explicit Server(ServeArgs a)
       : args_(std::move(a)), router_(ctx_, zmq::socket_type::router), pub_(ctx_, zmq::socket_type::pub),
         learner_(std::make_shared<online::UpdateThread>()) {
+    router_.set(zmq::sockopt::maxmsgsize, kMaxRequestBytes);
+    router_.set(zmq::sockopt::linger, 0);  // a peer that stopped reading never holds up the exit
+    pub_.set(zmq::sockopt::linger, 0);
     router_.bind(args_.router);
     pub_.bind(args_.pub);
     loader_ = std::thread([this] { load_loop(); });
+    saver_ = std::thread([this] { save_loop(); });
   }
   ~Server() {
     {
       std::lock_guard<std::mutex> lock(mutex_);
-      loader_stop_ = true;
+      loader_stop_ = saver_stop_ = true;
     }
     loader_cv_.notify_all();
+    saver_cv_.notify_all();
     if (loader_.joinable()) loader_.join();
+    if (saver_.joinable()) saver_.join();
+    // The managers finish (their updates' callbacks still reach events_ and mutex_, declared before)
+    // before anything else goes.
+    users_.clear();
   }
 
   std::string router_endpoint() { return router_.get(zmq::sockopt::last_endpoint); }
@@ -99,6 +111,7 @@ class Server {
       }
       publish_events();
       take_loaded();
+      send_saved();
       if (item.revents & ZMQ_POLLIN) receive_all();
       serve_queues();
     }
@@ -109,8 +122,10 @@ class Server {
     {
       std::unique_lock<std::mutex> lock(mutex_);
       loader_cv_.wait(lock, [&] { return to_load_.empty() && !loader_busy_; });
+      saver_cv_.wait(lock, [&] { return to_save_.empty() && !saver_busy_; });
     }
     take_loaded();
+    send_saved();
     int status = 0;
     for (auto& [name, u] : users_) {
       if (!u.manager) continue;
@@ -133,7 +148,7 @@ class Server {
       events.swap(events_);
     }
     for (auto& [user, j] : events) {
-      const std::string topic = "update/" + user;
+      const std::string topic = "update/" + user + "/";  // ended, so that update/ann/ is not a prefix of update/anna/
       const auto text = j.dump(-1, ' ', false, json::error_handler_t::replace);
       pub_.send(zmq::buffer(topic), zmq::send_flags::sndmore);
       pub_.send(zmq::buffer(text), zmq::send_flags::none);
@@ -182,13 +197,58 @@ class Server {
       auto& u = users_[l.name];
       u.loading = false;
       u.manager = std::move(l.manager);
-      u.load_error = l.error;
-      if (u.manager)
+      if (u.manager) {
         std::cerr << "grpo serve: user " << l.name << " ready (session " << u.manager->open_report().session << ", "
                   << u.manager->stats().updates << " updates)\n";
-      else
-        std::cerr << "grpo serve: user " << l.name << ": " << l.error << "\n";
+        continue;
+      }
+      // A state that cannot be opened: every waiting request gets why, and the user is not held
+      // (a later request tries again; it does not count against --max-users).
+      std::cerr << "grpo serve: user " << l.name << ": " << l.error << "\n";
+      for (auto& p : u.queue) reply_error(p.envelope, p.request.id, l.name, "internal", "user state: " + l.error);
+      users_.erase(l.name);
     }
+  }
+
+  // ---- saves off the main thread (save() may wait for an update: a manager allows it beside decisions)
+  struct Save {
+    std::vector<zmq::message_t> envelope;
+    std::string id, user;
+    online::EmotionManager* manager = nullptr;
+    json reply;
+  };
+
+  void save_loop() {
+    std::unique_lock<std::mutex> lock(mutex_);
+    for (;;) {
+      saver_cv_.wait(lock, [&] { return saver_stop_ || !to_save_.empty(); });
+      if (to_save_.empty()) return;
+      auto job = std::move(to_save_.front());
+      to_save_.pop_front();
+      saver_busy_ = true;
+      lock.unlock();
+      try {
+        job.manager->save();
+        job.reply = {{"type", "ack"}, {"saved", !job.manager->options().no_update}, {"updates", job.manager->stats().updates}};
+      } catch (const std::exception& e) {
+        job.reply = {{"type", "error"}, {"code", "internal"}, {"message", first_line(e.what())}};
+      }
+      if (!job.id.empty()) job.reply["id"] = job.id;
+      job.reply["user"] = job.user;
+      lock.lock();
+      saved_.push_back(std::move(job));
+      saver_busy_ = false;
+      saver_cv_.notify_all();
+    }
+  }
+
+  void send_saved() {
+    std::deque<Save> done;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      done.swap(saved_);
+    }
+    for (auto& s : done) reply(s.envelope, s.reply);
   }
 
   // ---- requests
@@ -222,15 +282,16 @@ class Server {
       const std::string body = frames.back().to_string();
       frames.pop_back();
       p.envelope = std::move(frames);
-      std::string id;
+      std::string id, user;
       try {
         const auto j = json::parse(body, nullptr, /*allow_exceptions=*/false);
         if (j.is_object() && j.contains("id") && j["id"].is_string()) id = j["id"].get<std::string>();
+        if (j.is_object() && j.contains("user") && j["user"].is_string()) user = j["user"].get<std::string>();
         p.request = online::parse_request(body);  // the one-line errors of grpo online's protocol
         id = p.request.id;
         p.user = check_user(j);
       } catch (const online::ProtocolError& e) {
-        reply_error(p.envelope, e.id().empty() ? id : e.id(), "", "bad_request", e.what());
+        reply_error(p.envelope, e.id().empty() ? id : e.id(), user, "bad_request", e.what());
         continue;
       }
       auto it = users_.find(p.user);
@@ -247,6 +308,11 @@ class Server {
         }
         loader_cv_.notify_all();
       }
+      if (static_cast<int>(it->second.queue.size()) >= args_.max_queue) {
+        reply_error(p.envelope, id, p.user, "overloaded",
+                    std::to_string(args_.max_queue) + " requests already wait for this user (--max-queue)");
+        continue;
+      }
       it->second.queue.push_back(std::move(p));
     }
   }
@@ -254,11 +320,7 @@ class Server {
   void serve_queues() {
     for (auto& [name, u] : users_) {
       if (u.loading || u.queue.empty()) continue;
-      if (!u.manager) {
-        for (auto& p : u.queue) reply_error(p.envelope, p.request.id, name, "internal", "user state: " + u.load_error);
-        u.queue.clear();
-        continue;
-      }
+      if (!u.manager) continue;
       while (!u.queue.empty()) {
         if (u.queue.front().request.type == online::RequestType::kTurn) {
           decide_turns(name, u);
@@ -313,11 +375,14 @@ class Server {
         case online::RequestType::kFeedback:
           j = ack_json(m.feedback(req.id, req.approved));
           break;
-        case online::RequestType::kSave:
-          m.save();
-          j = {{"type", "ack"}, {"saved", !m.options().no_update}, {"updates", m.stats().updates}};
-          if (!req.id.empty()) j["id"] = req.id;
-          break;
+        case online::RequestType::kSave: {
+          // save() waits for the user's update, which may queue behind other users' on the one
+          // update thread: it runs on the saver thread, and its ack comes when it is done.
+          std::lock_guard<std::mutex> lock(mutex_);
+          to_save_.push_back({std::move(p.envelope), req.id, name, &m, json()});
+          saver_cv_.notify_all();
+          return;
+        }
         case online::RequestType::kStats:
           j = stats_json(m.stats(), "stats");
           if (!req.id.empty()) j["id"] = req.id;
@@ -342,15 +407,18 @@ class Server {
   zmq::context_t ctx_;
   zmq::socket_t router_, pub_;
   std::shared_ptr<online::UpdateThread> learner_;
-  std::map<std::string, User> users_;  // main thread only
 
-  std::mutex mutex_;  // guards what follows
-  std::condition_variable loader_cv_;
+  std::mutex mutex_;  // guards what follows, up to the threads
+  std::condition_variable loader_cv_, saver_cv_;
   std::deque<std::string> to_load_;
   std::deque<Loaded> loaded_;
-  bool loader_busy_ = false, loader_stop_ = false;
+  std::deque<Save> to_save_, saved_;
+  bool loader_busy_ = false, loader_stop_ = false, saver_busy_ = false, saver_stop_ = false;
   std::deque<std::pair<std::string, json>> events_;
-  std::thread loader_;
+  std::thread loader_, saver_;
+
+  // Main thread only; declared last so that the managers go first (their callbacks use the above).
+  std::map<std::string, User> users_;
 };
 
 void run_serve(const ServeArgs& a) {
@@ -384,10 +452,11 @@ void add_serve_command(CLI::App& app) {
   cmd->add_option("--init-adapters", o.init_adapters, "Adapters every new user starts from (e.g. models/default/grpo)")
       ->check(CLI::ExistingDirectory);
   cmd->add_option("--state-root", a->state_root, "Directory of the users' states (STATE_ROOT/users/NAME)")->required();
-  cmd->add_option("--router", a->router, "ROUTER endpoint for requests (tcp://127.0.0.1:* picks a free port)")->capture_default_str();
-  cmd->add_option("--pub", a->pub, "PUB endpoint for update events (topic update/USER)")->capture_default_str();
+  cmd->add_option("--router", a->router, "ROUTER endpoint for requests (tcp://*:5570 for other hosts; a port * picks a free one)")->capture_default_str();
+  cmd->add_option("--pub", a->pub, "PUB endpoint for update events (topic update/USER/)")->capture_default_str();
   cmd->add_option("--max-users", a->max_users, "Users held at once (each holds a model)")->check(CLI::Range(1, 100000))->capture_default_str();
   cmd->add_option("--max-batch", a->max_batch, "Pending turns of a user decided in one pass")->check(CLI::Range(1, 4096))->capture_default_str();
+  cmd->add_option("--max-queue", a->max_queue, "Requests that may wait for one user (more: overloaded)")->check(CLI::Range(1, 1000000))->capture_default_str();
   add_learning_options(cmd, o);
   cmd->callback([a] {
     if (a->o.sync_updates) throw std::invalid_argument("--sync-updates would make every decision wait: grpo serve runs updates in the background");

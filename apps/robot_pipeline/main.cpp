@@ -240,8 +240,10 @@ int run(Args& a) {
              {"behaviors", a.gred_command.empty() && a.gred_connect.empty() ? "synthesized" : "gred"},
              {"no_update", a.online.no_update}});
 
-  robot::Source<std::string> words("input");
-  UtteranceStage utterance(a.input, /*typed=*/true);
+  // Typed lines and recognised speech are separate utterances: a "y" typed while the person is
+  // still talking is an answer, not a word of their utterance.
+  robot::Source<std::string> words("stdin"), asr_words("retico");
+  UtteranceStage utterance("stdin", /*typed=*/true), spoken("retico", /*typed=*/false);
   ReplyStage reply(std::move(responder));
   EmotionStage emotion(manager, console);
   BehaviorStage behavior(std::move(behaviors));
@@ -260,12 +262,15 @@ int run(Args& a) {
     }
   });
   words.subscribe(utterance);
+  asr_words.subscribe(spoken);
   utterance.subscribe(reply);
+  spoken.subscribe(reply);
   reply.subscribe(emotion);
   emotion.subscribe(behavior);
   behavior.subscribe(robot_stage);
   robot_stage.subscribe(sink);
   utterance.start();
+  spoken.start();
   reply.start();
   emotion.start();
   behavior.start();
@@ -277,7 +282,7 @@ int run(Args& a) {
   if (a.input == "retico") {
     // Feedback messages join the reply stage's queue, in order with the turns.
     retico = std::make_unique<ReticoInput>(
-        ctx, a.retico_connect, a.asr_topic, a.feedback_topic, words,
+        ctx, a.retico_connect, a.asr_topic, a.feedback_topic, asr_words,
         [&](TurnEvent ev) { reply.receive({robot::UpdateType::kCommit, feedback_source.create(std::move(ev))}); }, console);
     retico->start();
     console.error("grpo-robot: listening for Retico words on " + a.retico_connect + " (topic " + a.asr_topic +
@@ -291,11 +296,13 @@ int run(Args& a) {
     retico->stop();
   }
   utterance.drain();
+  spoken.drain();
   reply.drain();
   emotion.drain();
   behavior.drain();
   robot_stage.drain();
   utterance.stop();
+  spoken.stop();
   reply.stop();
   emotion.stop();
   behavior.stop();
@@ -307,6 +314,7 @@ int run(Args& a) {
     log.flush_open();
   }
   for (const auto& e : utterance.errors()) console.error(e);
+  for (const auto& e : spoken.errors()) console.error(e);
   for (const auto& e : reply.errors()) console.error(e);
   for (const auto& e : emotion.errors()) console.error(e);
   for (const auto& e : behavior.errors()) console.error(e);

@@ -84,6 +84,8 @@ class ReticoInput {
               robot::Source<std::string>& words, std::function<void(TurnEvent)> on_feedback, Console& console)
       : socket_(ctx, zmq::socket_type::sub), asr_(std::move(asr_topic)), feedback_(std::move(feedback_topic)),
         words_(words), on_feedback_(std::move(on_feedback)), console_(console) {
+    socket_.set(zmq::sockopt::linger, 0);
+    socket_.set(zmq::sockopt::maxmsgsize, std::int64_t{1} << 20);
     socket_.connect(endpoint);  // Retico's writer binds its PUB: its readers connect
     socket_.set(zmq::sockopt::subscribe, asr_ + "_!_");
     if (!feedback_.empty()) socket_.set(zmq::sockopt::subscribe, feedback_ + "_!_");
@@ -164,6 +166,7 @@ class ZmqExecutor : public robot::Executor {
   ZmqExecutor(zmq::context_t& ctx, const std::string& endpoint, std::string topic, robot::PycozmoOptions options,
               robot::SpeechFunction speech, int wait_after_bind_ms)
       : socket_(ctx, zmq::socket_type::pub), topic_(std::move(topic)), options_(options), speech_(std::move(speech)) {
+    socket_.set(zmq::sockopt::linger, 0);
     socket_.bind(endpoint);
     // The slow joiner: a bridge's subscription takes a moment to arrive after the bind.
     std::this_thread::sleep_for(std::chrono::milliseconds(wait_after_bind_ms));
@@ -223,6 +226,7 @@ class ZmqResponder : public robot::Responder {
   void connect() {
     socket_ = std::make_unique<zmq::socket_t>(ctx_, zmq::socket_type::req);
     socket_->set(zmq::sockopt::linger, 0);
+    socket_->set(zmq::sockopt::maxmsgsize, std::int64_t{1} << 20);
     socket_->connect(endpoint_);
   }
   zmq::context_t& ctx_;
@@ -233,16 +237,19 @@ class ZmqResponder : public robot::Responder {
 };
 
 // A GRED model as a Retico peer: each decided turn is published as an `emotion` frame (Retico's
-// wire format; the message a JSON string {"turn", "emotion", "prompt"}), and the behaviour text is
-// the next `gred` frame (its message the behaviour, or a JSON string with "behavior"). No answer in
-// time: a synthesized behaviour, with a note.
+// wire format; the message a JSON string {"turn", "emotion", "prompt"}; the first one once the
+// peer has subscribed), and the behaviour text is the next `gred` frame (its message the
+// behaviour, or a JSON string with "behavior"). No answer in time: a synthesized behaviour, with a
+// note.
 class GredTopicBehaviors : public BehaviorMaker {
  public:
   GredTopicBehaviors(zmq::context_t& ctx, const std::string& request_bind, const std::string& answer_connect,
                      std::string answer_topic, int timeout_ms, robot::CozmoLimits limits,
                      std::unique_ptr<BehaviorMaker> when_silent)
-      : pub_(ctx, zmq::socket_type::pub), sub_(ctx, zmq::socket_type::sub), topic_(std::move(answer_topic)),
+      : pub_(ctx, zmq::socket_type::xpub), sub_(ctx, zmq::socket_type::sub), topic_(std::move(answer_topic)),
         timeout_ms_(timeout_ms), limits_(limits), when_silent_(std::move(when_silent)) {
+    pub_.set(zmq::sockopt::linger, 0);
+    sub_.set(zmq::sockopt::linger, 0);
     pub_.bind(request_bind);
     sub_.connect(answer_connect);
     sub_.set(zmq::sockopt::subscribe, topic_ + "_!_");
@@ -258,8 +265,15 @@ class GredTopicBehaviors : public BehaviorMaker {
                                           {"prompt", gred_prompt(ev.decision->emotion)}}).dump();
     req.update_type = robot::UpdateType::kAdd;
     const auto frame = robot::format_retico_frame(req);
-    pub_.send(zmq::buffer(frame), zmq::send_flags::none);
     const auto deadline = Clock::now() + std::chrono::milliseconds(timeout_ms_);
+    // A PUB drops what it sends before a subscription arrives: the XPUB tells when the peer has one.
+    while (!subscribed_ && Clock::now() < deadline) {
+      zmq::message_t sub;
+      if (readable(pub_, std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now())) &&
+          pub_.recv(sub, zmq::recv_flags::dontwait) && sub.size() > 0 && sub.data<char>()[0] == 1)
+        subscribed_ = true;
+    }
+    pub_.send(zmq::buffer(frame), zmq::send_flags::none);
     for (;;) {
       const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now());
       if (left.count() <= 0) break;
@@ -288,6 +302,7 @@ class GredTopicBehaviors : public BehaviorMaker {
 
  private:
   zmq::socket_t pub_, sub_;
+  bool subscribed_ = false;
   std::string topic_;
   int timeout_ms_;
   robot::CozmoLimits limits_;

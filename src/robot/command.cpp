@@ -8,6 +8,7 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <algorithm>
 #include <chrono>
 #include <cstring>
 #include <stdexcept>
@@ -106,7 +107,10 @@ std::string run_command(const std::vector<std::string>& argv, const std::string&
     }
   }
   ::close(out_pipe[0]);
-  // Reaped within the deadline too: a command that printed its line and hangs is killed.
+  // Reaped within the deadline too: a command that printed its line gets 200 ms more to exit, then
+  // it is killed (with what it started), so a command that lingers never holds up the caller.
+  const bool got_line = first_line && out.find('\n') != std::string::npos;
+  const auto reap_deadline = got_line ? std::min(deadline, std::chrono::steady_clock::now() + std::chrono::milliseconds(200)) : deadline;
   int status = 0;
   bool exited = false;
   while (!timed_out) {
@@ -115,7 +119,7 @@ std::string run_command(const std::vector<std::string>& argv, const std::string&
       exited = w == pid;
       break;
     }
-    if (ms_left() <= 0) break;
+    if (std::chrono::steady_clock::now() >= reap_deadline) break;
     ::usleep(2000);
   }
   if (!exited) {

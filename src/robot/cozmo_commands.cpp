@@ -167,7 +167,9 @@ SpeechFunction espeak_speech(std::string voice, int words_per_minute, int timeou
   };
 }
 
-double wav_seconds(std::string_view w) {
+double wav_seconds(std::string_view w) { return wav_info(w).seconds; }
+
+WavInfo wav_info(std::string_view w) {
   if (w.size() < 12 || w.substr(0, 4) != "RIFF" || w.substr(8, 4) != "WAVE")
     throw std::invalid_argument("not a RIFF/WAVE file");
   std::size_t at = 12;
@@ -190,7 +192,7 @@ double wav_seconds(std::string_view w) {
       // espeak-ng writing to a pipe cannot seek back: its sizes stay 0x7fffffff; the bytes present count
       const std::uint64_t present = w.size() - (at + 8);
       if (size > present) size = present;
-      return static_cast<double>(size) / (static_cast<double>(channels) * 2.0 * rate);
+      return WavInfo{channels, rate, static_cast<double>(size) / (static_cast<double>(channels) * 2.0 * rate)};
     }
     at += 8 + size + (size & 1);
   }
@@ -261,12 +263,20 @@ std::vector<nlohmann::json> pycozmo_commands(const Behavior& behavior, const Pyc
         break;
       }
       case ActionKind::kSay:
+        c = {{"cmd", "say_text"}, {"text", a.text}};
         if (speech) {
-          const std::string wav = speech(a.text);
-          duration = wav_seconds(wav);
-          c = {{"cmd", "play_audio"}, {"text", a.text}, {"wav", base64_encode(wav)}};
-        } else {
-          c = {{"cmd", "say_text"}, {"text", a.text}};
+          try {
+            const std::string wav = speech(a.text);
+            const auto info = wav_info(wav);
+            if (info.channels != 1 || info.sample_rate != o.audio_rate)
+              throw std::invalid_argument("the WAV is " + std::to_string(info.sample_rate) + " Hz with " +
+                                          std::to_string(info.channels) + " channel(s); Cozmo plays " +
+                                          std::to_string(o.audio_rate) + " Hz mono");
+            duration = info.seconds;
+            c = {{"cmd", "play_audio"}, {"text", a.text}, {"wav", base64_encode(wav)}};
+          } catch (const std::exception& e) {
+            c["speech_error"] = e.what();
+          }
         }
         break;
       case ActionKind::kTurn: {

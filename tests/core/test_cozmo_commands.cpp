@@ -6,6 +6,7 @@
 
 #include <doctest/doctest.h>
 
+#include <chrono>
 #include <cmath>
 #include <cstdlib>
 #include <set>
@@ -136,6 +137,18 @@ TEST_CASE("pycozmo commands: units, turns as opposite wheel speeds, a known beha
   CHECK(slow[0]["lwheel_speed"] == 200.0);
   CHECK(slow[0]["rwheel_speed"] == -200.0);
   CHECK(slow[0]["duration"].get<double>() == doctest::Approx((M_PI / 2) / (2 * 200.0 / 100)));
+  // A speech function that fails, or gives audio Cozmo cannot play, leaves the speech as text and
+  // the rest of the behaviour as it is.
+  const auto broken = pycozmo_commands(parse_behavior("say_text_hi_1_1 set_head_angle_10_0.5"), PycozmoOptions(),
+                                       [](const std::string&) -> std::string { throw std::runtime_error("speech command 'espeak-ng': exited with status 127"); });
+  REQUIRE(broken.size() == 2);
+  CHECK(broken[0]["cmd"] == "say_text");
+  CHECK(broken[0]["speech_error"] == "speech command 'espeak-ng': exited with status 127");
+  CHECK(broken[1]["cmd"] == "set_head_angle");
+  const auto wide_band = pycozmo_commands(parse_behavior("say_text_hi_1_1"), PycozmoOptions(),
+                                       [](const std::string&) { return make_wav(4800, 48000); });
+  CHECK(wide_band[0]["cmd"] == "say_text");
+  CHECK(wide_band[0]["speech_error"] == "the WAV is 48000 Hz with 1 channel(s); Cozmo plays 22050 Hz mono");
   // Without a speech function speech stays text.
   const auto text = pycozmo_commands(parse_behavior("say_text_hello there_0_1"));
   CHECK(text[0]["cmd"] == "say_text");
@@ -172,6 +185,11 @@ TEST_CASE("run_command: first line, all output, failures named") {
                        std::runtime_error);
   o.output = CommandOutput::kFirstLine;
   CHECK_THROWS_WITH_AS(run_command({"sleep", "5"}, "", o), "test command 'sleep': no reply within 200 ms", std::runtime_error);
+  // A command that prints its line and lingers is not waited for.
+  o.timeout_ms = 5000;
+  const auto t0 = std::chrono::steady_clock::now();
+  CHECK(run_command({"sh", "-c", "echo done; sleep 10"}, "", o) == "done");
+  CHECK(std::chrono::steady_clock::now() - t0 < std::chrono::seconds(2));
   o.output = CommandOutput::kAll;
   o.max_output = 10;
   o.timeout_ms = 5000;

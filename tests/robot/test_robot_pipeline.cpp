@@ -6,10 +6,12 @@
 
 #include <grpo/robot/behavior.hpp>
 #include <grpo/robot/cozmo_commands.hpp>
+#include <grpo/robot/retico_wire.hpp>
 
 #include <doctest/doctest.h>
 
 #include <set>
+#include <thread>
 
 using namespace grpo;
 using grpo::test::TempDir;
@@ -242,4 +244,73 @@ TEST_CASE("grpo-robot: Retico ASR frames in, feedback over ZeroMQ, pycozmo comma
   CHECK(r["executed"].size() == commands.size());
   for (std::size_t i = 0; i < commands.size(); ++i)
     CHECK(r["executed"][i]["start"].get<double>() == doctest::Approx(commands[i]["start"].get<double>()));
+}
+
+TEST_CASE("grpo-robot: replies from a ZeroMQ peer, behaviours from a Retico GRED peer (loopback)") {
+  TempDir tmp;
+  zmq::context_t ctx;
+  // The reply peer (where ChildLM would run): a REP socket.
+  zmq::socket_t childlm(ctx, zmq::socket_type::rep);
+  childlm.bind("tcp://127.0.0.1:*");
+  const auto reply_ep = childlm.get(zmq::sockopt::last_endpoint);
+  // The GRED peer: it reads `emotion` frames from grpo-robot's PUB and answers with `gred` frames.
+  const auto request_ep = test::free_endpoint(ctx);
+  zmq::socket_t requests(ctx, zmq::socket_type::sub);
+  requests.set(zmq::sockopt::subscribe, "emotion_!_");
+  requests.connect(request_ep);
+  zmq::socket_t answers(ctx, zmq::socket_type::xpub);
+  answers.bind("tcp://127.0.0.1:*");
+  const auto answer_ep = answers.get(zmq::sockopt::last_endpoint);
+
+  std::string heard, request_frame, request_error;
+  std::thread peers([&] {
+    try {
+      childlm.set(zmq::sockopt::rcvtimeo, 60000);
+      requests.set(zmq::sockopt::rcvtimeo, 60000);
+      answers.set(zmq::sockopt::rcvtimeo, 60000);
+      zmq::message_t m;
+      if (!answers.recv(m) || m.to_string() != std::string("\x01gred_!_", 8)) throw std::runtime_error("no subscription to gred");
+      if (!childlm.recv(m)) throw std::runtime_error("no utterance for the reply peer");
+      heard = m.to_string();
+      childlm.send(zmq::buffer(std::string("Ooh! Rainbow! Pretty colors! So many colors, wow, yes, really big")),
+                   zmq::send_flags::none);
+      if (!requests.recv(m)) throw std::runtime_error("no emotion frame");
+      request_frame = m.to_string();
+      const auto req = robot::parse_retico_frame(request_frame);
+      const auto inner = json::parse(req.message.get<std::string>());
+      robot::ReticoMessage a;
+      a.topic = "gred";
+      a.originating_time = robot::retico_time_now();
+      a.message = json{{"turn", inner["turn"]}, {"behavior", "display_oled_face_image_face3_1 say_text_yay!_1_1 set_lift_height_1.5_0.5"}}.dump();
+      answers.send(zmq::buffer(robot::format_retico_frame(a)), zmq::send_flags::none);
+    } catch (const std::exception& e) {
+      request_error = e.what();
+    }
+  });
+  test::write_file(tmp / "in.txt", "Look, a rainbow!\n");
+  auto args = robot_args(tmp, "state");
+  args.insert(args.end(), {"--responder", "zmq", "--reply-connect", reply_ep, "--gred-request-bind", request_ep, "--gred-connect",
+                           answer_ep, "--gred-timeout-ms", "30000", "--quiet"});
+  const auto cmd = shell_join(args) + "< " + test::quote(tmp / "in.txt") + " > /dev/null 2> " + test::quote(tmp / "err.txt");
+  const int rc = test::run_shell(cmd).exit_code;
+  peers.join();
+  REQUIRE_MESSAGE(rc == 0, test::read_file(tmp / "err.txt"));
+  REQUIRE_MESSAGE(request_error.empty(), request_error);
+  CHECK(heard == "Look, a rainbow!");
+  const auto req = robot::parse_retico_frame(request_frame);
+  CHECK(req.topic == "emotion");
+  CHECK(req.update_type == robot::UpdateType::kAdd);
+  const auto inner = json::parse(req.message.get<std::string>());
+  CHECK(inner["turn"] == "s1-t1");
+  CHECK(inner["prompt"] == "<|startoftext|>Emotion: " + inner["emotion"].get<std::string>() + " <|endoftext|> Behaviors:");
+
+  const auto records = test::read_jsonl(tmp / "state" / "robot.jsonl");
+  REQUIRE(records.size() == 2);
+  const auto& r = records[1];
+  check_turn_record(r);
+  CHECK(r["reply"] == "Ooh! Rainbow! Pretty colors! So many colors, wow, yes, really");  // cut to ten words
+  CHECK(r["decision"]["emotion"] == inner["emotion"]);
+  CHECK(r["behavior_source"] == "gred");
+  CHECK(r["behavior"] == "display_oled_face_image_face3_1 say_text_yay!_1_1 set_lift_height_1_0.5");  // clamped
+  CHECK(r["behavior_notes"].dump().find("set_lift_height") != std::string::npos);
 }

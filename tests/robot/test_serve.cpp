@@ -77,6 +77,7 @@ TEST_CASE("grpo serve: two users, their own states and updates, batched turns, e
     e = c.receive();
     CHECK(e["code"] == "bad_request");
     CHECK(e["message"].get<std::string>().find("bad user name \"../evil\"") == 0);
+    CHECK_FALSE(std::filesystem::exists(tmp / "root" / "evil"));
     CHECK_FALSE(std::filesystem::exists(tmp / "evil"));
 
     // Two turns per user sent at once: each user's are decided in one pass.
@@ -96,6 +97,8 @@ TEST_CASE("grpo serve: two users, their own states and updates, batched turns, e
       CHECK(decisions[user][0]["id"] == "t1");  // in order
       CHECK(decisions[user][1]["id"] == "t2");
       CHECK(decisions[user][0]["candidates"].size() == 4);
+      CHECK(decisions[user][0]["batch"] == 2);  // both pending turns in one pass
+      CHECK(decisions[user][1]["batch"] == 2);
       CHECK(decisions[user][0]["policy_step"] == 0);
     }
     // The same turn id is another user's own.
@@ -123,7 +126,7 @@ TEST_CASE("grpo serve: two users, their own states and updates, batched turns, e
     for (int i = 0; i < 2; ++i) {
       const auto [topic, ev] = c.event();
       CHECK(ev["type"] == "update");
-      CHECK(topic == "update/" + ev["user"].get<std::string>());
+      CHECK(topic == "update/" + ev["user"].get<std::string>() + "/");
       CHECK(ev["step"] == 1);
       CHECK(ev["batch"] == 2);
       updated.insert(ev["user"].get<std::string>());
@@ -139,11 +142,21 @@ TEST_CASE("grpo serve: two users, their own states and updates, batched turns, e
     CHECK(s["updates"] == 1);
     c.send(turn("ann", "t3", "Can we play with the ball?"));
     CHECK(c.receive()["policy_step"] == 1);  // decided by ann's updated adapters
+    c.send(json{{"type", "save"}, {"user", "ben"}, {"id", "s1"}});
+    const auto saved = c.receive();
+    CHECK(saved["type"] == "ack");
+    CHECK(saved["id"] == "s1");
+    CHECK(saved["user"] == "ben");
+    CHECK(saved["saved"] == true);
 
     server.signal(SIGTERM);
     CHECK(server.wait() == 0);
   }
-  // Each user has a state directory of their own; a restart resumes them.
+  // Each user has a state directory of their own (and nothing else was made); a restart resumes them.
+  std::set<std::string> dirs;
+  for (const auto& e : std::filesystem::directory_iterator(tmp / "root" / "users")) dirs.insert(e.path().filename().string());
+  CHECK(dirs == std::set<std::string>{"ann", "ben"});
+  CHECK(std::distance(std::filesystem::directory_iterator(tmp / "root"), std::filesystem::directory_iterator()) == 1);
   for (const auto& user : {"ann", "ben"}) {
     CHECK(std::filesystem::exists(tmp / "root" / "users" / user / "log.jsonl"));
     CHECK(test::of_type(test::read_jsonl(tmp / "root" / "users" / user / "log.jsonl"), "update").size() == 1);

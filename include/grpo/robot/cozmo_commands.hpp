@@ -55,6 +55,7 @@ struct PycozmoOptions {
   double track_width_mm = 45;      ///< distance between the wheels' treads (pycozmo's TRACK_WIDTH)
   double max_wheel_speed = 200;    ///< mm/s
   double lift_low_mm = 32, lift_high_mm = 92;  ///< pycozmo's lift range (MIN/MAX_LIFT_HEIGHT)
+  std::uint32_t audio_rate = 22050;  ///< what Cozmo's speaker plays: 16-bit mono at this rate
 };
 
 /// Makes the audio of an utterance: a complete WAV file (16-bit PCM), as bytes.
@@ -64,8 +65,15 @@ using SpeechFunction = std::function<std::string(const std::string& text)>;
 /// standard input (16-bit mono, 22050 Hz). Throws std::runtime_error when it cannot run.
 SpeechFunction espeak_speech(std::string voice = "en-us", int words_per_minute = 170, int timeout_ms = 10000);
 
-/// The length of a 16-bit PCM WAV file in seconds. Throws std::invalid_argument naming what is
+/// What a 16-bit PCM WAV file holds.
+struct WavInfo {
+  std::uint32_t channels = 0, sample_rate = 0;
+  double seconds = 0;
+};
+/// Reads a 16-bit PCM WAV file's format and length. Throws std::invalid_argument naming what is
 /// wrong ("not a RIFF/WAVE file", "no fmt chunk", "8-bit samples", ...).
+WavInfo wav_info(std::string_view wav);
+/// wav_info(wav).seconds.
 double wav_seconds(std::string_view wav);
 
 /// Standard base64 with padding.
@@ -73,7 +81,9 @@ std::string base64_encode(std::string_view bytes);
 std::string base64_decode(std::string_view text);  ///< throws std::invalid_argument on a bad character or length
 
 /// The commands of a behaviour, in order. `speech` empty: speech goes out as
-/// `{"cmd": "say_text", "text": ...}` (for a bridge with its own text-to-speech). A turn whose
+/// `{"cmd": "say_text", "text": ...}` (for a bridge with its own text-to-speech); so does speech
+/// whose function fails or gives a WAV Cozmo cannot play (not mono at audio_rate), with
+/// `"speech_error"` saying why: a broken speech synthesizer never costs the rest of a behaviour. A turn whose
 /// wheel speed would pass max_wheel_speed is slowed down and takes longer; the timeline's starts
 /// follow the real durations (speech: the WAV's length).
 std::vector<nlohmann::json> pycozmo_commands(const Behavior& behavior, const PycozmoOptions& options = PycozmoOptions(),
