@@ -11,6 +11,7 @@ option(GRPO_BUILD_TESTS "Build the grpo test suite" ${GRPO_STANDALONE})
 option(GRPO_BUILD_APPS "Build the grpo command-line tool" ${GRPO_STANDALONE})
 option(GRPO_BUILD_BENCHMARKS "Build the grpo benchmarks" OFF)
 option(GRPO_WARNINGS_AS_ERRORS "Treat compiler warnings as errors" OFF)
+option(GRPO_BUILD_FUZZERS "Build the libFuzzer targets of fuzz/ (clang; see scripts/fuzz-check)" OFF)
 set(GRPO_SANITIZE "" CACHE STRING "Build everything with -fsanitize=VALUE (thread, or address,undefined); see scripts/tsan-check")
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
@@ -20,6 +21,12 @@ endif()
 if(GRPO_SANITIZE)
   add_compile_options(-fsanitize=${GRPO_SANITIZE} -fno-omit-frame-pointer -g)
   add_link_options(-fsanitize=${GRPO_SANITIZE})
+endif()
+if(GRPO_BUILD_FUZZERS)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "GRPO_BUILD_FUZZERS needs clang (libFuzzer): -DCMAKE_CXX_COMPILER=clang++")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link)  # coverage for the fuzzers, in everything they link
 endif()
 
 include(GNUInstallDirs)
@@ -70,6 +77,7 @@ add_library(grpo_core STATIC
   src/study/study_report.cpp
   src/online/tutor.cpp
   src/online/update_thread.cpp
+  src/online/learner_state.cpp
   src/robot/behavior.cpp
   src/robot/behavior_library.cpp
   src/robot/executor.cpp
@@ -150,6 +158,9 @@ if(GRPO_BUILD_TESTS)
 endif()
 if(GRPO_BUILD_APPS OR GRPO_BUILD_BENCHMARKS)
   add_subdirectory(benchmarks)
+endif()
+if(GRPO_BUILD_FUZZERS)
+  add_subdirectory(fuzz)
 endif()
 
 # ---------------------------------------------------------------------------------------------

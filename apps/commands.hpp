@@ -35,6 +35,7 @@ void add_report_command(CLI::App& app);
 void add_study_command(CLI::App& app);
 void add_bench_command(CLI::App& app);
 void add_serve_command(CLI::App& app);
+void add_load_command(CLI::App& app);
 
 /// The options of the online loop shared by grpo online and grpo serve (group size, batch, learning
 /// rate, KL, adapters, sync updates, no-update, seed, threads, kernels, embeddings, precision).

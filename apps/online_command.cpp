@@ -47,29 +47,49 @@ void install_interrupt_handlers() {
 }
 
 // Reads one line from stdin with read(2), so that a signal interrupts it (std::getline retries).
-// Returns false at end of input or on interruption.
+// Returns false at end of input or on interruption. A line longer than kMaxLineBytes is not held:
+// its bytes are dropped up to its end, and it comes back as "" with `too_long` set (when given).
+constexpr std::size_t kMaxLineBytes = 256 * 1024;
 bool g_input_eof = false;
 
-bool read_line(std::string& line) {
+bool read_line(std::string& line, bool* too_long = nullptr) {
   static std::string pending;
+  static bool dropping = false;  // inside a line that is too long
   bool& eof = g_input_eof;
+  if (too_long != nullptr) *too_long = false;
   for (;;) {
     const auto nl = pending.find('\n');
     if (nl != std::string::npos) {
+      if (dropping) {
+        pending.erase(0, nl + 1);
+        dropping = false;
+        line.clear();
+        if (too_long != nullptr) *too_long = true;
+        return true;
+      }
       line = pending.substr(0, nl);
       pending.erase(0, nl + 1);
       if (!line.empty() && line.back() == '\r') line.pop_back();
       return true;
     }
+    if (pending.size() > kMaxLineBytes) {
+      pending.clear();
+      dropping = true;
+    }
     if (eof || g_interrupted) {
-      if (eof && !pending.empty() && !g_interrupted) {  // a last line without '\n'
+      if (eof && (dropping || !pending.empty()) && !g_interrupted) {  // a last line without '\n'
         line.swap(pending);
         pending.clear();
+        if (dropping) {
+          line.clear();
+          dropping = false;
+          if (too_long != nullptr) *too_long = true;
+        }
         return true;
       }
       return false;
     }
-    char buf[4096];
+    char buf[65536];
     const auto n = ::read(STDIN_FILENO, buf, sizeof buf);
     if (n > 0) pending.append(buf, static_cast<std::size_t>(n));
     else if (n == 0) eof = true;
@@ -101,8 +121,14 @@ void run_jsonl(online::EmotionManager& manager) {
              {"rebuilt_turns", report.rebuilt_turns}, {"notes", report.notes}});
   std::string line;
   std::int64_t line_no = 0;
-  while (read_line(line)) {
+  bool too_long = false;
+  while (read_line(line, &too_long)) {
     ++line_no;
+    if (too_long) {
+      out.write(error_json("", line_no, "bad_request",
+                           "line longer than " + std::to_string(kMaxLineBytes) + " bytes (the most a request may have)"));
+      continue;
+    }
     if (line.find_first_not_of(" \t\r") == std::string::npos) continue;  // blank lines are ignored
     std::string id;
     try {
@@ -159,7 +185,7 @@ std::string percent(const online::Counts& c) {
 
 // Asks the questionnaire and logs the answers (a "questionnaire" record; grpo report shows them over time).
 void questionnaire_round(online::EmotionManager& manager, const study::Questionnaire& q) {
-  const auto answers = ask_questionnaire(q, read_line);
+  const auto answers = ask_questionnaire(q, [](std::string& l) { return read_line(l); });
   if (!answers.empty()) manager.log_extra({{"type", "questionnaire"}, {"name", q.name()}, {"answers", answers}});
 }
 

@@ -60,7 +60,7 @@ class RecordBuilder {
     if (raw.style) r.style = std::string(trim(*raw.style));
     auto [it, inserted] = id_lines_.emplace(r.id, line);
     if (!inserted)
-      throw std::runtime_error(at + "duplicate id '" + r.id + "' (first used on line " + std::to_string(it->second) + ")");
+      throw std::runtime_error(at + "duplicate id '" + grpo::detail::printable(r.id) + "' (first used on line " + std::to_string(it->second) + ")");
     records_.push_back(std::move(r));
   }
 
@@ -114,7 +114,7 @@ std::vector<CsvRow> split_csv(std::string_view text, const std::string& source) 
         if (!closed)
           throw std::runtime_error(where(source, open_line) + "unterminated quoted field (a '\"' opened on this line is never closed)");
         if (!(at_row_end(pos) || text[pos] == ','))
-          throw std::runtime_error(where(source, line) + "unexpected character '" + std::string(1, text[pos]) +
+          throw std::runtime_error(where(source, line) + "unexpected character '" + grpo::detail::printable(std::string(1, text[pos])) +
                                    "' after a closing quote (expected ',' or the end of the line)");
       } else {
         while (pos < n && text[pos] != ',' && !at_row_end(pos)) {
@@ -205,14 +205,14 @@ std::vector<DialogueRecord> parse_csv(std::string_view text, const LabelSet& lab
     if (std::find(known.begin(), known.end(), name) == known.end()) continue;
     auto [it, inserted] = column.emplace(name, c);
     if (!inserted)
-      throw std::runtime_error(where(source, header.line) + "column '" + name + "' appears twice in the header");
+      throw std::runtime_error(where(source, header.line) + "column '" + grpo::detail::printable(name) + "' appears twice in the header");
   }
   for (const char* required : {"human", "robot", "emotion"})
     if (!column.count(required)) {
       std::string have;
       for (const auto& f : header.fields) have += (have.empty() ? "" : ",") + f;
       throw std::runtime_error(where(source, header.line) + "the header has no '" + required +
-                               "' column (header: " + have + "; expected id,human,robot,emotion,topic,style)");
+                               "' column (header: " + detail::printable(have) + "; expected id,human,robot,emotion,topic,style)");
     }
   RecordBuilder builder(labels, source);
   for (std::size_t r = 1; r < rows.size(); ++r) {
@@ -254,7 +254,7 @@ std::string to_jsonl(const std::vector<DialogueRecord>& records, const LabelSet&
   std::string out;
   for (const auto& r : records) {
     if (r.emotion < 0 || static_cast<std::size_t>(r.emotion) >= labels.size())
-      throw std::invalid_argument("record '" + r.id + "': emotion " + std::to_string(r.emotion) + " out of range for " +
+      throw std::invalid_argument("record '" + grpo::detail::printable(r.id) + "': emotion " + std::to_string(r.emotion) + " out of range for " +
                                   std::to_string(labels.size()) + " classes");
     ordered_json j;
     j["id"] = r.id;
@@ -266,7 +266,7 @@ std::string to_jsonl(const std::vector<DialogueRecord>& records, const LabelSet&
     try {
       out += j.dump();
     } catch (const ordered_json::type_error& e) {
-      throw std::invalid_argument("record '" + r.id + "': cannot be written as JSON (invalid UTF-8?): " + e.what());
+      throw std::invalid_argument("record '" + grpo::detail::printable(r.id) + "': cannot be written as JSON (invalid UTF-8?): " + e.what());
     }
     out += '\n';
   }

@@ -2,6 +2,8 @@
 
 #include "io/file_util.hpp"
 
+#include "detail/text_util.hpp"
+
 #include <algorithm>
 #include <cctype>
 #include <nlohmann/json.hpp>
@@ -21,8 +23,8 @@ std::string quoted_list(const std::vector<Label>& labels) {
   std::string out;
   for (std::size_t i = 0; i < labels.size(); ++i) {
     if (i) out += ", ";
-    out += "'" + labels[i].name + "'";
-    if (labels[i].display != labels[i].name) out += " ('" + labels[i].display + "')";
+    out += "'" + grpo::detail::printable(labels[i].name) + "'";
+    if (labels[i].display != labels[i].name) out += " ('" + grpo::detail::printable(labels[i].display) + "')";
   }
   return out;
 }
@@ -47,11 +49,11 @@ LabelSet::LabelSet(std::vector<Label> labels) : labels_(std::move(labels)) {
     const std::string where = "label " + std::to_string(i);
     if (normalize_label(l.name).empty()) throw std::invalid_argument(where + ": empty name");
     if (has_surrounding_space(l.name))
-      throw std::invalid_argument(where + ": name '" + l.name + "' has surrounding whitespace");
+      throw std::invalid_argument(where + ": name '" + grpo::detail::printable(l.name) + "' has surrounding whitespace");
     if (l.display.empty()) l.display = l.name;
-    if (normalize_label(l.display).empty()) throw std::invalid_argument(where + " ('" + l.name + "'): empty display name");
+    if (normalize_label(l.display).empty()) throw std::invalid_argument(where + " ('" + grpo::detail::printable(l.name) + "'): empty display name");
     for (const auto& a : l.aliases)
-      if (normalize_label(a).empty()) throw std::invalid_argument(where + " ('" + l.name + "'): empty alias");
+      if (normalize_label(a).empty()) throw std::invalid_argument(where + " ('" + grpo::detail::printable(l.name) + "'): empty alias");
 
     std::vector<std::string> spellings{l.name, l.display};
     spellings.insert(spellings.end(), l.aliases.begin(), l.aliases.end());
@@ -61,8 +63,8 @@ LabelSet::LabelSet(std::vector<Label> labels) : labels_(std::move(labels)) {
       if (it == lookup_.end()) {
         lookup_.emplace_back(key, static_cast<int>(i));
       } else if (it->second != static_cast<int>(i)) {
-        throw std::invalid_argument(where + " ('" + l.name + "'): spelling '" + s + "' is already used by label " +
-                                    std::to_string(it->second) + " ('" + labels_[it->second].name + "')");
+        throw std::invalid_argument(where + " ('" + grpo::detail::printable(l.name) + "'): spelling '" + grpo::detail::printable(s) + "' is already used by label " +
+                                    std::to_string(it->second) + " ('" + grpo::detail::printable(labels_[it->second].name) + "')");
       }
     }
   }
@@ -88,7 +90,7 @@ LabelSet LabelSet::parse(const std::string& json_text, const std::string& source
   if (!j.is_object()) throw std::invalid_argument(source + ": expected a JSON object, got " + j.dump());
   for (const auto& [key, value] : j.items())
     if (key != "version" && key != "labels")
-      throw std::invalid_argument(source + ": unexpected key '" + key + "' (allowed: version, labels)");
+      throw std::invalid_argument(source + ": unexpected key '" + grpo::detail::printable(key) + "' (allowed: version, labels)");
   if (!j.contains("version")) throw std::invalid_argument(source + ": missing 'version' (expected 1)");
   if (!j["version"].is_number_integer() || j["version"].get<long long>() != 1)
     throw std::invalid_argument(source + ": unsupported version " + j["version"].dump() + " (expected 1)");
@@ -103,7 +105,7 @@ LabelSet LabelSet::parse(const std::string& json_text, const std::string& source
     Label l;
     for (const auto& [key, value] : item.items()) {
       if (key == "name" || key == "display") {
-        if (!value.is_string()) throw std::invalid_argument(where + ": '" + key + "' must be a string, got " + value.dump());
+        if (!value.is_string()) throw std::invalid_argument(where + ": '" + grpo::detail::printable(key) + "' must be a string, got " + value.dump());
         (key == "name" ? l.name : l.display) = value.get<std::string>();
       } else if (key == "aliases") {
         if (!value.is_array()) throw std::invalid_argument(where + ": 'aliases' must be an array of strings, got " + value.dump());
@@ -112,12 +114,12 @@ LabelSet LabelSet::parse(const std::string& json_text, const std::string& source
           l.aliases.push_back(a.get<std::string>());
         }
       } else {
-        throw std::invalid_argument(where + ": unexpected key '" + key + "' (allowed: name, display, aliases)");
+        throw std::invalid_argument(where + ": unexpected key '" + grpo::detail::printable(key) + "' (allowed: name, display, aliases)");
       }
     }
     if (!item.contains("name")) throw std::invalid_argument(where + ": missing 'name'");
     if (item.contains("display") && normalize_label(l.display).empty())
-      throw std::invalid_argument(where + " ('" + l.name + "'): empty display name");
+      throw std::invalid_argument(where + " ('" + grpo::detail::printable(l.name) + "'): empty display name");
     labels.push_back(std::move(l));
   }
   try {
@@ -174,7 +176,7 @@ std::optional<int> LabelSet::find(std::string_view label) const {
 
 int LabelSet::index_of(std::string_view label) const {
   if (auto k = find(label)) return *k;
-  throw std::invalid_argument("unknown emotion label '" + std::string(label) + "'; valid labels: " +
+  throw std::invalid_argument("unknown emotion label '" + grpo::detail::printable(label) + "'; valid labels: " +
                               (labels_.empty() ? std::string("none (empty label set)") : quoted_list(labels_)) +
                               " (case-insensitive)");
 }

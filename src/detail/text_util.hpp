@@ -21,4 +21,24 @@ inline std::string lower(std::string_view s) {
   return out;
 }
 
+/// `s` as it may appear inside a one-line error message: control characters (a newline, a tab,
+/// a NUL) written as \n, \t, \xNN, and at most `max` bytes, "..." marking a cut.
+inline std::string printable(std::string_view s, std::size_t max = 80) {
+  static const char* hex = "0123456789abcdef";
+  std::string out;
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    if (out.size() >= max) {
+      out += "...";
+      break;
+    }
+    const auto c = static_cast<unsigned char>(s[i]);
+    if (c == '\n') out += "\\n";
+    else if (c == '\r') out += "\\r";
+    else if (c == '\t') out += "\\t";
+    else if (c < 0x20 || c == 0x7f) out += std::string("\\x") + hex[c >> 4] + hex[c & 15];
+    else out += static_cast<char>(c);
+  }
+  return out;
+}
+
 }  // namespace grpo::detail

@@ -9,16 +9,22 @@
 #include <chrono>
 #include <csignal>
 #include <cstdlib>
+#include <cstdio>
 #include <cstring>
 #include <string>
 #include <thread>
 
 namespace grpo::online::detail {
 
-/// Kills the process (SIGKILL: no handler, no flush, no destructor) when GRPO_TEST_KILL_AT names `point`.
+/// Kills the process (SIGKILL: no handler, no flush, no destructor) when GRPO_TEST_KILL_AT names
+/// `point`, after saying so on stderr ("grpo: fault point NAME reached: SIGKILL"), so that a test
+/// can tell that it died there and not somewhere else.
 inline void fault_point(const char* point) {
   const char* at = std::getenv("GRPO_TEST_KILL_AT");
-  if (at != nullptr && std::strcmp(at, point) == 0) std::raise(SIGKILL);
+  if (at == nullptr || std::strcmp(at, point) != 0) return;
+  std::fprintf(stderr, "grpo: fault point %s reached: SIGKILL\n", point);
+  std::fflush(stderr);
+  std::raise(SIGKILL);
 }
 
 /// Sleeps GRPO_TEST_SLOW_UPDATE_MS milliseconds (0 when unset or not a number).

@@ -22,48 +22,6 @@ torch::optim::AdamWParamState* param_state(torch::optim::AdamW& optimizer, const
 
 }  // namespace
 
-LearnerState LearnerState::parse(const std::string& text, const std::string& source) {
-  const json j = json::parse(text, nullptr, /*allow_exceptions=*/false);
-  if (j.is_discarded() || !j.is_object()) throw std::runtime_error(source + ": not a valid JSON object");
-  LearnerState s;
-  try {
-    s.format_version = j.at("format_version").get<int>();
-    if (s.format_version != 1)
-      throw std::runtime_error("format_version " + std::to_string(s.format_version) + " is not supported (expected 1)");
-    s.fingerprint = j.at("fingerprint").get<std::string>();
-    s.policy_dir = j.value("policy_dir", "");
-    s.session = j.at("session").get<std::int64_t>();
-    s.checkpoint = j.at("checkpoint").get<std::int64_t>();
-    s.policy_step = j.at("policy_step").get<std::int64_t>();
-    s.optimizer_step = j.at("optimizer_step").get<std::int64_t>();
-    s.next_seq = j.at("next_seq").get<std::int64_t>();
-    s.last_kl = j.value("last_kl", 0.0);
-    s.applied = j.at("applied").get<std::vector<std::string>>();
-    s.rng_hex = j.at("rng").get<std::string>();
-    s.options = j.value("options", json::object());
-  } catch (const json::exception& e) {
-    throw std::runtime_error(source + ": " + e.what());
-  }
-  return s;
-}
-
-std::string LearnerState::to_json() const {
-  json j;
-  j["format_version"] = format_version;
-  j["fingerprint"] = fingerprint;
-  j["policy_dir"] = policy_dir;
-  j["session"] = session;
-  j["checkpoint"] = checkpoint;
-  j["policy_step"] = policy_step;
-  j["optimizer_step"] = optimizer_step;
-  j["next_seq"] = next_seq;
-  j["last_kl"] = last_kl;
-  j["applied"] = applied;
-  j["rng"] = rng_hex;
-  j["options"] = options;
-  return j.dump(1) + "\n";
-}
-
 void save_optimizer(const std::string& path, torch::optim::AdamW& optimizer, const NamedParams& params) {
   io::TensorMap out;
   for (const auto& [key, p] : params) {

@@ -1,11 +1,14 @@
 #pragma once
-// Private: what an online checkpoint holds besides the adapters, and the optimizer's file.
+// Private: what an online checkpoint holds besides the adapters (learner.json: learner_state.hpp),
+// and the optimizer's file.
 //
 //     CHECKPOINT/adapters/            the adapters and head copy in PEFT's layout (grpo/policy/adapters.hpp)
 //     CHECKPOINT/optimizer.safetensors AdamW's moments under the adapters' PEFT keys + ".exp_avg" / ".exp_avg_sq"
 //     CHECKPOINT/learner.json         counters, RNG state, the applied turns, the options that matter
 
 #include <torch/optim/adamw.h>
+
+#include "online/learner_state.hpp"
 
 #include <nlohmann/json.hpp>
 
@@ -14,24 +17,6 @@
 #include <vector>
 
 namespace grpo::online::detail {
-
-struct LearnerState {
-  int format_version = 1;
-  std::string fingerprint;            // of the SFT policy
-  std::string policy_dir;             // where it was loaded from (informational)
-  std::int64_t session = 0;           // the session that wrote the checkpoint
-  std::int64_t checkpoint = 0;        // this checkpoint's number
-  std::int64_t policy_step = 0;       // updates applied
-  std::int64_t optimizer_step = 0;    // AdamW steps (update_epochs per update)
-  std::int64_t next_seq = 0;          // turns decided so far, all sessions
-  double last_kl = 0;
-  std::vector<std::string> applied;   // keys "s<session>/<id>" of every turn an update applied
-  std::string rng_hex;                // the sampling generator's state
-  nlohmann::json options = nlohmann::json::object();
-
-  static LearnerState parse(const std::string& text, const std::string& source);
-  std::string to_json() const;
-};
 
 /// The adapter parameters under their PEFT keys (grpo::policy::adapter_state).
 using NamedParams = std::map<std::string, torch::Tensor>;

@@ -276,6 +276,8 @@ AdapterOptions load_adapters(EmotionPolicyImpl& policy, const std::string& dir, 
         throw std::runtime_error(weights_path + ": adapter tensor '" + key + "' has shape " + detail::shape_string(info->shape) +
                                  ", the policy expects " + detail::shape_string(param.sizes()) + " (adapters made for another base?)");
       io::copy_tensor_into(file, *info, param);
+      if (param.is_floating_point() && !at::isfinite(param).all().item<bool>())
+        throw std::runtime_error(weights_path + ": adapter tensor '" + key + "' holds NaN or infinite values");
     }
     for (const auto& t : file.tensors())
       if (!expected.count(t.name))

@@ -1,5 +1,7 @@
 #include "grpo/robot/behavior.hpp"
 
+#include "detail/text_util.hpp"
+
 #include <algorithm>
 #include <charconv>
 #include <cctype>
@@ -13,11 +15,7 @@ namespace {
 
 bool is_space(char c) { return c == ' ' || c == '\t' || c == '\n' || c == '\r' || c == '\f' || c == '\v'; }
 
-std::string quoted(std::string_view token) {
-  std::string s(token.substr(0, 60));
-  if (token.size() > 60) s += "...";
-  return "'" + s + "'";
-}
+std::string quoted(std::string_view token) { return "'" + grpo::detail::printable(token, 60) + "'"; }
 
 // A strict decimal: [+-]digits[.digits] or [+-].digits; no exponent, no spaces, no hex.
 bool parse_number(std::string_view s, double* out) {

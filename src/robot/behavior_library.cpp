@@ -2,6 +2,8 @@
 
 #include "grpo/data/labels.hpp"
 
+#include "detail/text_util.hpp"
+
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
@@ -75,9 +77,9 @@ BehaviorLibrary BehaviorLibrary::load(const std::string& path, const data::Label
       throw std::runtime_error(where + "expected {\"emotion\": LABEL, \"behavior\": TEXT}");
     for (const auto& item : j.items())
       if (item.key() != "emotion" && item.key() != "behavior")
-        throw std::runtime_error(where + "unknown key '" + item.key() + "'");
+        throw std::runtime_error(where + "unknown key '" + grpo::detail::printable(item.key()) + "'");
     const auto k = labels.find(j["emotion"].get<std::string>());
-    if (!k) throw std::runtime_error(where + "unknown emotion '" + j["emotion"].get<std::string>() + "'");
+    if (!k) throw std::runtime_error(where + "unknown emotion '" + grpo::detail::printable(j["emotion"].get<std::string>()) + "'");
     try {
       per[static_cast<std::size_t>(*k)].push_back(parse_behavior(j["behavior"].get<std::string>()));
     } catch (const BehaviorError& e) {

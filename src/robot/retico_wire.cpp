@@ -1,5 +1,7 @@
 #include "grpo/robot/retico_wire.hpp"
 
+#include "detail/text_util.hpp"
+
 #include <charconv>
 #include <chrono>
 #include <cmath>
@@ -116,17 +118,17 @@ ReticoMessage parse_retico_frame(std::string_view frame) {
   try {
     j = nlohmann::ordered_json::parse(frame.substr(sep + kSeparator.size()));
   } catch (const nlohmann::json::exception&) {
-    throw std::invalid_argument("Retico frame on topic '" + m.topic + "': the part after '_!_' is not JSON");
+    throw std::invalid_argument("Retico frame on topic '" + detail::printable(m.topic) + "': the part after '_!_' is not JSON");
   }
-  if (!j.is_object()) throw std::invalid_argument("Retico frame on topic '" + m.topic + "': not a JSON object");
+  if (!j.is_object()) throw std::invalid_argument("Retico frame on topic '" + detail::printable(m.topic) + "': not a JSON object");
   if (!j.contains("update_type") || !j["update_type"].is_string())
-    throw std::invalid_argument("Retico frame on topic '" + m.topic + "': no update_type");
-  if (!j.contains("message")) throw std::invalid_argument("Retico frame on topic '" + m.topic + "': no message");
+    throw std::invalid_argument("Retico frame on topic '" + detail::printable(m.topic) + "': no update_type");
+  if (!j.contains("message")) throw std::invalid_argument("Retico frame on topic '" + detail::printable(m.topic) + "': no message");
   m.update_type = parse_update_type(j["update_type"].get<std::string>());
   m.message = j["message"];
   if (j.contains("originatingTime")) {
     if (!j["originatingTime"].is_string())
-      throw std::invalid_argument("Retico frame on topic '" + m.topic + "': originatingTime is not a string");
+      throw std::invalid_argument("Retico frame on topic '" + detail::printable(m.topic) + "': originatingTime is not a string");
     m.originating_time = j["originatingTime"].get<std::string>();
   }
   return m;
@@ -135,7 +137,7 @@ ReticoMessage parse_retico_frame(std::string_view frame) {
 std::string format_retico_frame(const ReticoMessage& m) {
   if (m.topic.empty()) throw std::invalid_argument("a Retico frame needs a topic");
   if (m.topic.find(kSeparator) != std::string::npos)
-    throw std::invalid_argument("Retico topic '" + m.topic + "' holds '_!_', which Retico's reader cannot split");
+    throw std::invalid_argument("Retico topic '" + detail::printable(m.topic) + "' holds '_!_', which Retico's reader cannot split");
   std::string body = "{\"originatingTime\": ";
   append_python_string(body, m.originating_time.empty() ? retico_time_now() : m.originating_time);
   body += ", \"message\": ";
@@ -148,7 +150,7 @@ std::string format_retico_frame(const ReticoMessage& m) {
   auto frame = m.topic + std::string(kSeparator) + body;
   // A topic ending in "_" or "_!" would move the first separator into the topic.
   if (frame.find(kSeparator) != m.topic.size() || frame.find(kSeparator, m.topic.size() + 1) != std::string::npos)
-    throw std::invalid_argument("Retico topic '" + m.topic + "' would not split where it ends");
+    throw std::invalid_argument("Retico topic '" + detail::printable(m.topic) + "' would not split where it ends");
   return frame;
 }
 

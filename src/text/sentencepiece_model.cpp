@@ -166,7 +166,7 @@ SentencePieceModel SentencePieceModel::parse(std::string_view bytes, const std::
       case kDenormalizerSpec: {
         r.expect(n, t, WireType::kLengthDelimited);
         const auto payload = r.read_bytes(&at);
-        if (!model.denormalizer_spec) model.denormalizer_spec.emplace();
+        if (!model.denormalizer_spec) model.denormalizer_spec = SentencePieceModel::NormalizerSpec{};
         parse_normalizer_spec(payload, at, source, "denormalizer NormalizerSpec", *model.denormalizer_spec);
         break;
       }

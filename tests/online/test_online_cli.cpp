@@ -5,6 +5,8 @@
 
 #include <doctest/doctest.h>
 
+#include <algorithm>
+#include <random>
 #include <set>
 
 using grpo::test::quote;
@@ -173,8 +175,10 @@ TEST_CASE("grpo online: killed at any point of an update, a restart loses no ans
     grpo::test::write_jsonl(tmp / "in.jsonl", dialogue(12));
     const auto rc = grpo::test::run_shell("GRPO_TEST_KILL_AT=" + point + " " +
                                           online_command(tmp / "state", "--sync-updates") + " < " +
-                                          quote(tmp / "in.jsonl") + " > " + quote(tmp / "out.jsonl") + " 2>/dev/null");
+                                          quote(tmp / "in.jsonl") + " > " + quote(tmp / "out.jsonl") + " 2> " +
+                                          quote(tmp / "err.txt"));
     REQUIRE(rc.signal == 9);  // SIGKILL, at the 8th answer's update
+    CHECK(grpo::test::read_file(tmp / "err.txt").find("grpo: fault point " + point + " reached: SIGKILL") != std::string::npos);
     const auto out = grpo::test::read_jsonl(tmp / "out.jsonl");
     const auto log = grpo::test::read_jsonl(tmp / "state" / "log.jsonl");
     // Every reply printed before the kill has its record in the log.
@@ -271,4 +275,164 @@ TEST_CASE("grpo simulate and grpo report: a simulated run, then its report as JS
   const auto err = grpo::test::read_file(tmp / "err.txt");
   CHECK(err.find("grpo: error:") == 0);
   CHECK(err.find("bad.jsonl:1") != std::string::npos);
+}
+
+// SIGKILL at random moments of sessions driven through the protocol, GRPO_TEST_KILLS times (100 by
+// default), each restart on the same state: it loads, the session counter moves on, no update
+// reported done is lost, every log line is intact, every answered turn is applied or back in the
+// buffer.
+TEST_CASE("grpo online: killed at random moments, over and over, the state always comes back whole") {
+  const char* env = std::getenv("GRPO_TEST_KILLS");
+  const int kills = env != nullptr ? std::atoi(env) : 100;
+  TempDir tmp;
+  grpo::test::write_jsonl(tmp / "in.jsonl", dialogue(24));  // 3 updates of 8 if it lives long enough
+  std::mt19937 rng(12345);
+  std::int64_t last_session = 0, reported_step = 0;
+  int killed_after_ready = 0, updates_seen = 0, ready_ms = 1000;
+  const auto model = grpo::test::test_model_dir();
+  const std::vector<std::string> args = {grpo::test::cli(), "online", "--policy", (model / "policy").string(), "--init-adapters",
+                                         (model / "grpo").string(), "--state", (tmp / "state").string(), "--threads", "1",
+                                         "--mode", "jsonl"};
+  for (int k = 0; k < kills; ++k) {
+    CAPTURE(k);
+    const auto started = std::chrono::steady_clock::now();
+    grpo::test::Process p(args, tmp / "err.txt", (tmp / "in.jsonl").string());
+    // Kill somewhere between start-up and the end of the dialogue: the first run measures how long
+    // start-up takes (about 0.5 s here, much more under a sanitizer), the others die at random.
+    const int delay_ms = k == 0 ? 120000 : std::uniform_int_distribution<int>(0, 2 * ready_ms + 1500)(rng);
+    std::vector<json> out;
+    const auto deadline = started + std::chrono::milliseconds(delay_ms);
+    for (;;) {
+      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now()).count();
+      if (left <= 0) break;
+      const auto line = p.read_line(static_cast<int>(left));
+      if (line.empty()) break;
+      const auto j = json::parse(line, nullptr, false);
+      if (!j.is_discarded()) out.push_back(j);
+      if (k == 0 && out.size() == 1) {  // the first run: killed right after its ready line
+        ready_ms = static_cast<int>(std::chrono::duration_cast<std::chrono::milliseconds>(std::chrono::steady_clock::now() - started).count());
+        break;
+      }
+    }
+    p.signal(SIGKILL);
+    p.wait();
+    if (!out.empty() && out.front().value("type", "") == "ready") {
+      ++killed_after_ready;
+      CHECK(out.front()["session"].get<std::int64_t>() > last_session);  // the session counter moves on
+      CHECK(out.front()["policy_step"].get<std::int64_t>() >= reported_step);  // nothing reported done was lost
+      last_session = out.front()["session"].get<std::int64_t>();
+    }
+    for (const auto& j : out)
+      if (j.value("type", "") == "update" && !j.value("discarded", false)) {
+        reported_step = std::max(reported_step, j["step"].get<std::int64_t>());
+        ++updates_seen;
+      }
+  }
+  // A last, clean session: the state loads, every line of the log parses, the answers add up.
+  grpo::test::write_file(tmp / "stats.jsonl", R"({"type": "stats"})" "\n");
+  const auto rc = grpo::test::run_shell(online_command(tmp / "state") + " < " + quote(tmp / "stats.jsonl") + " > " +
+                                        quote(tmp / "out.jsonl") + " 2> " + quote(tmp / "err.txt"));
+  REQUIRE_MESSAGE(rc.exit_code == 0, grpo::test::read_file(tmp / "err.txt"));
+  const auto out = grpo::test::read_jsonl(tmp / "out.jsonl");
+  CHECK(out.front()["session"].get<std::int64_t>() > last_session);
+  CHECK(out.front()["policy_step"].get<std::int64_t>() >= reported_step);
+  const auto stats = grpo::test::of_type(out, "stats").at(0);
+  CHECK(stats["applied_turns"].get<int>() + stats["buffered"].get<int>() == stats["all_sessions"]["answered"].get<int>());
+  const auto log = grpo::test::read_jsonl(tmp / "state" / "log.jsonl");  // throws on a line that is not JSON
+  CHECK(grpo::test::of_type(log, "feedback").size() == stats["all_sessions"]["answered"].get<std::size_t>());
+  MESSAGE(kills << " kills (" << killed_after_ready << " after the ready line, which took " << ready_ms << " ms), " << updates_seen
+                << " updates reported done, final policy step " << stats["updates"]);
+  CHECK(killed_after_ready > kills / 4);  // most kills hit a running session, not its start-up
+}
+
+// Bad input on the protocol: each line gets one error (or, for an over-long turn, a truncated
+// decision that says so) and the loop goes on.
+TEST_CASE("grpo online --mode jsonl: bad bytes, huge lines, empty and endless utterances, each answered in one line") {
+  TempDir tmp;
+  std::string in;
+  in += "{\"type\": \"turn\", \"id\": \"utf\", \"human\": \"caf\xff\xfe!\"}\n";                 // not UTF-8
+  in += "{\"type\": \"turn\", \"id\": \"big\", \"human\": \"" + std::string(1 << 20, 'x') + "\"}\n";  // a 1 MB line
+  in += "{\"type\": \"turn\", \"id\": \"empty\", \"human\": \" \\t \"}\n";                        // empty utterance
+  std::string words;
+  for (int i = 0; i < 10000; ++i) words += (i ? " " : "") + std::string(i % 2 ? "play" : "ball");
+  in += "{\"type\": \"turn\", \"id\": \"long\", \"human\": \"" + words + "\"}\n";             // 10,000 words
+  in += R"({"type": "feedback", "id": "never", "approved": true})" "\n";                        // unknown turn
+  in += R"({"type": "feedback", "id": "long", "answer": "maybe"})" "\n";                        // not an answer
+  in += std::string(300 * 1024, 'y');                                                            // a last line, too long, no newline
+  grpo::test::write_file(tmp / "in.jsonl", in);
+  grpo::test::write_file(tmp / "in2.jsonl", "\n" R"({"type": "turn", "id": "ok", "human": "Look, a rainbow!"})" "\n");
+  const auto rc = grpo::test::run_shell("cat " + quote(tmp / "in.jsonl") + " " + quote(tmp / "in2.jsonl") + " | " +
+                                        online_command(tmp / "state") + " > " + quote(tmp / "out.jsonl") + " 2> " +
+                                        quote(tmp / "err.txt"));
+  REQUIRE_MESSAGE(rc.exit_code == 0, grpo::test::read_file(tmp / "err.txt"));
+  const auto out = grpo::test::read_jsonl(tmp / "out.jsonl");  // every output line is one JSON object
+  std::vector<json> replies;
+  for (const auto& j : out)
+    if (j["type"] != "ready" && j["type"] != "summary" && j["type"] != "update") replies.push_back(j);
+  REQUIRE(replies.size() == 8);
+  auto error = [&](std::size_t i, const std::string& code, const std::string& text) {
+    CAPTURE(i);
+    CHECK(replies[i]["type"] == "error");
+    CHECK(replies[i]["code"] == code);
+    CHECK(replies[i]["line"] == i + 1);
+    const auto message = replies[i]["message"].get<std::string>();
+    CHECK(message.find('\n') == std::string::npos);
+    CHECK_MESSAGE(message.find(text) != std::string::npos, message);
+  };
+  error(0, "bad_request", "not valid JSON");
+  error(1, "bad_request", "line longer than 262144 bytes");
+  error(2, "bad_request", "empty utterance");
+  CHECK(replies[3]["type"] == "decision");  // 10,000 words: cut to the policy's length, and it says so
+  CHECK(replies[3]["id"] == "long");
+  CHECK(replies[3]["truncated"] == true);
+  error(4, "unknown_turn", "never");
+  error(5, "bad_request", "maybe");
+  error(6, "bad_request", "line longer than 262144 bytes");  // 300 KB without a newline until the next file's
+  CHECK(replies[7]["type"] == "decision");  // and it goes on
+  CHECK(replies[7]["id"] == "ok");
+  CHECK(out.back()["type"] == "summary");
+}
+
+// A full disk while writing a checkpoint (a file-size limit, SIGXFSZ ignored: writes fail with
+// EFBIG): the update stays in effect and says why its checkpoint failed, the previous checkpoint is
+// intact, the loop goes on, the last checkpoint's failure is the exit status, and the answers come
+// back from the log at the next start.
+TEST_CASE("grpo online: a checkpoint that cannot be written (EFBIG) keeps the previous one and the answers") {
+  TempDir tmp;
+  grpo::test::write_jsonl(tmp / "one.jsonl", dialogue(8));
+  REQUIRE(grpo::test::run_shell(online_command(tmp / "state", "--sync-updates") + " < " + quote(tmp / "one.jsonl") +
+                                " > /dev/null 2>&1").exit_code == 0);
+  const auto current = grpo::test::read_file(tmp / "state" / "CURRENT");
+  const auto snapshot = grpo::test::snapshot_dir(tmp / "state" / current.substr(0, current.find('\n')));
+  // 48 KB: the log and the adapters fit, the optimizer's moments (74 KB at the tests' size) do not.
+  grpo::test::write_jsonl(tmp / "two.jsonl", dialogue(10, "u"));
+  const auto rc = grpo::test::run_shell("bash -c \"trap '' XFSZ; ulimit -f 48; exec " + online_command(tmp / "state", "--sync-updates") +
+                                        "\" < " + quote(tmp / "two.jsonl") + " > " + quote(tmp / "out.jsonl") + " 2> " +
+                                        quote(tmp / "err.txt"));
+  CHECK(rc.exit_code == 1);  // the final checkpoint failed too: said in the summary and the status
+  const auto out = grpo::test::read_jsonl(tmp / "out.jsonl");
+  const auto updates = grpo::test::of_type(out, "update");
+  REQUIRE(updates.size() == 1);
+  CHECK_FALSE(updates[0].contains("discarded"));  // the update is in effect
+  const auto why = updates[0].value("error", "");
+  CHECK_MESSAGE(why.find("File too large") != std::string::npos, why);
+  CHECK(why.find('\n') == std::string::npos);
+  CHECK(grpo::test::of_type(out, "decision").size() == 10);  // the loop went on after it
+  const auto summary = out.back();
+  CHECK(summary["type"] == "summary");
+  CHECK(summary.value("checkpoint_error", "").find("File too large") != std::string::npos);
+  CHECK(grpo::test::read_file(tmp / "err.txt").find("the final checkpoint failed") != std::string::npos);
+  // The previous checkpoint is as it was, and still the current one.
+  CHECK(grpo::test::read_file(tmp / "state" / "CURRENT") == current);
+  CHECK(grpo::test::snapshot_dir(tmp / "state" / current.substr(0, current.find('\n'))) == snapshot);
+  // Restarted with room: the answers of the failed session come back from the log.
+  grpo::test::write_file(tmp / "stats.jsonl", R"({"type": "stats"})" "\n");
+  REQUIRE(grpo::test::run_shell(online_command(tmp / "state") + " < " + quote(tmp / "stats.jsonl") + " > " +
+                                quote(tmp / "out2.jsonl") + " 2>/dev/null").exit_code == 0);
+  const auto out2 = grpo::test::read_jsonl(tmp / "out2.jsonl");
+  CHECK(out2.front()["rebuilt_turns"] == 10);
+  const auto stats = grpo::test::of_type(out2, "stats").at(0);
+  CHECK(stats["updates"].get<int>() >= 1);
+  CHECK(stats["all_sessions"]["answered"] == 18);
+  CHECK(stats["applied_turns"].get<int>() + stats["buffered"].get<int>() == 18);
 }

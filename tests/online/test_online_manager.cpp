@@ -4,11 +4,14 @@
 #include "online/online_test_util.hpp"
 
 #include <grpo/data/labels.hpp>
+#include <grpo/io/safetensors.hpp>
 #include <grpo/online/update_thread.hpp>
 
 #include <doctest/doctest.h>
 
 #include <algorithm>
+#include <limits>
+#include <cstring>
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -241,31 +244,56 @@ TEST_CASE("online: init adapters are checked against an existing state, and a st
   CHECK(grpo::test::error_of([&] { EmotionManager m(mismatch); }).find("differs from the state's adapters") != std::string::npos);
 }
 
-TEST_CASE("online: a damaged newest checkpoint falls back to the one before") {
-  TempDir tmp;
-  auto o = grpo::test::model_options(tmp / "state");
-  o.sync_updates = true;
-  {
+TEST_CASE("online: a damaged newest checkpoint (truncated, flipped bytes, NaN, a bad learner.json) falls back to the one before") {
+  struct Damage {
+    const char* what;
+    const char* file;     // under checkpoint-000003
+    const char* message;  // in the note that names it
+  };
+  for (const auto& d : {Damage{"truncated", "adapters/adapter_model.safetensors", "adapter_model.safetensors"},
+                        Damage{"flipped", "adapters/adapter_model.safetensors", "adapter_model.safetensors"},
+                        Damage{"nan", "adapters/adapter_model.safetensors", "holds NaN or infinite values"},
+                        Damage{"inf-moment", "optimizer.safetensors", "is not finite"},
+                        Damage{"learner", "learner.json", "learner.json"}}) {
+    CAPTURE(d.what);
+    TempDir tmp;
+    auto o = grpo::test::model_options(tmp / "state");
+    o.sync_updates = true;
+    {
+      EmotionManager m(o);
+      answer_turns(m, 16);  // checkpoints 1 and 2 (one per update)
+    }  // the destructor finishes: checkpoint 3
+    const auto current = grpo::test::read_file(tmp / "state" / "CURRENT");
+    CHECK(current == "checkpoint-000003\n");
+    const auto path = tmp / "state" / "checkpoint-000003" / d.file;
+    auto bytes = grpo::test::read_file(path);
+    const std::string what = d.what;
+    if (what == "truncated") {
+      bytes = bytes.substr(0, bytes.size() / 2);
+    } else if (what == "flipped" || what == "learner") {
+      for (std::size_t i = 9; i < std::min<std::size_t>(bytes.size(), 60); i += 7) bytes[i] = static_cast<char>(bytes[i] ^ 0x5a);
+    } else {  // a value of the first float tensor becomes NaN (or infinite)
+      const auto h = grpo::io::parse_safetensors(reinterpret_cast<const std::uint8_t*>(bytes.data()), bytes.size(), "x");
+      REQUIRE_FALSE(h.tensors.empty());
+      const float bad = what == "nan" ? std::numeric_limits<float>::quiet_NaN() : std::numeric_limits<float>::infinity();
+      std::memcpy(&bytes[8 + h.header_length + h.tensors.front().begin], &bad, sizeof bad);
+    }
+    grpo::test::write_file(path, bytes);
     EmotionManager m(o);
-    answer_turns(m, 16);  // checkpoints 1 and 2 (one per update)
-  }  // the destructor finishes: checkpoint 3
-  const auto current = grpo::test::read_file(tmp / "state" / "CURRENT");
-  CHECK(current == "checkpoint-000003\n");
-  const auto weights = tmp / "state" / "checkpoint-000003" / "adapters" / "adapter_model.safetensors";
-  auto bytes = grpo::test::read_file(weights);
-  grpo::test::write_file(weights, bytes.substr(0, bytes.size() / 2));  // truncated
-  EmotionManager m(o);
-  const auto& r = m.open_report();
-  CHECK(r.checkpoint == 2);
-  REQUIRE_FALSE(r.notes.empty());
-  CHECK(r.notes.front().find("checkpoint-000003") != std::string::npos);
-  CHECK(m.stats().updates == 2);
-  CHECK(r.session == 2);
-  // The damaged one is moved aside, so the next commit keeps the loaded checkpoint as its predecessor.
-  CHECK(std::filesystem::exists(tmp / "state" / "damaged-checkpoint-000003"));
-  m.finish();
-  CHECK(grpo::test::read_file(tmp / "state" / "CURRENT") == "checkpoint-000004\n");
-  CHECK(std::filesystem::exists(tmp / "state" / "checkpoint-000002"));
+    const auto& r = m.open_report();
+    CHECK(r.checkpoint == 2);
+    REQUIRE_FALSE(r.notes.empty());
+    CHECK(r.notes.front().find("checkpoint-000003") != std::string::npos);
+    CHECK_MESSAGE(r.notes.front().find(d.message) != std::string::npos, r.notes.front());
+    CHECK(r.notes.front().find('\n') == std::string::npos);
+    CHECK(m.stats().updates == 2);
+    CHECK(r.session == 2);
+    // The damaged one is moved aside, so the next commit keeps the loaded checkpoint as its predecessor.
+    CHECK(std::filesystem::exists(tmp / "state" / "damaged-checkpoint-000003"));
+    m.finish();
+    CHECK(grpo::test::read_file(tmp / "state" / "CURRENT") == "checkpoint-000004\n");
+    CHECK(std::filesystem::exists(tmp / "state" / "checkpoint-000002"));
+  }
 }
 
 TEST_CASE("online: answers of a --no-update evaluation are never learned from, even in the state's own log") {
@@ -372,7 +400,7 @@ TEST_CASE("online: decisions keep flowing while a slow update runs") {
   m.finish();
 }
 
-TEST_CASE("online: managers sharing one update thread learn each on their own, one update at a time") {
+TEST_CASE("online: managers sharing one update thread learn each on their own") {
   TempDir tmp;
   auto learner = std::make_shared<grpo::online::UpdateThread>();
   auto oa = grpo::test::model_options(tmp / "ann");
@@ -395,7 +423,8 @@ TEST_CASE("online: managers sharing one update thread learn each on their own, o
   CHECK(ann.stats().updates == 1);
   CHECK(ben.stats().updates == 1);
   CHECK(updates == 2);
-  CHECK(learner->done() == 2);
+  for (int i = 0; i < 500 && learner->done() < 2; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  CHECK(learner->done() == 2);  // (counted just after a job returns, which is after save() was let go)
   CHECK(learner->queued() == 0);
   // Each state has its own adapters: ann's answers moved ann's policy, not ben's.
   CHECK(max_diff(ann.probabilities("Look, a rainbow!"), ben.probabilities("Look, a rainbow!")) > 1e-6);

@@ -12,7 +12,9 @@
 /// checkpoint (adapters in PEFT layout, optimizer, RNG, counters) and the update is logged.
 ///
 /// Thread safety: decide(), feedback(), save(), stats() and finish() may be called from one thread
-/// at a time (the dialogue thread); the update callback runs on the update thread.
+/// at a time (the dialogue thread); save() may also run on another thread beside the dialogue
+/// thread's calls (it waits for the running update and writes a checkpoint, as the update thread
+/// does), but not beside finish(). The update callback runs on the update thread.
 ///
 /// Example:
 ///
