@@ -3,6 +3,7 @@
 
 #include "commands.hpp"
 #include "protocol_json.hpp"
+#include "stop_signals.hpp"
 #include "questionnaire_prompt.hpp"
 
 #include <grpo/online/emotion_manager.hpp>
@@ -37,14 +38,6 @@ struct OnlineArgs {
 std::atomic<bool> g_interrupted{false};
 extern "C" void on_interrupt(int) { g_interrupted = true; }
 
-void install_interrupt_handlers() {
-  struct sigaction sa {};
-  sa.sa_handler = on_interrupt;
-  sigemptyset(&sa.sa_mask);
-  sa.sa_flags = 0;  // no SA_RESTART: a blocked read returns, so the loop sees the flag
-  sigaction(SIGINT, &sa, nullptr);
-  sigaction(SIGTERM, &sa, nullptr);
-}
 
 // Reads one line from stdin with read(2), so that a signal interrupts it (std::getline retries).
 // Returns false at end of input or on interruption. A line longer than kMaxLineBytes is not held:
@@ -280,7 +273,7 @@ void run_interactive(online::EmotionManager& manager, const OnlineArgs& args) {
 }
 
 void run_online(const OnlineArgs& a) {
-  install_interrupt_handlers();
+  on_stop_signals(on_interrupt);
   const bool interactive = a.mode == "interactive" || (a.mode == "auto" && ::isatty(STDIN_FILENO) != 0);
   online::EmotionManager manager(a.o);
   if (!interactive && !a.questionnaire.empty())

@@ -7,6 +7,7 @@
 
 #include "commands.hpp"
 #include "protocol_json.hpp"
+#include "stop_signals.hpp"
 
 #include <grpo/online/emotion_manager.hpp>
 #include <grpo/online/protocol.hpp>
@@ -422,11 +423,7 @@ class Server {
 };
 
 void run_serve(const ServeArgs& a) {
-  struct sigaction sa {};
-  sa.sa_handler = on_stop_signal;
-  sigemptyset(&sa.sa_mask);
-  sigaction(SIGINT, &sa, nullptr);
-  sigaction(SIGTERM, &sa, nullptr);
+  on_stop_signals(on_stop_signal);
   fs::create_directories(fs::path(a.state_root) / "users");
   Server server(a);
   // The ready line (stdout, one JSON object): the endpoints as bound (a port given as * is resolved).

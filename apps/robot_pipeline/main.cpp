@@ -8,6 +8,7 @@
 
 #include "stages.hpp"
 #include "zmq_links.hpp"
+#include "../stop_signals.hpp"
 
 #include <grpo/data/labels.hpp>
 #include <grpo/online/emotion_manager.hpp>
@@ -99,7 +100,6 @@ class TurnLog {
     path_ = path;
   }
   void write(const json& j) {
-    ++records_;
     if (!out_.is_open()) return;
     out_ << j.dump(-1, ' ', false, json::error_handler_t::replace) << "\n" << std::flush;
     if (!out_) throw std::runtime_error(path_ + ": cannot write the robot log");
@@ -108,10 +108,8 @@ class TurnLog {
     if (ev.kind == TurnEvent::Kind::kTurn) {
       flush_open();
       open_ = ev;
-      ++turns_;
       return;
     }
-    if (ev.feedback) ++answered_;
     if (open_ && (ev.id == open_->id) && !open_answered_) {
       write(turn_record(*open_, &ev));
       open_answered_ = true;
@@ -127,20 +125,17 @@ class TurnLog {
     open_.reset();
     open_answered_ = false;
   }
-  std::int64_t turns() const { return turns_; }
-  std::int64_t answered() const { return answered_; }
 
  private:
   std::ofstream out_;
   std::string path_;
   std::optional<TurnEvent> open_;
   bool open_answered_ = false;
-  std::int64_t records_ = 0, turns_ = 0, answered_ = 0;
 };
 
 // Typed lines: one unit per word, all committed at the end of the line (as ASR commits an utterance).
 // poll() with a short timeout so that SIGINT / SIGTERM end the loop. Returns at end of input.
-void read_stdin(robot::Source<std::string>& words, const std::atomic<bool>& stop) {
+void read_stdin(robot::Source<std::string>& words) {
   std::string pending;
   bool eof = false;
   auto emit_line = [&](std::string line) {
@@ -149,7 +144,7 @@ void read_stdin(robot::Source<std::string>& words, const std::atomic<bool>& stop
     for (const auto& w : split_words(line)) units.push_back(words.add(w));
     for (const auto& u : units) words.emit(robot::UpdateType::kCommit, u);
   };
-  while (!stop && !g_interrupted) {
+  while (!g_interrupted) {
     const auto nl = pending.find('\n');
     if (nl != std::string::npos) {
       emit_line(pending.substr(0, nl));
@@ -199,11 +194,7 @@ std::unique_ptr<BehaviorMaker> make_behaviors(const Args& a, zmq::context_t& ctx
 }
 
 int run(Args& a) {
-  struct sigaction sa {};
-  sa.sa_handler = on_interrupt;
-  sigemptyset(&sa.sa_mask);
-  sigaction(SIGINT, &sa, nullptr);
-  sigaction(SIGTERM, &sa, nullptr);
+  apps::on_stop_signals(on_interrupt);
 
   if (a.online.state_dir.empty() && !a.online.no_update) throw std::invalid_argument("--state is required (only --no-update runs without one)");
   if (a.log.empty() && !a.online.state_dir.empty()) a.log = (fs::path(a.online.state_dir) / "robot.jsonl").string();
@@ -276,7 +267,6 @@ int run(Args& a) {
   behavior.start();
   robot_stage.start();
 
-  std::atomic<bool> stop{false};
   std::unique_ptr<ReticoInput> retico;
   robot::Source<TurnEvent> feedback_source("zmq-feedback");
   if (a.input == "retico") {
@@ -290,7 +280,7 @@ int run(Args& a) {
   } else {
     console.error("grpo-robot: type what the person says; answer y/n (or \"that was right\", \"wrong\"); Ctrl-D ends");
   }
-  read_stdin(words, stop);
+  read_stdin(words);
   if (retico) {
     while (!g_interrupted) ::usleep(50 * 1000);  // stdin closed: Retico input goes on until a signal
     retico->stop();
