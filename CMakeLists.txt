@@ -19,7 +19,9 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
 endif()
 
 if(GRPO_SANITIZE)
-  add_compile_options(-fsanitize=${GRPO_SANITIZE} -fno-omit-frame-pointer -g)
+  # Debug information and optimisation come from the build type: the check scripts use -O1 -g1
+  # (line tables for the reports' stacks), which gcc compiles twice as fast as -O2 -g.
+  add_compile_options(-fsanitize=${GRPO_SANITIZE} -fno-omit-frame-pointer)
   add_link_options(-fsanitize=${GRPO_SANITIZE})
 endif()
 if(GRPO_BUILD_FUZZERS)

@@ -12,6 +12,12 @@ function(grpo_add_test_binary name)
   target_compile_definitions(${name} PRIVATE GRPO_FIXTURES_DIR="${GRPO_FIXTURES_DIR}")
   target_link_libraries(${name} PRIVATE doctest::doctest nlohmann_json::nlohmann_json)
   grpo_set_warnings(${name})
+  if(GRPO_SANITIZE)
+    # doctest's checks make very large test functions, which gcc's sanitizer passes compile slowly
+    # when optimising (test_study.cpp: 102 s at -O2 -g, 21 s at -O0): the code under test keeps
+    # the build type's flags.
+    target_compile_options(${name} PRIVATE -O0)
+  endif()
   add_test(NAME ${name} COMMAND ${name} --no-intro --force-colors=0)
 endfunction()
 
