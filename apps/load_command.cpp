@@ -20,6 +20,7 @@
 #include <fstream>
 #include <iostream>
 #include <sstream>
+#include <thread>
 
 namespace fs = std::filesystem;
 
@@ -31,7 +32,8 @@ using Clock = std::chrono::steady_clock;
 
 struct LoadArgs {
   std::string policy, init_adapters, state, data, json_out;
-  int turns = 10000, batch = 8, threads = 0, users = 2;
+  int turns = 10000, batch = 8, max_update_batch = 0, threads = 0, users = 2;
+  double rate = 0;  // turns per second (all users together); 0 = each turn as soon as the last is answered
   bool serve = false;
 };
 
@@ -142,7 +144,8 @@ void run_load(const LoadArgs& a) {
             "--pub", "tcp://127.0.0.1:*"};
   else
     argv = {self_path(), "online", "--policy", a.policy, "--state", a.state, "--mode", "jsonl"};
-  argv.insert(argv.end(), {"--batch", std::to_string(a.batch), "--threads", std::to_string(a.threads)});
+  argv.insert(argv.end(), {"--batch", std::to_string(a.batch), "--max-update-batch", std::to_string(a.max_update_batch), "--threads",
+                           std::to_string(a.threads)});
   if (!a.init_adapters.empty()) argv.insert(argv.end(), {"--init-adapters", a.init_adapters});
   const auto t0 = Clock::now();
   const auto now_ms = [&] { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); };
@@ -164,6 +167,7 @@ void run_load(const LoadArgs& a) {
   };
   std::vector<Decided> decided;
   std::vector<std::pair<double, double>> update_spans;  // [start, end] in ms since t0
+  std::int64_t largest_batch = 0, applied = 0;          // over the updates (all users)
   std::vector<std::pair<int, long>> rss;                // (turns done, KB)
   rss.emplace_back(0, resident_kb(online->pid()));
   std::int64_t errors = 0, approved = 0;
@@ -175,6 +179,8 @@ void run_load(const LoadArgs& a) {
       if (type == "update") {
         const double end = now_ms();
         update_spans.emplace_back(end - j.value("ms", 0.0), end);
+        largest_batch = std::max(largest_batch, j.value("batch", std::int64_t{0}));
+        applied += j.value("batch", std::int64_t{0});
         continue;
       }
       if (type == "error") ++errors;
@@ -186,7 +192,11 @@ void run_load(const LoadArgs& a) {
     for (std::size_t k = 0; k < labels.size(); ++k) v.push_back(labels.display(k));
     return v;
   }();
+  const auto paced_start = Clock::now();
   for (int i = 0; i < a.turns; ++i) {
+    if (a.rate > 0)
+      std::this_thread::sleep_until(paced_start + std::chrono::duration_cast<Clock::duration>(
+                                                      std::chrono::duration<double>(static_cast<double>(i) / a.rate)));
     const auto& r = records[static_cast<std::size_t>(i) % records.size()];
     const auto id = "L" + std::to_string(i);
     const double sent = now_ms();
@@ -228,8 +238,9 @@ void run_load(const LoadArgs& a) {
     for (int u = 0; u < users; ++u) count_turns(fs::path(a.state) / "users" / user_of(u) / "log.jsonl", 0);
   else
     count_turns(fs::path(a.state) / "log.jsonl", session);
-  json out = {{"process", a.serve ? "grpo serve" : "grpo online"}, {"users", users}, {"turns", a.turns}, {"decided", decided.size()}, {"errors", errors}, {"approval", decided.empty() ? 0.0 : double(approved) / double(decided.size())},
-              {"updates", update_spans.size()}, {"logged_turns", logged}, {"exit_status", status},
+  json out = {{"process", a.serve ? "grpo serve" : "grpo online"}, {"users", users}, {"turns", a.turns}, {"rate", a.rate}, {"decided", decided.size()}, {"errors", errors}, {"approval", decided.empty() ? 0.0 : double(approved) / double(decided.size())},
+              {"updates", update_spans.size()}, {"largest_update_batch", largest_batch}, {"applied_turns_during_run", applied},
+              {"logged_turns", logged}, {"exit_status", status},
               {"seconds", now_ms() / 1000},
               {"rss_mb", json::array()},
               {"decision_ms", {{"with_update_running", {{"count", during.size()}, {"p50", percentile(during, 0.5)}, {"p99", percentile(during, 0.99)}}},
@@ -238,9 +249,15 @@ void run_load(const LoadArgs& a) {
                                  {"without_update", {{"p50", percentile(rt_outside, 0.5)}, {"p99", percentile(rt_outside, 0.99)}}}}},
               {"summary", summary}};
   for (const auto& [n, kb] : rss) out["rss_mb"].push_back({{"turns", n}, {"mb", static_cast<double>(kb) / 1024}});
-  std::printf("grpo load (%s, %d user(s)): %d turns in %.1f s, %zu updates, %lld errors, every turn logged: %s (%lld)\n",
-              a.serve ? "grpo serve" : "grpo online", users, a.turns, now_ms() / 1000,
+  char pace_text[64];
+  std::snprintf(pace_text, sizeof pace_text, "%g turns/s", a.rate);
+  const std::string pace = a.rate > 0 ? pace_text : "back to back";
+  std::printf("grpo load (%s, %d user(s), %s): %d turns in %.1f s, %zu updates, %lld errors, every turn logged: %s (%lld)\n",
+              a.serve ? "grpo serve" : "grpo online", users,
+              pace.c_str(), a.turns, now_ms() / 1000,
               update_spans.size(), static_cast<long long>(errors), logged == a.turns ? "yes" : "NO", static_cast<long long>(logged));
+  std::printf("learner: %lld of %d answered turns applied while the turns ran (largest update: %lld turns)\n",
+              static_cast<long long>(applied), a.turns, static_cast<long long>(largest_batch));
   std::printf("resident size: %.1f MB at the start, %.1f MB at the end", static_cast<double>(rss.front().second) / 1024,
               static_cast<double>(rss.back().second) / 1024);
   long peak = 0;
@@ -271,6 +288,10 @@ void add_load_command(CLI::App& app) {
   cmd->add_option("--data", a->data, "Dialogue records (JSONL or CSV) to cycle through")->required()->check(CLI::ExistingFile);
   cmd->add_option("--turns", a->turns, "Turns, each answered")->check(CLI::Range(1, 100000000))->capture_default_str();
   cmd->add_option("--batch", a->batch, "Answered turns per update")->check(CLI::Range(1, 100000))->capture_default_str();
+  cmd->add_option("--rate", a->rate, "Turns per second, all users together (0 = back to back: each as soon as the last is answered)")
+      ->check(CLI::NonNegativeNumber)->capture_default_str();
+  cmd->add_option("--max-update-batch", a->max_update_batch, "Most answered turns in one update when the learner fell behind (0 = 4 x --batch)")
+      ->check(CLI::Range(0, 1000000))->capture_default_str();
   cmd->add_option("--threads", a->threads, "libtorch threads of grpo online (0 = one per core)")->check(non_negative_integer());
   cmd->add_option("--json", a->json_out, "Write the figures as JSON");
   cmd->add_flag("--serve", a->serve, "Load grpo serve (loopback ZeroMQ) instead of grpo online; --state is its state root");

@@ -292,6 +292,8 @@ void add_learning_options(CLI::App* cmd, online::OnlineOptions& o) {
       ->check(CLI::IsMember({"uniform", "most-probable", "sampled"}))->capture_default_str();
   cmd->add_option("--temperature", o.temperature, "Sampling temperature")->check(CLI::PositiveNumber)->capture_default_str();
   cmd->add_option("--batch", o.batch_turns, "Answered turns per update")->check(CLI::Range(1, 100000))->capture_default_str();
+  cmd->add_option("--max-update-batch", o.max_batch_turns, "Most answered turns in one update when the learner fell behind (0 = 4 x --batch)")
+      ->check(CLI::Range(0, 1000000))->capture_default_str();
   cmd->add_option("--update-epochs", o.update_epochs, "Optimizer passes over each batch")->check(CLI::Range(1, 1000))->capture_default_str();
   cmd->add_option("--lr", o.learning_rate, "AdamW learning rate of online updates")->check(CLI::PositiveNumber)->capture_default_str();
   cmd->add_option("--weight-decay", o.weight_decay, "AdamW weight decay")->check(CLI::NonNegativeNumber)->capture_default_str();

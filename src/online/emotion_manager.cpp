@@ -92,6 +92,9 @@ void check_options(const OnlineOptions& o) {
   if (o.group_size < 2) fail("group size must be at least 2, got " + std::to_string(o.group_size));
   if (!(o.temperature > 0)) fail("temperature must be positive");
   if (o.batch_turns < 1) fail("batch must be at least 1 turn");
+  if (o.max_batch_turns != 0 && o.max_batch_turns < o.batch_turns)
+    fail("max batch (" + std::to_string(o.max_batch_turns) + " turns) must be 0 or at least the batch (" +
+         std::to_string(o.batch_turns) + ")");
   if (o.update_epochs < 1) fail("update epochs must be at least 1");
   if (!(o.learning_rate > 0)) fail("learning rate must be positive");
   if (o.weight_decay < 0) fail("weight decay must be >= 0");
@@ -103,6 +106,10 @@ void check_options(const OnlineOptions& o) {
   parse_scaling(o.scale_rewards);
   if (o.objective != "sampled" && o.objective != "all-classes")
     fail("unknown objective '" + o.objective + "' (expected sampled or all-classes)");
+}
+
+std::size_t max_batch_turns(const OnlineOptions& o) {
+  return static_cast<std::size_t>(o.max_batch_turns > 0 ? o.max_batch_turns : 4 * o.batch_turns);
 }
 
 // The options that must not change between the sessions of one state (a different group size or
@@ -723,8 +730,10 @@ void EmotionManager::Impl::start_updates(std::unique_lock<std::mutex>& lock) {
 
 void EmotionManager::Impl::maybe_start_locked(std::unique_lock<std::mutex>& /*lock*/) {
   if (running || stopping || buffer.size() < static_cast<std::size_t>(options.batch_turns)) return;
-  job.assign(std::make_move_iterator(buffer.begin()), std::make_move_iterator(buffer.begin() + options.batch_turns));
-  buffer.erase(buffer.begin(), buffer.begin() + options.batch_turns);
+  // Behind: every waiting turn, up to the maximum, in this one update.
+  const auto take = static_cast<std::ptrdiff_t>(std::min(buffer.size(), max_batch_turns(options)));
+  job.assign(std::make_move_iterator(buffer.begin()), std::make_move_iterator(buffer.begin() + take));
+  buffer.erase(buffer.begin(), buffer.begin() + take);
   running = true;
   if (options.update_thread) {  // a thread shared with other managers (grpo serve): wait_idle() waits for the job
     options.update_thread->post([this] { run_job(); });

@@ -13,6 +13,7 @@
 #include <limits>
 #include <cstring>
 #include <atomic>
+#include <mutex>
 #include <chrono>
 #include <cmath>
 #include <thread>
@@ -398,6 +399,47 @@ TEST_CASE("online: decisions keep flowing while a slow update runs") {
   CHECK(m.stats().updates == 1);
   CHECK(m.decide("And now?").policy_step == 1);  // published
   m.finish();
+}
+
+TEST_CASE("online: a learner that fell behind catches up with larger updates, up to the maximum") {
+  TempDir tmp;
+  auto o = grpo::test::model_options(tmp / "state");
+  o.batch_turns = 2;
+  o.max_batch_turns = 6;
+  EmotionManager m(o);
+  std::mutex reports_mutex;
+  std::vector<std::int64_t> batches;
+  m.on_update([&](const grpo::online::UpdateReport& r) {
+    std::lock_guard<std::mutex> lock(reports_mutex);
+    batches.push_back(r.batch);
+  });
+  {
+    grpo::test::ScopedEnv slow("GRPO_TEST_SLOW_UPDATE_MS", "800");
+    answer_turns(m, 2);      // the first update starts and sleeps
+    REQUIRE(m.stats().update_running);
+    answer_turns(m, 9, 2);   // 9 answers wait behind it
+    CHECK(m.stats().buffered == 9);
+    m.save();                // waits until the learner is idle
+  }
+  CHECK(m.stats().buffered == 0);  // 9 = 6 (the maximum) + 3 (all that waited then)
+  CHECK(m.stats().applied_turns == 11);
+  answer_turns(m, 1, 11);          // less than a batch waits
+  CHECK(m.stats().buffered == 1);
+  CHECK_FALSE(m.stats().update_running);
+  {
+    std::lock_guard<std::mutex> lock(reports_mutex);
+    CHECK(batches == std::vector<std::int64_t>{2, 6, 3});
+  }
+  m.finish();
+}
+
+TEST_CASE("online: the maximum batch is checked against the batch") {
+  TempDir tmp;
+  auto o = grpo::test::model_options(tmp / "state");
+  o.batch_turns = 8;
+  o.max_batch_turns = 4;
+  CHECK_THROWS_WITH_AS(EmotionManager{o}, "online: max batch (4 turns) must be 0 or at least the batch (8)",
+                       std::invalid_argument);
 }
 
 TEST_CASE("online: managers sharing one update thread learn each on their own") {

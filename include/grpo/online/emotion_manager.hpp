@@ -5,8 +5,8 @@
 ///
 /// Each turn the policy (the SFT model plus LoRA adapters and a trained head copy) samples a group
 /// of G candidate emotions, one is shown, and the answer about it scores every candidate with the
-/// similarity-aware reward. Answered turns wait in a buffer; when it holds `batch_turns` of them, a
-/// GRPO update (clipped surrogate + KL to the frozen SFT policy) runs in a background thread on a
+/// similarity-aware reward. Answered turns wait in a buffer; when it holds `batch_turns` of them
+/// (more, up to `max_batch_turns`, when the learner fell behind), a GRPO update (clipped surrogate + KL to the frozen SFT policy) runs in a background thread on a
 /// private copy of the trainable tensors, which is then published to the deciding copy in one short
 /// locked copy: decide() never waits for an update. After every update the state directory gets a
 /// checkpoint (adapters in PEFT layout, optimizer, RNG, counters) and the update is logged.
@@ -55,6 +55,11 @@ struct OnlineOptions {
   double temperature = 1.0;           ///< sampling softmax(logits / T)
   std::string display = "uniform";    ///< which candidate is shown: uniform | most-probable | sampled
   int batch_turns = 8;                ///< answered turns per update
+  /// A learner that fell behind (turns answered faster than updates run) takes every waiting turn,
+  /// up to this many, into its next update, so the buffer does not grow while each update's fixed
+  /// cost (the checkpoint) is paid once for several batches. 0 = 4 x batch_turns; batch_turns =
+  /// fixed batches. With sync_updates every update holds batch_turns turns.
+  int max_batch_turns = 0;
   int update_epochs = 4;              ///< optimizer passes over each batch
   double learning_rate = 5e-3;        ///< AdamW (docs/online.md: how it was chosen)
   double weight_decay = 0.0;
