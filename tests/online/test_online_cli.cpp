@@ -7,7 +7,10 @@
 
 #include <algorithm>
 #include <random>
+#include <filesystem>
 #include <set>
+
+#include <unistd.h>
 
 using grpo::test::quote;
 using grpo::test::TempDir;
@@ -433,6 +436,55 @@ TEST_CASE("grpo online: a checkpoint that cannot be written (EFBIG) keeps the pr
   CHECK(out2.front()["rebuilt_turns"] == 10);
   const auto stats = grpo::test::of_type(out2, "stats").at(0);
   CHECK(stats["updates"].get<int>() >= 1);
+  CHECK(stats["all_sessions"]["answered"] == 18);
+  CHECK(stats["applied_turns"].get<int>() + stats["buffered"].get<int>() == 18);
+}
+
+// An unwritable state directory (mode 0555 after the first session; a root test runs the session
+// without CAP_DAC_OVERRIDE, so that the mode binds it as it binds anyone): every checkpoint fails with
+// "Permission denied", the previous checkpoint stays current and intact, the loop goes on, the exit
+// status says the final checkpoint failed, and once the directory is writable again the next start
+// puts the answers back in the buffer from the log (whose file stayed writable).
+TEST_CASE("grpo online: an unwritable state directory keeps the previous checkpoint and the answers") {
+  namespace fs = std::filesystem;
+  TempDir tmp;
+  const auto state = tmp / "state";
+  grpo::test::write_jsonl(tmp / "one.jsonl", dialogue(8));
+  REQUIRE(grpo::test::run_shell(online_command(state, "--sync-updates") + " < " + quote(tmp / "one.jsonl") +
+                                " > /dev/null 2>&1").exit_code == 0);
+  const auto current = grpo::test::read_file(state / "CURRENT");
+  const auto snapshot = grpo::test::snapshot_dir(state / current.substr(0, current.find('\n')));
+  const auto read_only = fs::perms::owner_read | fs::perms::owner_exec | fs::perms::group_read |
+                         fs::perms::group_exec | fs::perms::others_read | fs::perms::others_exec;
+  fs::permissions(state, read_only);
+  const std::string as_owner = ::geteuid() == 0 ? "setpriv --bounding-set -dac_override,-dac_read_search -- " : "";
+  grpo::test::write_jsonl(tmp / "two.jsonl", dialogue(10, "u"));
+  const auto rc = grpo::test::run_shell(as_owner + online_command(state, "--sync-updates") + " < " +
+                                        quote(tmp / "two.jsonl") + " > " + quote(tmp / "out.jsonl") + " 2> " +
+                                        quote(tmp / "err.txt"));
+  fs::permissions(state, read_only | fs::perms::owner_write);
+  const auto err = grpo::test::read_file(tmp / "err.txt");
+  CHECK_MESSAGE(rc.exit_code == 1, err);  // the final checkpoint failed too
+  const auto out = grpo::test::read_jsonl(tmp / "out.jsonl");
+  const auto updates = grpo::test::of_type(out, "update");
+  REQUIRE_MESSAGE(updates.size() == 1, err);
+  CHECK_FALSE(updates[0].contains("discarded"));  // in effect for the rest of the session
+  const auto why = updates[0].value("error", "");
+  CHECK_MESSAGE(why.find("Permission denied") != std::string::npos, why);
+  CHECK(why.find(state.string()) != std::string::npos);  // where
+  CHECK(why.find('\n') == std::string::npos);
+  CHECK(grpo::test::of_type(out, "decision").size() == 10);  // the loop went on
+  CHECK(out.back()["type"] == "summary");
+  CHECK(out.back().value("checkpoint_error", "").find("Permission denied") != std::string::npos);
+  CHECK(err.find("the final checkpoint failed") != std::string::npos);
+  CHECK(grpo::test::read_file(state / "CURRENT") == current);
+  CHECK(grpo::test::snapshot_dir(state / current.substr(0, current.find('\n'))) == snapshot);
+  grpo::test::write_file(tmp / "stats.jsonl", R"({"type": "stats"})" "\n");
+  REQUIRE(grpo::test::run_shell(online_command(state) + " < " + quote(tmp / "stats.jsonl") + " > " +
+                                quote(tmp / "out2.jsonl") + " 2>/dev/null").exit_code == 0);
+  const auto out2 = grpo::test::read_jsonl(tmp / "out2.jsonl");
+  CHECK(out2.front()["rebuilt_turns"] == 10);
+  const auto stats = grpo::test::of_type(out2, "stats").at(0);
   CHECK(stats["all_sessions"]["answered"] == 18);
   CHECK(stats["applied_turns"].get<int>() + stats["buffered"].get<int>() == 18);
 }
