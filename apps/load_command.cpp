@@ -179,8 +179,10 @@ void run_load(const LoadArgs& a) {
       if (type == "update") {
         const double end = now_ms();
         update_spans.emplace_back(end - j.value("ms", 0.0), end);
-        largest_batch = std::max(largest_batch, j.value("batch", std::int64_t{0}));
-        applied += j.value("batch", std::int64_t{0});
+        if (!j.value("discarded", false)) {  // a discarded update applied nothing
+          largest_batch = std::max(largest_batch, j.value("batch", std::int64_t{0}));
+          applied += j.value("batch", std::int64_t{0});
+        }
         continue;
       }
       if (type == "error") ++errors;
@@ -256,8 +258,8 @@ void run_load(const LoadArgs& a) {
               a.serve ? "grpo serve" : "grpo online", users,
               pace.c_str(), a.turns, now_ms() / 1000,
               update_spans.size(), static_cast<long long>(errors), logged == a.turns ? "yes" : "NO", static_cast<long long>(logged));
-  std::printf("learner: %lld of %d answered turns applied while the turns ran (largest update: %lld turns)\n",
-              static_cast<long long>(applied), a.turns, static_cast<long long>(largest_batch));
+  std::printf("learner: %lld of %zu answered turns applied while the turns ran (largest update: %lld turns)\n",
+              static_cast<long long>(applied), decided.size(), static_cast<long long>(largest_batch));
   std::printf("resident size: %.1f MB at the start, %.1f MB at the end", static_cast<double>(rss.front().second) / 1024,
               static_cast<double>(rss.back().second) / 1024);
   long peak = 0;
@@ -296,7 +298,10 @@ void add_load_command(CLI::App& app) {
   cmd->add_option("--json", a->json_out, "Write the figures as JSON");
   cmd->add_flag("--serve", a->serve, "Load grpo serve (loopback ZeroMQ) instead of grpo online; --state is its state root");
   cmd->add_option("--users", a->users, "With --serve: users taking turns")->check(CLI::Range(1, 1000))->capture_default_str();
-  cmd->callback([a] { run_load(*a); });
+  cmd->callback([a] {
+    if (a->rate != 0 && a->rate < 1e-3) throw CLI::ValidationError("--rate", "must be 0 or at least 0.001 turns per second");
+    run_load(*a);
+  });
 }
 
 }  // namespace grpo::apps

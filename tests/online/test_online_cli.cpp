@@ -457,7 +457,10 @@ TEST_CASE("grpo online: an unwritable state directory keeps the previous checkpo
   const auto read_only = fs::perms::owner_read | fs::perms::owner_exec | fs::perms::group_read |
                          fs::perms::group_exec | fs::perms::others_read | fs::perms::others_exec;
   fs::permissions(state, read_only);
-  const std::string as_owner = ::geteuid() == 0 ? "setpriv --bounding-set -dac_override,-dac_read_search -- " : "";
+  const std::string as_owner =
+      ::geteuid() == 0 ? "setpriv --bounding-set -dac_override,-dac_read_search --inh-caps -dac_override,-dac_read_search -- " : "";
+  REQUIRE_MESSAGE(grpo::test::run_shell(as_owner + "touch " + quote(state / "probe") + " 2>/dev/null").exit_code != 0,
+                  "the mode does not bind this process (setpriv could not drop root's permission override)");
   grpo::test::write_jsonl(tmp / "two.jsonl", dialogue(10, "u"));
   const auto rc = grpo::test::run_shell(as_owner + online_command(state, "--sync-updates") + " < " +
                                         quote(tmp / "two.jsonl") + " > " + quote(tmp / "out.jsonl") + " 2> " +

@@ -414,10 +414,12 @@ TEST_CASE("online: a learner that fell behind catches up with larger updates, up
     batches.push_back(r.batch);
   });
   {
-    grpo::test::ScopedEnv slow("GRPO_TEST_SLOW_UPDATE_MS", "800");
+    // Long enough for 9 decisions under a sanitizer on two busy cores.
+    grpo::test::ScopedEnv slow("GRPO_TEST_SLOW_UPDATE_MS", "2000");
     answer_turns(m, 2);      // the first update starts and sleeps
     REQUIRE(m.stats().update_running);
     answer_turns(m, 9, 2);   // 9 answers wait behind it
+    REQUIRE(m.stats().update_running);
     CHECK(m.stats().buffered == 9);
     m.save();                // waits until the learner is idle
   }

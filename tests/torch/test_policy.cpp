@@ -65,7 +65,8 @@ std::string small_tokenizer(const TempDir& dir, const std::vector<data::Dialogue
   // same flags go to Debian's spm_train, the same libsentencepiece in a process of its own.
   std::string command = "spm_train";
   for (const auto& [k, v] : text::sentencepiece_trainer_flags(t)) command += " '--" + k + "=" + v + "'";
-  const int rc = std::system((command + " > " + (dir / "spm_train.log").string() + " 2>&1").c_str());
+  command += " --random_seed=" + std::to_string(t.random_seed);  // train_sentencepiece passes it beside the flags
+  const int rc = std::system((command + " > '" + (dir / "spm_train.log").string() + "' 2>&1").c_str());
   REQUIRE_MESSAGE(rc == 0, "spm_train failed (the sentencepiece package; see " << (dir / "spm_train.log").string() << ")");
   return t.model_prefix + ".model";
 #else

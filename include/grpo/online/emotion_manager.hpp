@@ -56,9 +56,12 @@ struct OnlineOptions {
   std::string display = "uniform";    ///< which candidate is shown: uniform | most-probable | sampled
   int batch_turns = 8;                ///< answered turns per update
   /// A learner that fell behind (turns answered faster than updates run) takes every waiting turn,
-  /// up to this many, into its next update, so the buffer does not grow while each update's fixed
-  /// cost (the checkpoint) is paid once for several batches. 0 = 4 x batch_turns; batch_turns =
-  /// fixed batches. With sync_updates every update holds batch_turns turns.
+  /// up to this many, into its next update: each update's fixed cost (the checkpoint) is paid once
+  /// for several batches, which slows the backlog's growth (it does not bound it when every turn
+  /// costs the learner more than the time between turns; docs/reliability.md). Fewer optimizer
+  /// steps per turn then, and a discarded update (a non-finite loss) drops all its turns.
+  /// 0 = 4 x batch_turns; batch_turns = fixed batches. With sync_updates every update holds
+  /// batch_turns turns.
   int max_batch_turns = 0;
   int update_epochs = 4;              ///< optimizer passes over each batch
   double learning_rate = 5e-3;        ///< AdamW (docs/online.md: how it was chosen)
