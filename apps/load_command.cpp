@@ -15,6 +15,7 @@
 
 #include <algorithm>
 #include <csignal>
+#include <cstdlib>
 #include <chrono>
 #include <filesystem>
 #include <fstream>
@@ -291,17 +292,20 @@ void add_load_command(CLI::App& app) {
   cmd->add_option("--turns", a->turns, "Turns, each answered")->check(CLI::Range(1, 100000000))->capture_default_str();
   cmd->add_option("--batch", a->batch, "Answered turns per update")->check(CLI::Range(1, 100000))->capture_default_str();
   cmd->add_option("--rate", a->rate, "Turns per second, all users together (0 = back to back: each as soon as the last is answered)")
-      ->check(CLI::NonNegativeNumber)->capture_default_str();
+      ->check(CLI::Validator(
+          [](const std::string& s) {
+            const double r = std::strtod(s.c_str(), nullptr);  // CLI11 has parsed it as a number already
+            return r == 0 || r >= 1e-3 ? std::string() : std::string("must be 0 or at least 0.001 turns per second");
+          },
+          "RATE"))
+      ->capture_default_str();
   cmd->add_option("--max-update-batch", a->max_update_batch, "Most answered turns in one update when the learner fell behind (0 = 4 x --batch)")
       ->check(CLI::Range(0, 1000000))->capture_default_str();
   cmd->add_option("--threads", a->threads, "libtorch threads of grpo online (0 = one per core)")->check(non_negative_integer());
   cmd->add_option("--json", a->json_out, "Write the figures as JSON");
   cmd->add_flag("--serve", a->serve, "Load grpo serve (loopback ZeroMQ) instead of grpo online; --state is its state root");
   cmd->add_option("--users", a->users, "With --serve: users taking turns")->check(CLI::Range(1, 1000))->capture_default_str();
-  cmd->callback([a] {
-    if (a->rate != 0 && a->rate < 1e-3) throw CLI::ValidationError("--rate", "must be 0 or at least 0.001 turns per second");
-    run_load(*a);
-  });
+  cmd->callback([a] { run_load(*a); });
 }
 
 }  // namespace grpo::apps

@@ -38,7 +38,6 @@ struct OnlineArgs {
 std::atomic<bool> g_interrupted{false};
 extern "C" void on_interrupt(int) { g_interrupted = true; }
 
-
 // Reads one line from stdin with read(2), so that a signal interrupts it (std::getline retries).
 // Returns false at end of input or on interruption. A line longer than kMaxLineBytes is not held:
 // its bytes are dropped up to its end, and it comes back as "" with `too_long` set (when given).
