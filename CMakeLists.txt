@@ -33,6 +33,10 @@ endif()
 
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
+# Build speed (docs/reliability.md, CI): a compiler cache when installed, precompiled headers.
+list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
+include(CompilerCache)
+include(PrecompiledHeaders)
 
 find_package(Torch REQUIRED)
 find_package(nlohmann_json 3.10 REQUIRED)
@@ -103,12 +107,14 @@ target_include_directories(grpo_core
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 # nlohmann_json is public: include/grpo/online/interaction_log.hpp takes and returns nlohmann::json.
 target_link_libraries(grpo_core PUBLIC nlohmann_json::nlohmann_json PRIVATE ${CMAKE_DL_LIBS})
-target_compile_definitions(grpo_core PRIVATE
-  GRPO_SPM_BUILD_PATH="$<TARGET_FILE:grpo_spm>"
-  GRPO_SPM_INSTALL_PATH="${GRPO_SPM_INSTALL_PATH}")
+# The module's paths go to the one file that loads it: an absolute path in every unit's flags would
+# keep the compiler cache from sharing them between clones (cmake/CompilerCache.cmake).
+set_source_files_properties(src/text/spm_library.cpp PROPERTIES COMPILE_DEFINITIONS
+  "GRPO_SPM_BUILD_PATH=\"$<TARGET_FILE:grpo_spm>\";GRPO_SPM_INSTALL_PATH=\"${GRPO_SPM_INSTALL_PATH}\"")
 add_dependencies(grpo_core grpo_spm)
 set_target_properties(grpo_core PROPERTIES POSITION_INDEPENDENT_CODE ON EXPORT_NAME core)
 grpo_set_warnings(grpo_core)
+grpo_precompile_headers(grpo_core CORE)
 
 # ---------------------------------------------------------------------------------------------
 # grpo (grpo::grpo): the torch-level library (modules, tensors) and the torch-free facade.
@@ -147,8 +153,13 @@ target_link_libraries(grpo PUBLIC grpo_core ${TORCH_LIBRARIES} Threads::Threads
                            PRIVATE nlohmann_json::nlohmann_json)
 set_target_properties(grpo PROPERTIES POSITION_INDEPENDENT_CODE ON EXPORT_NAME grpo)
 grpo_set_warnings(grpo)
+grpo_precompile_headers(grpo TORCH)
 
 # ---------------------------------------------------------------------------------------------
+# benchmarks first: grpo_perf's precompiled header is the one the apps and tests reuse.
+if(GRPO_BUILD_APPS OR GRPO_BUILD_BENCHMARKS)
+  add_subdirectory(benchmarks)
+endif()
 if(GRPO_BUILD_APPS)
   find_package(CLI11 REQUIRED)
   find_package(cppzmq REQUIRED)  # grpo serve, grpo-robot and their tests
@@ -157,9 +168,6 @@ endif()
 if(GRPO_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
-endif()
-if(GRPO_BUILD_APPS OR GRPO_BUILD_BENCHMARKS)
-  add_subdirectory(benchmarks)
 endif()
 if(GRPO_BUILD_FUZZERS)
   add_subdirectory(fuzz)

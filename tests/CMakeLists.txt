@@ -1,15 +1,17 @@
 find_package(doctest REQUIRED)
+include(HeaderCheck)
 
-# Fixtures live in the repository (tests/fixtures) so that a fresh clone's tests have them.
-set(GRPO_FIXTURES_DIR ${CMAKE_CURRENT_SOURCE_DIR}/fixtures)
+# Fixtures live in the repository (tests/fixtures) so that a fresh clone's tests have them. The
+# tree's path is compiled into test_paths.cpp alone (grpo::test::source_dir()), so that every other
+# test file compiles to the same object in any clone (cmake/CompilerCache.cmake).
+set_source_files_properties(test_paths.cpp PROPERTIES COMPILE_DEFINITIONS "GRPO_SOURCE_DIR=\"${PROJECT_SOURCE_DIR}\"")
 
 # One process per test binary (not one per doctest case): every process linked to libtorch pays
 # about 0.6 s at start. `ctest --output-on-failure` shows doctest's own report on failure.
 function(grpo_add_test_binary name)
   file(GLOB sources CONFIGURE_DEPENDS ${ARGN})
-  add_executable(${name} ${CMAKE_CURRENT_SOURCE_DIR}/doctest_main.cpp ${sources})
+  add_executable(${name} doctest_main.cpp test_paths.cpp ${sources})
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/src)
-  target_compile_definitions(${name} PRIVATE GRPO_FIXTURES_DIR="${GRPO_FIXTURES_DIR}")
   target_link_libraries(${name} PRIVATE doctest::doctest nlohmann_json::nlohmann_json)
   grpo_set_warnings(${name})
   if(GRPO_SANITIZE)
@@ -21,13 +23,38 @@ function(grpo_add_test_binary name)
   add_test(NAME ${name} COMMAND ${name} --no-intro --force-colors=0)
 endfunction()
 
+# grpo_test_headers(TARGET CORE|TORCH): the test files' precompiled headers. The torch-level tests
+# reuse the executables' (grpo_perf's, same flags) except under a sanitizer, where the test files are
+# compiled at -O0 and grpo_tests compiles one for them all; the torch-free ones share
+# grpo_core_tests'.
+function(grpo_test_headers target set)
+  if(set STREQUAL "CORE")
+    if(target STREQUAL "grpo_core_tests")
+      grpo_precompile_headers(${target} CORE)
+    else()
+      grpo_precompile_headers(${target} REUSE_FROM grpo_core_tests)
+    endif()
+  elseif(TARGET grpo_perf AND NOT GRPO_SANITIZE)
+    grpo_precompile_headers(${target} REUSE_FROM grpo_perf)
+  elseif(target STREQUAL "grpo_tests")
+    grpo_precompile_headers(${target} TORCH)
+  else()
+    grpo_precompile_headers(${target} REUSE_FROM grpo_tests)
+  endif()
+endfunction()
+
+# Every public header compiles on its own (no precompiled headers there).
+grpo_add_header_check(grpo_header_check grpo ${PROJECT_SOURCE_DIR}/include/grpo)
+
 # Torch-free tests: file formats, configs, tokenizer (starts in milliseconds).
 grpo_add_test_binary(grpo_core_tests ${CMAKE_CURRENT_SOURCE_DIR}/core/*.cpp)
 target_link_libraries(grpo_core_tests PRIVATE grpo_core)
+grpo_test_headers(grpo_core_tests CORE)
 
 # Torch-level tests: encoder parity, weights, the facade.
 grpo_add_test_binary(grpo_tests ${CMAKE_CURRENT_SOURCE_DIR}/torch/*.cpp)
 target_link_libraries(grpo_tests PRIVATE grpo)
+grpo_test_headers(grpo_tests TORCH)
 if(TARGET grpo_cli)  # the CLI tests fail loudly without it
   set_tests_properties(grpo_tests PROPERTIES ENVIRONMENT "GRPO_CLI=$<TARGET_FILE:grpo_cli>")
 endif()
@@ -61,6 +88,7 @@ endif()
 if(TARGET grpo_cli)
   grpo_add_test_binary(grpo_online_tests ${CMAKE_CURRENT_SOURCE_DIR}/online/*.cpp)
   target_link_libraries(grpo_online_tests PRIVATE grpo)
+  grpo_test_headers(grpo_online_tests TORCH)
   set_tests_properties(grpo_online_tests PROPERTIES
     FIXTURES_REQUIRED default_model TIMEOUT 900
     ENVIRONMENT "GRPO_CLI=$<TARGET_FILE:grpo_cli>;GRPO_TEST_MODEL_DIR=${GRPO_TEST_MODEL_DIR}")
@@ -71,6 +99,7 @@ endif()
 if(TARGET grpo_cli AND TARGET grpo_robot)
   grpo_add_test_binary(grpo_robot_tests ${CMAKE_CURRENT_SOURCE_DIR}/robot/*.cpp)
   target_link_libraries(grpo_robot_tests PRIVATE grpo_core cppzmq)
+  grpo_test_headers(grpo_robot_tests CORE)
   set_tests_properties(grpo_robot_tests PROPERTIES
     FIXTURES_REQUIRED default_model TIMEOUT 900
     ENVIRONMENT "GRPO_CLI=$<TARGET_FILE:grpo_cli>;GRPO_ROBOT=$<TARGET_FILE:grpo_robot>;GRPO_TEST_MODEL_DIR=${GRPO_TEST_MODEL_DIR};GRPO_SOURCE_DIR=${PROJECT_SOURCE_DIR}")

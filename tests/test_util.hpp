@@ -12,14 +12,14 @@
 
 namespace grpo::test {
 
+/// The source tree's root (datasets/, tests/fixtures/ ...). Defined in test_paths.cpp, the one
+/// file compiled with the tree's absolute path, so that every other test file compiles to the same
+/// object in any clone (the compiler cache shares them). Throws when the directory is missing.
+std::filesystem::path source_dir();
+
 /// The directory of the committed fixtures (tests/fixtures). Throws when it is missing, so that a
 /// test that needs a fixture fails loudly instead of skipping.
-inline std::filesystem::path fixtures_dir() {
-  std::filesystem::path dir = GRPO_FIXTURES_DIR;
-  if (!std::filesystem::is_directory(dir))
-    throw std::runtime_error("test fixtures not found at " + dir.string());
-  return dir;
-}
+std::filesystem::path fixtures_dir();
 
 inline std::filesystem::path fixture(const std::string& relative) {
   auto p = fixtures_dir() / relative;

@@ -23,7 +23,7 @@ using grpo::robot::parse_behavior;
 
 namespace {
 
-std::string library_path() { return std::string(GRPO_FIXTURES_DIR) + "/../../datasets/behaviors/cozmo.jsonl"; }
+std::string library_path() { return (grpo::test::source_dir() / "datasets" / "behaviors" / "cozmo.jsonl").string(); }
 
 std::string error_of(const std::string& text) {
   try {
@@ -186,7 +186,7 @@ TEST_CASE("behaviour: an unparsable behaviour (a GRED model's broken output) bec
 
 TEST_CASE("behaviour: the shipped library has at least 20 distinct, in-range behaviours per emotion") {
   const auto labels = grpo::data::LabelSet::paper_default();
-  std::istringstream in(grpo::test::read_file(std::string(GRPO_FIXTURES_DIR) + "/../../datasets/behaviors/cozmo.jsonl"));
+  std::istringstream in(grpo::test::read_file((grpo::test::source_dir() / "datasets" / "behaviors" / "cozmo.jsonl").string()));
   std::map<int, int> per_emotion;
   std::set<std::string> seen;
   int line_no = 0;

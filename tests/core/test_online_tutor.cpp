@@ -102,7 +102,7 @@ TEST_CASE("tutor: bad files are one-line errors that say where") {
   CHECK(err(R"({"version": 1, "noise": {"late_by": [3, 1]}})").find("late_by must be [min, max]") != std::string::npos);
   for (const char* f : {"consistent.json", "noisy.json", "different-taste.json"}) {
     CAPTURE(f);
-    const auto path = std::string(GRPO_FIXTURES_DIR) + "/../../datasets/tutors/" + f;
+    const auto path = (grpo::test::source_dir() / "datasets" / "tutors" / f).string();
     CHECK_NOTHROW(TutorModel::load(path, kLabels));
   }
 }

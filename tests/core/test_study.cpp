@@ -206,7 +206,7 @@ TEST_CASE("questionnaire: the paper's default is 16 + 7 + 1 items and equals dat
     CHECK(q.find(id) != nullptr);
   CHECK(q.find("consistent_personality")->label() == "Inconsistent personality / Consistent personality");
   // The shipped file: same content (and it parses strictly).
-  const auto path = std::filesystem::path(GRPO_FIXTURES_DIR) / ".." / ".." / "datasets" / "questionnaires" / "paper.json";
+  const auto path = grpo::test::source_dir() / "datasets" / "questionnaires" / "paper.json";
   const auto shipped = Questionnaire::load(path.string());
   CHECK(shipped.to_json() == q.to_json());
   CHECK(json::parse(grpo::test::read_file(path)) == json::parse(q.to_json()));

@@ -244,7 +244,7 @@ TEST_CASE("grpo online and grpo export: clear one-line errors") {
 TEST_CASE("grpo simulate and grpo report: a simulated run, then its report as JSON, Markdown and HTML") {
   TempDir tmp;
   const auto model = grpo::test::test_model_dir();
-  const auto tutor = std::filesystem::path(GRPO_FIXTURES_DIR) / ".." / ".." / "datasets" / "tutors" / "noisy.json";
+  const auto tutor = grpo::test::source_dir() / "datasets" / "tutors" / "noisy.json";
   const auto common = " --policy " + quote(model / "policy") + " --init-adapters " + quote(model / "grpo") + " --tutor " +
                       quote(tutor) + " --data " + quote(model / "data" / "grpo.jsonl") + " --turns 40 --sessions 2 --threads 1";
   auto rc = grpo::test::run_shell(grpo::test::cli() + " simulate" + common + " --state " + quote(tmp / "state") + " > " +

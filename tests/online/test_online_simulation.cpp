@@ -11,7 +11,7 @@ using grpo::test::TempDir;
 
 TEST_CASE("simulate: adaptation beats the same classifier without it by at least 15 points in the last bin") {
   TempDir tmp;
-  const auto tutors = std::filesystem::path(GRPO_FIXTURES_DIR) / ".." / ".." / "datasets" / "tutors";
+  const auto tutors = grpo::test::source_dir() / "datasets" / "tutors";
   grpo::online::SimulationOptions sim;
   sim.online = grpo::test::model_options(tmp / "state");
   sim.online.sync_updates = true;
