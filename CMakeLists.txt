@@ -156,7 +156,11 @@ grpo_set_warnings(grpo)
 grpo_precompile_headers(grpo TORCH)
 
 # ---------------------------------------------------------------------------------------------
-# benchmarks first: grpo_perf's precompiled header is the one the apps and tests reuse.
+# The executables' precompiled libtorch header (not PIC, unlike the library's): grpo_perf, the
+# apps and, outside sanitizer builds, the tests reuse it.
+if(GRPO_PCH AND (GRPO_BUILD_APPS OR GRPO_BUILD_BENCHMARKS OR GRPO_BUILD_TESTS))
+  grpo_add_pch_host(grpo_pch_torch_exe TORCH LINK grpo)
+endif()
 if(GRPO_BUILD_APPS OR GRPO_BUILD_BENCHMARKS)
   add_subdirectory(benchmarks)
 endif()

@@ -20,7 +20,7 @@ add_executable(grpo_cli
 set_target_properties(grpo_cli PROPERTIES OUTPUT_NAME grpo)
 target_link_libraries(grpo_cli PRIVATE grpo grpo_perf CLI11::CLI11 nlohmann_json::nlohmann_json cppzmq)
 grpo_set_warnings(grpo_cli)
-grpo_precompile_headers(grpo_cli REUSE_FROM grpo_perf)
+grpo_precompile_headers(grpo_cli REUSE_FROM grpo_pch_torch_exe)
 install(TARGETS grpo_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 
 # The robot pipeline example (docs/robot.md): Retico/ZeroMQ in, pycozmo commands out.
@@ -29,5 +29,5 @@ set_target_properties(grpo_robot PROPERTIES OUTPUT_NAME grpo-robot)
 target_compile_definitions(grpo_robot PRIVATE GRPO_DEFAULT_BEHAVIORS="${PROJECT_SOURCE_DIR}/datasets/behaviors/cozmo.jsonl")
 target_link_libraries(grpo_robot PRIVATE grpo CLI11::CLI11 nlohmann_json::nlohmann_json cppzmq)
 grpo_set_warnings(grpo_robot)
-grpo_precompile_headers(grpo_robot REUSE_FROM grpo_perf)
+grpo_precompile_headers(grpo_robot REUSE_FROM grpo_pch_torch_exe)
 install(TARGETS grpo_robot RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -4,9 +4,7 @@ add_library(grpo_perf STATIC performance.cpp)
 target_include_directories(grpo_perf PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} PRIVATE ${PROJECT_SOURCE_DIR}/apps)
 target_link_libraries(grpo_perf PUBLIC grpo nlohmann_json::nlohmann_json)
 grpo_set_warnings(grpo_perf)
-# The executables' precompiled libtorch header (not PIC, unlike the library's): grpo_perf compiles it
-# first, grpo, grpo-robot and the tests reuse it.
-grpo_precompile_headers(grpo_perf TORCH)
+grpo_precompile_headers(grpo_perf REUSE_FROM grpo_pch_torch_exe)
 if(NOT GRPO_BUILD_BENCHMARKS)
   return()
 endif()

@@ -2,11 +2,12 @@
 #
 # A libtorch translation unit spends most of its time in libtorch's headers (here: 11 s of parsing
 # for the set below, 4 s when it comes from a precompiled header); nlohmann/json costs every
-# torch-free unit about 2 s. Each target family below compiles its precompiled header once and
-# its other targets reuse it. gcc accepts a precompiled header only when the flags that change its
-# meaning match (-fPIC, -O, -fsanitize...), so the families follow those flags: the PIC libraries,
-# the executables, and the tests when they are built at -O0 under a sanitizer. A rejected one is a
-# -Winvalid-pch warning (an error with GRPO_WARNINGS_AS_ERRORS, as CI builds).
+# torch-free unit about 2 s. gcc accepts a precompiled header only when the flags that change its
+# meaning match (-fPIC, -O, -fsanitize...), so there is one per family of flags: the PIC libraries
+# compile their own, and the executables and tests reuse the one of a small host target of their
+# flags (grpo_add_pch_host), so that building one executable never builds another target to get
+# its header. A rejected header is a -Winvalid-pch warning (an error with GRPO_WARNINGS_AS_ERRORS,
+# as CI builds).
 #
 # Only third-party headers go in: every source still includes what it uses, and the header check
 # (cmake/HeaderCheck.cmake) compiles each public header on its own, without these.
@@ -47,4 +48,18 @@ function(grpo_precompile_headers target how)
   else()
     message(FATAL_ERROR "grpo_precompile_headers(${target} ${how}): expected CORE, TORCH or REUSE_FROM DONOR")
   endif()
+endfunction()
+
+# grpo_add_pch_host(NAME CORE|TORCH [LINK targets...] [OPTIONS flags...]): an object library whose
+# one job is to compile the precompiled header of the set for targets with its flags (those LINK
+# gives, plus OPTIONS), which take it with grpo_precompile_headers(TARGET REUSE_FROM NAME).
+function(grpo_add_pch_host name set)
+  cmake_parse_arguments(arg "" "" "LINK;OPTIONS" ${ARGN})
+  set(source ${CMAKE_CURRENT_BINARY_DIR}/${name}.cpp)
+  file(CONFIGURE OUTPUT ${source} CONTENT "// The host of a precompiled header (cmake/PrecompiledHeaders.cmake).\n" @ONLY)
+  add_library(${name} OBJECT ${source})
+  target_link_libraries(${name} PRIVATE ${arg_LINK})
+  target_compile_options(${name} PRIVATE ${arg_OPTIONS})
+  grpo_set_warnings(${name})
+  grpo_precompile_headers(${name} ${set})
 endfunction()

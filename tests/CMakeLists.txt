@@ -5,6 +5,7 @@ include(HeaderCheck)
 # tree's path is compiled into test_paths.cpp alone (grpo::test::source_dir()), so that every other
 # test file compiles to the same object in any clone (cmake/CompilerCache.cmake).
 set_source_files_properties(test_paths.cpp PROPERTIES COMPILE_DEFINITIONS "GRPO_SOURCE_DIR=\"${PROJECT_SOURCE_DIR}\"")
+set(GRPO_FIXTURES_DIR ${CMAKE_CURRENT_SOURCE_DIR}/fixtures)  # for the test scripts' command lines
 
 # One process per test binary (not one per doctest case): every process linked to libtorch pays
 # about 0.6 s at start. `ctest --output-on-failure` shows doctest's own report on failure.
@@ -23,23 +24,29 @@ function(grpo_add_test_binary name)
   add_test(NAME ${name} COMMAND ${name} --no-intro --force-colors=0)
 endfunction()
 
-# grpo_test_headers(TARGET CORE|TORCH): the test files' precompiled headers. The torch-level tests
-# reuse the executables' (grpo_perf's, same flags) except under a sanitizer, where the test files are
-# compiled at -O0 and grpo_tests compiles one for them all; the torch-free ones share
-# grpo_core_tests'.
+# The test files' precompiled headers. Under a sanitizer the test files are compiled at -O0 (see
+# grpo_add_test_binary), so they get hosts of their own; otherwise the torch-level tests share the
+# executables' (same flags). A host, not one of the test binaries, so that a sanitizer script that
+# builds some test binaries builds no other.
+set(GRPO_TEST_PCH_OPTIONS)
+if(GRPO_SANITIZE)
+  set(GRPO_TEST_PCH_OPTIONS -O0)
+endif()
+if(GRPO_PCH)
+  grpo_add_pch_host(grpo_pch_core_tests CORE LINK grpo_core OPTIONS ${GRPO_TEST_PCH_OPTIONS})
+  if(TARGET grpo_pch_torch_exe AND NOT GRPO_SANITIZE)
+    set(GRPO_PCH_TORCH_TESTS grpo_pch_torch_exe)
+  else()
+    grpo_add_pch_host(grpo_pch_torch_tests TORCH LINK grpo OPTIONS ${GRPO_TEST_PCH_OPTIONS})
+    set(GRPO_PCH_TORCH_TESTS grpo_pch_torch_tests)
+  endif()
+endif()
+# grpo_test_headers(TARGET CORE|TORCH): TARGET takes the test host's precompiled header of the set.
 function(grpo_test_headers target set)
   if(set STREQUAL "CORE")
-    if(target STREQUAL "grpo_core_tests")
-      grpo_precompile_headers(${target} CORE)
-    else()
-      grpo_precompile_headers(${target} REUSE_FROM grpo_core_tests)
-    endif()
-  elseif(TARGET grpo_perf AND NOT GRPO_SANITIZE)
-    grpo_precompile_headers(${target} REUSE_FROM grpo_perf)
-  elseif(target STREQUAL "grpo_tests")
-    grpo_precompile_headers(${target} TORCH)
+    grpo_precompile_headers(${target} REUSE_FROM grpo_pch_core_tests)
   else()
-    grpo_precompile_headers(${target} REUSE_FROM grpo_tests)
+    grpo_precompile_headers(${target} REUSE_FROM ${GRPO_PCH_TORCH_TESTS})
   endif()
 endfunction()
 
