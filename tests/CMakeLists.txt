@@ -109,5 +109,5 @@ if(TARGET grpo_cli AND TARGET grpo_robot)
   grpo_test_headers(grpo_robot_tests CORE)
   set_tests_properties(grpo_robot_tests PROPERTIES
     FIXTURES_REQUIRED default_model TIMEOUT 900
-    ENVIRONMENT "GRPO_CLI=$<TARGET_FILE:grpo_cli>;GRPO_ROBOT=$<TARGET_FILE:grpo_robot>;GRPO_TEST_MODEL_DIR=${GRPO_TEST_MODEL_DIR};GRPO_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
+    ENVIRONMENT "GRPO_CLI=$<TARGET_FILE:grpo_cli>;GRPO_ROBOT=$<TARGET_FILE:grpo_robot>;GRPO_TEST_MODEL_DIR=${GRPO_TEST_MODEL_DIR}")
 endif()

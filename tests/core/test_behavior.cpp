@@ -186,7 +186,7 @@ TEST_CASE("behaviour: an unparsable behaviour (a GRED model's broken output) bec
 
 TEST_CASE("behaviour: the shipped library has at least 20 distinct, in-range behaviours per emotion") {
   const auto labels = grpo::data::LabelSet::paper_default();
-  std::istringstream in(grpo::test::read_file((grpo::test::source_dir() / "datasets" / "behaviors" / "cozmo.jsonl").string()));
+  std::istringstream in(grpo::test::read_file(library_path()));
   std::map<int, int> per_emotion;
   std::set<std::string> seen;
   int line_no = 0;
