@@ -37,8 +37,12 @@ void add_bench_command(CLI::App& app);
 void add_serve_command(CLI::App& app);
 void add_load_command(CLI::App& app);
 
-/// The options of the online loop shared by grpo online and grpo serve (group size, batch, learning
-/// rate, KL, adapters, sync updates, no-update, seed, threads, kernels, embeddings, precision).
+/// How the online loop learns (group, candidates, objective, replay, batch, learning rate, KL,
+/// fresh adapters): shared by grpo online, grpo serve and grpo simulate.
+void add_learner_options(CLI::App* cmd, online::OnlineOptions& o);
+
+/// The options of the online loop shared by grpo online and grpo serve: the learner's, and sync
+/// updates, no-update, seed, threads, kernels, embeddings, precision.
 void add_learning_options(CLI::App* cmd, online::OnlineOptions& o);
 
 }  // namespace grpo::apps

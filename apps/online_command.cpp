@@ -285,7 +285,7 @@ void run_online(const OnlineArgs& a) {
 
 }  // namespace
 
-void add_learning_options(CLI::App* cmd, online::OnlineOptions& o) {
+void add_learner_options(CLI::App* cmd, online::OnlineOptions& o) {
   cmd->add_option("--group-size", o.group_size, "Candidates per turn (G)")->check(CLI::Range(2, 1000))->capture_default_str();
   cmd->add_option("--display", o.display, "Which candidate is shown")
       ->check(CLI::IsMember({"uniform", "most-probable", "sampled"}))->capture_default_str();
@@ -304,10 +304,22 @@ void add_learning_options(CLI::App* cmd, online::OnlineOptions& o) {
   cmd->add_option("--reward-config", o.reward_config, "Similarity-aware reward JSON")->check(CLI::ExistingFile);
   cmd->add_option("--feedback-window", o.feedback_window, "Turns a decision waits for its answer")
       ->check(CLI::Range(1, 1000000))->capture_default_str();
+  cmd->add_option("--objective", o.objective, "sampled (the paper: the G sampled candidates) or all-classes (one answer scores every class)")
+      ->check(CLI::IsMember({"sampled", "all-classes"}))->capture_default_str();
+  cmd->add_option("--candidates", o.candidates, "sampled (independently, the paper) or distinct (G different classes)")
+      ->check(CLI::IsMember({"sampled", "distinct"}))->capture_default_str();
+  cmd->add_option("--replay", o.replay_turns, "Earlier answered turns replayed in each update (0: none, the paper)")
+      ->check(CLI::Range(0, 100000))->capture_default_str();
+  cmd->add_option("--replay-memory", o.replay_memory, "Applied turns kept for replay (the newest)")
+      ->check(CLI::Range(1, 1000000))->capture_default_str();
   cmd->add_option("--lora-r", o.lora_rank, "Rank of fresh adapters")->check(CLI::Range(1, 4096))->capture_default_str();
   cmd->add_option("--lora-alpha", o.lora_alpha, "Alpha of fresh adapters")->check(CLI::PositiveNumber)->capture_default_str();
   cmd->add_option("--top-layers", o.top_layers, "Encoder layers (from the top) of fresh adapters")
       ->check(CLI::Range(1, 1000))->capture_default_str();
+}
+
+void add_learning_options(CLI::App* cmd, online::OnlineOptions& o) {
+  add_learner_options(cmd, o);
   cmd->add_flag("--sync-updates", o.sync_updates, "Run each update before the next decision (reproducible runs)");
   cmd->add_flag("--no-update", o.no_update, "Evaluate only: never learn, never write the state");
   cmd->add_option("--seed", o.seed, "Sampling seed of a new state")->check(non_negative_integer())->capture_default_str();

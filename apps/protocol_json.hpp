@@ -25,7 +25,7 @@ inline json update_json(const online::UpdateReport& r) {
   json j = {{"type", "update"}, {"step", r.step}, {"turns", r.turns}, {"batch", r.batch}, {"loss", r.loss},
             {"kl", r.kl}, {"kl_max", r.kl_max}, {"clip_frac", r.clip_frac}, {"entropy", r.entropy},
             {"zero_std_frac", r.zero_std_frac}, {"grad_norm", r.grad_norm}, {"reward_mean", r.reward_mean},
-            {"ms", r.ms}};
+            {"replayed", r.replayed}, {"gradient_turns", r.gradient_turns}, {"ms", r.ms}};
   if (r.discarded) j["discarded"] = true;
   if (!r.error.empty()) j["error"] = r.error;
   return j;

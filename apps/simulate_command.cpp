@@ -65,15 +65,7 @@ void add_simulate_command(CLI::App& app) {
   cmd->add_flag("--no-update", o.no_update, "Baseline: the same classifier without online adaptation");
   cmd->add_flag("--fresh", a->fresh, "Start from a new state (removes STATE and the --log file first)");
   cmd->add_flag("--async", a->async, "Updates in the background (at script speed they fall behind the dialogue)");
-  cmd->add_option("--objective", o.objective, "sampled (the paper) or all-classes")
-      ->check(CLI::IsMember({"sampled", "all-classes"}))->capture_default_str();
-  cmd->add_option("--lr", o.learning_rate, "Learning rate of online updates")->check(CLI::PositiveNumber)->capture_default_str();
-  cmd->add_option("--kl-coef", o.kl_coef, "KL penalty (beta)")->check(CLI::NonNegativeNumber)->capture_default_str();
-  cmd->add_option("--batch", o.batch_turns, "Answered turns per update")->check(CLI::Range(1, 100000))->capture_default_str();
-  cmd->add_option("--update-epochs", o.update_epochs, "Optimizer passes per batch")->check(CLI::Range(1, 1000))->capture_default_str();
-  cmd->add_option("--group-size", o.group_size, "Candidates per turn")->check(CLI::Range(2, 1000))->capture_default_str();
-  cmd->add_option("--feedback-window", o.feedback_window, "Turns a decision waits for its answer")
-      ->check(CLI::Range(1, 1000000))->capture_default_str();
+  add_learner_options(cmd, o);
   cmd->add_option("--threads", o.num_threads, "libtorch threads (0 = one per core)")->check(non_negative_integer());
   cmd->callback([a] {
     if (a->sim.online.state_dir.empty() && !a->sim.online.no_update)

@@ -29,6 +29,7 @@
 #include <filesystem>
 #include <map>
 #include <mutex>
+#include <numeric>
 #include <set>
 #include <thread>
 #include <unordered_map>
@@ -106,6 +107,10 @@ void check_options(const OnlineOptions& o) {
   parse_scaling(o.scale_rewards);
   if (o.objective != "sampled" && o.objective != "all-classes")
     fail("unknown objective '" + o.objective + "' (expected sampled or all-classes)");
+  if (o.candidates != "sampled" && o.candidates != "distinct")
+    fail("unknown candidates '" + o.candidates + "' (expected sampled or distinct)");
+  if (o.replay_turns < 0) fail("replay turns must be >= 0");
+  if (o.replay_memory < 1) fail("replay memory must be at least 1 turn");
 }
 
 std::size_t max_batch_turns(const OnlineOptions& o) {
@@ -198,6 +203,7 @@ struct EmotionManager::Impl {
   std::int64_t optimizer_step = 0;
   std::int64_t checkpoint_number = 0;
   std::vector<std::string> applied;  // keys of applied turns (all sessions)
+  std::deque<Turn> replay;           // the last replay_memory applied turns (with replay_turns > 0)
 
   // --- dialogue state and the update queue: guarded by m
   mutable std::mutex m;
@@ -232,6 +238,8 @@ struct EmotionManager::Impl {
   void run_job();  // the queued job: update, callback, the next job if one is due
   UpdateReport run_update(std::vector<Turn> batch);        // never throws
   void train_step(const std::vector<Turn>& batch, UpdateReport& rep);  // train_mutex held
+  std::vector<const Turn*> replay_sample();  // train_mutex held; deterministic given the optimizer step
+  void remember(std::vector<Turn>& batch);   // train_mutex held: applied turns into the replay memory
   void write_checkpoint_locked();  // train_mutex held
   void wait_idle();
   void log_record(const json& j) {
@@ -256,12 +264,17 @@ EmotionManager::Impl::Impl(const OnlineOptions& o) : options(o), loaded(load_che
   sampler.group_size = options.group_size;
   sampler.temperature = options.temperature;
   sampler.display = parse_display(options.display);
+  sampler.with_replacement = options.candidates == "sampled";
   loss.clip_epsilon = options.clip_epsilon;
   loss.kl_coef = options.kl_coef;
   scaling = parse_scaling(options.scale_rewards);
 
   report.fingerprint = loaded.fingerprint;
   for (std::size_t k = 0; k < loaded.labels.size(); ++k) label_names.push_back(loaded.labels.display(k));
+  if (!sampler.with_replacement && options.group_size > static_cast<std::int64_t>(label_names.size()))
+    throw std::invalid_argument("online: distinct candidates need a group size of at most " +
+                                std::to_string(label_names.size()) + " (the classes), got " +
+                                std::to_string(options.group_size));
   similar = options.reward_config.empty() ? rl::SimilarityRewardConfig::paper_default(loaded.labels)
                                           : rl::SimilarityRewardConfig::load(options.reward_config, loaded.labels);
   gen = at::make_generator<at::CPUGeneratorImpl>(options.seed);
@@ -518,11 +531,11 @@ void EmotionManager::Impl::open_log_and_rebuild(const detail::LearnerState* lear
   next_seq = std::max(next_seq, max_seq + 1);
   if (options.no_update) return;
 
-  // Answered turns that no loaded checkpoint applied go back into the buffer.
-  for (const auto& [key, approved] : answers) {
-    if (applied_set.count(key) || discarded.count(key)) continue;
+  // An answered turn as the update needs it, from its log records; nullopt (and a note) when the
+  // record does not fit this policy.
+  auto rebuild = [&](const std::string& key, bool approved) -> std::optional<Turn> {
     auto it = turns.find(key);
-    if (it == turns.end()) continue;
+    if (it == turns.end()) return std::nullopt;
     const auto& r = it->second;
     try {
       Turn t;
@@ -539,14 +552,33 @@ void EmotionManager::Impl::open_log_and_rebuild(const detail::LearnerState* lear
       t.logp_old = at::tensor(logp, at::kDouble).to(at::kFloat);
       t.approved = approved;
       t.hidden = frozen_hidden(r.at("text").get<std::string>());
-      buffer.push_back(std::move(t));
+      return t;
     } catch (const std::exception& e) {
       report.notes.push_back("answered turn " + key + " could not be rebuilt from the log: " + e.what());
+      return std::nullopt;
     }
+  };
+  // Answered turns that no loaded checkpoint applied go back into the buffer; the newest applied
+  // ones into the replay memory.
+  std::vector<std::pair<std::string, bool>> applied_answers;
+  for (const auto& [key, approved] : answers) {
+    if (discarded.count(key)) continue;
+    if (applied_set.count(key)) {
+      applied_answers.emplace_back(key, approved);
+      continue;
+    }
+    if (auto t = rebuild(key, approved)) buffer.push_back(std::move(*t));
   }
   report.rebuilt_turns = buffer.size();
   if (!buffer.empty())
     report.notes.push_back(std::to_string(buffer.size()) + " answered turn(s) not applied by the checkpoint were put back into the buffer");
+  if (options.replay_turns > 0) {
+    const auto keep = std::min(applied_answers.size(), static_cast<std::size_t>(options.replay_memory));
+    for (auto it = applied_answers.end() - static_cast<std::ptrdiff_t>(keep); it != applied_answers.end(); ++it)
+      if (auto t = rebuild(it->first, it->second)) replay.push_back(std::move(*t));
+    if (!replay.empty())
+      report.notes.push_back(std::to_string(replay.size()) + " applied turn(s) rebuilt from the log for replay");
+  }
 }
 
 std::vector<Decision> EmotionManager::Impl::decide(const std::vector<TurnInput>& inputs) {
@@ -798,6 +830,7 @@ UpdateReport EmotionManager::Impl::run_update(std::vector<Turn> batch) {
   for (const auto& t : batch) keys.push_back(t.key);
   try {
     train_step(batch, rep);  // on failure the trainer is as before and rep.discarded is set
+    if (!rep.discarded) remember(batch);
   } catch (const std::exception& e) {
     rep.discarded = true;
     rep.error = "update failed: " + first_line(e.what());
@@ -855,25 +888,62 @@ UpdateReport EmotionManager::Impl::run_update(std::vector<Turn> batch) {
   safe_log({{"type", "update"}, {"session", session}, {"step", rep.step}, {"turns", rep.turns}, {"batch", rep.batch},
             {"turn_keys", keys}, {"loss", rep.loss}, {"kl", rep.kl}, {"kl_max", rep.kl_max}, {"clip_frac", rep.clip_frac},
             {"entropy", rep.entropy}, {"zero_std_frac", rep.zero_std_frac}, {"grad_norm", rep.grad_norm},
-            {"reward_mean", rep.reward_mean}, {"ms", rep.ms}, {"checkpoint_error", rep.error}});
+            {"reward_mean", rep.reward_mean}, {"replayed", rep.replayed}, {"gradient_turns", rep.gradient_turns},
+            {"ms", rep.ms}, {"checkpoint_error", rep.error}});
   return rep;
 }
 
-void EmotionManager::Impl::train_step(const std::vector<Turn>& batch, UpdateReport& rep) {
+std::vector<const Turn*> EmotionManager::Impl::replay_sample() {
+  const auto n = replay.size();
+  const auto k = std::min(n, static_cast<std::size_t>(options.replay_turns));
+  if (k == 0) return {};
+  // Partial Fisher-Yates on indices, seeded by the state's optimizer step: a resumed state draws
+  // what an uninterrupted one would have.
+  std::vector<std::size_t> idx(n);
+  std::iota(idx.begin(), idx.end(), std::size_t{0});
+  std::uint64_t rng = options.seed * 0x9e3779b97f4a7c15ULL + static_cast<std::uint64_t>(optimizer_step);
+  auto next = [&rng] {  // splitmix64
+    std::uint64_t z = (rng += 0x9e3779b97f4a7c15ULL);
+    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+    z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+    return z ^ (z >> 31);
+  };
+  std::vector<const Turn*> out;
+  for (std::size_t i = 0; i < k; ++i) {
+    std::swap(idx[i], idx[i + next() % (n - i)]);
+    out.push_back(&replay[idx[i]]);
+  }
+  return out;
+}
+
+void EmotionManager::Impl::remember(std::vector<Turn>& batch) {
+  if (options.replay_turns <= 0) return;
+  for (auto& t : batch) replay.push_back(std::move(t));
+  while (replay.size() > static_cast<std::size_t>(options.replay_memory)) replay.pop_front();
+}
+
+void EmotionManager::Impl::train_step(const std::vector<Turn>& new_turns, UpdateReport& rep) {
   detail::slow_update_hook();
   auto& policy = *trainer;
   const auto device = policy.classifier->weight.device();
+  // The new turns, then the replayed ones.
+  std::vector<const Turn*> batch;
+  for (const auto& t : new_turns) batch.push_back(&t);
+  const auto replayed = replay_sample();
+  batch.insert(batch.end(), replayed.begin(), replayed.end());
+  rep.replayed = static_cast<std::int64_t>(replayed.size());
   const auto B = static_cast<std::int64_t>(batch.size());
+  const auto B_new = static_cast<std::int64_t>(new_turns.size());
   std::int64_t L = 0;
-  for (const auto& t : batch) L = std::max(L, t.hidden.size(0));
-  const auto H = batch.front().hidden.size(1);
-  auto hidden = at::zeros({B, L, H}, batch.front().hidden.options());
+  for (const auto* t : batch) L = std::max(L, t->hidden.size(0));
+  const auto H = batch.front()->hidden.size(1);
+  auto hidden = at::zeros({B, L, H}, batch.front()->hidden.options());
   auto mask = at::zeros({B, L}, at::TensorOptions().dtype(at::kLong).device(device));
   std::vector<at::Tensor> logp_old_rows;
   std::vector<std::int64_t> cand_flat, shown_class;
   std::vector<std::uint8_t> approved;
   for (std::int64_t b = 0; b < B; ++b) {
-    const auto& t = batch[static_cast<std::size_t>(b)];
+    const auto& t = *batch[static_cast<std::size_t>(b)];
     hidden[b].slice(0, 0, t.hidden.size(0)).copy_(t.hidden);
     mask[b].slice(0, 0, t.hidden.size(0)).fill_(1);
     logp_old_rows.push_back(t.logp_old.to(device));
@@ -881,7 +951,7 @@ void EmotionManager::Impl::train_step(const std::vector<Turn>& batch, UpdateRepo
     shown_class.push_back(t.candidates[static_cast<std::size_t>(t.shown)]);
     approved.push_back(t.approved ? 1 : 0);
   }
-  const auto G = static_cast<std::int64_t>(batch.front().candidates.size());
+  const auto G = static_cast<std::int64_t>(batch.front()->candidates.size());
   auto candidates = at::tensor(cand_flat, at::kLong).view({B, G}).to(device);
   auto logp_old_all = at::stack(logp_old_rows);
   auto logp_old = logp_old_all.gather(1, candidates);
@@ -896,10 +966,21 @@ void EmotionManager::Impl::train_step(const std::vector<Turn>& batch, UpdateRepo
     at::NoGradGuard no_grad;
     policy::AdaptersOff reference(policy);
     logp_ref = at::log_softmax(policy.logits_from(hidden, mask, first) / sampler.temperature, -1);
+    // The all-classes objective is an exact expectation over the classes: a replayed turn is scored
+    // under the policy as it is now (its ratios start at 1), not under the one that decided it.
+    if (all_classes && B > B_new) {
+      const auto now = at::log_softmax(policy.logits_from(hidden, mask, first) / sampler.temperature, -1);
+      logp_old_all.slice(0, B_new, B).copy_(now.slice(0, B_new, B));
+    }
   }
 
-  rep.reward_mean = rewards.mean().item<double>();
+  rep.reward_mean = rewards.slice(0, 0, B_new).mean().item<double>();
   rep.zero_std_frac = static_cast<double>(adv.zero_std_groups) / static_cast<double>(B);
+  {
+    // Turns that carry a gradient: some candidate's (all-classes: some class's) reward differs.
+    const auto r = all_classes ? rewards_all : rewards;
+    rep.gradient_turns = (r.amax(1) - r.amin(1) > 1e-9).sum().item<std::int64_t>();
+  }
   auto named = policy::adapter_state(policy);
   const auto params = policy::adapter_parameters(policy);
   std::map<std::string, at::Tensor> before;

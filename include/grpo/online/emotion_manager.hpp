@@ -74,6 +74,20 @@ struct OnlineOptions {
   /// shown class scores every class, and the update maximises the exact expectation over classes
   /// under the decision-time policy (grpo/rl/loss.hpp grpo_loss_all_classes).
   std::string objective = "sampled";
+  /// How the G candidates are drawn: sampled (independently from the policy, the paper; a confident
+  /// policy draws one class G times, all G rewards are equal and the turn carries no gradient) or
+  /// distinct (without replacement: G different classes, each drawn in proportion to its
+  /// probability among those not drawn yet; needs G <= the number of classes).
+  std::string candidates = "sampled";
+  /// Replay: each update also trains on up to this many earlier answered turns of this state, drawn
+  /// uniformly from the last `replay_memory` applied ones (their frozen-layer outputs stay in memory:
+  /// about L x H x 4 bytes a turn; rebuilt from the interaction log when a state is opened, so a new
+  /// session keeps learning from old answers). 0 = only the new turns (the paper). A replayed turn
+  /// was decided by an older policy: the sampled objective weighs it by the clipped importance ratio
+  /// against its decision-time probabilities; the all-classes objective, an exact expectation over
+  /// the classes, scores it under the policy at the start of the update (ratios start at 1).
+  int replay_turns = 0;
+  int replay_memory = 256;
   std::string reward_config;          ///< similarity relation JSON; "" = the paper's six clusters
   int feedback_window = 32;           ///< turns a decision waits for its answer
   std::int64_t lora_rank = 8, top_layers = 2;  ///< fresh adapters only
@@ -134,6 +148,8 @@ struct UpdateReport {
   std::int64_t batch = 0;    ///< turns in this update
   double loss = 0, kl = 0, kl_max = 0, clip_frac = 0, entropy = 0, zero_std_frac = 0, grad_norm = 0;
   double reward_mean = 0, ms = 0;
+  std::int64_t replayed = 0;        ///< earlier turns replayed in this update, besides the `batch` new ones
+  std::int64_t gradient_turns = 0;  ///< turns (new and replayed) whose rewards differ between candidates
   bool discarded = false;    ///< the loss or a gradient was not finite: nothing was published or saved
   std::string error;         ///< why it was discarded, or why its checkpoint failed
 };
