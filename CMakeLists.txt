@@ -82,6 +82,7 @@ add_library(grpo_core STATIC
   src/study/wilcoxon.cpp
   src/study/study_report.cpp
   src/online/tutor.cpp
+  src/online/bandits.cpp
   src/online/update_thread.cpp
   src/online/learner_state.cpp
   src/robot/behavior.cpp

@@ -68,7 +68,7 @@ void add_bench_command(CLI::App& app) {
   cmd->add_option("--runs", a->o.runs, "Timed runs per decision figure (updates: a third)")->check(CLI::Range(1, 100000))
       ->capture_default_str();
   cmd->add_option("--warmup", a->o.warmup, "Untimed runs first")->check(CLI::Range(0, 1000))->capture_default_str();
-  cmd->add_option("--threads", a->o.threads, "libtorch threads (0 = one per core)")->check(CLI::NonNegativeNumber);
+  cmd->add_option("--threads", a->o.threads, "libtorch threads (0 = OMP_NUM_THREADS, else one per core)")->check(CLI::NonNegativeNumber);
   cmd->add_option("--kernels", a->o.kernels, "matmul kernels: auto, onednn or blas")
       ->check(CLI::IsMember({"auto", "onednn", "blas"}))->capture_default_str();
   cmd->add_option("--decisions", a->o.session_decisions, "Answered decisions per grpo online session")

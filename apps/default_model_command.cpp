@@ -54,7 +54,7 @@ void add_default_model_command(CLI::App& app) {
   cmd->add_option("--epochs", a->epochs, "SFT epochs (default: the preset's)");
   cmd->add_option("--grpo-steps", a->options.grpo_steps, "Offline GRPO updates after SFT (0 skips)")->capture_default_str();
   cmd->add_flag("--force", a->options.force, "Rebuild even if a matching build exists");
-  cmd->add_option("--threads", a->threads, "libtorch threads (0 = one per core)")->check(non_negative_integer())->capture_default_str();
+  cmd->add_option("--threads", a->threads, "libtorch threads (0 = OMP_NUM_THREADS, else one per core)")->check(non_negative_integer())->capture_default_str();
   cmd->callback([a] { run_default(*a); });
 }
 

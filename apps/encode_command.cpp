@@ -52,7 +52,7 @@ void add_encode_command(CLI::App& app) {
       ->check(CLI::ExistingFile);
   cmd->add_option("--output", args->output, "Output .safetensors file")->required();
   cmd->add_option("--device", args->device, "cpu, cuda or cuda:N")->capture_default_str();
-  cmd->add_option("--threads", args->threads, "libtorch threads (0 = one per core)")->check(non_negative_integer())->capture_default_str();
+  cmd->add_option("--threads", args->threads, "libtorch threads (0 = OMP_NUM_THREADS, else one per core)")->check(non_negative_integer())->capture_default_str();
   cmd->callback([args] { run_encode(*args); });
 }
 

@@ -89,7 +89,7 @@ void add_eval_command(CLI::App& app) {
   cmd->add_option("--split", a->split, "sft, grpo or test")->check(CLI::IsMember({"sft", "grpo", "test"}))->capture_default_str();
   cmd->add_flag("--json", a->json, "Print JSON");
   cmd->add_flag("!--no-baseline", a->baseline, "Skip the naive Bayes baseline");
-  cmd->add_option("--threads", a->threads, "libtorch threads (0 = one per core)")->check(non_negative_integer())->capture_default_str();
+  cmd->add_option("--threads", a->threads, "libtorch threads (0 = OMP_NUM_THREADS, else one per core)")->check(non_negative_integer())->capture_default_str();
   cmd->add_option("--precision", a->precision, "Frozen linear layers: float32 (exact) or bfloat16 (the online loop's opt-in mode)")
       ->check(CLI::IsMember({"float32", "bfloat16"}))->capture_default_str();
   cmd->callback([a] { run_eval(*a); });

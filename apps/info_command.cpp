@@ -64,7 +64,7 @@ void add_info_command(CLI::App& app) {
   auto* cmd = app.add_subcommand("info", "Print a model directory's configuration, parameter count and load time");
   cmd->add_option("--model", args->model_dir, "Model directory (config.json, model.safetensors)")->required();
   cmd->add_option("--device", args->device, "cpu, cuda or cuda:N")->capture_default_str();
-  cmd->add_option("--threads", args->threads, "libtorch threads (0 = one per core)")->check(non_negative_integer())->capture_default_str();
+  cmd->add_option("--threads", args->threads, "libtorch threads (0 = OMP_NUM_THREADS, else one per core)")->check(non_negative_integer())->capture_default_str();
   cmd->add_flag("--json", args->json, "Print JSON instead of text");
   cmd->callback([args] { run_info(*args); });
 }

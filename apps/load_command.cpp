@@ -301,7 +301,7 @@ void add_load_command(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--max-update-batch", a->max_update_batch, "Most answered turns in one update when the learner fell behind (0 = 4 x --batch)")
       ->check(CLI::Range(0, 1000000))->capture_default_str();
-  cmd->add_option("--threads", a->threads, "libtorch threads of grpo online (0 = one per core)")->check(non_negative_integer());
+  cmd->add_option("--threads", a->threads, "libtorch threads of grpo online (0 = OMP_NUM_THREADS, else one per core)")->check(non_negative_integer());
   cmd->add_option("--json", a->json_out, "Write the figures as JSON");
   cmd->add_flag("--serve", a->serve, "Load grpo serve (loopback ZeroMQ) instead of grpo online; --state is its state root");
   cmd->add_option("--users", a->users, "With --serve: users taking turns")->check(CLI::Range(1, 1000))->capture_default_str();

@@ -286,6 +286,14 @@ void run_online(const OnlineArgs& a) {
 }  // namespace
 
 void add_learner_options(CLI::App* cmd, online::OnlineOptions& o) {
+  // First, so that the flags below, given with it, override it (CLI11 runs callbacks in this order).
+  cmd->add_flag_callback("--paper-learner", [&o] {
+        o.objective = "sampled";
+        o.candidates = "sampled";
+        o.display = "uniform";
+        o.replay_turns = 0;
+      },
+      "The paper's Experiment 2 learner: sampled candidates, one shown uniformly, the sampled objective, no replay");
   cmd->add_option("--group-size", o.group_size, "Candidates per turn (G)")->check(CLI::Range(2, 1000))->capture_default_str();
   cmd->add_option("--display", o.display, "Which candidate is shown")
       ->check(CLI::IsMember({"uniform", "most-probable", "sampled"}))->capture_default_str();
@@ -323,7 +331,7 @@ void add_learning_options(CLI::App* cmd, online::OnlineOptions& o) {
   cmd->add_flag("--sync-updates", o.sync_updates, "Run each update before the next decision (reproducible runs)");
   cmd->add_flag("--no-update", o.no_update, "Evaluate only: never learn, never write the state");
   cmd->add_option("--seed", o.seed, "Sampling seed of a new state")->check(non_negative_integer())->capture_default_str();
-  cmd->add_option("--threads", o.num_threads, "libtorch threads (0 = one per core)")->check(non_negative_integer());
+  cmd->add_option("--threads", o.num_threads, "libtorch threads (0 = OMP_NUM_THREADS, else one per core)")->check(non_negative_integer());
   cmd->add_option("--kernels", o.kernels, "matmul kernels: auto (oneDNN when available), onednn or blas")
       ->check(CLI::IsMember({"auto", "onednn", "blas"}));
   cmd->add_option("--embeddings", o.embeddings, "Word-embedding storage: float16 (half the memory) or float32 (exact)")

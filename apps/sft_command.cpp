@@ -81,7 +81,7 @@ void add_sft_command(CLI::App& app) {
   t->add_option("--max-length", a->run.max_length, "Tokenizer truncation length");
   t->add_option("--head-dropout", a->run.head_dropout, "Dropout before the linear head")->capture_default_str();
   cmd->add_option("--labels", a->run.labels_path, "labels.json (default: DATA/labels.json or the paper's six)");
-  cmd->add_option("--threads", a->threads, "libtorch threads (0 = one per core)")->check(non_negative_integer())->capture_default_str();
+  cmd->add_option("--threads", a->threads, "libtorch threads (0 = OMP_NUM_THREADS, else one per core)")->check(non_negative_integer())->capture_default_str();
   cmd->callback([a] { run_sft_command(*a); });
 }
 

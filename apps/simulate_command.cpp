@@ -65,8 +65,10 @@ void add_simulate_command(CLI::App& app) {
   cmd->add_flag("--no-update", o.no_update, "Baseline: the same classifier without online adaptation");
   cmd->add_flag("--fresh", a->fresh, "Start from a new state (removes STATE and the --log file first)");
   cmd->add_flag("--async", a->async, "Updates in the background (at script speed they fall behind the dialogue)");
+  cmd->add_option("--pace", sim.turns_per_second, "Turns per second, a person's pace (e.g. 2 with --async); 0 = script speed")
+      ->check(CLI::NonNegativeNumber)->capture_default_str();
   add_learner_options(cmd, o);
-  cmd->add_option("--threads", o.num_threads, "libtorch threads (0 = one per core)")->check(non_negative_integer());
+  cmd->add_option("--threads", o.num_threads, "libtorch threads (0 = OMP_NUM_THREADS, else one per core)")->check(non_negative_integer());
   cmd->callback([a] {
     if (a->sim.online.state_dir.empty() && !a->sim.online.no_update)
       throw std::invalid_argument("--state is required (only --no-update runs without one)");

@@ -449,7 +449,7 @@ void add_study_command(CLI::App& app) {
   rc->add_option("--participant", run->participant, "Participant id")->required();
   rc->add_option("--turns", run->turns, "Turns per session (0: until /end)")->check(CLI::NonNegativeNumber);
   rc->add_option("--minutes", run->minutes, "Minutes per session (0: until /end; the paper: 20)")->check(CLI::NonNegativeNumber);
-  rc->add_option("--threads", run->threads, "libtorch threads (0 = one per core)")->check(non_negative_integer());
+  rc->add_option("--threads", run->threads, "libtorch threads (0 = OMP_NUM_THREADS, else one per core)")->check(non_negative_integer());
   rc->add_flag("--restart", run->restart, "Run sessions again that are already done");
   rc->add_option("--mode", run->mode, "interactive (a person at the terminal) or jsonl (a robot stack, docs/study.md)")
       ->check(CLI::IsMember({"interactive", "jsonl"}))->capture_default_str();

@@ -111,7 +111,7 @@ void add_train_command(CLI::App& app) {
   cmd->add_option("--eval-every", o.eval_every, "Steps between test evaluations")->capture_default_str();
   cmd->add_option("--seed", o.seed, "Seed of sampling and batch order")->capture_default_str();
   cmd->add_flag("--no-cache", a->no_cache, "Recompute the frozen layers every step instead of caching them");
-  cmd->add_option("--threads", a->threads, "libtorch threads (0 = one per core)")->check(non_negative_integer())->capture_default_str();
+  cmd->add_option("--threads", a->threads, "libtorch threads (0 = OMP_NUM_THREADS, else one per core)")->check(non_negative_integer())->capture_default_str();
   cmd->callback([a] { run_train(*a); });
 }
 

@@ -6,12 +6,25 @@
 #include <torch/cuda.h>
 
 #include <atomic>
+#include <cstdlib>
 #include <stdexcept>
 #include <thread>
 
 namespace grpo {
 
+namespace {
+// OMP_NUM_THREADS as a positive integer, or 0 when it is unset or not one.
+int omp_num_threads_env() {
+  const char* v = std::getenv("OMP_NUM_THREADS");
+  if (v == nullptr || *v == '\0') return 0;
+  char* end = nullptr;
+  const long n = std::strtol(v, &end, 10);
+  return *end == '\0' && n > 0 && n <= 4096 ? static_cast<int>(n) : 0;
+}
+}  // namespace
+
 void set_num_threads(int n) {
+  if (n <= 0) n = omp_num_threads_env();
   if (n <= 0) n = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   at::set_num_threads(n);
 }

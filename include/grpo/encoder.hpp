@@ -24,7 +24,7 @@ namespace grpo {
 /// How to load and run an encoder.
 struct EncoderOptions {
   std::string device = "cpu";   ///< "cpu", "cuda" or "cuda:N" (fails clearly without a GPU).
-  int num_threads = 0;          ///< libtorch intra-op threads; 0 = one per core.
+  int num_threads = 0;          ///< libtorch intra-op threads; 0 = OMP_NUM_THREADS, else one per core.
   std::int64_t max_length = 512;///< Tokenizer truncation length (tokens, including [CLS]/[SEP]).
 };
 

@@ -6,7 +6,10 @@
 
 namespace grpo {
 
-/// Sets the number of threads libtorch uses inside one operation. `n <= 0` means one per core.
+/// Sets the number of threads libtorch uses inside one operation. `n <= 0` means OMP_NUM_THREADS
+/// when that is set to a positive integer, else one per core. (Two processes that each run one
+/// thread per core on the same cores slow each other down far more than twice: libtorch's threads
+/// spin while they wait. Give each its share, e.g. OMP_NUM_THREADS=1 for two processes on 2 cores.)
 /// libtorch starts with a single thread on some machines, so grpo's loaders call this once.
 void set_num_threads(int n);
 /// Threads libtorch currently uses.

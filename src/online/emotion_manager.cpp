@@ -994,11 +994,21 @@ void EmotionManager::Impl::train_step(const std::vector<Turn>& new_turns, Update
     rep.error = why;
   };
 
+  // The loss of rows [b0, b1) (the new turns, or the replayed ones).
+  auto objective = [&](const at::Tensor& logp, std::int64_t b0, std::int64_t b1) {
+    auto rows = [&](const at::Tensor& t) { return t.slice(0, b0, b1); };
+    return all_classes ? rl::grpo_loss_all_classes(rows(logp), rows(logp_old_all), rows(rewards_all), rows(logp_ref), loss)
+                       : rl::grpo_loss(rows(logp), rows(logp_old), rows(candidates), rows(adv.values), rows(logp_ref), loss);
+  };
   try {
     for (int epoch = 0; epoch < options.update_epochs && !rep.discarded; ++epoch) {
       auto logp = at::log_softmax(policy.logits_from(hidden, mask, first) / sampler.temperature, -1);
-      auto terms = all_classes ? rl::grpo_loss_all_classes(logp, logp_old_all, rewards_all, logp_ref, loss)
-                               : rl::grpo_loss(logp, logp_old, candidates, adv.values, logp_ref, loss);
+      auto terms = objective(logp, 0, B_new);
+      if (B > B_new) {  // the replayed turns' own mean: they add to the new turns, never dilute them
+        const auto old = objective(logp, B_new, B);
+        terms.loss = terms.loss + old.loss;
+        terms.kl_max = std::max(terms.kl_max, old.kl_max);
+      }
       if (detail::poison_update_hook()) terms.loss = terms.loss * std::numeric_limits<float>::quiet_NaN();
       optimizer->zero_grad();
       const double loss_value = terms.loss.item<double>();

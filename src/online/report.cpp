@@ -64,6 +64,10 @@ class Fields {
     if (!has(key)) return std::nullopt;
     return string(key);
   }
+  std::optional<std::int64_t> opt_int(const char* key) const {
+    if (!has(key)) return std::nullopt;
+    return integer(key);
+  }
   std::optional<bool> opt_boolean(const char* key) const {
     if (!has(key)) return std::nullopt;
     return boolean(key);
@@ -167,6 +171,7 @@ Report compute(const std::vector<json>& records, const ReportOptions& options,
   std::vector<std::int64_t> session_order;
   std::set<std::int64_t> seen_sessions;
   std::vector<double> update_ms;
+  bool has_gradient_counts = false;
 
   static const std::set<std::string> known = {"session", "turn", "feedback", "update", "end", "tutor", "questionnaire"};
   for (std::size_t i = 0; i < records.size(); ++i) {
@@ -247,6 +252,12 @@ Report compute(const std::vector<json>& records, const ReportOptions& options,
       u.clip_frac = f.number("clip_frac");
       u.entropy = f.number("entropy");
       u.ms = f.number("ms");
+      u.batch = f.opt_int("batch").value_or(0);
+      u.replayed = f.opt_int("replayed").value_or(0);
+      if (const auto g = f.opt_int("gradient_turns")) {
+        u.gradient_turns = *g;
+        has_gradient_counts = true;
+      }
       update_ms.push_back(u.ms);
       rep.updates.steps.push_back(u);
     }
@@ -399,6 +410,14 @@ Report compute(const std::vector<json>& records, const ReportOptions& options,
     up.mean_entropy = entropy / c;
     up.max_kl = max_kl;
     up.max_kl_max = max_kl_max;
+    if (has_gradient_counts) {
+      up.new_turns = up.replayed_turns = up.gradient_turns = 0;
+      for (const auto& u : up.steps) {
+        *up.new_turns += u.batch;
+        *up.replayed_turns += u.replayed;
+        *up.gradient_turns += u.gradient_turns;
+      }
+    }
   }
 
   // Latency.
@@ -485,6 +504,7 @@ namespace {
 
 ojson opt(const std::optional<double>& v) { return v ? ojson(*v) : ojson(nullptr); }
 ojson opt(const std::optional<std::size_t>& v) { return v ? ojson(*v) : ojson(nullptr); }
+ojson opt(const std::optional<std::int64_t>& v) { return v ? ojson(*v) : ojson(nullptr); }
 
 ojson session_json(const SessionApproval& s) {
   return {{"session", s.session}, {"turns", s.turns}, {"answered", s.answered}, {"approved", s.approved},
@@ -548,7 +568,10 @@ std::string to_json(const Report& r) {
                    {"max_kl_max", opt(u.max_kl_max)},
                    {"mean_loss", opt(u.mean_loss)},
                    {"mean_clip_frac", opt(u.mean_clip_frac)},
-                   {"mean_entropy", opt(u.mean_entropy)}};
+                   {"mean_entropy", opt(u.mean_entropy)},
+                   {"new_turns", opt(u.new_turns)},
+                   {"replayed_turns", opt(u.replayed_turns)},
+                   {"gradient_turns", opt(u.gradient_turns)}};
   updates["steps"] = ojson::array();
   for (const auto& s : u.steps)
     updates["steps"].push_back({{"session", s.session},
@@ -608,6 +631,18 @@ std::string fixed(double v, int digits) {
 std::string pct(const std::optional<double>& v, int digits = 1) { return v ? fixed(*v * 100.0, digits) : "-"; }
 std::string pct_sign(const std::optional<double>& v, int digits = 1) { return v ? fixed(*v * 100.0, digits) + "%" : "-"; }
 std::string num(const std::optional<double>& v, int digits = 3) { return v ? fixed(*v, digits) : "-"; }
+
+// "; 120 of 160 turns carried a gradient (40 new, 120 replayed)", or "" when the log has no counts.
+std::string gradient_line(const UpdateSummary& u) {
+  if (!u.gradient_turns) return "";
+  const auto all = *u.new_turns + *u.replayed_turns;
+  std::string s = "; " + std::to_string(*u.gradient_turns) + " of " + std::to_string(all) +
+                  " trained turns carried a gradient (" + std::to_string(*u.new_turns) + " new";
+  if (*u.replayed_turns > 0)
+    s += ", " + std::to_string(*u.replayed_turns) + " replayed: " +
+         fixed(static_cast<double>(*u.replayed_turns) / static_cast<double>(u.count), 1) + " per update";
+  return s + ")";
+}
 
 std::string range_text(std::size_t first, std::size_t last) {
   return std::to_string(first) + "\u2013" + std::to_string(last);
@@ -717,7 +752,7 @@ std::string to_markdown(const Report& r) {
   } else {
     o << u.count << " updates: mean KL " << num(u.mean_kl) << ", max " << num(u.max_kl) << " (largest per-turn "
       << num(u.max_kl_max) << "), mean loss " << num(u.mean_loss) << ", mean clip fraction " << num(u.mean_clip_frac)
-      << ", mean entropy " << num(u.mean_entropy);
+      << ", mean entropy " << num(u.mean_entropy) << gradient_line(u);
   }
   o << "; " << u.discarded << " discarded.\n\n";
   for (const auto& d : u.discarded_steps)
@@ -1206,7 +1241,7 @@ std::string to_html(const Report& r, const Report* baseline) {
   } else {
     h << u.count << " updates: mean KL " << num(u.mean_kl) << ", max " << num(u.max_kl) << " (largest per-turn KL "
       << num(u.max_kl_max) << "); mean loss " << num(u.mean_loss) << ", mean clip fraction " << num(u.mean_clip_frac)
-      << ", mean entropy " << num(u.mean_entropy);
+      << ", mean entropy " << num(u.mean_entropy) << gradient_line(u);
   }
   h << "; " << u.discarded << " discarded.</p>\n";
   if (u.count > 0) h << update_charts(r);

@@ -7,9 +7,11 @@
 
 #include <nlohmann/json.hpp>
 
+#include <chrono>
 #include <deque>
 #include <filesystem>
 #include <numeric>
+#include <thread>
 
 namespace grpo::online {
 
@@ -23,6 +25,16 @@ double SimulationResult::approval(std::size_t first, std::size_t last) const {
   return answered > 0 ? static_cast<double>(approved) / answered : 0.0;
 }
 
+std::vector<std::size_t> dialogue_order(std::size_t records, std::uint64_t seed) {
+  std::vector<std::size_t> order(records);
+  std::iota(order.begin(), order.end(), 0);
+  std::uint64_t rng = seed;
+  for (std::size_t i = order.size(); i > 1; --i) std::swap(order[i - 1], order[data::detail::splitmix64(rng) % i]);
+  return order;
+}
+
+std::uint64_t tutor_noise_state(std::uint64_t seed) { return seed ^ 0x5bd1e995u; }
+
 SimulationResult simulate(const SimulationOptions& o, const std::function<void(const SimulatedSession&)>& on_session) {
   if (o.turns < 1 || o.sessions < 1) throw std::invalid_argument("simulate: turns and sessions must be at least 1");
   const auto labels = data::LabelSet::load((std::filesystem::path(o.online.policy_dir) / "labels.json").string());
@@ -30,12 +42,12 @@ SimulationResult simulate(const SimulationOptions& o, const std::function<void(c
   const auto records = data::read_dialogues(o.data_path, labels);
   if (records.empty()) throw std::runtime_error(o.data_path + ": no dialogue records");
 
-  // A seeded order of the records (splitmix64 Fisher-Yates), continued across sessions.
-  std::vector<std::size_t> order(records.size());
-  std::iota(order.begin(), order.end(), 0);
-  std::uint64_t order_rng = o.seed;
-  for (std::size_t i = order.size(); i > 1; --i) std::swap(order[i - 1], order[data::detail::splitmix64(order_rng) % i]);
-  std::uint64_t noise_rng = o.seed ^ 0x5bd1e995u;
+  if (o.turns_per_second < 0) throw std::invalid_argument("simulate: turns per second must be >= 0");
+  const auto order = dialogue_order(records.size(), o.seed);  // continued across sessions
+  std::uint64_t noise_rng = tutor_noise_state(o.seed);
+  const auto pace = o.turns_per_second > 0 ? std::chrono::duration<double>(1.0 / o.turns_per_second)
+                                           : std::chrono::duration<double>(0);
+  auto next_turn_at = std::chrono::steady_clock::now();
 
   SimulationResult result;
   result.tutor_name = tutor.name();
@@ -63,7 +75,12 @@ SimulationResult simulate(const SimulationOptions& o, const std::function<void(c
       }
     };
     for (int t = 0; t < o.turns; ++t) {
-      const auto& r = records[order[next_record++ % order.size()]];
+      if (pace.count() > 0) {
+        std::this_thread::sleep_until(next_turn_at);
+        next_turn_at += std::chrono::duration_cast<std::chrono::steady_clock::duration>(pace);
+      }
+      const auto record_index = order[next_record++ % order.size()];
+      const auto& r = records[record_index];
       const auto d = manager.decide(r.human, r.robot.empty() ? std::nullopt : std::optional<std::string>(r.robot));
       const auto answer = tutor.react(r, d.emotion_index, noise_rng);
       nlohmann::json accepted = nlohmann::json::array();
@@ -72,7 +89,7 @@ SimulationResult simulate(const SimulationOptions& o, const std::function<void(c
                          {"answer", answer.silent ? "silent" : answer.approved ? "yes" : "no"},
                          {"flipped", answer.flipped}, {"late_by", answer.late_by}, {"record", r.id}});
       TurnOutcome out{summary.session, d.id, d.emotion_index, answer.truth, answer.silent, answer.approved,
-                      answer.late_by, false};
+                      answer.late_by, false, record_index, d.policy_step};
       result.outcomes.push_back(out);
       ++summary.turns;
       summary.truth += answer.truth;

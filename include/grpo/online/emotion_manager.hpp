@@ -42,9 +42,12 @@ namespace grpo::online {
 
 class UpdateThread;
 
-/// Settings of an online run. The defaults are the paper's Experiment 2 (G = 4, one candidate shown
-/// uniformly at random, KL coefficient 0.04, LoRA on the top two layers) with an update batch of 8
-/// turns and a learning rate chosen for the built-in model (docs/online.md).
+/// Settings of an online run. The defaults are those that measured best on the natural kit's dev
+/// split (docs/online.md "Learning from every answer"): G = 4 distinct candidates, the most probable
+/// shown, the all-classes objective, 32 replayed turns per update; KL coefficient 0.04, LoRA on the
+/// top two layers, an update batch of 8 turns and a learning rate chosen for the built-in model. The
+/// paper's Experiment 2 is objective = "sampled", candidates = "sampled", display = "uniform",
+/// replay_turns = 0 (grpo online --paper-learner).
 struct OnlineOptions {
   std::string policy_dir;       ///< the SFT policy directory (also the frozen reference)
   std::string init_adapters;    ///< adapters to start from (e.g. offline GRPO's); "" = fresh ones
@@ -53,7 +56,9 @@ struct OnlineOptions {
 
   std::int64_t group_size = 4;        ///< G candidates per turn
   double temperature = 1.0;           ///< sampling softmax(logits / T)
-  std::string display = "uniform";    ///< which candidate is shown: uniform | most-probable | sampled
+  /// Which candidate is shown: most-probable (the default, docs/online.md "Learning from every
+  /// answer"), uniform (the paper) or sampled (in proportion to its probability).
+  std::string display = "most-probable";
   int batch_turns = 8;                ///< answered turns per update
   /// A learner that fell behind (turns answered faster than updates run) takes every waiting turn,
   /// up to this many, into its next update: each update's fixed cost (the checkpoint) is paid once
@@ -73,20 +78,22 @@ struct OnlineOptions {
   /// sampled: the paper's loss over the G sampled candidates; all-classes: the answer about the
   /// shown class scores every class, and the update maximises the exact expectation over classes
   /// under the decision-time policy (grpo/rl/loss.hpp grpo_loss_all_classes).
-  std::string objective = "sampled";
+  std::string objective = "all-classes";
   /// How the G candidates are drawn: sampled (independently from the policy, the paper; a confident
   /// policy draws one class G times, all G rewards are equal and the turn carries no gradient) or
   /// distinct (without replacement: G different classes, each drawn in proportion to its
   /// probability among those not drawn yet; needs G <= the number of classes).
-  std::string candidates = "sampled";
+  std::string candidates = "distinct";
   /// Replay: each update also trains on up to this many earlier answered turns of this state, drawn
   /// uniformly from the last `replay_memory` applied ones (their frozen-layer outputs stay in memory:
   /// about L x H x 4 bytes a turn; rebuilt from the interaction log when a state is opened, so a new
-  /// session keeps learning from old answers). 0 = only the new turns (the paper). A replayed turn
+  /// session keeps learning from old answers). 0 = only the new turns (the paper). An update
+  /// minimises the new turns' loss plus the replayed turns' loss, each the mean over its own turns,
+  /// so that replay adds what earlier answers said without diluting the new ones. A replayed turn
   /// was decided by an older policy: the sampled objective weighs it by the clipped importance ratio
   /// against its decision-time probabilities; the all-classes objective, an exact expectation over
   /// the classes, scores it under the policy at the start of the update (ratios start at 1).
-  int replay_turns = 0;
+  int replay_turns = 32;
   int replay_memory = 256;
   std::string reward_config;          ///< similarity relation JSON; "" = the paper's six clusters
   int feedback_window = 32;           ///< turns a decision waits for its answer
@@ -96,7 +103,7 @@ struct OnlineOptions {
   bool no_update = false;             ///< evaluate only: never train, never write the state
   std::uint64_t seed = 1;             ///< sampling RNG of a new state (a resumed state restores its own)
   std::string device = "cpu";
-  int num_threads = 0;                ///< libtorch intra-op threads; 0 = one per core
+  int num_threads = 0;                ///< libtorch intra-op threads; 0 = OMP_NUM_THREADS, else one per core
   std::string kernels = "auto";       ///< matmul kernels: auto | onednn | blas (grpo/runtime.hpp)
   /// Storage of the word-embedding table: float16 halves its memory (rows are converted to float32
   /// on lookup; probabilities move by < 1e-3, docs/performance.md), float32 keeps it exact.

@@ -133,6 +133,9 @@ struct UpdatePoint {
   double clip_frac = 0.0;
   double entropy = 0.0;
   double ms = 0.0;        ///< wall time of the update
+  std::int64_t batch = 0;           ///< new answered turns (0 in logs before it was recorded)
+  std::int64_t replayed = 0;        ///< earlier turns replayed beside them
+  std::int64_t gradient_turns = 0;  ///< turns (new and replayed) whose rewards differed: the ones with a gradient
 };
 
 /// A discarded update (non-finite loss or weights).
@@ -148,6 +151,9 @@ struct UpdateSummary {
   std::size_t count = 0;  ///< applied updates
   std::size_t discarded = 0;
   std::optional<double> mean_kl, max_kl, max_kl_max, mean_loss, mean_clip_frac, mean_entropy;
+  /// Over applied updates: new turns, replayed turns, and turns that carried a gradient (new and
+  /// replayed); none when the log does not record them (logs before they were recorded).
+  std::optional<std::int64_t> new_turns, replayed_turns, gradient_turns;
   std::vector<UpdatePoint> steps;
   std::vector<DiscardedUpdate> discarded_steps;
 };

@@ -38,6 +38,10 @@ struct SimulationOptions {
   int turns = 150;          ///< per session
   int sessions = 1;
   std::uint64_t seed = 1;   ///< the order of the records and the tutor's noise
+  /// A person's pace: 0 = every turn at once (script speed); > 0 = a turn every 1 / turns_per_second
+  /// seconds, the answer at once, so that asynchronous updates (online.sync_updates = false) run
+  /// beside the dialogue as they do with a person.
+  double turns_per_second = 0;
 };
 
 /// What happened at one turn.
@@ -50,6 +54,8 @@ struct TurnOutcome {
   bool approved = false;  ///< the answer given (meaningless when silent)
   int late_by = 0;
   bool expired = false;   ///< a late answer that arrived after the feedback window
+  std::size_t record = 0; ///< index of the record said, in the data file
+  std::int64_t policy_step = 0;  ///< updates published when the turn was decided
 };
 
 struct SimulatedSession {
@@ -68,6 +74,14 @@ struct SimulationResult {
   /// Approval (answered turns only) over outcomes [first, last).
   double approval(std::size_t first, std::size_t last) const;
 };
+
+/// The order in which simulate() says `records` records for `seed`: a seeded shuffle (splitmix64
+/// Fisher-Yates), cycled when the turns outnumber the records. A peer run over the same turns uses it.
+std::vector<std::size_t> dialogue_order(std::size_t records, std::uint64_t seed);
+
+/// The state of the tutor's noise stream at the start of simulate() for `seed` (TutorModel::react
+/// draws the same number of values every turn, so turn t of any run sees the same noise).
+std::uint64_t tutor_noise_state(std::uint64_t seed);
 
 /// Runs the sessions; `on_session` is called after each. Throws std::runtime_error naming the file
 /// for a bad tutor or data file, and what EmotionManager throws.
