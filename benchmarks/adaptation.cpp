@@ -24,7 +24,7 @@
 //     build/benchmarks/grpo_bench_adaptation [--model models/default] [--data datasets/natural/test.jsonl]
 //         [--tutors datasets/natural/tutors] [--seeds 1,2,3] [--turns 300] [--pace 0]
 //         [--modes learner,paper,no-update,linucb,logistic-ts] [--set lr=2e-3 --set replay=32 ...]
-//         [--ucb-alpha 0.5] [--ucb-ridge 1] [--ts-prior 1] [--ts-scale 1] [--out out/adaptation]
+//         [--ucb-alpha 0.03] [--ucb-ridge 0.3] [--ts-prior 10] [--ts-scale 1] [--out out/adaptation]
 //
 // Writes OUT/<tutor>-<mode>-s<seed>/ (state and log.jsonl of the online modes), OUT/adaptation.md
 // (the table, also printed) and OUT/adaptation.json (every run's figures).
@@ -69,8 +69,8 @@ struct Args {
   double pace = 0;
   std::vector<std::string> modes = {"learner", "paper", "no-update", "linucb", "logistic-ts"};
   std::vector<std::pair<std::string, std::string>> set;  // learner settings
-  grpo::online::LinUcbOptions ucb{0.5, 1.0};
-  grpo::online::LogisticThompsonOptions ts{1.0, 1.0, 5};
+  grpo::online::LinUcbOptions ucb{0.03, 0.3};             // chosen on the natural dev split
+  grpo::online::LogisticThompsonOptions ts{10.0, 1.0, 5};  // chosen on the natural dev split
 };
 
 std::vector<std::string> split_list(const std::string& s) {

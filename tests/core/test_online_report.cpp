@@ -466,3 +466,25 @@ TEST_CASE("report: questionnaires filled in during a run are listed over time") 
   log.push_back({{"type", "questionnaire"}, {"session", 1}, {"answers", 3}});
   CHECK(grpo::test::error_of([&] { grpo::online::compute_report(log); }).find("\"answers\" must be an object") != std::string::npos);
 }
+
+TEST_CASE("report: trained, replayed and gradient-carrying turns of the updates") {
+  // The hand-made log predates the counts: none is reported.
+  CHECK_FALSE(compute_report(hand_made_log()).updates.gradient_turns.has_value());
+
+  auto log = hand_made_log();
+  std::int64_t i = 0;
+  for (auto& r : log)
+    if (r.at("type") == "update" && !r.value("discarded", false)) {
+      r["replayed"] = 4 * i;        // 0, 4, 8, 12
+      r["gradient_turns"] = 8 + i;  // 8, 9, 10, 11
+      ++i;
+    }
+  REQUIRE(i == 4);
+  const auto r = compute_report(log);
+  REQUIRE(r.updates.gradient_turns.has_value());
+  CHECK(*r.updates.new_turns == 32);
+  CHECK(*r.updates.replayed_turns == 24);
+  CHECK(*r.updates.gradient_turns == 38);
+  CHECK(grpo::online::to_markdown(r).find("38 of 56 trained turns carried a gradient (32 new, 24 replayed: 6.0 per update)") !=
+        std::string::npos);
+}

@@ -50,3 +50,29 @@ TEST_CASE("simulate: adaptation beats the same classifier without it by at least
   CHECK(grpo::test::of_type(log, "session").size() == 2);
   CHECK(grpo::test::of_type(grpo::test::read_jsonl(tmp / "baseline.jsonl"), "turn").size() == 300);
 }
+
+TEST_CASE("simulate: a natural tutor over the natural kit's dev split; every trained turn carries a gradient") {
+  TempDir tmp;
+  const auto natural = grpo::test::source_dir() / "datasets" / "natural";
+  grpo::online::SimulationOptions sim;
+  sim.online = grpo::test::model_options(tmp / "state");  // the default learner
+  sim.online.sync_updates = true;
+  sim.tutor_path = (natural / "tutors" / "gentle.json").string();
+  sim.data_path = (natural / "dev.jsonl").string();
+  sim.turns = 60;
+  sim.seed = 11;
+  const auto result = grpo::online::simulate(sim);
+  REQUIRE(result.outcomes.size() == 60);
+  // The order is dialogue_order's, and the tutor's 20% silence shows.
+  const auto order = grpo::online::dialogue_order(66, 11);
+  for (std::size_t t = 0; t < 60; ++t) CHECK(result.outcomes[t].record == order[t]);
+  CHECK(result.sessions[0].silent >= 5);
+  CHECK(result.sessions[0].silent <= 20);
+
+  const auto updates = grpo::test::of_type(grpo::test::read_jsonl(tmp / "state" / "log.jsonl"), "update");
+  REQUIRE(updates.size() >= 4);
+  CHECK(updates[0].at("replayed") == 0);
+  for (std::size_t i = 1; i < updates.size(); ++i) CHECK(updates[i].at("replayed").get<int>() > 0);
+  for (const auto& u : updates)  // distinct candidates, all-classes objective: no zero-variance group
+    CHECK(u.at("gradient_turns").get<int>() == u.at("batch").get<int>() + u.at("replayed").get<int>());
+}
