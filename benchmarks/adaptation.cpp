@@ -237,10 +237,11 @@ class FeatureExtractor {
       const auto n = static_cast<std::int64_t>(ids.size());
       auto input = at::tensor(ids, at::kLong).view({1, n});
       auto mask = at::ones({1, n}, at::kLong);
-      const auto p = loaded_.policy->pooled(input, mask).to(at::kDouble).contiguous();
+      const auto pooled = loaded_.policy->pooled(input, mask);
+      const auto p = pooled.to(at::kDouble).contiguous();
       out.emplace_back(p.data_ptr<double>(), p.data_ptr<double>() + p.numel());
       if (logp) {
-        const auto lp = at::log_softmax(loaded_.policy->head(loaded_.policy->pooled(input, mask)), -1).to(at::kDouble).contiguous();
+        const auto lp = at::log_softmax(loaded_.policy->head(pooled), -1).to(at::kDouble).contiguous();
         logp->emplace_back(lp.data_ptr<double>(), lp.data_ptr<double>() + lp.numel());
       }
     }

@@ -79,9 +79,13 @@ void check(bool ok, const std::string& what) {
   if (!ok) throw std::invalid_argument("bandit: " + what);
 }
 
+void check_arm(int arm, std::size_t arms) {
+  check(arm >= 0 && static_cast<std::size_t>(arm) < arms, "arm " + std::to_string(arm) + " out of range");
+}
+
 void check_input(const std::vector<double>& x, std::size_t dim, int arm, std::size_t arms) {
   check(x.size() == dim, "features have " + std::to_string(x.size()) + " values, expected " + std::to_string(dim));
-  check(arm >= 0 && static_cast<std::size_t>(arm) < arms, "arm " + std::to_string(arm) + " out of range");
+  check_arm(arm, arms);
 }
 
 }  // namespace
@@ -97,15 +101,15 @@ LinUcb::LinUcb(std::size_t arms, std::size_t dim, const LinUcbOptions& options)
 }
 
 std::vector<double> LinUcb::theta(int arm) const {
-  check_input(std::vector<double>(dim_), dim_, arm, arms_);
+  check_arm(arm, arms_);
   return mat_vec(a_inv_[static_cast<std::size_t>(arm)], b_[static_cast<std::size_t>(arm)]);
 }
 
 std::vector<double> LinUcb::scores(const std::vector<double>& x, const std::vector<double>& offsets) const {
   check(offsets.size() == arms_, "expected " + std::to_string(arms_) + " offsets");
+  check(x.size() == dim_, "features have " + std::to_string(x.size()) + " values, expected " + std::to_string(dim_));
   std::vector<double> out;
   for (std::size_t k = 0; k < arms_; ++k) {
-    check_input(x, dim_, static_cast<int>(k), arms_);
     const auto ax = mat_vec(a_inv_[k], x);
     out.push_back(offsets[k] + dot(theta(static_cast<int>(k)), x) + options_.alpha * std::sqrt(std::max(0.0, dot(x, ax))));
   }
@@ -145,7 +149,7 @@ LogisticThompson::LogisticThompson(std::size_t arms, std::size_t dim, const Logi
 }
 
 const std::vector<double>& LogisticThompson::mean(int arm) const {
-  check_input(std::vector<double>(dim_), dim_, arm, arms_.size());
+  check_arm(arm, arms_.size());
   return arms_[static_cast<std::size_t>(arm)].mean;
 }
 

@@ -9,6 +9,7 @@
 #include "grpo/rl/rewards.hpp"
 #include "grpo/rl/sampler.hpp"
 #include "grpo/runtime.hpp"
+#include "data/random.hpp"
 #include "io/file_util.hpp"
 #include "online/fault_points.hpp"
 #include "online/trainable_state.hpp"
@@ -902,15 +903,9 @@ std::vector<const Turn*> EmotionManager::Impl::replay_sample() {
   std::vector<std::size_t> idx(n);
   std::iota(idx.begin(), idx.end(), std::size_t{0});
   std::uint64_t rng = options.seed * 0x9e3779b97f4a7c15ULL + static_cast<std::uint64_t>(optimizer_step);
-  auto next = [&rng] {  // splitmix64
-    std::uint64_t z = (rng += 0x9e3779b97f4a7c15ULL);
-    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
-    z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
-    return z ^ (z >> 31);
-  };
   std::vector<const Turn*> out;
   for (std::size_t i = 0; i < k; ++i) {
-    std::swap(idx[i], idx[i + next() % (n - i)]);
+    std::swap(idx[i], idx[i + data::detail::splitmix64(rng) % (n - i)]);
     out.push_back(&replay[idx[i]]);
   }
   return out;
@@ -968,6 +963,8 @@ void EmotionManager::Impl::train_step(const std::vector<Turn>& new_turns, Update
     logp_ref = at::log_softmax(policy.logits_from(hidden, mask, first) / sampler.temperature, -1);
     // The all-classes objective is an exact expectation over the classes: a replayed turn is scored
     // under the policy as it is now (its ratios start at 1), not under the one that decided it.
+    // (A forward without autograd of its own: the first pass's probabilities, computed for the
+    // backward, round differently, and reproducible runs would change.)
     if (all_classes && B > B_new) {
       const auto now = at::log_softmax(policy.logits_from(hidden, mask, first) / sampler.temperature, -1);
       logp_old_all.slice(0, B_new, B).copy_(now.slice(0, B_new, B));
