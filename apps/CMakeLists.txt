@@ -4,6 +4,7 @@ add_executable(grpo_cli
   encode_command.cpp
   info_command.cpp
   synth_command.cpp
+  pretrain_command.cpp
   sft_command.cpp
   eval_command.cpp
   train_command.cpp

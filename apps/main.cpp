@@ -10,6 +10,7 @@ int main(int argc, char** argv) {
   grpo::apps::add_encode_command(app);
   grpo::apps::add_info_command(app);
   grpo::apps::add_synth_command(app);
+  grpo::apps::add_pretrain_command(app);
   grpo::apps::add_sft_command(app);
   grpo::apps::add_train_command(app);
   grpo::apps::add_eval_command(app);

@@ -79,17 +79,24 @@ DebertaEmbeddingsImpl::DebertaEmbeddingsImpl(const DebertaConfig& config) : conf
 
 torch::Tensor DebertaEmbeddingsImpl::forward(const torch::Tensor& input_ids, const torch::Tensor& mask,
                                              const torch::Tensor& token_type_ids) {
-  auto x = word_embeddings(input_ids);  // [B, L, E]
+  return forward_word_vectors(word_embeddings(input_ids), mask, token_type_ids);
+}
+
+torch::Tensor DebertaEmbeddingsImpl::forward_word_vectors(torch::Tensor x, const torch::Tensor& mask,
+                                                          const torch::Tensor& token_type_ids) {
+  if (x.dim() != 3 || x.size(0) != mask.size(0) || x.size(1) != mask.size(1))
+    throw std::invalid_argument("word vectors must be [B, L, E] for a [B, L] mask");
   if (x.scalar_type() != at::kFloat && x.scalar_type() != at::kDouble) x = x.to(at::kFloat);  // a 16-bit table
   if (position_embeddings) {
-    const auto L = input_ids.size(1);
+    const auto L = x.size(1);
     if (L > config_.max_position_embeddings)
       throw std::invalid_argument("sequence of " + std::to_string(L) + " tokens exceeds max_position_embeddings " +
                                   std::to_string(config_.max_position_embeddings));
-    x = x + position_embeddings(torch::arange(L, input_ids.options().dtype(torch::kLong))).unsqueeze(0);
+    x = x + position_embeddings(torch::arange(L, mask.options().dtype(torch::kLong))).unsqueeze(0);
   }
   if (token_type_embeddings)
-    x = x + token_type_embeddings(token_type_ids.defined() ? token_type_ids : torch::zeros_like(input_ids));
+    x = x + token_type_embeddings(token_type_ids.defined() ? token_type_ids
+                                                           : torch::zeros(mask.sizes(), mask.options().dtype(torch::kLong)));
   if (embed_proj) x = embed_proj(x);
   x = LayerNorm(x);
   return x * mask.unsqueeze(2).to(x.scalar_type());
@@ -282,6 +289,25 @@ torch::Tensor DebertaEncoderImpl::forward_layers(torch::Tensor x, const Attentio
   return x;
 }
 
+void init_deberta_weights(torch::nn::Module& module, double std, at::Generator& generator, std::int64_t pad_id) {
+  torch::NoGradGuard no_grad;
+  const auto ends_with = [](const std::string& s, const std::string& tail) {
+    return s.size() >= tail.size() && s.compare(s.size() - tail.size(), tail.size(), tail) == 0;
+  };
+  for (auto& item : module.named_parameters()) {
+    const auto& name = item.key();
+    auto& p = item.value();
+    if (name.find("LayerNorm") != std::string::npos) {
+      p.fill_(ends_with(name, "weight") ? 1.0 : 0.0);
+    } else if (ends_with(name, "bias")) {
+      p.zero_();
+    } else {
+      p.normal_(0.0, std, generator);
+      if (pad_id >= 0 && ends_with(name, "word_embeddings.weight") && pad_id < p.size(0)) p[pad_id].zero_();
+    }
+  }
+}
+
 DebertaModelImpl::DebertaModelImpl(const DebertaConfig& config) : config_(config) {
   config.validate();
   embeddings = register_module("embeddings", DebertaEmbeddings(config));
@@ -295,8 +321,16 @@ DebertaOutput DebertaModelImpl::forward(const torch::Tensor& input_ids, const to
   const auto mask = attention_mask.defined() ? attention_mask : torch::ones_like(input_ids);
   if (mask.sizes() != input_ids.sizes())
     throw std::invalid_argument("attention_mask shape differs from input_ids shape");
+  return forward_embedded(embeddings->forward(input_ids, mask, token_type_ids), mask);
+}
+
+DebertaOutput DebertaModelImpl::forward_word_vectors(const torch::Tensor& word_vectors,
+                                                     const torch::Tensor& attention_mask) {
+  return forward_embedded(embeddings->forward_word_vectors(word_vectors, attention_mask), attention_mask);
+}
+
+DebertaOutput DebertaModelImpl::forward_embedded(const torch::Tensor& x, const torch::Tensor& mask) {
   DebertaOutput out;
-  auto x = embeddings->forward(input_ids, mask, token_type_ids);
   out.hidden_states.push_back(x);
   auto ctx = encoder->make_context(mask);
   out.last_hidden_state = encoder->forward_layers(x, ctx, 0, encoder->num_layers(), &out.hidden_states);

@@ -100,23 +100,8 @@ std::size_t pack_frozen_weights(EmotionPolicyImpl& policy, std::int64_t first_la
 }
 
 void init_weights(EmotionPolicyImpl& policy, std::uint64_t seed) {
-  torch::NoGradGuard no_grad;
-  auto gen = at::make_generator<at::CPUGeneratorImpl>(seed);
-  const double std = policy.config().initializer_range;
-  for (auto& item : policy.named_parameters()) {
-    const auto& name = item.key();
-    auto& p = item.value();
-    const bool is_norm = name.find("LayerNorm") != std::string::npos;
-    if (is_norm) {
-      p.fill_(name.size() >= 6 && name.compare(name.size() - 6, 6, "weight") == 0 ? 1.0 : 0.0);
-    } else if (name.size() >= 4 && name.compare(name.size() - 4, 4, "bias") == 0) {
-      p.zero_();
-    } else {
-      p.normal_(0.0, std, gen);
-    }
-  }
-  auto& words = policy.deberta->embeddings->word_embeddings->weight;
-  words[policy.config().pad_token_id].zero_();
+  at::Generator gen = at::make_generator<at::CPUGeneratorImpl>(seed);
+  model::init_deberta_weights(policy, policy.config().initializer_range, gen, policy.config().pad_token_id);
 }
 
 }  // namespace grpo::policy

@@ -4,6 +4,7 @@
 #include "grpo/io/tensor_io.hpp"
 #include "grpo/runtime.hpp"
 #include "io/file_util.hpp"
+#include "detail/fnv1a.hpp"
 #include "detail/shape_string.hpp"
 
 #include <ATen/ATen.h>
@@ -19,23 +20,10 @@ namespace {
 using nlohmann::json;
 namespace fs = std::filesystem;
 
-struct Fnv1a {
-  std::uint64_t h = 1469598103934665603ULL;
-  void add(const void* data, std::size_t n) {
-    const auto* p = static_cast<const unsigned char*>(data);
-    for (std::size_t i = 0; i < n; ++i) {
-      h ^= p[i];
-      h *= 1099511628211ULL;
-    }
-  }
-  void add(const std::string& s) { add(s.data(), s.size()); }
-};
-
 bool is_adapter_param(const std::string& name) {
   return name.find("lora_A.") != std::string::npos || name.find("lora_B.") != std::string::npos ||
          name.compare(0, 21, "trainable_classifier.") == 0;
 }
-
 
 }  // namespace
 
@@ -44,7 +32,7 @@ constexpr const char* kWordEmbeddings = "deberta.embeddings.word_embeddings.weig
 
 // `file`: where a 16-bit word-embedding table's sampled values are read at their stored precision.
 std::string fingerprint_of(EmotionPolicyImpl& policy, const io::SafetensorsFile* file) {
-  Fnv1a f;
+  detail::Fnv1a f;
   f.add(policy.config().to_json());
   f.add(std::to_string(policy.num_classes()));
   for (const auto& item : policy.named_parameters()) {
@@ -83,9 +71,7 @@ std::string fingerprint_of(EmotionPolicyImpl& policy, const io::SafetensorsFile*
     }
     f.add(flat.data_ptr<float>(), static_cast<std::size_t>(flat.numel()) * sizeof(float));
   }
-  char hex[17];
-  std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(f.h));
-  return hex;
+  return f.hex();
 }
 }  // namespace
 

@@ -87,6 +87,10 @@ class DebertaEmbeddingsImpl : public torch::nn::Module {
   /// input_ids [B, L] int64, mask [B, L] (0/1), token_type_ids [B, L] or undefined -> [B, L, H].
   torch::Tensor forward(const torch::Tensor& input_ids, const torch::Tensor& mask,
                         const torch::Tensor& token_type_ids = {});
+  /// The same from word vectors [B, L, E] the caller looked up (forward(ids) == this of
+  /// word_embeddings(ids)): a table other than word_embeddings, as pretraining's shared embeddings use.
+  torch::Tensor forward_word_vectors(torch::Tensor word_vectors, const torch::Tensor& mask,
+                                     const torch::Tensor& token_type_ids = {});
 
   torch::nn::Embedding word_embeddings{nullptr};        ///< [V, E]
   torch::nn::Embedding position_embeddings{nullptr};    ///< [max_position_embeddings, E], only if position_biased_input
@@ -216,15 +220,25 @@ class DebertaModelImpl : public torch::nn::Module {
   /// input_ids [B, L] int64, attention_mask [B, L] (0/1, undefined = all ones).
   DebertaOutput forward(const torch::Tensor& input_ids, const torch::Tensor& attention_mask = {},
                         const torch::Tensor& token_type_ids = {});
+  /// forward() from word vectors [B, L, E] instead of ids (see DebertaEmbeddingsImpl::forward_word_vectors);
+  /// attention_mask [B, L] is required.
+  DebertaOutput forward_word_vectors(const torch::Tensor& word_vectors, const torch::Tensor& attention_mask);
   const DebertaConfig& config() const { return config_; }
 
   DebertaEmbeddings embeddings{nullptr};
   DebertaEncoder encoder{nullptr};
 
  private:
+  DebertaOutput forward_embedded(const torch::Tensor& embedded, const torch::Tensor& mask);
   DebertaConfig config_;
 };
 TORCH_MODULE(DebertaModel);
+
+/// Hugging Face's DeBERTa initialisation over every parameter of `module`: LayerNorm weights 1 and
+/// biases 0, other biases 0, every other weight (linear layers, embedding tables) N(0, std) drawn
+/// from `generator` in named_parameters() order; the row `pad_id` of each "word_embeddings" table
+/// is zeroed (pass -1 to keep it).
+void init_deberta_weights(torch::nn::Module& module, double std, at::Generator& generator, std::int64_t pad_id);
 
 // ---------------------------------------------------------------------------------------------
 // Loading
