@@ -1,5 +1,5 @@
-// grpo default-model: build (or find) the built-in default model: synthetic data, tiny tokenizer
-// and encoder, SFT.
+// grpo default-model: build (or find) the built-in default model: synthetic data, SFT of the
+// committed pretrained tiny encoder (or of one from scratch), offline GRPO.
 
 #include "commands.hpp"
 #include "progress.hpp"
@@ -17,13 +17,16 @@ namespace {
 struct DefaultArgs {
   train::DefaultModelOptions options;
   std::optional<int> epochs;
+  bool from_scratch = false;
   int threads = 0;
 };
 
 void run_default(DefaultArgs& a) {
   set_num_threads(a.threads);
+  if (a.from_scratch) a.options.base_model.clear();
   if (a.epochs) {
-    auto sft = train::preset(a.options.preset).sft;
+    const auto shape = train::preset(a.options.preset);
+    auto sft = a.options.base_model.empty() ? shape.sft : shape.finetune;
     sft.epochs = *a.epochs;
     a.options.sft = sft;
   }
@@ -51,6 +54,12 @@ void add_default_model_command(CLI::App& app) {
   cmd->add_option("--seed", a->options.synth.seed, "Synthetic data seed")->check(non_negative_integer())->capture_default_str();
   cmd->add_option("--label-noise", a->options.synth.label_noise, "Fraction of relabelled records")->capture_default_str();
   cmd->add_option("--preset", a->options.preset, "Encoder preset")->capture_default_str();
+  a->options.base_model = GRPO_DEFAULT_ENCODER;
+  auto* base = cmd->add_option("--base-model", a->options.base_model,
+                               "Pretrained encoder to fine-tune (grpo pretrain's snapshot, or a Hugging Face DeBERTa-v3 one)")
+                   ->check(CLI::ExistingDirectory)
+                   ->capture_default_str();
+  cmd->add_flag("--from-scratch", a->from_scratch, "Train the preset's encoder from random weights instead")->excludes(base);
   cmd->add_option("--epochs", a->epochs, "SFT epochs (default: the preset's)");
   cmd->add_option("--grpo-steps", a->options.grpo_steps, "Offline GRPO updates after SFT (0 skips)")->capture_default_str();
   cmd->add_flag("--force", a->options.force, "Rebuild even if a matching build exists");

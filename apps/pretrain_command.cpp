@@ -67,6 +67,9 @@ void add_pretrain_command(CLI::App& app) {
   cmd->add_option("--steps", o.steps, "Optimizer steps")->check(CLI::PositiveNumber)->capture_default_str();
   cmd->add_option("--max-minutes", a->max_minutes, "Stop after this many minutes (the steps done are recorded)")
       ->check(CLI::PositiveNumber);
+  cmd->add_option("--stop-after", o.stop_after, "Stop after this many steps of the --steps schedule (a prefix of the run)")
+      ->check(CLI::PositiveNumber);
+  cmd->add_flag("--float16", o.float16, "Save the encoder in float16 (half the file)");
   cmd->add_option("--batch-size", o.batch_size, "Texts per step")->check(CLI::PositiveNumber)->capture_default_str();
   cmd->add_option("--max-length", o.max_length, "Tokens per text")->check(CLI::Range(3, 512))->capture_default_str();
   cmd->add_option("--lr", o.learning_rate, "AdamW peak learning rate")->check(CLI::PositiveNumber)->capture_default_str();

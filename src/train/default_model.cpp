@@ -2,7 +2,9 @@
 
 #include "grpo/data/naive_bayes.hpp"
 #include "grpo/train/grpo_run.hpp"
+#include "grpo/model/model_dir.hpp"
 #include "grpo/train/presets.hpp"
+#include "detail/fnv1a.hpp"
 #include "io/file_util.hpp"
 
 #include <nlohmann/json.hpp>
@@ -16,8 +18,19 @@ namespace {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
+// What the base model is, by content (its path differs between clones): FNV-1a of its files.
+std::string base_model_hash(const std::string& dir) {
+  if (dir.empty()) return "";
+  const auto files = model::resolve_model_directory(dir);
+  if (!files.tokenizer_path) throw std::runtime_error("base model " + dir + " has no spm.model");
+  grpo::detail::Fnv1a hash;
+  for (const auto& f : {files.config_path, files.weights_path, *files.tokenizer_path}) hash.add(io::read_text_file(f));
+  return hash.hex();
+}
+
 json build_key(const DefaultModelOptions& o, const SftOptions& sft) {
-  return {{"version", 1},
+  return {{"version", 2},
+          {"base_model", base_model_hash(o.base_model)},
           {"synth", {{"count", o.synth.count}, {"seed", o.synth.seed}, {"label_noise", o.synth.label_noise},
                      {"specific_cue_rate", o.synth.specific_cue_rate}}},
           {"preset", o.preset},
@@ -36,7 +49,9 @@ DefaultModel build_default_model(const DefaultModelOptions& options,
   DefaultModel result;
   result.data_dir = (out / "data").string();
   result.policy_dir = (out / "policy").string();
-  const SftOptions sft = options.sft ? *options.sft : preset(options.preset).sft;
+  const Preset shape = preset(options.preset);
+  const bool pretrained = !options.base_model.empty();
+  const SftOptions sft = options.sft ? *options.sft : pretrained ? shape.finetune : shape.sft;
   const json key = build_key(options, sft);
   const auto build_path = (out / "build.json").string();
 
@@ -74,7 +89,10 @@ DefaultModel build_default_model(const DefaultModelOptions& options,
   run.data_dir = result.data_dir;
   run.out_dir = result.policy_dir;
   run.preset = options.preset;
+  run.base_model = options.base_model;
   run.sft = sft;
+  run.train_splits = shape.train_splits;  // for a pretrained encoder too: not the paper's sft-only protocol
+  run.max_length = shape.max_length;
   const auto trained = run_sft(run, on_progress);
   result.test_accuracy = trained.final_report.accuracy;
   result.test_macro_f1 = trained.final_report.macro_f1;

@@ -44,14 +44,17 @@ Preset preset(const std::string& name) {
     p.encoder = v3_encoder(4, 64, 4, 256, 32);
     p.tokenizer_vocab = 1000;
     p.sft = scratch_options(2e-3, 3);
+    p.finetune = scratch_options(2e-4, 3);  // measured on the natural dev split (docs/training.md)
   } else if (name == "small") {
     p.encoder = v3_encoder(6, 256, 4, 1024, 64);
     p.tokenizer_vocab = 4000;
     p.sft = scratch_options(5e-4, 4);
+    p.finetune = scratch_options(5e-5, 3);  // not measured: the tiny preset's ratio
   } else if (name == "base") {
     p.encoder = v3_encoder(12, 768, 12, 3072, 256);
     p.tokenizer_vocab = 8000;
     p.sft = scratch_options(1e-4, 3);
+    p.finetune = scratch_options(2e-5, 3);  // not measured: the paper's rate
   } else {
     throw std::invalid_argument("unknown preset '" + name + "' (tiny, small, base)");
   }

@@ -202,6 +202,7 @@ void validate(const PretrainOptions& o) {
   if (o.tokenizer_vocab < 16) throw std::invalid_argument("pretrain: the tokenizer vocabulary must be at least 16");
   if (o.held_out_every < 2) throw std::invalid_argument("pretrain: held_out_every must be at least 2");
   if (o.rtd_weight < 0) throw std::invalid_argument("pretrain: the RTD weight must not be negative");
+  if (o.stop_after && *o.stop_after <= 0) throw std::invalid_argument("pretrain: stop_after must be positive");
 }
 
 json point_json(const PretrainPoint& p) {
@@ -356,7 +357,8 @@ PretrainResult run_pretrain(const PretrainOptions& options, const std::function<
   std::int64_t since = 0;
   nets.train();
   std::int64_t step = 0;
-  for (; step < options.steps; ++step) {
+  const std::int64_t last_step = std::min(options.steps, options.stop_after.value_or(options.steps));
+  for (; step < last_step; ++step) {
     if (options.max_seconds && std::chrono::duration<double>(Clock::now() - start).count() > *options.max_seconds) break;
     if (cursor + B > order.size()) {
       order_rng.shuffle(order);
@@ -376,7 +378,7 @@ PretrainResult run_pretrain(const PretrainOptions& options, const std::function<
     if (rtd) rtd_sum += l.rtd.item<double>();
     ++since;
 
-    const bool last = step + 1 == options.steps;
+    const bool last = step + 1 == last_step;
     if ((step + 1) % log_every == 0 || last) {
       PretrainPoint point;
       point.step = step + 1;
@@ -419,7 +421,8 @@ PretrainResult run_pretrain(const PretrainOptions& options, const std::function<
   }
   io::TensorMap encoder_tensors;
   for (const auto& item : nets.encoder->named_parameters()) {
-    encoder_tensors["deberta." + item.key()] = item.value().detach().contiguous();
+    auto value = item.value().detach().contiguous();
+    encoder_tensors["deberta." + item.key()] = options.float16 ? value.to(at::kHalf) : value;
     result.parameters += item.value().numel();
   }
   io::save_tensors((out / "model.safetensors").string(), encoder_tensors, {{"format", "pt"}});
@@ -449,7 +452,7 @@ PretrainResult run_pretrain(const PretrainOptions& options, const std::function<
         {"warmup_fraction", options.warmup_fraction}, {"max_grad_norm", options.max_grad_norm},
         {"mask_probability", options.mask_probability}, {"generator_layers", rtd ? generator_config.num_hidden_layers : 0},
         {"rtd_weight", options.rtd_weight}, {"seed", options.seed}, {"tokenizer_vocab", options.tokenizer_vocab},
-        {"held_out_every", options.held_out_every}}},
+        {"held_out_every", options.held_out_every}, {"float16", options.float16}}},
       {"corpus", corpus_json},
       {"synthetic_dir", options.synthetic_dir},
       {"synthetic_texts", result.synthetic_texts},

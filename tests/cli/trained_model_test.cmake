@@ -36,7 +36,7 @@ function(expect text what)
 endfunction()
 
 # Cached: the same options find the finished build at once.
-run_ok(out ${GRPO_CLI} default-model --out ${MODEL_DIR} --count 1500 --epochs 2 --grpo-steps 20)
+run_ok(out ${GRPO_CLI} default-model --out ${MODEL_DIR} --count 1500 --epochs 10 --grpo-steps 20)
 expect("${out}" "found the default model")
 
 run_ok(out ${GRPO_CLI} eval --policy ${MODEL_DIR}/policy --data ${MODEL_DIR}/data)

@@ -158,7 +158,7 @@ TEST_CASE("online: bfloat16 frozen weights move the probabilities a little, and 
   }
   MESSAGE("bfloat16 vs float32: largest probability difference " << worst << ", argmax agrees on " << agree << "/" << n);
   CHECK(worst > 0);     // it is another computation
-  CHECK(worst < 1e-2);  // but close
+  CHECK(worst < 5e-2);  // but close: 2.1e-2 measured on the pretrained tiny model (7e-4 from scratch)
   CHECK(agree >= n - 1);
   o.kernels = "blas";
   CHECK_THROWS_WITH_AS(EmotionManager{o}, doctest::Contains("bfloat16 precision runs on oneDNN"), std::invalid_argument);

@@ -1,9 +1,11 @@
 #pragma once
 /// \file
-/// The built-in default model: synthetic data set, tiny tokenizer and encoder, SFT (torch-free header).
+/// The built-in default model: synthetic data set, a pretrained tiny encoder (or one from scratch),
+/// SFT, offline GRPO (torch-free header).
 ///
 ///     OUT/data/      sft.jsonl, grpo.jsonl, test.jsonl, manifest.json   (grpo synth)
-///     OUT/policy/    the policy directory and metrics.json                (grpo sft --preset tiny)
+///     OUT/policy/    the policy directory and metrics.json                (grpo sft --base-model BASE,
+///                                                                          or --preset tiny from scratch)
 ///     OUT/grpo/      LoRA adapters after offline GRPO, PEFT layout, metrics.json (grpo train)
 ///     OUT/build.json what was built from which options; a second call with the same options
 ///                    finds it and returns at once
@@ -24,7 +26,11 @@ struct DefaultModelOptions {
   std::string out_dir = "models/default";
   data::SynthOptions synth;          ///< 10,000 interactions, seed 1, no label noise
   std::string preset = "tiny";
-  std::optional<SftOptions> sft;     ///< default: the preset's
+  /// The pretrained encoder SFT starts from (a `grpo pretrain` snapshot of the preset's shape, with
+  /// its tokenizer); empty: an encoder of `preset` from random weights, with a tokenizer trained on
+  /// the synthetic set. The CLI's default is the committed datasets/pretrained/tiny-wordnet.
+  std::string base_model;
+  std::optional<SftOptions> sft;     ///< default: the preset's finetune options (pretrained) or sft options (scratch)
   std::int64_t grpo_steps = 500;     ///< offline GRPO updates after SFT (the paper: up to 5,000); 0 skips the stage
   bool force = false;                ///< rebuild even when OUT/build.json matches
 };

@@ -26,7 +26,10 @@ struct Preset {
   std::string name;
   model::DebertaConfig encoder;            ///< vocab_size is replaced by the trained tokenizer's
   std::int64_t tokenizer_vocab = 1000;     ///< SentencePiece vocabulary to train
-  SftOptions sft;                          ///< training defaults
+  SftOptions sft;                          ///< training defaults (from scratch)
+  /// Fine-tuning defaults for an encoder of this shape that `grpo pretrain` pretrained: a lower
+  /// learning rate, so that SFT on the synthetic set keeps what pretraining learnt (docs/training.md).
+  SftOptions finetune;
   std::vector<std::string> train_splits;   ///< "sft", "grpo"
   std::int64_t max_length = 64;            ///< tokenizer truncation
 };

@@ -65,6 +65,10 @@ struct PretrainOptions {
   std::int64_t eval_every = 500;     ///< held-out evaluation every N steps (and at the end); 0: only at the end
   std::int64_t held_out_every = 100; ///< every N-th corpus line is held out for evaluation (never trained on)
   std::optional<double> max_seconds; ///< stop after this wall time (the steps done are recorded)
+  /// Stop after this many steps of the `steps`-step schedule (the learning rate as in the full run):
+  /// a prefix of a run, to check a rebuild against a recorded curve.
+  std::optional<std::int64_t> stop_after;
+  bool float16 = false;              ///< save the encoder's weights in float16 (half the file; SFT loads them as float32)
 };
 
 /// One point of the loss curve.
