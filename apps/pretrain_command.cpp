@@ -64,6 +64,7 @@ void add_pretrain_command(CLI::App& app) {
       ->check(CLI::IsMember({"rtd", "mlm"}))
       ->capture_default_str();
   cmd->add_option("--vocab", o.tokenizer_vocab, "SentencePiece vocabulary (soft target)")->check(CLI::Range(16, 1000000))->capture_default_str();
+  cmd->add_option("--tokenizer", o.tokenizer, "Use this spm.model instead of training a tokenizer")->check(CLI::ExistingFile);
   cmd->add_option("--steps", o.steps, "Optimizer steps")->check(CLI::PositiveNumber)->capture_default_str();
   cmd->add_option("--max-minutes", a->max_minutes, "Stop after this many minutes (the steps done are recorded)")
       ->check(CLI::PositiveNumber);

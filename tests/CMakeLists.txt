@@ -117,3 +117,11 @@ if(TARGET grpo_cli AND TARGET grpo_robot)
     FIXTURES_REQUIRED default_model TIMEOUT 900
     ENVIRONMENT "GRPO_CLI=$<TARGET_FILE:grpo_cli>;GRPO_ROBOT=$<TARGET_FILE:grpo_robot>;GRPO_TEST_MODEL_DIR=${GRPO_TEST_MODEL_DIR}")
 endif()
+
+# One libtorch thread per test: `ctest -j2` runs two tests at once on the two cores, and two
+# processes of two OpenMP threads each on two cores spin against each other (the shared model's
+# build took 150 s next to grpo_tests instead of 22 s alone). A test that wants more sets its own.
+get_property(grpo_all_tests DIRECTORY PROPERTY TESTS)
+foreach(t IN LISTS grpo_all_tests)
+  set_property(TEST ${t} APPEND PROPERTY ENVIRONMENT OMP_NUM_THREADS=1)
+endforeach()

@@ -251,7 +251,7 @@ PretrainResult run_pretrain(const PretrainOptions& options, const std::function<
   result.train_texts = train_texts.size();
   result.held_out_texts = held_out.size();
 
-  // Tokenizer, trained on the training texts (held-out lines excluded).
+  // Tokenizer: the given one, or one trained on the training texts (held-out lines excluded).
   struct RemoveOnExit {
     std::vector<fs::path> paths;
     ~RemoveOnExit() {
@@ -259,16 +259,19 @@ PretrainResult run_pretrain(const PretrainOptions& options, const std::function<
       for (const auto& p : paths) fs::remove(p, ec);
     }
   } temporary{{out / "tokenizer-corpus.txt", out / "tokenizer.model", out / "tokenizer.vocab"}};
-  {
+  if (options.tokenizer.empty()) {
     std::ofstream f(out / "tokenizer-corpus.txt");
     for (const auto& t : train_texts) f << t << "\n";
     if (!f) throw std::runtime_error("cannot write " + (out / "tokenizer-corpus.txt").string());
   }
-  text::SentencePieceTrainerOptions t;
-  t.inputs = {(out / "tokenizer-corpus.txt").string()};
-  t.model_prefix = (out / "tokenizer").string();
-  t.vocab_size = options.tokenizer_vocab;
-  const auto spm_path = text::train_sentencepiece(t);
+  std::string spm_path = options.tokenizer;
+  if (spm_path.empty()) {
+    text::SentencePieceTrainerOptions t;
+    t.inputs = {(out / "tokenizer-corpus.txt").string()};
+    t.model_prefix = (out / "tokenizer").string();
+    t.vocab_size = options.tokenizer_vocab;
+    spm_path = text::train_sentencepiece(t);
+  }
   text::DebertaTokenizerOptions topts;
   topts.max_length = options.max_length;
   const auto tok = text::DebertaTokenizer::load(spm_path, topts);
@@ -452,7 +455,8 @@ PretrainResult run_pretrain(const PretrainOptions& options, const std::function<
         {"warmup_fraction", options.warmup_fraction}, {"max_grad_norm", options.max_grad_norm},
         {"mask_probability", options.mask_probability}, {"generator_layers", rtd ? generator_config.num_hidden_layers : 0},
         {"rtd_weight", options.rtd_weight}, {"seed", options.seed}, {"tokenizer_vocab", options.tokenizer_vocab},
-        {"held_out_every", options.held_out_every}, {"float16", options.float16}}},
+        {"held_out_every", options.held_out_every}, {"float16", options.float16},
+        {"tokenizer", options.tokenizer.empty() ? "trained" : "given"}}},
       {"corpus", corpus_json},
       {"synthetic_dir", options.synthetic_dir},
       {"synthetic_texts", result.synthetic_texts},

@@ -61,7 +61,7 @@ string(JSON preset GET "${record}" preset)
 # The synthetic turns: the default model's set (README: 10,000 interactions, seed 1; its sft and grpo splits).
 run(${GRPO_CLI} synth --out ${WORK_DIR}/data --count 10000 --seed 1)
 run(${GRPO_CLI} pretrain --corpus ${WORK_DIR}/corpus.txt --synthetic ${WORK_DIR}/data --out ${WORK_DIR}/pt
-    --objective ${objective} --preset ${preset} ${args} --stop-after 100 --eval-every 0 --threads 2)
+    --objective ${objective} --preset ${preset} ${args} --stop-after 100 --eval-every 0)
 
 # The tokenizer: the same pieces and scores (the .model files themselves differ in the training
 # paths libsentencepiece records in them). spm_export_vocab is Debian's sentencepiece package.

@@ -56,22 +56,7 @@ std::string small_tokenizer(const TempDir& dir, const std::vector<data::Dialogue
     std::ofstream f(corpus);
     for (const auto& r : records) f << data::format_text(r) << "\n";
   }
-  text::SentencePieceTrainerOptions t;
-  t.inputs = {corpus};
-  t.model_prefix = (dir / "spm").string();
-  t.vocab_size = 280;
-#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
-  // The grpo_spm module cannot be loaded under a sanitizer (it needs dlopen(RTLD_DEEPBIND)): the
-  // same flags go to Debian's spm_train, the same libsentencepiece in a process of its own.
-  std::string command = "spm_train";
-  for (const auto& [k, v] : text::sentencepiece_trainer_flags(t)) command += " '--" + k + "=" + v + "'";
-  command += " --random_seed=" + std::to_string(t.random_seed);  // train_sentencepiece passes it beside the flags
-  const int rc = std::system((command + " > '" + (dir / "spm_train.log").string() + "' 2>&1").c_str());
-  REQUIRE_MESSAGE(rc == 0, "spm_train failed (the sentencepiece package; see " << (dir / "spm_train.log").string() << ")");
-  return t.model_prefix + ".model";
-#else
-  return text::train_sentencepiece(t);
-#endif
+  return grpo::test::train_test_tokenizer(corpus, (dir / "spm").string(), 280);
 }
 
 }  // namespace

@@ -40,6 +40,8 @@ std::string write_corpus(const TempDir& dir, int lines) {
 train::PretrainOptions small_options(const TempDir& dir, const std::string& corpus) {
   train::PretrainOptions o;
   o.corpus = {corpus};
+  // Under a sanitizer the tokenizer cannot be trained in process: it is trained beforehand and given.
+  if (grpo::test::sanitizer_build()) o.tokenizer = grpo::test::train_test_tokenizer(corpus, (dir / "given").string(), 40);
   o.out_dir = (dir / "pretrained").string();
   o.tokenizer_vocab = 40;
   o.steps = 60;
@@ -160,6 +162,13 @@ TEST_CASE("run_pretrain (mlm) and its errors") {
   CHECK(result.curve.back().held_out_mlm_loss.has_value());
   CHECK_FALSE(result.curve.back().held_out_rtd_loss.has_value());
   CHECK_FALSE(fs::exists(dir / "pretrained" / "generator.safetensors"));
+
+  // A given tokenizer is used as it is and copied into the snapshot.
+  auto given = o;
+  given.tokenizer = grpo::test::train_test_tokenizer(corpus, (dir / "given-mlm").string(), 30);
+  const auto with_given = train::run_pretrain(given);
+  CHECK(grpo::test::read_file(dir / "pretrained" / "spm.model") == grpo::test::read_file(given.tokenizer));
+  CHECK(with_given.vocab_size < result.vocab_size);
 
   auto bad = o;
   bad.objective = "electra";

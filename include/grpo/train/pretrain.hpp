@@ -51,6 +51,7 @@ struct PretrainOptions {
   std::string preset = "tiny";       ///< encoder shape (grpo/train/presets.hpp); the vocabulary is the tokenizer's
   std::string objective = "rtd";     ///< "rtd" (replaced-token detection with GDES) or "mlm"
   int tokenizer_vocab = 8000;        ///< SentencePiece target vocabulary (soft limit)
+  std::string tokenizer;             ///< an existing spm.model to use instead of training one (tokenizer_vocab is then unused)
   std::int64_t steps = 4000;         ///< optimizer steps
   std::int64_t batch_size = 64;      ///< texts per step
   std::int64_t max_length = 64;      ///< tokens per text, [CLS] and [SEP] included (longer texts are cut)
