@@ -8,8 +8,10 @@
 #include <grpo/train/default_model.hpp>
 #include <grpo/train/presets.hpp>
 
+#include <filesystem>
 #include <iostream>
 #include <memory>
+#include <stdexcept>
 
 namespace grpo::apps {
 namespace {
@@ -21,9 +23,14 @@ struct DefaultArgs {
   int threads = 0;
 };
 
-void run_default(DefaultArgs& a) {
+void run_default(DefaultArgs& a, bool base_given) {
   set_num_threads(a.threads);
-  if (a.from_scratch) a.options.base_model.clear();
+  // The committed encoder is of the tiny preset: another preset starts from scratch unless a base
+  // model of its shape is given.
+  if (a.from_scratch || (!base_given && a.options.preset != "tiny")) a.options.base_model.clear();
+  if (!base_given && !a.options.base_model.empty() && !std::filesystem::is_directory(a.options.base_model))
+    throw std::runtime_error("the committed pretrained encoder is not at " + a.options.base_model +
+                             " (a grpo installed without its source tree?): pass --base-model DIR or --from-scratch");
   if (a.epochs) {
     const auto shape = train::preset(a.options.preset);
     auto sft = a.options.base_model.empty() ? shape.sft : shape.finetune;
@@ -56,7 +63,7 @@ void add_default_model_command(CLI::App& app) {
   cmd->add_option("--preset", a->options.preset, "Encoder preset")->capture_default_str();
   a->options.base_model = GRPO_DEFAULT_ENCODER;
   auto* base = cmd->add_option("--base-model", a->options.base_model,
-                               "Pretrained encoder to fine-tune (grpo pretrain's snapshot, or a Hugging Face DeBERTa-v3 one)")
+                               "Pretrained encoder to fine-tune (grpo pretrain's snapshot, or a Hugging Face DeBERTa-v3 one); the default is of the tiny preset, other presets start from scratch without this")
                    ->check(CLI::ExistingDirectory)
                    ->capture_default_str();
   cmd->add_flag("--from-scratch", a->from_scratch, "Train the preset's encoder from random weights instead")->excludes(base);
@@ -64,7 +71,7 @@ void add_default_model_command(CLI::App& app) {
   cmd->add_option("--grpo-steps", a->options.grpo_steps, "Offline GRPO updates after SFT (0 skips)")->capture_default_str();
   cmd->add_flag("--force", a->options.force, "Rebuild even if a matching build exists");
   cmd->add_option("--threads", a->threads, "libtorch threads (0 = OMP_NUM_THREADS, else one per core)")->check(non_negative_integer())->capture_default_str();
-  cmd->callback([a] { run_default(*a); });
+  cmd->callback([a, base] { run_default(*a, base->count() > 0); });
 }
 
 }  // namespace grpo::apps

@@ -75,6 +75,9 @@ void add_pretrain_command(CLI::App& app) {
   cmd->add_option("--max-length", o.max_length, "Tokens per text")->check(CLI::Range(3, 512))->capture_default_str();
   cmd->add_option("--lr", o.learning_rate, "AdamW peak learning rate")->check(CLI::PositiveNumber)->capture_default_str();
   cmd->add_option("--warmup", o.warmup_fraction, "Linear warm-up fraction")->check(CLI::Range(0.0, 1.0))->capture_default_str();
+  cmd->add_option("--weight-decay", o.weight_decay, "AdamW weight decay")->check(CLI::NonNegativeNumber)->capture_default_str();
+  cmd->add_option("--max-grad-norm", o.max_grad_norm, "Gradient clipping norm (0: none)")->check(CLI::NonNegativeNumber)->capture_default_str();
+  cmd->add_option("--held-out-every", o.held_out_every, "Every N-th corpus line is held out")->check(CLI::Range(2, 1000000))->capture_default_str();
   cmd->add_option("--mask-probability", o.mask_probability, "Share of tokens masked")->check(CLI::Range(0.01, 0.9))->capture_default_str();
   cmd->add_option("--generator-layers", o.generator_layers, "Generator depth (0: half the encoder's)")
       ->check(non_negative_integer())->capture_default_str();

@@ -2,6 +2,7 @@
 
 #include "grpo/data/naive_bayes.hpp"
 #include "grpo/train/grpo_run.hpp"
+#include "grpo/model/config.hpp"
 #include "grpo/model/model_dir.hpp"
 #include "grpo/train/presets.hpp"
 #include "detail/fnv1a.hpp"
@@ -51,6 +52,15 @@ DefaultModel build_default_model(const DefaultModelOptions& options,
   result.policy_dir = (out / "policy").string();
   const Preset shape = preset(options.preset);
   const bool pretrained = !options.base_model.empty();
+  if (pretrained) {  // the preset's options are for its shape: a base model of another is refused
+    const auto base = model::load_deberta_config(model::resolve_model_directory(options.base_model).config_path);
+    if (base.num_hidden_layers != shape.encoder.num_hidden_layers || base.hidden_size != shape.encoder.hidden_size)
+      throw std::invalid_argument("base model " + options.base_model + " has " + std::to_string(base.num_hidden_layers) +
+                                  " layers of width " + std::to_string(base.hidden_size) + ", the preset '" +
+                                  options.preset + "' " + std::to_string(shape.encoder.num_hidden_layers) + " of " +
+                                  std::to_string(shape.encoder.hidden_size) +
+                                  ": pass a base model of that shape, or --from-scratch");
+  }
   const SftOptions sft = options.sft ? *options.sft : pretrained ? shape.finetune : shape.sft;
   const json key = build_key(options, sft);
   const auto build_path = (out / "build.json").string();

@@ -225,7 +225,6 @@ PretrainResult run_pretrain(const PretrainOptions& options, const std::function<
   const bool rtd = options.objective == "rtd";
   const fs::path out(options.out_dir);
   fs::create_directories(out);
-  fs::remove(out / "pretrain.json");  // an interrupted run is never taken for a finished one
 
   // Texts: every held_out_every-th corpus line is held out; the synthetic turns all train.
   PretrainResult result;
@@ -392,10 +391,10 @@ PretrainResult run_pretrain(const PretrainOptions& options, const std::function<
       if (on_progress) {
         PretrainProgress p;
         p.step = step + 1;
-        p.steps = options.steps;
+        p.steps = last_step;
         p.mlm_loss = point.train_mlm_loss;
         p.rtd_loss = point.train_rtd_loss;
-        p.eta_seconds = point.seconds * static_cast<double>(options.steps - step - 1) / static_cast<double>(step + 1);
+        p.eta_seconds = point.seconds * static_cast<double>(last_step - step - 1) / static_cast<double>(step + 1);
         on_progress(p);
       }
       result.curve.push_back(point);
@@ -415,7 +414,9 @@ PretrainResult run_pretrain(const PretrainOptions& options, const std::function<
   }
   nets.eval();
 
-  // The snapshot.
+  // The snapshot. Its record goes first and comes back last: a run stopped while writing is never
+  // taken for a finished one (an earlier run's record survives a run that fails before this).
+  fs::remove(out / "pretrain.json");
   {
     torch::NoGradGuard no_grad;
     if (rtd)

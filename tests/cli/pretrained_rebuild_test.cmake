@@ -3,7 +3,7 @@
 #   2. scripts/pretrain-corpus rebuilds the corpus with the listed sum (from Debian's wordnet-base);
 #   3. `grpo pretrain` with the options recorded in pretrain.json, on that corpus and the default
 #      synthetic set, stopped after the first 100 steps of the schedule, trains a tokenizer with the
-#      same pieces and scores and reproduces the recorded training losses at step 100 within 2% (floating-point
+#      same pieces and scores and reproduces the recorded training losses at step 100 within 0.2% (floating-point
 #      sums round differently between CPUs and thread counts; the order of everything is seeded).
 # Inputs: -DGRPO_CLI=... -DSOURCE_DIR=... -DWORK_DIR=...
 cmake_minimum_required(VERSION 3.19)  # string(JSON)
@@ -27,9 +27,12 @@ foreach(line IN LISTS lines)
   endif()
   set(sum_${CMAKE_MATCH_2} ${CMAKE_MATCH_1})
 endforeach()
-foreach(f config.json model.safetensors spm.model pretrain.json)
+foreach(f config.json model.safetensors spm.model pretrain.json wordnet-corpus.txt)
   if(NOT DEFINED sum_${f})
     message(FATAL_ERROR "SHA256SUMS lists no sum for ${f}")
+  endif()
+  if(f STREQUAL "wordnet-corpus.txt")
+    continue()  # rebuilt below
   endif()
   file(SHA256 ${artefact}/${f} actual)
   if(NOT actual STREQUAL sum_${f})
@@ -50,7 +53,8 @@ string(JSON options GET "${record}" options)
 set(args)
 foreach(pair "steps;--steps" "batch_size;--batch-size" "max_length;--max-length" "learning_rate;--lr"
              "warmup_fraction;--warmup" "mask_probability;--mask-probability" "generator_layers;--generator-layers"
-             "rtd_weight;--rtd-weight" "seed;--seed" "tokenizer_vocab;--vocab")
+             "rtd_weight;--rtd-weight" "seed;--seed" "tokenizer_vocab;--vocab" "weight_decay;--weight-decay"
+             "max_grad_norm;--max-grad-norm" "held_out_every;--held-out-every")
   list(GET pair 0 key)
   list(GET pair 1 flag)
   string(JSON value GET "${options}" ${key})
@@ -74,6 +78,11 @@ if(NOT rebuilt_vocab STREQUAL committed_vocab)
   message(FATAL_ERROR "the rebuilt tokenizer's pieces or scores differ from the committed spm.model's")
 endif()
 file(READ ${WORK_DIR}/pt/pretrain.json rebuilt)
+string(JSON want GET "${record}" corpus 0 fnv1a64)
+string(JSON got GET "${rebuilt}" corpus 0 fnv1a64)
+if(NOT want STREQUAL got)
+  message(FATAL_ERROR "the rebuilt corpus's FNV-1a ${got} is not the one the encoder was trained on (${want})")
+endif()
 foreach(key synthetic_texts train_texts held_out_texts vocab_size parameters)
   string(JSON want GET "${record}" ${key})
   string(JSON got GET "${rebuilt}" ${key})
@@ -89,7 +98,8 @@ endif()
 foreach(key train_mlm_loss train_rtd_loss)
   string(JSON want GET "${record}" curve 0 ${key})
   string(JSON got GET "${rebuilt}" curve 0 ${key})
-  # |got - want| <= 0.02 * want, in CMake's integer arithmetic on values scaled by 1e6.
+  # |got - want| <= 0.002 * want, in CMake's integer arithmetic on values scaled by 1e6. (An untrained
+  # generator's MLM loss, ln 8001 = 8.99, is 1.8% above the recorded 8.83: 2% would not tell them apart.)
   foreach(v want got)
     string(REGEX MATCH "^([0-9]+)(\\.([0-9]*))?$" ok "${${v}}")
     if(NOT ok)
@@ -104,9 +114,9 @@ foreach(key train_mlm_loss train_rtd_loss)
   if(diff LESS 0)
     math(EXPR diff "0 - ${diff}")
   endif()
-  math(EXPR allowed "${want_scaled} / 50")
+  math(EXPR allowed "${want_scaled} / 500")
   if(diff GREATER allowed)
-    message(FATAL_ERROR "${key} at step 100: rebuilt ${got}, recorded ${want} (more than 2% apart)")
+    message(FATAL_ERROR "${key} at step 100: rebuilt ${got}, recorded ${want} (more than 0.2% apart)")
   endif()
   message(STATUS "${key} at step 100: rebuilt ${got}, recorded ${want}")
 endforeach()

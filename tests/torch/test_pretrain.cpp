@@ -115,7 +115,7 @@ TEST_CASE("run_pretrain (rtd): a snapshot that loads strictly, a held-out loss t
           << ", uniform " << std::log(static_cast<double>(result.vocab_size)));
   CHECK(*evals.back()->held_out_mlm_loss < *evals.front()->held_out_mlm_loss);
   CHECK(*evals.back()->held_out_mlm_loss < 0.8 * std::log(static_cast<double>(result.vocab_size)));
-  CHECK(*evals.back()->held_out_rtd_accuracy >= 1.0 - *evals.back()->held_out_replaced);
+  CHECK(*evals.back()->held_out_rtd_accuracy > 1.0 - *evals.back()->held_out_replaced);
   const auto record = nlohmann::json::parse(grpo::test::read_file(dir / "pretrained" / "pretrain.json"));
   CHECK(record["objective"] == "rtd");
   CHECK(record["curve"].size() == result.curve.size());
@@ -175,8 +175,9 @@ TEST_CASE("run_pretrain (mlm) and its errors") {
   CHECK_THROWS_WITH_AS(train::run_pretrain(bad), doctest::Contains("unknown objective 'electra'"), std::invalid_argument);
   bad = o;
   bad.corpus = {(dir / "missing.txt").string()};
+  const auto record = grpo::test::read_file(dir / "pretrained" / "pretrain.json");
   CHECK_THROWS_WITH_AS(train::run_pretrain(bad), doctest::Contains("missing.txt"), std::runtime_error);
-  CHECK_FALSE(fs::exists(dir / "pretrained" / "pretrain.json"));  // a failed run leaves no record of success
+  CHECK(grpo::test::read_file(dir / "pretrained" / "pretrain.json") == record);  // the earlier run's record survives
   bad = o;
   bad.corpus.clear();
   CHECK_THROWS_AS(train::run_pretrain(bad), std::invalid_argument);
