@@ -81,10 +81,11 @@ set_tests_properties(consumer_project PROPERTIES TIMEOUT 900)
 if(TARGET grpo_cli)
   set(GRPO_TEST_MODEL_DIR ${CMAKE_CURRENT_BINARY_DIR}/shared-default-model)
   add_test(NAME default_model_build
-    COMMAND $<TARGET_FILE:grpo_cli> default-model --out ${GRPO_TEST_MODEL_DIR} --count 1500 --epochs 10 --grpo-steps 20 --force)
+    COMMAND ${PROJECT_SOURCE_DIR}/scripts/test-model $<TARGET_FILE:grpo_cli> ${GRPO_TEST_MODEL_DIR} --force)
   set_tests_properties(default_model_build PROPERTIES FIXTURES_SETUP default_model TIMEOUT 600)
   add_test(NAME cli_trained_model
     COMMAND ${CMAKE_COMMAND} -DGRPO_CLI=$<TARGET_FILE:grpo_cli> -DMODEL_DIR=${GRPO_TEST_MODEL_DIR}
+            -DTEST_MODEL=${PROJECT_SOURCE_DIR}/scripts/test-model
             -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/cli_trained_model_work
             -P ${CMAKE_CURRENT_SOURCE_DIR}/cli/trained_model_test.cmake)
   set_tests_properties(cli_trained_model PROPERTIES FIXTURES_REQUIRED default_model TIMEOUT 600)

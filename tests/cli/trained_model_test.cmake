@@ -1,7 +1,7 @@
 # The grpo commands on the shared trained model (tests/CMakeLists.txt builds it once):
 # default-model is cached on a second run, eval prints a report and JSON, sft and synth run, and bad
 # input fails with one clear line.
-foreach(var GRPO_CLI MODEL_DIR WORK_DIR)
+foreach(var GRPO_CLI MODEL_DIR WORK_DIR TEST_MODEL)
   if(NOT DEFINED ${var})
     message(FATAL_ERROR "trained_model_test.cmake needs -D${var}=...")
   endif()
@@ -35,8 +35,8 @@ function(expect text what)
   endif()
 endfunction()
 
-# Cached: the same options find the finished build at once.
-run_ok(out ${GRPO_CLI} default-model --out ${MODEL_DIR} --count 1500 --epochs 10 --grpo-steps 20)
+# Cached: the same options (scripts/test-model) find the finished build at once.
+run_ok(out ${TEST_MODEL} ${GRPO_CLI} ${MODEL_DIR})
 expect("${out}" "found the default model")
 
 run_ok(out ${GRPO_CLI} eval --policy ${MODEL_DIR}/policy --data ${MODEL_DIR}/data)
