@@ -138,17 +138,23 @@ TEST_CASE("run_pretrain: GDES, the encoder's table is the generator's plus a res
   auto o = small_options(dir, corpus);
   o.steps = 10;
   o.eval_every = 0;
-  const auto table = [&](const char* file) {
-    return io::load_tensors((dir / "pretrained" / file).string()).at("deberta.embeddings.word_embeddings.weight");
-  };
+  o.max_grad_norm = 0;  // no global clipping, which would couple the two losses' step sizes
+  const auto tensors = [&](const char* file) { return io::load_tensors((dir / "pretrained" / file).string()); };
+  const std::string table = "deberta.embeddings.word_embeddings.weight";
   o.rtd_weight = 0;  // no RTD gradient: the residual stays zero, the tables are one
   train::run_pretrain(o);
-  CHECK(table("model.safetensors").equal(table("generator.safetensors")));
+  CHECK(tensors("model.safetensors").at(table).equal(tensors("generator.safetensors").at(table)));
+  const auto generator_without = tensors("generator.safetensors");
   o.rtd_weight = 50;
   train::run_pretrain(o);
-  const double apart = grpo::test::max_abs_diff(table("model.safetensors"), table("generator.safetensors"));
+  const double apart = grpo::test::max_abs_diff(tensors("model.safetensors").at(table), tensors("generator.safetensors").at(table));
   CHECK(apart > 1e-4);
   CHECK(apart < 0.5);  // a residual, not a second table
+  // No RTD gradient reaches the generator, its shared table included: every generator tensor is
+  // the same bit for bit whatever the RTD weight (the stop-gradient of GDES).
+  const auto generator_with = tensors("generator.safetensors");
+  REQUIRE(generator_with.size() == generator_without.size());
+  for (const auto& [name, value] : generator_without) CHECK_MESSAGE(generator_with.at(name).equal(value), name);
 }
 
 TEST_CASE("run_pretrain (mlm) and its errors") {
