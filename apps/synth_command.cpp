@@ -47,6 +47,10 @@ void add_synth_command(CLI::App& app) {
                   "Chance that an emotional phrase is class-specific rather than shared (higher = easier)")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 1.0));
+  cmd->add_option("--paraphrase-rate", args->options.paraphrase_rate,
+                  "Share of human utterances given one or two surface paraphrases (contractions, fillers, punctuation, lower case, a typo)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1.0));
   cmd->callback([args] { run_synth(*args); });
 }
 

@@ -1,5 +1,7 @@
 #include "grpo/data/synth.hpp"
 
+#include "grpo/data/paraphrase.hpp"
+
 #include "data/random.hpp"
 #include "data/synth_grammar.hpp"
 #include "io/file_util.hpp"
@@ -25,6 +27,7 @@ constexpr int kFormatVersion = 1;
 // Independent streams for the texts, the label noise and the splits: changing the noise rate
 // leaves the texts alone, and the splits do not depend on how many draws generation made.
 constexpr std::uint64_t kNoiseStream = 0x6E6F697365ull;  // "noise"
+constexpr std::uint64_t kParaphraseStream = 0x7061726121ull;
 constexpr std::uint64_t kSplitStream = 0x73706C6974ull;  // "split"
 
 constexpr double kTriggerRate = 0.35;   // human utterance is an emotional trigger, not a neutral one
@@ -199,6 +202,8 @@ SyntheticSet generate_synthetic(const SynthOptions& options) {
   if (options.count == 0) throw std::invalid_argument("synthetic set: count must be positive, got 0");
   if (!(options.label_noise >= 0.0 && options.label_noise < 1.0))
     throw std::invalid_argument("synthetic set: label_noise must be in [0, 1), got " + std::to_string(options.label_noise));
+  if (!(options.paraphrase_rate >= 0.0 && options.paraphrase_rate <= 1.0))
+    throw std::invalid_argument("synthetic set: paraphrase_rate must be in [0, 1], got " + std::to_string(options.paraphrase_rate));
   if (!(options.specific_cue_rate >= 0.0 && options.specific_cue_rate <= 1.0))
     throw std::invalid_argument("synthetic set: specific_cue_rate must be in [0, 1], got " +
                                 std::to_string(options.specific_cue_rate));
@@ -251,6 +256,18 @@ SyntheticSet generate_synthetic(const SynthOptions& options) {
                                std::to_string(cell.emotion) + " after " + std::to_string(kMaxAttempts) +
                                " tries, with " + std::to_string(set.records.size()) + " of " +
                                std::to_string(options.count) + " generated (count too large for the grammar)");
+  }
+
+  if (options.paraphrase_rate > 0) {  // after the grammar's draws, so that they stay the same
+    detail::Rng para_rng(options.seed ^ kParaphraseStream);
+    for (auto& r : set.records) {
+      const bool chosen = para_rng.chance(options.paraphrase_rate);
+      const std::uint64_t seed = para_rng.next();
+      if (!chosen) continue;
+      auto human = paraphrase_utterance(r.human, seed);
+      if (human != r.human && word_count(human) <= kMaxWords && seen.insert(human + '\n' + r.robot).second)
+        r.human = std::move(human);
+    }
   }
 
   const auto noisy = static_cast<std::size_t>(std::llround(options.label_noise * static_cast<double>(options.count)));
@@ -373,6 +390,7 @@ WrittenDataset write_synthetic_dataset(const std::string& dir, const SynthOption
                   {"seed", options.seed},
                   {"label_noise", options.label_noise},
                   {"specific_cue_rate", options.specific_cue_rate}};
+  if (options.paraphrase_rate > 0) m["options"]["paraphrase_rate"] = options.paraphrase_rate;  // absent: 0
   m["labels"] = labels.names();
   m["topics"] = synth_topics();
   m["styles"] = synth_styles();

@@ -1,0 +1,124 @@
+#include "grpo/data/paraphrase.hpp"
+
+#include "data/random.hpp"
+
+#include <algorithm>
+#include <cctype>
+#include <stdexcept>
+#include <utility>
+
+namespace grpo::data {
+namespace {
+
+bool is_letter(char c) { return std::isalpha(static_cast<unsigned char>(c)) != 0; }
+
+// Replaces whole-word occurrences of `from` (the first letter in either case) with `to`, keeping the case of the first letter.
+std::string replace_words(std::string s, const std::string& from, const std::string& to) {
+  for (std::size_t pos = 0; pos + from.size() <= s.size();) {
+    const bool first_matches = std::tolower(static_cast<unsigned char>(s[pos])) == from[0];
+    if (first_matches && s.compare(pos + 1, from.size() - 1, from, 1, std::string::npos) == 0 &&
+        (pos == 0 || !is_letter(s[pos - 1])) && (pos + from.size() == s.size() || !is_letter(s[pos + from.size()]))) {
+      std::string repl = to;
+      if (std::isupper(static_cast<unsigned char>(s[pos]))) repl[0] = static_cast<char>(std::toupper(static_cast<unsigned char>(repl[0])));
+      s.replace(pos, from.size(), repl);
+      pos += repl.size();
+    } else {
+      ++pos;
+    }
+  }
+  return s;
+}
+
+std::string contract(std::string s) {
+  static const std::pair<const char*, const char*> pairs[] = {
+      {"i am", "I'm"},        {"do not", "don't"},   {"does not", "doesn't"}, {"did not", "didn't"},
+      {"is not", "isn't"},    {"are not", "aren't"}, {"can not", "can't"},    {"cannot", "can't"},
+      {"will not", "won't"},  {"it is", "it's"},     {"that is", "that's"},   {"you are", "you're"},
+      {"we are", "we're"},    {"they are", "they're"}, {"let us", "let's"},   {"i will", "I'll"},
+      {"going to", "gonna"},  {"want to", "wanna"},  {"have to", "hafta"}};
+  for (const auto& [from, to] : pairs) s = replace_words(std::move(s), from, to);
+  return s;
+}
+
+std::string filler(std::string s, detail::Rng& rng) {
+  static const char* fillers[] = {"um, ", "so ", "hey robot, ", "oh ", "you know what? ", "and ", "look, "};
+  if (s.size() > 1 && std::isupper(static_cast<unsigned char>(s[0])) && !(s[0] == 'I' && !is_letter(s[1])))
+    s[0] = static_cast<char>(std::tolower(static_cast<unsigned char>(s[0])));
+  return fillers[rng.below(std::size(fillers))] + s;
+}
+
+std::string punctuation(std::string s, detail::Rng& rng) {
+  if (s.empty()) return s;
+  const char last = s.back();
+  if (last == '!' || last == '?') return s + std::string(1 + rng.below(2), last);
+  if (last == '.') s.pop_back();
+  return s;
+}
+
+std::string lower(std::string s) {
+  for (auto& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return s;
+}
+
+std::string typo(std::string s, detail::Rng& rng) {
+  std::vector<std::pair<std::size_t, std::size_t>> words;  // [begin, end) of words of >= 4 letters
+  for (std::size_t i = 0; i < s.size();) {
+    if (!is_letter(s[i])) { ++i; continue; }
+    std::size_t j = i;
+    while (j < s.size() && is_letter(s[j])) ++j;
+    if (j - i >= 4) words.emplace_back(i, j);
+    i = j;
+  }
+  if (words.empty()) return s;
+  const auto [b, e] = words[rng.below(words.size())];
+  const std::size_t at = b + 1 + rng.below(e - b - 2);  // an interior letter with a right neighbour
+  const char here = s[at], next = s[at + 1];
+  switch (rng.below(3)) {
+    case 0:
+      if (here != next) {  // swapping "pp" would change nothing: drop a letter instead
+        std::swap(s[at], s[at + 1]);
+        break;
+      }
+      [[fallthrough]];
+    case 1: s.erase(at, 1); break;
+    default: s.insert(at, 1, here); break;
+  }
+  return s;
+}
+
+}  // namespace
+
+const std::vector<std::string>& paraphrase_operators() {
+  static const std::vector<std::string> names = {"contract", "filler", "punctuation", "lower", "typo"};
+  return names;
+}
+
+std::string apply_paraphrases(std::string_view text, const std::vector<std::string>& operators, std::uint64_t seed) {
+  const auto& names = paraphrase_operators();
+  for (const auto& op : operators)
+    if (std::find(names.begin(), names.end(), op) == names.end())
+      throw std::invalid_argument("unknown paraphrase operator '" + op + "' (contract, filler, punctuation, lower, typo)");
+  detail::Rng rng(seed);
+  std::string s(text);
+  const auto wanted = [&](const char* name) { return std::find(operators.begin(), operators.end(), name) != operators.end(); };
+  if (wanted("contract")) s = contract(std::move(s));
+  if (wanted("filler")) s = filler(std::move(s), rng);
+  if (wanted("punctuation")) s = punctuation(std::move(s), rng);
+  if (wanted("lower")) s = lower(std::move(s));
+  if (wanted("typo")) s = typo(std::move(s), rng);
+  return s;
+}
+
+std::string paraphrase_utterance(std::string_view text, std::uint64_t seed) {
+  detail::Rng rng(seed ^ 0x7061726170ull);  // "parap": the draw of operators, apart from their own
+  const auto& names = paraphrase_operators();
+  std::vector<std::string> chosen;
+  const std::size_t count = 1 + rng.below(2);
+  while (chosen.size() < count) {
+    const auto& op = names[rng.below(names.size())];
+    if (std::find(chosen.begin(), chosen.end(), op) == chosen.end()) chosen.push_back(op);
+  }
+  return apply_paraphrases(text, chosen, seed);
+}
+
+}  // namespace grpo::data
