@@ -32,8 +32,7 @@ void run_default(DefaultArgs& a, bool base_given) {
     throw std::runtime_error("the committed pretrained encoder is not at " + a.options.base_model +
                              " (a grpo installed without its source tree?): pass --base-model DIR or --from-scratch");
   if (a.epochs) {
-    const auto shape = train::preset(a.options.preset);
-    auto sft = a.options.base_model.empty() ? shape.sft : shape.finetune;
+    auto sft = train::default_model_sft_options(a.options);
     sft.epochs = *a.epochs;
     a.options.sft = sft;
   }

@@ -34,13 +34,12 @@ void print_point(const train::PretrainPoint& p) {
 void run_pretrain_command(PretrainArgs& a) {
   set_num_threads(a.threads);
   if (a.max_minutes) a.options.max_seconds = *a.max_minutes * 60.0;
-  std::size_t printed = 0;
   const auto result = train::run_pretrain(a.options, [&](const train::PretrainProgress& p) {
     std::fprintf(stderr, "step %lld/%lld  mlm %.4f  rtd %.4f  ETA %.0f s\n", static_cast<long long>(p.step),
                  static_cast<long long>(p.steps), p.mlm_loss, p.rtd_loss, p.eta_seconds);
   });
-  for (; printed < result.curve.size(); ++printed)
-    if (result.curve[printed].held_out_mlm_loss) print_point(result.curve[printed]);
+  for (const auto& point : result.curve)
+    if (point.held_out_mlm_loss) print_point(point);
   std::cout << a.options.objective << " pretraining: " << result.steps_done << " steps on " << result.train_texts
             << " texts (" << result.synthetic_texts << " synthetic turns), " << result.held_out_texts
             << " held out; vocabulary " << result.vocab_size << ", " << result.parameters << " encoder parameters, "

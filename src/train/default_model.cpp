@@ -43,6 +43,12 @@ json build_key(const DefaultModelOptions& o, const SftOptions& sft) {
 
 }  // namespace
 
+SftOptions default_model_sft_options(const DefaultModelOptions& options) {
+  if (options.sft) return *options.sft;
+  const Preset shape = preset(options.preset);
+  return options.base_model.empty() ? shape.sft : shape.finetune;
+}
+
 DefaultModel build_default_model(const DefaultModelOptions& options,
                                  const std::function<void(const SftProgress&)>& on_progress) {
   const auto start = std::chrono::steady_clock::now();
@@ -61,7 +67,7 @@ DefaultModel build_default_model(const DefaultModelOptions& options,
                                   std::to_string(shape.encoder.hidden_size) +
                                   ": pass a base model of that shape, or --from-scratch");
   }
-  const SftOptions sft = options.sft ? *options.sft : pretrained ? shape.finetune : shape.sft;
+  const SftOptions sft = default_model_sft_options(options);
   const json key = build_key(options, sft);
   const auto build_path = (out / "build.json").string();
 

@@ -2,12 +2,12 @@
 
 #include "grpo/io/tensor_io.hpp"
 #include "grpo/model/deberta.hpp"
-#include "grpo/text/trainer.hpp"
 #include "grpo/train/presets.hpp"
 #include "grpo/train/sft_run.hpp"
 #include "detail/fnv1a.hpp"
 #include "io/file_util.hpp"
 #include "train/batching.hpp"
+#include "train/scratch_tokenizer.hpp"
 
 #include <ATen/ATen.h>
 #include <ATen/CPUGeneratorImpl.h>
@@ -21,8 +21,8 @@
 #include <algorithm>
 #include <chrono>
 #include <filesystem>
-#include <fstream>
 #include <numeric>
+#include <optional>
 
 namespace grpo::train {
 
@@ -171,21 +171,21 @@ StepLosses compute_losses(Networks& nets, const at::Tensor& ids, const at::Tenso
   return out;
 }
 
-std::vector<std::string> read_corpus_lines(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw std::runtime_error("cannot read pretraining corpus " + path);
+// The texts of a corpus file: its lines (a final CR dropped), blank ones skipped.
+std::vector<std::string> corpus_lines(const std::string& bytes, const std::string& path) {
   std::vector<std::string> lines;
-  std::string line;
   std::size_t number = 0;
-  while (std::getline(in, line)) {
+  for (std::size_t begin = 0; begin < bytes.size();) {
     ++number;
+    const auto end = std::min(bytes.find('\n', begin), bytes.size());
+    std::string line = bytes.substr(begin, end - begin);
+    begin = end + 1;
     if (!line.empty() && line.back() == '\r') line.pop_back();
     if (line.find_first_not_of(" \t") == std::string::npos) continue;
     if (line.find('\0') != std::string::npos)
       throw std::runtime_error(path + ":" + std::to_string(number) + ": a NUL byte (not a text file?)");
     lines.push_back(std::move(line));
   }
-  if (in.bad()) throw std::runtime_error("error reading pretraining corpus " + path);
   return lines;
 }
 
@@ -231,12 +231,13 @@ PretrainResult run_pretrain(const PretrainOptions& options, const std::function<
   std::vector<std::string> train_texts, held_out;
   json corpus_json = json::array();
   for (const auto& path : options.corpus) {
-    const auto lines = read_corpus_lines(path);
+    const auto bytes = io::read_text_file(path);
+    auto lines = corpus_lines(bytes, path);
     if (lines.empty()) throw std::runtime_error("pretraining corpus " + path + " has no text");
     for (std::size_t i = 0; i < lines.size(); ++i)
-      ((i + 1) % static_cast<std::size_t>(options.held_out_every) == 0 ? held_out : train_texts).push_back(lines[i]);
+      ((i + 1) % static_cast<std::size_t>(options.held_out_every) == 0 ? held_out : train_texts).push_back(std::move(lines[i]));
     grpo::detail::Fnv1a hash;
-    hash.add(io::read_text_file(path));
+    hash.add(bytes);
     corpus_json.push_back({{"path", path}, {"texts", lines.size()}, {"fnv1a64", hash.hex()}});
   }
   if (!options.synthetic_dir.empty()) {
@@ -251,26 +252,10 @@ PretrainResult run_pretrain(const PretrainOptions& options, const std::function<
   result.held_out_texts = held_out.size();
 
   // Tokenizer: the given one, or one trained on the training texts (held-out lines excluded).
-  struct RemoveOnExit {
-    std::vector<fs::path> paths;
-    ~RemoveOnExit() {
-      std::error_code ec;
-      for (const auto& p : paths) fs::remove(p, ec);
-    }
-  } temporary{{out / "tokenizer-corpus.txt", out / "tokenizer.model", out / "tokenizer.vocab"}};
-  if (options.tokenizer.empty()) {
-    std::ofstream f(out / "tokenizer-corpus.txt");
-    for (const auto& t : train_texts) f << t << "\n";
-    if (!f) throw std::runtime_error("cannot write " + (out / "tokenizer-corpus.txt").string());
-  }
-  std::string spm_path = options.tokenizer;
-  if (spm_path.empty()) {
-    text::SentencePieceTrainerOptions t;
-    t.inputs = {(out / "tokenizer-corpus.txt").string()};
-    t.model_prefix = (out / "tokenizer").string();
-    t.vocab_size = options.tokenizer_vocab;
-    spm_path = text::train_sentencepiece(t);
-  }
+  std::optional<detail::ScratchTokenizer> scratch;
+  const std::string spm_path = !options.tokenizer.empty()
+                                   ? options.tokenizer
+                                   : scratch.emplace(train_texts, out, options.tokenizer_vocab).model_path();
   text::DebertaTokenizerOptions topts;
   topts.max_length = options.max_length;
   const auto tok = text::DebertaTokenizer::load(spm_path, topts);
@@ -357,6 +342,19 @@ PretrainResult run_pretrain(const PretrainOptions& options, const std::function<
                                                         : 100;
   double mlm_sum = 0, rtd_sum = 0;
   std::int64_t since = 0;
+  // A curve point at step `at` from the training losses since the previous one, held-out figures when asked.
+  const auto close_point = [&](std::int64_t at, bool evaluate) {
+    PretrainPoint point;
+    point.step = at;
+    point.train_mlm_loss = since > 0 ? mlm_sum / static_cast<double>(since) : 0;
+    point.train_rtd_loss = since > 0 ? rtd_sum / static_cast<double>(since) : 0;
+    if (evaluate) evaluate_held_out(point);
+    point.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+    result.curve.push_back(point);
+    mlm_sum = rtd_sum = 0;
+    since = 0;
+    return point;
+  };
   nets.train();
   std::int64_t step = 0;
   const std::int64_t last_step = std::min(options.steps, options.stop_after.value_or(options.steps));
@@ -382,12 +380,8 @@ PretrainResult run_pretrain(const PretrainOptions& options, const std::function<
 
     const bool last = step + 1 == last_step;
     if ((step + 1) % log_every == 0 || last) {
-      PretrainPoint point;
-      point.step = step + 1;
-      point.train_mlm_loss = mlm_sum / static_cast<double>(since);
-      point.train_rtd_loss = rtd_sum / static_cast<double>(since);
-      if (last || (options.eval_every > 0 && (step + 1) % options.eval_every == 0)) evaluate_held_out(point);
-      point.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+      const bool evaluate = last || (options.eval_every > 0 && (step + 1) % options.eval_every == 0);
+      const auto point = close_point(step + 1, evaluate);
       if (on_progress) {
         PretrainProgress p;
         p.step = step + 1;
@@ -397,21 +391,10 @@ PretrainResult run_pretrain(const PretrainOptions& options, const std::function<
         p.eta_seconds = point.seconds * static_cast<double>(last_step - step - 1) / static_cast<double>(step + 1);
         on_progress(p);
       }
-      result.curve.push_back(point);
-      mlm_sum = rtd_sum = 0;
-      since = 0;
     }
   }
   result.steps_done = step;
-  if (result.curve.empty() || result.curve.back().step != step) {  // stopped by the time limit
-    PretrainPoint point;
-    point.step = step;
-    point.train_mlm_loss = since > 0 ? mlm_sum / static_cast<double>(since) : 0;
-    point.train_rtd_loss = since > 0 ? rtd_sum / static_cast<double>(since) : 0;
-    evaluate_held_out(point);
-    point.seconds = std::chrono::duration<double>(Clock::now() - start).count();
-    result.curve.push_back(point);
-  }
+  if (result.curve.empty() || result.curve.back().step != step) close_point(step, true);  // stopped by the time limit
   nets.eval();
 
   // The snapshot. Its record goes first and comes back last: a run stopped while writing is never

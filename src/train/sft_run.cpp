@@ -3,9 +3,9 @@
 #include "grpo/io/safetensors.hpp"
 #include "grpo/model/model_dir.hpp"
 #include "grpo/policy/policy_io.hpp"
-#include "grpo/text/trainer.hpp"
 #include "grpo/train/presets.hpp"
 #include "io/file_util.hpp"
+#include "train/scratch_tokenizer.hpp"
 
 #include <ATen/ATen.h>
 #include <torch/csrc/autograd/grad_mode.h>
@@ -14,6 +14,7 @@
 #include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 
 namespace grpo::train {
 namespace {
@@ -73,15 +74,9 @@ SftRunResult run_sft(const SftRunOptions& options, const std::function<void(cons
   fs::create_directories(options.out_dir);
   const fs::path out(options.out_dir);
 
-  // Tokenizer and encoder. The trained tokenizer's files are temporary (the policy directory gets
-  // spm.model); they go away whether training succeeds or not.
-  struct RemoveOnExit {
-    std::vector<fs::path> paths;
-    ~RemoveOnExit() {
-      std::error_code ec;
-      for (const auto& p : paths) fs::remove(p, ec);
-    }
-  } temporary;
+  // Tokenizer and encoder: the base model's, or a tokenizer trained on the training texts (its
+  // files are temporary: the policy directory gets spm.model).
+  std::optional<detail::ScratchTokenizer> scratch;
   std::string spm_path;
   policy::EmotionPolicy policy{nullptr};
   if (pretrained) {
@@ -93,18 +88,10 @@ SftRunResult run_sft(const SftRunOptions& options, const std::function<void(cons
     policy::init_weights(*policy, options.seed);  // the head; the encoder is overwritten below
     model::load_encoder_weights(*policy->deberta, io::SafetensorsFile::open(files.weights_path));
   } else {
-    temporary.paths = {out / "tokenizer-corpus.txt", out / "tokenizer.model", out / "tokenizer.vocab"};
-    const auto corpus = (out / "tokenizer-corpus.txt").string();
-    {
-      std::ofstream f(corpus);
-      for (const auto& r : train) f << data::format_text(r) << "\n";
-      if (!f) throw std::runtime_error("cannot write " + corpus);
-    }
-    text::SentencePieceTrainerOptions t;
-    t.inputs = {corpus};
-    t.model_prefix = (out / "tokenizer").string();
-    t.vocab_size = p.tokenizer_vocab;
-    spm_path = text::train_sentencepiece(t);
+    std::vector<std::string> texts;
+    texts.reserve(train.size());
+    for (const auto& r : train) texts.push_back(data::format_text(r));
+    spm_path = scratch.emplace(texts, out, static_cast<int>(p.tokenizer_vocab)).model_path();
     auto config = p.encoder;
     config.vocab_size = text::DebertaTokenizer::load(spm_path).vocab_size();
     policy = policy::EmotionPolicy(config, static_cast<std::int64_t>(labels.size()), options.head_dropout);

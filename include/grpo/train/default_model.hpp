@@ -45,6 +45,10 @@ struct DefaultModel {
   double seconds = 0;
 };
 
+/// The SFT options build_default_model uses: `options.sft`, else the preset's `finetune` options
+/// when a base model is given and its from-scratch `sft` options otherwise.
+SftOptions default_model_sft_options(const DefaultModelOptions& options);
+
 /// Builds (or finds) the default model. Progress of the SFT stage goes to `on_progress`.
 DefaultModel build_default_model(const DefaultModelOptions& options,
                                  const std::function<void(const SftProgress&)>& on_progress = {});
