@@ -169,6 +169,26 @@ TEST_CASE("run_pretrain (mlm) and its errors") {
   CHECK_FALSE(result.curve.back().held_out_rtd_loss.has_value());
   CHECK_FALSE(fs::exists(dir / "pretrained" / "generator.safetensors"));
 
+  // --float16: the encoder saved in 16 bits, loaded as float32 to the same values.
+  auto half = o;
+  half.float16 = true;
+  train::run_pretrain(half);
+  const auto file = io::SafetensorsFile::open((dir / "pretrained" / "model.safetensors").string());
+  CHECK(file.find("deberta.embeddings.word_embeddings.weight")->dtype == io::DType::F16);
+  const auto config = model::load_deberta_config((dir / "pretrained" / "config.json").string());
+  model::DebertaModel encoder(config);
+  CHECK(model::load_encoder_weights(*encoder, file).source_dtype == "F16");
+
+  // A time limit stops before the first step: no step done, one evaluated curve point, a snapshot.
+  auto timed = o;
+  timed.max_seconds = 0.0;
+  const auto stopped = train::run_pretrain(timed);
+  CHECK(stopped.steps_done == 0);
+  REQUIRE(stopped.curve.size() == 1);
+  CHECK(stopped.curve[0].step == 0);
+  CHECK(stopped.curve[0].held_out_mlm_loss.has_value());
+  CHECK(fs::is_regular_file(dir / "pretrained" / "pretrain.json"));
+
   // A given tokenizer is used as it is and copied into the snapshot.
   auto given = o;
   given.tokenizer = grpo::test::train_test_tokenizer(corpus, (dir / "given-mlm").string(), 30);
