@@ -35,6 +35,9 @@ void run_train(TrainArgs& a) {
                     : a.head == "frozen" ? policy::HeadMode::kFrozen
                                          : policy::HeadMode::kFullCopy;
   o.adapters.lora.alpha(a.lora_alpha).dropout(a.lora_dropout).use_rslora(a.rslora);
+  if (a.rslora)
+    std::cerr << "warning: rsLoRA adapters (scaling alpha / sqrt(r)) are applied correctly by PEFT 0.8 and later only: "
+                 "older PEFT ignores use_rslora and scales by alpha / r (docs/python.md)\n";
   o.cache_frozen = !a.no_cache;
   if (!a.targets.empty()) {
     o.adapters.targets.clear();

@@ -74,6 +74,7 @@ DebertaConfig parse_deberta_config(const std::string& json_text, const std::stri
 
   DebertaConfig c;
   read(j, "model_type", c.model_type, source);
+  if (c.model_type == kPolicyModelType) c.model_type = "deberta-v2";  // a policy's encoder
   read(j, "vocab_size", c.vocab_size, source);
   read(j, "hidden_size", c.hidden_size, source);
   read(j, "num_hidden_layers", c.num_hidden_layers, source);

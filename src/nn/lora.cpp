@@ -137,7 +137,7 @@ torch::Tensor LoraLinearImpl::forward(const torch::Tensor& x) {
   return y + lora_B(lora_A(h)) * options_.scaling();
 }
 
-void LoraLinearImpl::add_adapter(const LoraOptions& options) {
+void LoraLinearImpl::add_adapter(const LoraOptions& options, const at::Generator& generator) {
   if (has_adapter()) throw std::logic_error("LoraLinear already has an adapter");
   options.scaling();  // validates r
   options_ = options;
@@ -145,7 +145,9 @@ void LoraLinearImpl::add_adapter(const LoraOptions& options) {
   lora_B = register_module("lora_B", torch::nn::Linear(torch::nn::LinearOptions(options.r(), out_features_).bias(false)));
   {
     torch::NoGradGuard no_grad;
-    torch::nn::init::kaiming_uniform_(lora_A->weight, std::sqrt(5.0));
+    // Kaiming-uniform with a = sqrt(5), as torch::nn::init::kaiming_uniform_ draws it: bound 1 / sqrt(fan_in).
+    const double bound = 1.0 / std::sqrt(static_cast<double>(in_features_));
+    lora_A->weight.uniform_(-bound, bound, generator.defined() ? c10::optional<at::Generator>(generator) : c10::nullopt);
     lora_B->weight.zero_();
   }
   lora_A->to(weight.device(), weight.scalar_type());

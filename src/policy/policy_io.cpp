@@ -2,6 +2,7 @@
 
 #include "grpo/io/safetensors.hpp"
 #include "grpo/io/tensor_io.hpp"
+#include "grpo/model/config.hpp"
 #include "grpo/runtime.hpp"
 #include "io/file_util.hpp"
 #include "detail/fnv1a.hpp"
@@ -91,7 +92,9 @@ std::string save_policy(EmotionPolicyImpl& policy, const std::string& spm_model_
   io::save_tensors((d / "model.safetensors").string(), tensors);
 
   json config = json::parse(policy.config().to_json());
-  config["architectures"] = {"DebertaV2Model"};
+  // What the checkpoint is (model/config.hpp): DebertaV2Model.from_pretrained still reads its encoder.
+  config["model_type"] = model::kPolicyModelType;
+  config["architectures"] = {"GrpoEmotionPolicy"};
   config["num_labels"] = policy.num_classes();
   json id2label = json::object(), label2id = json::object();
   for (std::size_t i = 0; i < labels.size(); ++i) {

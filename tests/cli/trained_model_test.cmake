@@ -87,6 +87,22 @@ if(NOT steps EQUAL 4)
   message(FATAL_ERROR "metrics.json should hold 4 steps of history, has ${steps}")
 endif()
 
+# Every draw of a run comes from --seed: the same seed twice, the same adapters byte for byte
+# (their first draw included); --rslora says which PEFT versions apply it.
+run_ok(out ${GRPO_CLI} train --policy ${MODEL_DIR}/policy --data ${MODEL_DIR}/data --out ${WORK_DIR}/seed-a --steps 1 --batch-size 4 --eval-every 0 --seed 3)
+run_ok(out ${GRPO_CLI} train --policy ${MODEL_DIR}/policy --data ${MODEL_DIR}/data --out ${WORK_DIR}/seed-b --steps 1 --batch-size 4 --eval-every 0 --seed 3)
+file(SHA256 ${WORK_DIR}/seed-a/adapter_model.safetensors seed_a)
+file(SHA256 ${WORK_DIR}/seed-b/adapter_model.safetensors seed_b)
+if(NOT seed_a STREQUAL seed_b)
+  message(FATAL_ERROR "grpo train --seed 3 twice wrote different adapters")
+endif()
+execute_process(COMMAND ${GRPO_CLI} train --policy ${MODEL_DIR}/policy --data ${MODEL_DIR}/data --out ${WORK_DIR}/rslora
+                        --steps 1 --batch-size 4 --eval-every 0 --rslora RESULT_VARIABLE rc ERROR_VARIABLE err OUTPUT_QUIET)
+string(FIND "${err}" "PEFT 0.8 and later only" pos)
+if(NOT rc EQUAL 0 OR pos EQUAL -1)
+  message(FATAL_ERROR "grpo train --rslora: exit ${rc}, no PEFT warning in:\n${err}")
+endif()
+
 # Bad input: one clear line, non-zero exit.
 file(WRITE ${WORK_DIR}/bad.jsonl "{\"human\": \"hi\", \"robot\": \"yay\", \"emotion\": \"elation\"}\n")
 run_fails("bad.jsonl:1" ${GRPO_CLI} eval --policy ${MODEL_DIR}/policy --data ${WORK_DIR}/bad.jsonl)

@@ -13,10 +13,13 @@
 
 #include <filesystem>
 
+#include <nlohmann/json.hpp>
+
 #include <torch/csrc/autograd/grad_mode.h>
 
 #include <cstdlib>
 #include <fstream>
+#include <map>
 #include <set>
 
 using namespace grpo;
@@ -139,6 +142,12 @@ TEST_CASE("policy and adapter directories round-trip every output; mismatched ad
   policy::save_policy(*p, spm, labels, 64, (dir / "policy").string());
   auto loaded = policy::load_policy((dir / "policy").string());
   CHECK(loaded.fingerprint == policy::policy_fingerprint(*p));
+  {  // config.json says what it is (no Auto class of transformers builds a DebertaV2For* from it)
+    const auto config = nlohmann::json::parse(grpo::test::read_file(dir / "policy" / "config.json"));
+    CHECK(config.at("model_type") == model::kPolicyModelType);
+    CHECK(config.at("architectures") == nlohmann::json::array({"GrpoEmotionPolicy"}));
+    CHECK(model::load_deberta_config((dir / "policy" / "config.json").string()).model_type == "deberta-v2");
+  }
   CHECK(loaded.labels.size() == 6);
   auto [ids, mask] = some_batch();
   {
@@ -246,6 +255,36 @@ TEST_CASE("a short offline GRPO run keeps the KL bounded and does not lower test
   CHECK(max_abs_diff(p->log_probs(probe_ids, probe_mask), sft_logp) > 0);
   // A policy that already carries adapters is refused (its adapters-off reference would not be it).
   CHECK_THROWS_AS(train::train_grpo_offline(*p, tokenizer, train, test, labels, o), std::invalid_argument);
+}
+
+TEST_CASE("offline GRPO: the adapters' first draw comes from --seed, not from libtorch's global generator") {
+  TempDir dir;
+  auto set = data::generate_synthetic({120, 4}).records;
+  std::vector<data::DialogueRecord> train(set.begin(), set.begin() + 100), test(set.begin() + 100, set.end());
+  const auto tokenizer = text::DebertaTokenizer::load(small_tokenizer(dir, set));
+  const auto labels = data::LabelSet::paper_default();
+  auto run = [&](std::uint64_t seed) {
+    auto p = make_policy(5);
+    (void)at::randn({17});  // whatever else drew from the global generator before
+    train::GrpoOfflineOptions o;
+    o.steps = 1;
+    o.batch_size = 4;
+    o.eval_every = 0;
+    o.seed = seed;
+    train::train_grpo_offline(*p, tokenizer, train, test, labels, o);
+    std::map<std::string, at::Tensor> out;
+    for (auto& [key, t] : policy::adapter_state(*p)) out[key] = t.detach().clone();
+    return out;
+  };
+  const auto a = run(1), b = run(1), c = run(2);
+  REQUIRE(a.size() == b.size());
+  for (const auto& [key, t] : a) {
+    INFO(key);
+    CHECK(at::equal(t, b.at(key)));
+  }
+  const auto key = std::string("base_model.model.deberta.encoder.layer.3.attention.self.query_proj.lora_A.weight");
+  REQUIRE(a.count(key) == 1);
+  CHECK_FALSE(at::equal(a.at(key), c.at(key)));
 }
 
 TEST_CASE("offline GRPO: cached and uncached frozen layers agree; several passes clip; all-classes runs") {

@@ -19,6 +19,12 @@
 
 namespace grpo::model {
 
+/// The model_type of a grpo policy directory's config.json (grpo::policy::save_policy): a DeBERTa-v2
+/// encoder with grpo's head, a type transformers' Auto classes do not know, so that none of them
+/// builds a `DebertaV2For*` with a random pooler from it without a word (docs/python.md has the class
+/// that loads it). Read as an encoder configuration it is "deberta-v2".
+inline constexpr const char* kPolicyModelType = "grpo-emotion-policy";
+
 /// Every field the encoder uses; names follow config.json.
 struct DebertaConfig {
   std::string model_type = "deberta-v2";
@@ -65,7 +71,8 @@ struct DebertaConfig {
 };
 
 /// Parses config.json text. `source` names the file in errors. Throws std::runtime_error for
-/// malformed JSON or a wrongly typed key, std::invalid_argument for an unsupported option.
+/// malformed JSON or a wrongly typed key, std::invalid_argument for an unsupported option. A
+/// policy's model_type (kPolicyModelType) reads as "deberta-v2", the encoder it holds.
 DebertaConfig parse_deberta_config(const std::string& json_text, const std::string& source = "config.json");
 
 /// Reads and parses a config.json file.

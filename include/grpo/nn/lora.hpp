@@ -21,6 +21,7 @@
 ///     proj->set_adapter_enabled(false); // base only, bit for bit
 ///     proj->merge();                    // fold B·A·scaling into weight (faster inference); unmerge() undoes it
 
+#include <ATen/core/Generator.h>
 #include <torch/nn/module.h>
 #include <torch/nn/modules/linear.h>
 #include <torch/nn/pimpl.h>
@@ -87,9 +88,10 @@ class LoraLinearImpl : public torch::nn::Module {
   /// x [..., in] -> [..., out]
   torch::Tensor forward(const torch::Tensor& x);
 
-  /// Adds the LoRA branch (registers lora_A and lora_B) and freezes weight and bias. Throws
-  /// std::logic_error when one is already there.
-  void add_adapter(const LoraOptions& options);
+  /// Adds the LoRA branch (registers lora_A and lora_B) and freezes weight and bias. `lora_A` is
+  /// drawn from `generator` (libtorch's global one when it is undefined). Throws std::logic_error
+  /// when one is already there.
+  void add_adapter(const LoraOptions& options, const at::Generator& generator = {});
   /// Removes the branch (unmerging first) and makes weight and bias trainable again.
   void remove_adapter();
   bool has_adapter() const { return static_cast<bool>(lora_A); }

@@ -6,12 +6,23 @@
 ///
 ///     adapter_config.json        {"peft_type": "LORA", "task_type": "SEQ_CLS", "r": 8, "lora_alpha": 8,
 ///                                 "lora_dropout": 0.0, "target_modules": [...], "layers_to_transform": [10, 11],
-///                                 "layers_pattern": "layer", "modules_to_save": ["classifier"], "use_rslora": false,
-///                                 "bias": "none", "base_model_name_or_path": "...", "grpo_head_mode": "copy",
-///                                 "grpo_fingerprint": "..."}
+///                                 "layers_pattern": "layer", "modules_to_save": ["classifier"],
+///                                 "bias": "none", "base_model_name_or_path": "..."}   (PEFT's keys only:
+///                                 PEFT 0.6-0.13 refuse a key they do not know; "use_rslora" only when true)
 ///     adapter_model.safetensors  base_model.model.deberta.encoder.layer.11.attention.self.query_proj.lora_A.weight
 ///                                base_model.model.deberta.encoder.layer.11.attention.self.query_proj.lora_B.weight
 ///                                base_model.model.classifier.weight / .bias         (the head copy)
+///     grpo_adapter.json          {"format_version": 1, "head_mode": "copy", "fingerprint": "..."}: what PEFT has
+///                                no key for (older directories kept these as grpo_* keys of adapter_config.json,
+///                                and are still read)
+///
+/// Reading follows PEFT's own rules, so that directories PEFT wrote load as PEFT applies them:
+/// target_modules as a list matches module-name suffixes, as a string is a regular expression matched
+/// against the whole module name (layers_to_transform then not consulted); layers_to_transform null
+/// means every layer; task_type SEQ_CLS carries a trained copy of `classifier` even when
+/// modules_to_save is null. adapter_model.bin (a PyTorch pickle, PEFT's default before 0.7) is refused
+/// with the command that converts it. Settings that would change the arithmetic and are not implemented
+/// (fan_in_fan_out, bias other than "none", rank_pattern/alpha_pattern, DoRA) are refused.
 ///
 /// Example:
 ///
@@ -41,19 +52,27 @@ struct AdapterOptions {
   nn::LoraOptions lora{8};          ///< rank, alpha, dropout, rsLoRA
   std::vector<std::int64_t> layers; ///< encoder layer indices; empty = the top `top_layers`
   std::int64_t top_layers = 2;      ///< the paper: the top two encoder layers
+  bool all_layers = false;          ///< every encoder layer (PEFT's layers_to_transform: null); overrides both above
   /// Projections, matched as suffixes of the module path inside a layer (PEFT's rule).
   std::vector<std::string> targets = {"query_proj", "key_proj", "value_proj", "attention.output.dense"};
+  /// When set, replaces `targets` and the layer choice: an ECMAScript regular expression that must
+  /// match a module's whole dotted name ("deberta.encoder.layer.2.attention.self.query_proj"), as PEFT
+  /// reads target_modules given as a string.
+  std::string target_pattern;
   HeadMode head = HeadMode::kFullCopy;
   std::string fingerprint;          ///< read_adapter_config: the base policy's fingerprint recorded with the adapters
 
-  /// The layer indices this selects for an encoder of `num_layers` layers (checked, sorted).
+  /// The layer indices this selects for an encoder of `num_layers` layers (checked, sorted; every
+  /// layer with all_layers, of which target_pattern may then use only some).
   std::vector<std::int64_t> resolved_layers(std::int64_t num_layers) const;
 };
 
 /// Installs adapters and freezes everything else: afterwards exactly the LoRA matrices and the
 /// head copy (or head LoRA) require gradients. Returns the dotted names of the adapted modules.
-/// Throws std::invalid_argument when a target matches nothing or the policy already has adapters.
-std::vector<std::string> inject_adapters(EmotionPolicyImpl& policy, const AdapterOptions& options);
+/// Every `lora_A` is drawn from `generator` (a command's --seed; libtorch's global generator when
+/// undefined). Throws std::invalid_argument when a target matches nothing or the policy already has adapters.
+std::vector<std::string> inject_adapters(EmotionPolicyImpl& policy, const AdapterOptions& options,
+                                         const at::Generator& generator = {});
 
 /// Removes every adapter and the head copy and makes all parameters trainable again (the state of
 /// a freshly built policy). inject_adapters and load_adapters call it to roll back on failure.
@@ -69,13 +88,15 @@ std::vector<torch::Tensor> adapter_parameters(EmotionPolicyImpl& policy);
 /// The adapter tensors under PEFT's key names (see the file comment).
 std::map<std::string, torch::Tensor> adapter_state(EmotionPolicyImpl& policy);
 
-/// Writes adapter_config.json and adapter_model.safetensors into `dir` (created), each atomically.
-/// `base_model` is recorded as base_model_name_or_path; `fingerprint` (of the base policy) lets a
-/// loader refuse adapters made for another base.
+/// Writes adapter_model.safetensors, grpo_adapter.json and adapter_config.json into `dir` (created),
+/// each atomically. `base_model` is recorded as base_model_name_or_path; `fingerprint` (of the base
+/// policy) lets a loader refuse adapters made for another base.
 void save_adapters(EmotionPolicyImpl& policy, const AdapterOptions& options, const std::string& dir,
                    const std::string& base_model, const std::string& fingerprint = "");
 
-/// Reads the options of an adapter directory (adapter_config.json).
+/// Reads the options of an adapter directory (adapter_config.json and grpo_adapter.json when there is
+/// one). For a SEQ_CLS directory without grpo_adapter.json the head is a copy (PEFT's rule);
+/// load_adapters makes it frozen when the weights hold no classifier tensors.
 AdapterOptions read_adapter_config(const std::string& dir);
 
 /// Injects the adapters described in `dir` into a policy without adapters and loads their weights.
