@@ -3,7 +3,9 @@
 // answers each with one reply; a PUB socket sends every user's update events. Each user has an
 // emotion manager of their own (adapters, state directory, log); their updates run one at a time
 // on one shared update thread; a user's first request loads their state on a loader thread, so
-// that nobody else's decisions wait; pending turns of a user are decided in one batched pass.
+// that nobody else's decisions wait; pending turns of a user are decided in one batched pass. At
+// --max-users, a new user's first request releases the least recently used idle user (saved and
+// closed on the saver thread; their state reloads when they come back).
 
 #include "commands.hpp"
 #include "protocol_json.hpp"
@@ -24,6 +26,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <thread>
 
 namespace fs = std::filesystem;
@@ -68,6 +71,9 @@ struct Pending {
 struct User {
   std::unique_ptr<online::EmotionManager> manager;
   bool loading = true;
+  bool releasing = false;      // being saved and closed on the saver thread (manager moved there)
+  int saves_in_flight = 0;     // save requests on the saver thread (they hold the manager)
+  std::uint64_t last_used = 0; // request counter at this user's latest request
   std::deque<Pending> queue;
 };
 
@@ -120,6 +126,7 @@ class Server {
 
   // Finishes every user: running updates, last checkpoints, the logs' end records.
   int finish() {
+    stopping_ = true;
     {
       std::unique_lock<std::mutex> lock(mutex_);
       loader_cv_.wait(lock, [&] { return to_load_.empty() && !loader_busy_; });
@@ -170,6 +177,7 @@ class Server {
       try {
         auto o = args_.o;
         o.state_dir = (fs::path(args_.state_root) / "users" / name).string();
+        o.seed = online::user_seed(args_.o.seed, name);  // a new state's draws: the user's own
         o.update_thread = learner_;
         result.manager = std::make_unique<online::EmotionManager>(o);
         result.manager->on_update([this, name](const online::UpdateReport& r) {
@@ -217,6 +225,8 @@ class Server {
     std::string id, user;
     online::EmotionManager* manager = nullptr;
     json reply;
+    std::unique_ptr<online::EmotionManager> released;  // a release: finished, then destroyed here
+    std::string release_error;
   };
 
   void save_loop() {
@@ -228,6 +238,19 @@ class Server {
       to_save_.pop_front();
       saver_busy_ = true;
       lock.unlock();
+      if (job.released) {
+        try {
+          job.release_error = job.released->finish().checkpoint_error;
+        } catch (const std::exception& e) {
+          job.release_error = e.what();
+        }
+        job.released.reset();  // the user's memory goes now, off the main thread
+        lock.lock();
+        saved_.push_back(std::move(job));
+        saver_busy_ = false;
+        saver_cv_.notify_all();
+        continue;
+      }
       try {
         job.manager->save();
         job.reply = {{"type", "ack"}, {"saved", !job.manager->options().no_update}, {"updates", job.manager->stats().updates}};
@@ -249,7 +272,64 @@ class Server {
       std::lock_guard<std::mutex> lock(mutex_);
       done.swap(saved_);
     }
-    for (auto& s : done) reply(s.envelope, s.reply);
+    for (auto& s : done) {
+      auto it = users_.find(s.user);
+      if (s.manager == nullptr) {  // a release
+        if (it != users_.end()) released(it, s.release_error);
+        continue;
+      }
+      if (it != users_.end()) --it->second.saves_in_flight;
+      reply(s.envelope, s.reply);
+    }
+  }
+
+  // ---- --max-users: the least recently used idle user makes room
+  // Idle: loaded, nothing queued or saving, no turn waiting for its answer, no update running.
+  bool release_idle_user() {
+    auto best = users_.end();
+    for (auto it = users_.begin(); it != users_.end(); ++it) {
+      const auto& u = it->second;
+      if (u.loading || u.releasing || !u.manager || !u.queue.empty() || u.saves_in_flight > 0) continue;
+      const auto s = u.manager->stats();
+      if (s.pending > 0 || s.update_running) continue;
+      if (best == users_.end() || u.last_used < best->second.last_used) best = it;
+    }
+    if (best == users_.end()) return false;
+    best->second.releasing = true;
+    std::cerr << "grpo serve: releasing user " << best->first << " (least recently used idle user, --max-users "
+              << args_.max_users << ")\n";
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      Save job;
+      job.user = best->first;
+      job.released = std::move(best->second.manager);
+      to_save_.push_back(std::move(job));
+    }
+    saver_cv_.notify_all();
+    return true;
+  }
+
+  void released(std::map<std::string, User>::iterator it, const std::string& error) {
+    auto& u = it->second;
+    u.releasing = false;
+    if (!error.empty())
+      std::cerr << "grpo serve: user " << it->first << ": the checkpoint at release failed: " << first_line(error.c_str()) << "\n";
+    if (u.queue.empty() || stopping_) {
+      users_.erase(it);
+      return;
+    }
+    u.loading = true;  // they came back while being released: load them again
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      to_load_.push_back(it->first);
+    }
+    loader_cv_.notify_all();
+  }
+
+  int held_users() const {
+    int n = 0;
+    for (const auto& [name, u] : users_) n += u.releasing ? 0 : 1;
+    return n;
   }
 
   // ---- requests
@@ -259,11 +339,11 @@ class Server {
     router_.send(zmq::buffer(text), zmq::send_flags::none);
   }
 
-  void reply_error(std::vector<zmq::message_t>& envelope, const std::string& id, const std::string& user,
+  void reply_error(std::vector<zmq::message_t>& envelope, const std::string& id, const std::optional<std::string>& user,
                    const std::string& code, const std::string& message) {
     json j = {{"type", "error"}, {"code", code}, {"message", message}};
     if (!id.empty()) j["id"] = id;
-    if (!user.empty()) j["user"] = user;
+    if (user) j["user"] = *user;
     reply(envelope, j);
   }
 
@@ -283,7 +363,8 @@ class Server {
       const std::string body = frames.back().to_string();
       frames.pop_back();
       p.envelope = std::move(frames);
-      std::string id, user;
+      std::string id;
+      std::optional<std::string> user;  // echoed when it could be read, also when it is ""
       try {
         const auto j = json::parse(body, nullptr, /*allow_exceptions=*/false);
         if (j.is_object() && j.contains("id") && j["id"].is_string()) id = j["id"].get<std::string>();
@@ -297,9 +378,10 @@ class Server {
       }
       auto it = users_.find(p.user);
       if (it == users_.end()) {
-        if (static_cast<int>(users_.size()) >= args_.max_users) {
+        if (held_users() >= args_.max_users && !release_idle_user()) {
           reply_error(p.envelope, id, p.user, "too_many_users",
-                      "this server holds " + std::to_string(args_.max_users) + " users (--max-users)");
+                      "this server holds " + std::to_string(args_.max_users) +
+                          " users (--max-users) and none is idle (each has requests, turns waiting for answers, or an update)");
           continue;
         }
         it = users_.emplace(p.user, User{}).first;
@@ -314,6 +396,7 @@ class Server {
                     std::to_string(args_.max_queue) + " requests already wait for this user (--max-queue)");
         continue;
       }
+      it->second.last_used = ++requests_;
       it->second.queue.push_back(std::move(p));
     }
   }
@@ -380,7 +463,13 @@ class Server {
           // save() waits for the user's update, which may queue behind other users' on the one
           // update thread: it runs on the saver thread, and its ack comes when it is done.
           std::lock_guard<std::mutex> lock(mutex_);
-          to_save_.push_back({std::move(p.envelope), req.id, name, &m, json()});
+          Save job;
+          job.envelope = std::move(p.envelope);
+          job.id = req.id;
+          job.user = name;
+          job.manager = &m;
+          to_save_.push_back(std::move(job));
+          ++users_.at(name).saves_in_flight;
           saver_cv_.notify_all();
           return;
         }
@@ -419,6 +508,8 @@ class Server {
   std::thread loader_, saver_;
 
   // Main thread only; declared last so that the managers go first (their callbacks use the above).
+  std::uint64_t requests_ = 0;  // requests received (the users' recency)
+  bool stopping_ = false;       // finish(): users released now are not loaded again
   std::map<std::string, User> users_;
 };
 

@@ -10,9 +10,11 @@
 #include "grpo/rl/sampler.hpp"
 #include "grpo/runtime.hpp"
 #include "data/random.hpp"
+#include "detail/fnv1a.hpp"
 #include "io/file_util.hpp"
 #include "online/fault_points.hpp"
 #include "online/trainable_state.hpp"
+#include "train/batching.hpp"
 
 #include <ATen/ATen.h>
 #include <ATen/CPUGeneratorImpl.h>
@@ -121,12 +123,14 @@ std::size_t max_batch_turns(const OnlineOptions& o) {
 // The options that must not change between the sessions of one state (a different group size or
 // adapter shape would make the saved optimizer and adapters meaningless).
 json state_options(const OnlineOptions& o, const policy::AdapterOptions& a, std::int64_t num_layers) {
-  return {{"group_size", o.group_size},
-          {"lora_rank", a.lora.r()},
-          {"lora_alpha", a.lora.alpha()},
-          {"layers", a.resolved_layers(num_layers)},
-          {"targets", a.targets},
-          {"head", a.head == policy::HeadMode::kFullCopy ? "copy" : a.head == policy::HeadMode::kLora ? "lora" : "frozen"}};
+  json out = {{"group_size", o.group_size},
+              {"lora_rank", a.lora.r()},
+              {"lora_alpha", a.lora.alpha()},
+              {"layers", a.resolved_layers(num_layers)},
+              {"targets", a.targets},
+              {"head", a.head == policy::HeadMode::kFullCopy ? "copy" : a.head == policy::HeadMode::kLora ? "lora" : "frozen"}};
+  if (!a.target_pattern.empty()) out["target_pattern"] = a.target_pattern;  // absent in states made before it
+  return out;
 }
 
 // Makes every base parameter and buffer of `copy` share storage with `source`'s (same names), so a
@@ -382,8 +386,8 @@ void EmotionManager::Impl::open_state() {
       if (init.fingerprint != "" && init.fingerprint != loaded.fingerprint)
         throw std::runtime_error(options.init_adapters + ": adapters made for another policy (fingerprint " +
                                  init.fingerprint + ", the policy has " + loaded.fingerprint + ")");
-      for (const char* k : {"lora_rank", "lora_alpha", "layers", "targets", "head"})
-        if (init_opts.at(k) != actual.at(k))
+      for (const char* k : {"lora_rank", "lora_alpha", "layers", "targets", "head", "target_pattern"})
+        if (init_opts.value(k, json()) != actual.value(k, json()))
           throw std::runtime_error("--init-adapters " + options.init_adapters + " differs from the state's adapters (" +
                                    k + " " + init_opts.at(k).dump() + " vs " + actual.at(k).dump() + ")");
       report.notes.push_back("the state's adapters are used; " + options.init_adapters + " was only checked against them");
@@ -392,7 +396,9 @@ void EmotionManager::Impl::open_state() {
     adapter_options = policy::load_adapters(serving, options.init_adapters, loaded.fingerprint);
   } else {
     adapter_options = fresh;
-    policy::inject_adapters(serving, adapter_options);
+    // A new state's adapters are drawn from its seed, on a stream of their own (not the sampling one).
+    policy::inject_adapters(serving, adapter_options,
+                            at::make_generator<at::CPUGeneratorImpl>(train::detail::SplitMix64{options.seed}.next()));
   }
   first = policy::first_adapted_layer(serving);
   serving.eval();
@@ -1160,6 +1166,12 @@ std::string EmotionManager::export_policy(const std::string& out_dir, bool merge
   if (!merge)
     policy::save_adapters(s, impl.adapter_options, (fs::path(out_dir) / "adapters").string(), out_dir, fingerprint);
   return fingerprint;
+}
+
+std::uint64_t user_seed(std::uint64_t seed, const std::string& user) {
+  grpo::detail::Fnv1a name;
+  name.add(user);
+  return train::detail::SplitMix64{seed ^ name.h}.next();
 }
 
 std::string state_policy_dir(const std::string& state_dir) {

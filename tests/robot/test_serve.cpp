@@ -172,3 +172,79 @@ TEST_CASE("grpo serve: two users, their own states and updates, batched turns, e
   server.signal(SIGTERM);
   CHECK(server.wait() == 0);
 }
+
+namespace {
+
+// The sampling generator's state in a user's newest checkpoint.
+std::string newest_rng(const std::filesystem::path& state) {
+  std::string newest;
+  for (const auto& e : std::filesystem::directory_iterator(state))
+    if (e.path().filename().string().rfind("checkpoint-", 0) == 0 && e.path().filename().string() > newest)
+      newest = e.path().filename().string();
+  REQUIRE_FALSE(newest.empty());
+  return json::parse(grpo::test::read_file(state / newest / "learner.json")).at("rng").get<std::string>();
+}
+
+}  // namespace
+
+TEST_CASE("grpo serve --max-users: the least recently used idle user is released and comes back; seeds per user") {
+  TempDir tmp;
+  zmq::context_t ctx;
+  auto args = serve_args(tmp);
+  args.insert(args.end(), {"--max-users", "2"});
+  test::Process server(args, tmp / "err.txt");
+  const auto ready = json::parse(server.read_line());
+  std::set<std::string> keys;
+  for (const auto& [k, v] : ready.items()) keys.insert(k);
+  CHECK(keys == std::set<std::string>{"type", "protocol", "router", "pub", "state_root"});  // as docs/robot.md says
+  Client c(ctx, ready["router"], ready["pub"]);
+
+  // An empty user name is refused, and echoed as it was sent.
+  c.send(turn("", "x", "hi"));
+  auto e = c.receive();
+  CHECK(e["code"] == "bad_request");
+  CHECK(e["user"] == "");
+
+  // ann and ben: the same turn and answer each, so their draws differ only by their seeds.
+  for (const auto& user : {"ann", "ben"}) {
+    c.send(turn(user, "t1", "Look, a rainbow!"));
+    REQUIRE(c.receive()["type"] == "decision");
+    c.send(feedback(user, "t1", true));
+    REQUIRE(c.receive()["type"] == "ack");
+    c.send(json{{"type", "save"}, {"user", user}});
+    REQUIRE(c.receive()["saved"] == true);
+  }
+  const auto users = tmp / "root" / "users";
+  CHECK(newest_rng(users / "ann") != newest_rng(users / "ben"));  // equal with one seed for all
+  // ben has a turn waiting for its answer: not idle. cal takes ann's place (least recently used).
+  c.send(turn("ben", "t2", "My dog died yesterday."));
+  REQUIRE(c.receive()["type"] == "decision");
+  c.send(turn("cal", "t1", "Can we play with the ball?"));
+  auto d = c.receive();
+  INFO(d.dump());
+  CHECK(d["type"] == "decision");
+  CHECK(d["user"] == "cal");
+  // cal has a turn waiting too now: with ben and cal both busy, a fourth user is refused.
+  c.send(turn("dan", "t1", "Hello!"));
+  e = c.receive();
+  CHECK(e["code"] == "too_many_users");
+  CHECK(e["user"] == "dan");
+  // ann comes back: cal answers first (one answer: no update starts) and is then the idle one;
+  // ann's state reloads as session 2.
+  c.send(feedback("cal", "t1", false));
+  REQUIRE(c.receive()["type"] == "ack");
+  c.send(json{{"type", "stats"}, {"user", "ann"}, {"id", "q"}});
+  const auto s = c.receive();
+  INFO(s.dump());
+  REQUIRE(s["type"] == "stats");
+  CHECK(s["session"] == 2);
+  CHECK(s["all_sessions"]["turns"] == 1);
+  server.signal(SIGTERM);
+  CHECK(json::parse(server.read_line()) == json{{"type", "summary"}, {"stopped", true}});
+  CHECK(server.wait() == 0);
+
+  const auto err = grpo::test::read_file(tmp / "err.txt");
+  CHECK(err.find("releasing user ann") != std::string::npos);
+  CHECK(err.find("releasing user cal") != std::string::npos);
+  CHECK(err.find("releasing user ben") == std::string::npos);  // a turn waits for its answer
+}

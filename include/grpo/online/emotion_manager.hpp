@@ -199,6 +199,11 @@ struct OpenReport {
   std::string fingerprint;          ///< of the SFT policy
 };
 
+/// The seed of one user's new state among many that share a `seed` (grpo serve: every user gets
+/// their own sampling and adapter draws, not the same candidates for the same turns): a 64-bit mix
+/// of `seed` and the user's name, the same in every run.
+std::uint64_t user_seed(std::uint64_t seed, const std::string& user);
+
 /// The policy directory a state was trained on, as recorded in its newest readable checkpoint;
 /// throws std::runtime_error when the directory holds no checkpoint.
 std::string state_policy_dir(const std::string& state_dir);
