@@ -38,6 +38,7 @@ extern "C" void on_interrupt(int) { g_interrupted = true; }
 struct Args {
   online::OnlineOptions online;
   std::string input = "stdin", retico_connect = "tcp://127.0.0.1:5555", asr_topic = "asr", feedback_topic = "feedback";
+  int asr_silence_ms = 1500;  // an utterance without COMMITs ends after this long without a frame
   std::string responder = "toddler", reply_command, reply_connect;
   int reply_timeout_ms = 10000;
   std::string behaviors = GRPO_DEFAULT_BEHAVIORS;
@@ -214,6 +215,21 @@ int run(Args& a) {
     executor = std::make_unique<DryRun>();
   }
 
+  // Retico first: its words are queued by ZeroMQ from here on, while the model loads.
+  robot::Source<std::string> words("stdin"), asr_words("retico");
+  robot::Source<TurnEvent> feedback_source("zmq-feedback");
+  ReplyStage reply(std::move(responder));
+  std::unique_ptr<ReticoInput> retico;
+  if (a.input == "retico") {
+    // Feedback messages join the reply stage's queue, in order with the turns.
+    retico = std::make_unique<ReticoInput>(
+        ctx, a.retico_connect, a.asr_topic, a.feedback_topic, asr_words,
+        [&](TurnEvent ev) { reply.receive({robot::UpdateType::kCommit, feedback_source.create(std::move(ev))}); }, console,
+        a.asr_silence_ms);
+    console.error("grpo-robot: subscribed to Retico words on " + a.retico_connect + " (topic " + a.asr_topic +
+                  "); what is said from now on is kept while the model loads");
+  }
+
   online::EmotionManager manager(a.online);
   for (const auto& n : manager.open_report().notes) console.error("note: " + n);
   manager.on_update([&console](const online::UpdateReport& r) {
@@ -233,9 +249,7 @@ int run(Args& a) {
 
   // Typed lines and recognised speech are separate utterances: a "y" typed while the person is
   // still talking is an answer, not a word of their utterance.
-  robot::Source<std::string> words("stdin"), asr_words("retico");
   UtteranceStage utterance("stdin", /*typed=*/true), spoken("retico", /*typed=*/false);
-  ReplyStage reply(std::move(responder));
   EmotionStage emotion(manager, console);
   BehaviorStage behavior(std::move(behaviors));
   RobotStage robot_stage(*executor, console);
@@ -267,13 +281,14 @@ int run(Args& a) {
   behavior.start();
   robot_stage.start();
 
-  std::unique_ptr<ReticoInput> retico;
-  robot::Source<TurnEvent> feedback_source("zmq-feedback");
-  if (a.input == "retico") {
-    // Feedback messages join the reply stage's queue, in order with the turns.
-    retico = std::make_unique<ReticoInput>(
-        ctx, a.retico_connect, a.asr_topic, a.feedback_topic, asr_words,
-        [&](TurnEvent ev) { reply.receive({robot::UpdateType::kCommit, feedback_source.create(std::move(ev))}); }, console);
+  // Retico's reader emits into the stages above: it stops before they go, also on an exception.
+  struct StopReticoFirst {
+    ReticoInput* input;
+    ~StopReticoFirst() {
+      if (input != nullptr) input->stop();
+    }
+  } stop_retico_first{retico.get()};
+  if (retico) {
     retico->start();
     console.error("grpo-robot: listening for Retico words on " + a.retico_connect + " (topic " + a.asr_topic +
                   "); typed lines and y/n answers work too; Ctrl-C ends");
@@ -344,6 +359,10 @@ int main(int argc, char** argv) {
   app.add_option("--retico-connect", a.retico_connect, "Retico's PUB endpoint (its writer binds)")->capture_default_str();
   app.add_option("--asr-topic", a.asr_topic, "Topic of the ASR words")->capture_default_str();
   app.add_option("--feedback-topic", a.feedback_topic, "Topic of feedback messages on the same endpoint")->capture_default_str();
+  app.add_option("--asr-silence-ms", a.asr_silence_ms,
+                 "End an utterance whose words were never committed after this long without a frame (0: never; "
+                 "Retico's IncrementalizeASRModule sends no COMMIT)")
+      ->check(CLI::Range(0, 600000))->capture_default_str();
   app.add_option("--responder", a.responder, "toddler, command, zmq or none")
       ->check(CLI::IsMember({"toddler", "command", "zmq", "none"}))->capture_default_str();
   app.add_option("--reply-command", a.reply_command, "Reply command (words split on spaces): utterance on stdin, reply as its first line");

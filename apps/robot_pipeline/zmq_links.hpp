@@ -78,17 +78,25 @@ inline TurnEvent parse_feedback_message(const nlohmann::ordered_json& m) {
 // `words` (ADD adds, REVOKE revokes the last uncommitted word with that text, COMMIT commits the
 // first one; only the payload ties them, as on Retico's wire), `feedback_topic` frames go to
 // `on_feedback`. Bad frames are reported and skipped.
+// Retico's words (and answers) in. Its socket connects and subscribes when constructed, so that
+// words published while the model loads wait in ZeroMQ's queue until start(). An utterance ends when
+// all its words are committed: by COMMIT updates, by an ADD whose message is an object with
+// "committed" or "final" true, or after `silence_ms` without a frame (Retico's
+// IncrementalizeASRModule marks its words committed inside the IU, which does not cross the bridge:
+// it sends ADDs only). Frames it cannot use are explained on stderr once per kind.
 class ReticoInput {
  public:
   ReticoInput(zmq::context_t& ctx, const std::string& endpoint, std::string asr_topic, std::string feedback_topic,
-              robot::Source<std::string>& words, std::function<void(TurnEvent)> on_feedback, Console& console)
+              robot::Source<std::string>& words, std::function<void(TurnEvent)> on_feedback, Console& console,
+              int silence_ms)
       : socket_(ctx, zmq::socket_type::sub), asr_(std::move(asr_topic)), feedback_(std::move(feedback_topic)),
-        words_(words), on_feedback_(std::move(on_feedback)), console_(console) {
+        words_(words), on_feedback_(std::move(on_feedback)), console_(console), silence_(silence_ms) {
     socket_.set(zmq::sockopt::linger, 0);
     socket_.set(zmq::sockopt::maxmsgsize, std::int64_t{1} << 20);
     socket_.connect(endpoint);  // Retico's writer binds its PUB: its readers connect
-    socket_.set(zmq::sockopt::subscribe, asr_ + "_!_");
-    if (!feedback_.empty()) socket_.set(zmq::sockopt::subscribe, feedback_ + "_!_");
+    // The bare topics, not TOPIC_!_: a pickling writer's frames then arrive too, to be explained.
+    socket_.set(zmq::sockopt::subscribe, asr_);
+    if (!feedback_.empty()) socket_.set(zmq::sockopt::subscribe, feedback_);
   }
   ~ReticoInput() { stop(); }
 
@@ -100,14 +108,41 @@ class ReticoInput {
   std::size_t frames() const { return frames_; }
 
  private:
+  using Clock = std::chrono::steady_clock;
+
   void run() {
     while (!stopping_) {
-      if (!readable(socket_, std::chrono::milliseconds(50))) continue;
+      if (!readable(socket_, std::chrono::milliseconds(50))) {
+        if (!open_.empty() && silence_.count() > 0 && Clock::now() - last_frame_ >= silence_) {
+          once(kSilence, "retico: " + std::to_string(silence_.count()) +
+                             " ms without a frame ended the utterance (no COMMIT came; Retico's "
+                             "IncrementalizeASRModule sends none; --asr-silence-ms)");
+          commit_all();
+        }
+        continue;
+      }
       zmq::message_t msg;
       if (!socket_.recv(msg, zmq::recv_flags::dontwait)) continue;
       ++frames_;
+      last_frame_ = Clock::now();
+      if (msg.more()) {  // [topic, body] as a pickling writer sends it: read the rest, explain once
+        while (msg.more() && socket_.recv(msg, zmq::recv_flags::none)) {
+        }
+        once(kMultipart, "retico: a message of several frames was dropped: grpo-robot reads Retico's JSON frames "
+                         "(TOPIC_!_{...}, one frame each); a writer made with use_json=False sends pickles");
+        continue;
+      }
+      const auto text = msg.to_string_view();
+      const auto sep = text.find("_!_");
+      const auto topic = sep == std::string_view::npos ? text : text.substr(0, sep);
+      if (topic != asr_ && topic != feedback_) continue;  // a longer topic with the same prefix
+      if (sep == std::string_view::npos || text.size() == sep + 3 || text[sep + 3] != '{') {
+        once(kNotJson, "retico: frames on topic " + std::string(topic) + " that are not JSON were dropped (a writer " +
+                           "made with use_json=False sends pickles, which only Python reads; use Retico's JSON mode)");
+        continue;
+      }
       try {
-        handle(robot::parse_retico_frame(msg.to_string_view()));
+        handle(robot::parse_retico_frame(text));
       } catch (const std::exception& e) {
         console_.error("retico frame skipped: " + std::string(e.what()));
       }
@@ -116,15 +151,23 @@ class ReticoInput {
 
   void handle(const robot::ReticoMessage& m) {
     if (m.topic == feedback_) {
-      if (m.update_type == robot::UpdateType::kAdd) on_feedback_(parse_feedback_message(m.message));
+      if (m.update_type == robot::UpdateType::kAdd)
+        on_feedback_(parse_feedback_message(m.message));
+      else
+        once(kFeedbackType, "retico: feedback sent as " + std::string(robot::update_type_name(m.update_type)) +
+                                " is ignored: an answer comes as an ADD (this is said once)");
       return;
     }
-    if (m.topic != asr_) return;  // a longer topic with the same prefix
-    const auto text = payload_text(m.message);
+    // Retico's text IUs are strings; an object may carry its text and whether the utterance ends.
+    const bool object = m.message.is_object() && m.message.contains("text") && m.message["text"].is_string();
+    const auto text = object ? m.message["text"].get<std::string>() : payload_text(m.message);
     switch (m.update_type) {
-      case robot::UpdateType::kAdd:
+      case robot::UpdateType::kAdd: {
         open_.push_back(words_.add(text));
+        auto flag = [&](const char* key) { return object && m.message.value(key, false) == true; };
+        if (flag("committed") || flag("final")) commit_all();
         break;
+      }
       case robot::UpdateType::kUpdate:
         break;  // Retico's reader ignores UPDATE too
       case robot::UpdateType::kRevoke:
@@ -148,12 +191,27 @@ class ReticoInput {
     }
   }
 
+  void commit_all() {
+    for (const auto& w : open_) words_.emit(robot::UpdateType::kCommit, w);
+    open_.clear();
+  }
+
+  enum Note { kSilence, kMultipart, kNotJson, kFeedbackType, kNotes };
+  void once(Note n, const std::string& text) {
+    if (said_[n]) return;
+    said_[n] = true;
+    console_.error(text);
+  }
+
   zmq::socket_t socket_;
   std::string asr_, feedback_;
   robot::Source<std::string>& words_;
   std::function<void(TurnEvent)> on_feedback_;
   Console& console_;
+  std::chrono::milliseconds silence_;
   std::vector<robot::IncrementalUnit<std::string>> open_;
+  Clock::time_point last_frame_ = Clock::now();
+  bool said_[kNotes] = {};
   std::atomic<bool> stopping_{false};
   std::atomic<std::size_t> frames_{0};
   std::thread thread_;

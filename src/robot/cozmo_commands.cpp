@@ -130,7 +130,12 @@ std::uint32_t le16(std::string_view s, std::size_t at) {
 
 const char kBase64[] = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
 
-double round_to(double v, double step) { return std::round(v / step) * step; }
+// v rounded to `digits` decimals, as the double nearest that decimal (it prints as the decimal:
+// 0.2, not the 0.19999999999999998 that multiplying by a step of 1e-3 can give).
+double round_to(double v, int digits) {
+  const double scale = std::pow(10.0, digits);
+  return std::round(v * scale) / scale;
+}
 
 }  // namespace
 
@@ -163,7 +168,8 @@ SpeechFunction espeak_speech(std::string voice, int words_per_minute, int timeou
     o.what = "speech command";
     o.output = CommandOutput::kAll;
     o.timeout_ms = timeout_ms;
-    return run_command({"espeak-ng", "--stdout", "-v", voice, "-s", std::to_string(words_per_minute)}, text, o);
+    return with_true_wav_sizes(
+        run_command({"espeak-ng", "--stdout", "-v", voice, "-s", std::to_string(words_per_minute)}, text, o));
   };
 }
 
@@ -197,6 +203,29 @@ WavInfo wav_info(std::string_view w) {
     at += 8 + size + (size & 1);
   }
   throw std::invalid_argument(have_fmt ? "WAV has no data chunk" : "WAV has no fmt chunk");
+}
+
+std::string with_true_wav_sizes(std::string w) {
+  wav_info(w);  // a 16-bit PCM WAV with fmt before data, or the reason it is not
+  auto put32 = [&w](std::size_t at, std::uint64_t v) {
+    for (int k = 0; k < 4; ++k) w[at + k] = static_cast<char>((v >> (8 * k)) & 255);
+  };
+  std::size_t at = 12;
+  for (;;) {  // wav_info found a data chunk, so this loop reaches it
+    const auto id = std::string_view(w).substr(at, 4);
+    const std::uint64_t size = le32(w, at + 4);
+    if (id == "data") {
+      std::uint64_t present = w.size() - (at + 8);
+      if (size < present) present = size;  // bytes after a true data chunk (other chunks) stay
+      present &= ~std::uint64_t{1};         // whole 16-bit samples
+      const std::size_t end = at + 8 + present;
+      if (size >= w.size() - (at + 8)) w.resize(end);  // a placeholder size: the data runs to the end
+      put32(at + 4, present);
+      put32(4, w.size() - 8);
+      return w;
+    }
+    at += 8 + size + (size & 1);
+  }
 }
 
 std::string base64_encode(std::string_view in) {
@@ -290,28 +319,28 @@ std::vector<nlohmann::json> pycozmo_commands(const Behavior& behavior, const Pyc
         }
         duration = omega > 0 ? std::abs(angle) / omega : 0;
         const double sign = angle >= 0 ? 1 : -1;  // positive: counter-clockwise, to the robot's left
-        c = {{"cmd", "drive_wheels"}, {"lwheel_speed", round_to(-sign * v, 1e-3)}, {"rwheel_speed", round_to(sign * v, 1e-3)},
-             {"turn_degrees", a.amount}};
+        c = {{"cmd", "drive_wheels"}, {"lwheel_speed", round_to(-sign * v, 3)}, {"rwheel_speed", round_to(sign * v, 3)},
+             {"turn_degrees", round_to(a.amount, 6)}};
         break;
       }
       case ActionKind::kDrive: {
         const double v = std::min(std::abs(a.rate), o.max_wheel_speed) * (a.amount >= 0 ? 1 : -1);
         duration = v != 0 ? std::abs(a.amount / v) : 0;
-        c = {{"cmd", "drive_wheels"}, {"lwheel_speed", round_to(v, 1e-3)}, {"rwheel_speed", round_to(v, 1e-3)},
-             {"distance_mm", a.amount}};
+        c = {{"cmd", "drive_wheels"}, {"lwheel_speed", round_to(v, 3)}, {"rwheel_speed", round_to(v, 3)},
+             {"distance_mm", round_to(a.amount, 6)}};
         break;
       }
       case ActionKind::kHead:
-        c = {{"cmd", "set_head_angle"}, {"angle", round_to(a.amount * kPi / 180, 1e-6)}, {"degrees", a.amount}};
+        c = {{"cmd", "set_head_angle"}, {"angle", round_to(a.amount * kPi / 180, 6)}, {"degrees", round_to(a.amount, 6)}};
         break;
       case ActionKind::kLift:
         c = {{"cmd", "set_lift_height"},
-             {"height", round_to(o.lift_low_mm + a.amount * (o.lift_high_mm - o.lift_low_mm), 1e-3)},
-             {"fraction", a.amount}};
+             {"height", round_to(o.lift_low_mm + a.amount * (o.lift_high_mm - o.lift_low_mm), 3)},
+             {"fraction", round_to(a.amount, 6)}};
         break;
     }
-    c["start"] = round_to(t, 1e-6);
-    c["duration"] = round_to(duration, 1e-6);
+    c["start"] = round_to(t, 6);
+    c["duration"] = round_to(duration, 6);
     t += duration;
     out.push_back(std::move(c));
   }

@@ -23,7 +23,7 @@ const std::set<std::string> kPlay = {"play", "game", "ball", "draw", "color", "c
                                      "dance", "sing", "run", "jump", "together", "fun", "toy", "toys"};
 
 std::string capitalized(std::string w) {
-  if (!w.empty()) w[0] = static_cast<char>(std::toupper(static_cast<unsigned char>(w[0])));
+  if (!w.empty() && static_cast<unsigned char>(w[0]) < 0x80) w[0] = static_cast<char>(std::toupper(static_cast<unsigned char>(w[0])));
   return w;
 }
 
@@ -58,7 +58,9 @@ std::string ToddlerResponder::reply(const std::string& human) {
   std::string w;
   for (char c : human) {
     const auto u = static_cast<unsigned char>(c);
-    if (std::isalpha(u) || c == '\'') {
+    if (u >= 0x80) {  // a byte of a UTF-8 letter ("café", "crème"): kept as it is
+      w += c;
+    } else if (std::isalpha(u) || c == '\'') {
       w += static_cast<char>(std::tolower(u));
     } else if (!w.empty()) {
       words.push_back(w);

@@ -1,14 +1,20 @@
 // The pycozmo conversion: faces as 1-bit bitmaps, units, turns as wheel speeds, speech as WAV; the
 // command runner behind the reply, GRED and speech commands.
 
+#include "test_util.hpp"
+
+#include <grpo/robot/behavior.hpp>
 #include <grpo/robot/command.hpp>
 #include <grpo/robot/cozmo_commands.hpp>
 
 #include <doctest/doctest.h>
+#include <nlohmann/json.hpp>
 
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
+#include <fstream>
+#include <regex>
 #include <set>
 #include <string>
 
@@ -91,6 +97,15 @@ TEST_CASE("wav_seconds reads 16-bit PCM and refuses anything else") {
   streamed[40] = streamed[41] = streamed[42] = '\xff';
   streamed[43] = '\x7f';
   CHECK(wav_seconds(streamed) == doctest::Approx(0.2));
+  // espeak-ng's placeholders (RIFF 0x7ffff024, data 0x7ffff000) made true; a true WAV is unchanged.
+  auto placeholder = make_wav(4410, 22050);
+  for (const auto& [at, value] : {std::pair<int, std::uint32_t>{4, 0x7ffff024u}, {40, 0x7ffff000u}})
+    for (int k = 0; k < 4; ++k) placeholder[at + k] = static_cast<char>(value >> (8 * k) & 255);
+  const auto fixed = with_true_wav_sizes(placeholder);
+  CHECK(fixed == make_wav(4410, 22050));
+  CHECK(with_true_wav_sizes(make_wav(100, 8000)) == make_wav(100, 8000));
+  CHECK(with_true_wav_sizes(placeholder + "x") == make_wav(4410, 22050));  // half a sample dropped
+  CHECK_THROWS_WITH_AS(with_true_wav_sizes("hello"), "not a RIFF/WAVE file", std::invalid_argument);
   CHECK_THROWS_WITH_AS(wav_seconds("hello"), "not a RIFF/WAVE file", std::invalid_argument);
   CHECK_THROWS_WITH_AS(wav_seconds(make_wav(10, 8000).substr(0, 20)), "WAV fmt chunk too short", std::invalid_argument);
   CHECK_THROWS_WITH_AS(wav_seconds(make_wav(10, 8000, 8)), "WAV has 8-bit samples (need 16)", std::invalid_argument);
@@ -162,6 +177,13 @@ TEST_CASE("espeak-ng makes a WAV for play_audio") {
   }
   const auto wav = espeak_speech()("hello, I am happy");
   const double s = wav_seconds(wav);
+  auto le32_at = [&wav](std::size_t at) {
+    std::uint32_t v = 0;
+    for (int k = 3; k >= 0; --k) v = v << 8 | static_cast<unsigned char>(wav[at + k]);
+    return v;
+  };
+  CHECK(le32_at(4) == wav.size() - 8);  // true sizes, not espeak-ng's streaming placeholders
+  CHECK(le32_at(40) == wav.size() - 44);
   CHECK(s > 0.5);
   CHECK(s < 5);
   const auto c = pycozmo_commands(parse_behavior("say_text_woot!_1_1"), PycozmoOptions(), espeak_speech());
@@ -196,4 +218,31 @@ TEST_CASE("run_command: first line, all output, failures named") {
   CHECK_THROWS_WITH_AS(run_command({"sh", "-c", "echo 0123456789abcdef"}, "", o), "test command 'sh': printed more than 10 bytes",
                        std::runtime_error);
   CHECK_THROWS_AS(run_command({}, "", o), std::invalid_argument);
+}
+
+TEST_CASE("pycozmo commands carry short decimals (no 0.19999999999999998) for every behaviour of the library") {
+  std::ifstream in(grpo::test::source_dir() / "datasets" / "behaviors" / "cozmo.jsonl");
+  REQUIRE(in.good());
+  const std::regex long_number(R"([0-9]\.[0-9]{7,}|[0-9][eE][-+]?[0-9])");
+  std::size_t behaviours = 0, commands = 0;
+  for (std::string line; std::getline(in, line);) {
+    const auto b = parse_behavior(nlohmann::json::parse(line).at("behavior").get<std::string>());
+    for (const auto& c : pycozmo_commands(b, PycozmoOptions())) {
+      auto shown = c;
+      shown.erase("image");  // base64, not a number
+      const auto text = shown.dump();
+      INFO(text);
+      CHECK_FALSE(std::regex_search(text, long_number));
+      ++commands;
+    }
+    ++behaviours;
+  }
+  CHECK(behaviours == 144);
+  CHECK(commands > 400);
+  // Values that clamping and unit conversions turn into long binary fractions.
+  const auto c = pycozmo_commands(parse_behavior("set_lift_height_0.7_0.3 turn_in_place_33.3_70 drive_straight_-0.7_0.3"),
+                                  PycozmoOptions());
+  CHECK(c[0]["height"].dump() == "74.0");
+  CHECK(c[0]["duration"].dump() == "0.3");
+  CHECK(c[1]["start"].dump() == "0.3");
 }

@@ -137,6 +137,8 @@ TEST_CASE("responders: toddler replies are short and fit the utterance; a comman
   const auto sad = grpo::robot::ToddlerResponder(1).reply("I lost my red crayon");
   CHECK((sad == "Oh no... Hug?" || sad == "Sad? Me help!" || sad == "Oh no. Poor you." || sad == "Aww. Me sad too."));
   CHECK(grpo::robot::ToddlerResponder(1).reply("the big dog").find("Dog") != std::string::npos);
+  CHECK(grpo::robot::ToddlerResponder(1).reply("un café crème").find("Crème") != std::string::npos);  // accents kept
+  CHECK(grpo::robot::ToddlerResponder(1).reply("ein Käsebrot").find("Käsebrot") != std::string::npos);
   CHECK(grpo::robot::first_words("  one two   three four ", 3) == "one two three");
 
   // An external command (ChildLM's place): the utterance on stdin, the first output line back.

@@ -190,7 +190,7 @@ TEST_CASE("grpo-robot: Retico ASR frames in, feedback over ZeroMQ, pycozmo comma
     const auto s = m.to_string();
     if (!s.empty() && s[0] == '\x01') subs.insert(s.substr(1));
   }
-  CHECK(subs == std::set<std::string>{"asr_!_", "feedback_!_"});
+  CHECK(subs == std::set<std::string>{"asr", "feedback"});  // bare topics: other frames get explained
 
   auto frame = [&](const std::string& text) { asr.send(zmq::buffer(text), zmq::send_flags::none); };
   // Exactly what Retico's writer sends: one frame per IU, keys in this order, Python's separators.
@@ -244,6 +244,67 @@ TEST_CASE("grpo-robot: Retico ASR frames in, feedback over ZeroMQ, pycozmo comma
   CHECK(r["executed"].size() == commands.size());
   for (std::size_t i = 0; i < commands.size(); ++i)
     CHECK(r["executed"][i]["start"].get<double>() == doctest::Approx(commands[i]["start"].get<double>()));
+}
+
+TEST_CASE("grpo-robot: IncrementalizeASRModule's frames (ADDs, no COMMIT) end a turn after the silence; other frames explained once") {
+  TempDir tmp;
+  zmq::context_t ctx;
+  zmq::socket_t asr(ctx, zmq::socket_type::xpub);
+  asr.bind("tcp://127.0.0.1:*");
+  auto args = robot_args(tmp, "state");
+  args.insert(args.end(), {"--input", "retico", "--retico-connect", asr.get(zmq::sockopt::last_endpoint),
+                           "--asr-silence-ms", "400", "--responder", "none"});
+  test::Process robot(args, tmp / "err.txt");
+  std::set<std::string> subs;
+  asr.set(zmq::sockopt::rcvtimeo, 60000);
+  while (subs.size() < 2) {
+    zmq::message_t m;
+    REQUIRE_MESSAGE(asr.recv(m), test::read_file(tmp / "err.txt"));
+    const auto s = m.to_string();
+    if (!s.empty() && s[0] == '\x01') subs.insert(s.substr(1));
+  }
+  auto frame = [&](const std::string& text) { asr.send(zmq::buffer(text), zmq::send_flags::none); };
+  // Sent at once, while the model may still be loading: subscribed first, nothing is lost.
+  // What Retico's IncrementalizeASRModule gives its ZeroMQ writer: an ADD per increment of the
+  // recognised text; the last is committed inside the IU, which the JSON frame does not carry.
+  frame(R"(asr_!_{"originatingTime": "2026-12-13T00:14:51.697636", "message": "look a", "update_type": "UpdateType.ADD"})");
+  frame(R"(asr_!_{"originatingTime": "2026-12-13T00:14:51.997636", "message": "rainbow", "update_type": "UpdateType.ADD"})");
+  // Frames grpo-robot cannot read: a pickling writer's two-part message and a pickle in one frame,
+  // feedback as COMMIT. Each kind is explained once on stderr.
+  for (int i = 0; i < 2; ++i) {
+    asr.send(zmq::buffer(std::string("asr")), zmq::send_flags::sndmore);
+    asr.send(zmq::buffer(std::string("\x80\x04\x95\x10", 4)), zmq::send_flags::none);
+    frame(std::string("asr_!_\x80\x04\x95\x10", 10));
+    frame(R"(feedback_!_{"originatingTime": "2026-12-13T00:14:52.000000", "message": "yes", "update_type": "UpdateType.COMMIT"})");
+  }
+  std::string line;
+  for (;;) {  // the decision's block on stdout
+    line = robot.read_line();
+    REQUIRE_MESSAGE(!line.empty(), test::read_file(tmp / "err.txt"));
+    if (line.find("] emotion: ") != std::string::npos) break;
+  }
+  frame(R"(feedback_!_{"originatingTime": "2026-12-13T00:14:55.000000", "message": "yes", "update_type": "UpdateType.ADD"})");
+  const auto log = tmp / "state" / "robot.jsonl";
+  auto turns = test::wait_for_records(log, "robot_turn", 1);
+  robot.signal(SIGTERM);
+  CHECK(robot.wait() == 0);
+  turns = test::wait_for_records(log, "robot_turn", 1, 0);
+  REQUIRE(turns.size() == 1);
+  CHECK(turns[0]["words"] == json({"look a", "rainbow"}));
+  CHECK(turns[0]["utterance"] == "look a rainbow");
+  REQUIRE(turns[0]["feedback"].is_object());
+  CHECK(turns[0]["feedback"]["approved"] == true);
+  const auto err = test::read_file(tmp / "err.txt");
+  auto count = [&](const std::string& what) {
+    std::size_t n = 0;
+    for (auto at = err.find(what); at != std::string::npos; at = err.find(what, at + 1)) ++n;
+    return n;
+  };
+  CHECK(count("ms without a frame ended the utterance") == 1);
+  CHECK(count("a message of several frames was dropped") == 1);
+  CHECK(count("that are not JSON were dropped") == 1);
+  CHECK(count("feedback sent as UpdateType.COMMIT is ignored") == 1);
+  CHECK(err.find("subscribed to Retico words") < err.find("listening for Retico words"));
 }
 
 TEST_CASE("grpo-robot: replies from a ZeroMQ peer, behaviours from a Retico GRED peer (loopback)") {

@@ -4,7 +4,7 @@
 /// the robot can do, a fallback behaviour per emotion, and the text form back.
 ///
 /// A behaviour is a sequence of action tokens separated by whitespace, each `action_arg1_arg2`.
-/// There are exactly six actions:
+/// Each token is one of six kinds of action (a behaviour holds any number of them):
 ///
 ///     display_oled_face_image_face{N}_{seconds}   face image N (1..18), shown for `seconds`
 ///     say_text_{text}_{a}_{b}                     `text` may hold spaces and punctuation; a, b: 0 or 1

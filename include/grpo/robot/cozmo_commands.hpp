@@ -62,7 +62,8 @@ struct PycozmoOptions {
 using SpeechFunction = std::function<std::string(const std::string& text)>;
 
 /// espeak-ng as the speech function: `espeak-ng --stdout -v VOICE -s WPM` with the text on its
-/// standard input (16-bit mono, 22050 Hz). Throws std::runtime_error when it cannot run.
+/// standard input (16-bit mono, 22050 Hz), its header's sizes made true (with_true_wav_sizes).
+/// Throws std::runtime_error when it cannot run.
 SpeechFunction espeak_speech(std::string voice = "en-us", int words_per_minute = 170, int timeout_ms = 10000);
 
 /// What a 16-bit PCM WAV file holds.
@@ -75,6 +76,10 @@ struct WavInfo {
 WavInfo wav_info(std::string_view wav);
 /// wav_info(wav).seconds.
 double wav_seconds(std::string_view wav);
+/// The same WAV with its RIFF size and its data chunk's size set to the bytes that are there (a WAV
+/// streamed to a pipe, as espeak-ng --stdout writes it, leaves placeholders near 0x7fffffff that
+/// make Python's `wave` read some 48,000 s); a trailing odd byte is dropped. Throws like wav_info.
+std::string with_true_wav_sizes(std::string wav);
 
 /// Standard base64 with padding.
 std::string base64_encode(std::string_view bytes);
