@@ -267,39 +267,48 @@ bool json_truthy(const json& j) {
            (j.is_array() && j.empty()) || (j.is_string() && j.get<std::string>().empty()));
 }
 
+// grpo's own fields: grpo_adapter.json, or (directories written before it) grpo_* keys of the config.
+struct OwnFields {
+  std::optional<HeadMode> head;
+  std::string fingerprint;
+};
+
+OwnFields read_own_fields(const std::string& dir, const json& config, const std::string& config_path) {
+  const auto sidecar_path = (std::filesystem::path(dir) / kSidecarFile).string();
+  json own = json::object();
+  std::string source = config_path;
+  if (std::filesystem::exists(sidecar_path)) {
+    source = sidecar_path;
+    own = json::parse(io::read_text_file(sidecar_path), nullptr, false);
+    if (own.is_discarded() || !own.is_object()) throw std::runtime_error(source + ": not a valid JSON object");
+    if (own.value("format_version", json(0)) != json(1))
+      throw std::runtime_error(source + ": unsupported format_version " + own.value("format_version", json(0)).dump());
+  } else {
+    if (config.contains("grpo_head_mode")) own["head_mode"] = config["grpo_head_mode"];
+    if (config.contains("grpo_fingerprint")) own["fingerprint"] = config["grpo_fingerprint"];
+  }
+  OwnFields out;
+  try {
+    if (own.contains("head_mode")) out.head = parse_head_mode(own["head_mode"].get<std::string>(), source);
+    out.fingerprint = own.value("fingerprint", std::string());
+  } catch (const nlohmann::json::exception& e) {
+    throw std::runtime_error(source + ": " + e.what());
+  }
+  return out;
+}
+
 ReadConfig read_config(const std::string& dir) {
   const auto path = (std::filesystem::path(dir) / kConfigFile).string();
   const json j = json::parse(io::read_text_file(path), nullptr, /*allow_exceptions=*/false);
   if (j.is_discarded() || !j.is_object()) throw std::runtime_error(path + ": not a valid JSON object");
+  const auto own = read_own_fields(dir, j, path);
   auto need = [&](const char* key) -> const json& {
-    if (!j.contains(key)) throw std::runtime_error(path + ": missing key '" + std::string(key) + "'");
+    if (!j.contains(key)) throw std::runtime_error("missing key '" + std::string(key) + "'");
     return j.at(key);
   };
   auto unsupported = [&](const std::string& what) {
     throw std::runtime_error(what + " is not supported (it would change the adapter's arithmetic)");
   };
-
-  // grpo's own fields: grpo_adapter.json, or (directories written before it) grpo_* keys.
-  json own = json::object();
-  const auto sidecar_path = (std::filesystem::path(dir) / kSidecarFile).string();
-  if (std::filesystem::exists(sidecar_path)) {
-    own = json::parse(io::read_text_file(sidecar_path), nullptr, false);
-    if (own.is_discarded() || !own.is_object()) throw std::runtime_error(sidecar_path + ": not a valid JSON object");
-    if (own.value("format_version", json(0)) != json(1))
-      throw std::runtime_error(sidecar_path + ": unsupported format_version " + own.value("format_version", json(0)).dump());
-  } else {
-    if (j.contains("grpo_head_mode")) own["head_mode"] = j["grpo_head_mode"];
-    if (j.contains("grpo_fingerprint")) own["fingerprint"] = j["grpo_fingerprint"];
-  }
-  const std::string own_source = std::filesystem::exists(sidecar_path) ? sidecar_path : path;
-  std::optional<HeadMode> own_head;
-  std::string fingerprint;
-  try {
-    if (own.contains("head_mode")) own_head = parse_head_mode(own["head_mode"].get<std::string>(), own_source);
-    fingerprint = own.value("fingerprint", std::string());
-  } catch (const nlohmann::json::exception& e) {
-    throw std::runtime_error(own_source + ": " + e.what());
-  }
 
   try {
     if (need("peft_type").get<std::string>() != "LORA")
@@ -349,8 +358,8 @@ ReadConfig read_config(const std::string& dir) {
         throw std::runtime_error("modules_to_save names '" + m.get<std::string>() + "'; only the head (classifier) can be saved");
     const bool copy = to_save.is_array() && std::find(to_save.begin(), to_save.end(), "classifier") != to_save.end();
     const bool seq_cls = j.value("task_type", json(nullptr)) == "SEQ_CLS";
-    if (own_head) {
-      o.head = *own_head;
+    if (own.head) {
+      o.head = *own.head;
     } else if (copy) {
       o.head = HeadMode::kFullCopy;
     } else if (head_lora) {
@@ -361,7 +370,7 @@ ReadConfig read_config(const std::string& dir) {
     } else {
       o.head = HeadMode::kFrozen;
     }
-    o.fingerprint = fingerprint;
+    o.fingerprint = own.fingerprint;
     return read;
   } catch (const std::exception& e) {  // what is wrong, after the file it is in
     throw std::runtime_error(path + ": " + e.what());
