@@ -26,9 +26,9 @@ void run_bench(BenchArgs& a) {
   auto& o = a.o;
   o.session = !a.no_session;
   o.grpo_binary = self_path();
-  if (o.session && o.spm_model.empty()) {
+  if (o.spm_model.empty()) {  // the loop's update and the sessions tokenize text
     if (!fs::exists("models/default/policy/spm.model"))
-      throw std::invalid_argument("sessions need a tokenizer: give --spm, run `grpo default-model` first, or --no-session");
+      throw std::invalid_argument("grpo bench needs a tokenizer: give --spm or run `grpo default-model` first");
     o.spm_model = "models/default/policy/spm.model";
   }
   std::string made;
@@ -77,7 +77,7 @@ void add_bench_command(CLI::App& app) {
   cmd->add_flag("!--no-bfloat16", a->o.bfloat16, "Skip the opt-in bfloat16 frozen weights (decisions and a session)");
   cmd->add_option("--batch", a->o.decision_batch, "Pending turns decided in one pass (decide_batch); 0 or 1 = not measured")
       ->check(CLI::Range(0, 256))->capture_default_str();
-  cmd->add_option("--spm", a->o.spm_model, "Tokenizer of the session policies (default models/default/policy/spm.model)")
+  cmd->add_option("--spm", a->o.spm_model, "Tokenizer of the policies the loop's update and the sessions run (default models/default/policy/spm.model)")
       ->check(CLI::ExistingFile);
   cmd->add_option("--work-dir", a->work_dir, "Where session policies are written (default: a temporary directory)");
   cmd->add_option("--json", a->json_path, "Also write every figure as JSON here");

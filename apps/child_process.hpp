@@ -4,10 +4,14 @@
 
 #include <nlohmann/json.hpp>
 
+#include <poll.h>
 #include <sys/types.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cerrno>
+#include <chrono>
+#include <csignal>
 #include <cstdio>
 #include <stdexcept>
 #include <string>
@@ -40,11 +44,11 @@ class Child {
     ::close(to_child[0]);
     ::close(from_child[1]);
     in_ = ::fdopen(to_child[1], "w");
-    out_ = ::fdopen(from_child[0], "r");
+    out_ = from_child[0];
   }
   ~Child() {
     close_input();
-    if (out_ != nullptr) std::fclose(out_);
+    if (out_ >= 0) ::close(out_);
     if (pid_ > 0) ::waitpid(pid_, nullptr, 0);
   }
   Child(const Child&) = delete;
@@ -55,14 +59,40 @@ class Child {
     if (std::fwrite(line.data(), 1, line.size(), in_) != line.size() || std::fflush(in_) != 0)
       throw std::runtime_error("grpo online stopped reading (see its error above)");
   }
-  /// The next line as JSON; throws when the child closed its output.
-  nlohmann::json receive() {
-    std::string line;
-    for (int c; (c = std::fgetc(out_)) != EOF;) {
-      if (c == '\n') return nlohmann::json::parse(line);
-      line.push_back(static_cast<char>(c));
+  /// The next line as JSON; throws when the child closed its output, or (timeout_ms > 0) sent no
+  /// whole line for that long: then the child is killed, so that nothing waits for it.
+  nlohmann::json receive(int timeout_ms = 0) {
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
+    for (;;) {
+      const auto nl = buffer_.find('\n');
+      if (nl != std::string::npos) {
+        const auto line = buffer_.substr(0, nl);
+        buffer_.erase(0, nl + 1);
+        return nlohmann::json::parse(line);
+      }
+      int wait = -1;
+      if (timeout_ms > 0) {
+        const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+        if (left.count() <= 0) {
+          kill();
+          throw std::runtime_error("grpo online sent nothing for " + std::to_string(timeout_ms / 1000) + " s: stopped it");
+        }
+        wait = static_cast<int>(left.count());
+      }
+      pollfd p{out_, POLLIN, 0};
+      const int ready = ::poll(&p, 1, wait);
+      if (ready < 0 && errno == EINTR) continue;
+      if (ready == 0) continue;  // the deadline is checked above
+      char chunk[4096];
+      const auto n = ::read(out_, chunk, sizeof chunk);
+      if (n < 0 && errno == EINTR) continue;
+      if (n <= 0) throw std::runtime_error("grpo online ended early (see its error above)");
+      buffer_.append(chunk, static_cast<std::size_t>(n));
     }
-    throw std::runtime_error("grpo online ended early (see its error above)");
+  }
+  /// SIGKILL (the destructor then only reaps it).
+  void kill() {
+    if (pid_ > 0) ::kill(pid_, SIGKILL);
   }
   pid_t pid() const { return pid_; }
   void close_input() {
@@ -79,7 +109,8 @@ class Child {
  private:
   pid_t pid_ = -1;
   std::FILE* in_ = nullptr;
-  std::FILE* out_ = nullptr;
+  int out_ = -1;
+  std::string buffer_;  // read from out_, not yet returned
 };
 
 inline std::string self_path() {

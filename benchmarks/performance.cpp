@@ -3,6 +3,7 @@
 #include "child_process.hpp"
 
 #include <grpo/data/labels.hpp>
+#include <grpo/online/emotion_manager.hpp>
 #include <grpo/model/deberta.hpp>
 #include <grpo/policy/adapters.hpp>
 #include <grpo/policy/emotion_policy.hpp>
@@ -10,6 +11,7 @@
 #include <grpo/rl/loss.hpp>
 #include <grpo/rl/sampler.hpp>
 #include <grpo/runtime.hpp>
+#include <grpo/text/tokenizer.hpp>
 #include <grpo/train/presets.hpp>
 
 #include <ATen/ATen.h>
@@ -18,6 +20,7 @@
 #include <torch/nn/utils/clip_grad.h>
 #include <torch/optim/adamw.h>
 
+#include <fcntl.h>
 #include <sys/utsname.h>
 #include <unistd.h>
 
@@ -60,11 +63,13 @@ json summary(std::vector<double> v) {
 double median_of(const json& s) { return s.is_null() ? 0.0 : s.at("median").get<double>(); }
 
 // The encoder presets' shapes (grpo/train/presets.hpp) with the vocabulary of the model they stand
-// for: microsoft/deberta-v3-base's 128,100, and the built-in default model's trained 842.
-model::DebertaConfig shape_config(const std::string& shape) {
+// for: microsoft/deberta-v3-base's 128,100, and for tiny the tokenizer's own (the built-in default
+// model's: 8,001 pieces of the pretrained tiny-wordnet encoder), so that the loop's update and the
+// sessions can run the policy on that tokenizer's ids.
+model::DebertaConfig shape_config(const std::string& shape, std::int64_t tokenizer_vocab) {
   if (shape != "tiny" && shape != "base") throw std::invalid_argument("unknown shape '" + shape + "' (use tiny or base)");
   auto c = train::preset(shape).encoder;
-  c.vocab_size = shape == "base" ? 128100 : 842;
+  c.vocab_size = shape == "base" ? std::max<std::int64_t>(128100, tokenizer_vocab) : tokenizer_vocab;
   c.validate("bench shape " + shape);
   return c;
 }
@@ -194,20 +199,14 @@ json bench_decisions(policy::EmotionPolicyImpl& p, policy::EmotionPolicyImpl* re
     Interleaved v;
     v.names = {"cached", "naive", "floor", "reference"};
     v.runs.push_back(decision_run(p, projections, 1));  // what EmotionManager::decide does
-    v.runs.push_back([&] {  // the straightforward way: every projection, all rows, a reference pass
+    v.runs.push_back([&] {  // the straightforward way: one Hugging Face-style forward (every relative row), no reference
       auto ids = random_ids(1, L, c.vocab_size, gen);
       const auto t0 = Clock::now();
       encoder.set_use_all_relative_rows(true);
       auto logits = p.forward(ids, mask);
-      at::Tensor ref;
-      {
-        policy::AdaptersOff off(p);
-        ref = at::log_softmax(p.forward(ids, mask), -1);
-      }
       encoder.set_use_all_relative_rows(false);
       auto s = rl::sample_groups(logits, sopt, sample_gen);
       (void)s.displayed_class[0].item<std::int64_t>();
-      (void)ref[0][0].item<float>();
       return ms_since(t0);
     });
     v.runs.push_back(floor_run(decision_linears(p)));
@@ -314,15 +313,15 @@ json bench_update(policy::EmotionPolicyImpl& p, const model::DebertaConfig& c, c
     optimizer.step();
   };
   Interleaved v;
-  v.names = {"cached", "naive"};
-  v.runs.push_back([&] {  // the trainable layers only, from the kept frozen outputs and reference
+  v.names = {"one_pass", "naive"};
+  v.runs.push_back([&] {  // one of the loop's optimizer passes: the trainable layers from the kept frozen outputs and reference
     auto b = make_batch();
     const auto t0 = Clock::now();
     auto logp = at::log_softmax(p.logits_from(b.hidden, mask, first), -1);
     step(logp, b, b.logp_ref);
     return ms_since(t0);
   });
-  v.runs.push_back([&] {  // the whole policy from the tokens, and the whole reference again
+  v.runs.push_back([&] {  // as a PEFT user writes it: the whole policy with gradients, the whole reference, one step
     auto b = make_batch();
     const auto t0 = Clock::now();
     encoder.set_use_all_relative_rows(true);
@@ -341,9 +340,116 @@ json bench_update(policy::EmotionPolicyImpl& p, const model::DebertaConfig& c, c
   auto s = interleave(v, runs, std::min(o.warmup, 2));
   json out = {{"batch", B}, {"length", L}, {"group", G}, {"optimizer_steps", 1}, {"adapted_layers", c.num_hidden_layers - first}};
   for (auto& [name, js] : s) out[name] = js;
-  out["naive_over_cached"] = median_of(s["naive"]) / median_of(s["cached"]);
-  std::cerr << "  update " << B << " x " << L << ": cached " << median_of(s["cached"]) << " ms, naive "
-            << median_of(s["naive"]) << " ms\n";
+  out["naive_over_one_pass"] = median_of(s["naive"]) / median_of(s["one_pass"]);
+  std::cerr << "  update " << B << " x " << L << ": one optimizer pass from the cache " << median_of(s["one_pass"])
+            << " ms, naive (forward, reference, step) " << median_of(s["naive"]) << " ms\n";
+  return out;
+}
+
+// ---------------------------------------------------------------------------------------------
+// The loop's update as it runs: EmotionManager's own update (the reference's pass, every optimizer
+// pass, publishing, the checkpoint), in this process, on a policy directory, each part timed by the
+// manager itself (UpdateReport::times).
+
+std::string turn_text(std::mt19937_64& rng, int words);  // below, with the sessions
+
+// A turn of about `tokens` tokens with this tokenizer (words added until it is that long).
+std::pair<std::string, std::string> turn_of_length(const text::DebertaTokenizer& tok, std::mt19937_64& rng,
+                                                   std::int64_t tokens) {
+  std::string human = turn_text(rng, 1), robot = "Wow!";
+  while (static_cast<std::int64_t>(tok.encode(text::format_turn(human, robot)).size()) < tokens)
+    human += " " + turn_text(rng, 1);
+  return {human, robot};
+}
+
+// Median of fsync() of a freshly written 4 KB file in `dir`: what each file of a checkpoint pays.
+json fsync_alone(const std::string& dir, int runs) {
+  std::vector<double> ms;
+  const std::string path = (fs::path(dir) / "fsync-probe").string();
+  const std::string block(4096, 'x');
+  for (int i = 0; i < runs; ++i) {
+    const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    if (fd < 0) throw std::runtime_error("cannot write " + path);
+    if (::write(fd, block.data(), block.size()) != static_cast<ssize_t>(block.size())) {
+      ::close(fd);
+      throw std::runtime_error("cannot write " + path);
+    }
+    const auto t0 = Clock::now();
+    const int rc = ::fsync(fd);
+    ms.push_back(ms_since(t0));
+    ::close(fd);
+    if (rc != 0) throw std::runtime_error("fsync failed on " + path);
+  }
+  fs::remove(path);
+  return summary(ms);
+}
+
+json bench_loop_update(const std::string& policy_dir, const BenchOptions& o, const std::string& shape, int replay_turns) {
+  const auto state = (fs::path(o.work_dir) / (shape + "-update-state")).string();
+  fs::remove_all(state);
+  online::OnlineOptions oo;
+  oo.policy_dir = policy_dir;
+  oo.state_dir = state;
+  oo.batch_turns = static_cast<int>(o.update_batch);
+  oo.group_size = o.group_size;
+  oo.replay_turns = replay_turns;
+  oo.sync_updates = true;  // each batch's last answer runs the update: the parts are this update's alone
+  oo.num_threads = o.threads;
+  oo.kernels = o.kernels;
+  oo.seed = o.seed;
+  std::vector<online::UpdateReport> reports;
+  json out;
+  {
+    online::EmotionManager m(oo);
+    m.on_update([&reports](const online::UpdateReport& r) { reports.push_back(r); });
+    const auto tok = text::DebertaTokenizer::load((fs::path(policy_dir) / "spm.model").string());
+    std::mt19937_64 rng(o.seed + 11);
+    // Warm-up updates until the replay memory holds what a long session's does (and one more).
+    const int warm = replay_turns > 0 ? static_cast<int>((replay_turns + o.update_batch - 1) / o.update_batch) + 1 : 1;
+    const int timed = std::max(3, o.runs / 10);
+    std::vector<double> tokens;
+    for (int u = 0; u < warm + timed; ++u)
+      for (std::int64_t k = 0; k < o.update_batch; ++k) {
+        const auto [human, robot] = turn_of_length(tok, rng, o.update_length);
+        tokens.push_back(static_cast<double>(tok.encode(text::format_turn(human, robot)).size()));
+        const auto d = m.decide(human, robot);
+        m.feedback(d.id, rng() % 3 != 0);  // the batch's last answer returns after its update
+      }
+    m.finish();
+    if (static_cast<int>(reports.size()) != warm + timed)
+      throw std::runtime_error("the loop's update: " + std::to_string(reports.size()) + " updates, expected " +
+                               std::to_string(warm + timed));
+    reports.erase(reports.begin(), reports.begin() + warm);
+    std::vector<double> total, prepare, reference, publish, checkpoint, without_checkpoint, replayed;
+    std::vector<std::vector<double>> passes;
+    for (const auto& r : reports) {
+      if (r.discarded) throw std::runtime_error("the loop's update was discarded: " + r.error);
+      total.push_back(r.ms);
+      prepare.push_back(r.times.prepare);
+      reference.push_back(r.times.reference);
+      publish.push_back(r.times.publish);
+      checkpoint.push_back(r.times.checkpoint);
+      without_checkpoint.push_back(r.ms - r.times.checkpoint);
+      replayed.push_back(static_cast<double>(r.replayed));
+      if (passes.size() < r.times.passes.size()) passes.resize(r.times.passes.size());
+      for (std::size_t i = 0; i < r.times.passes.size(); ++i) passes[i].push_back(r.times.passes[i]);
+    }
+    json pass_rows = json::array();
+    for (auto& p : passes) pass_rows.push_back(summary(p));
+    out = {{"new_turns", o.update_batch}, {"replayed_turns", summary(replayed)}, {"tokens_per_turn", summary(tokens)},
+           {"group", o.group_size}, {"passes", oo.update_epochs}, {"updates_timed", timed},
+           {"total", summary(total)}, {"without_checkpoint", summary(without_checkpoint)}, {"prepare", summary(prepare)},
+           {"reference", summary(reference)}, {"pass", pass_rows}, {"publish", summary(publish)},
+           {"checkpoint", summary(checkpoint)}};
+  }
+  out["fsync_4kb"] = fsync_alone(o.work_dir, 20);
+  fs::remove_all(state);
+  std::cerr << "  the loop's update (" << o.update_batch << " new turns + " << median_of(out["replayed_turns"])
+            << " replayed, " << oo.update_epochs << " passes): " << median_of(out["total"]) << " ms, of which reference "
+            << median_of(out["reference"]) << ", passes";
+  for (const auto& p : out["pass"]) std::cerr << " " << median_of(p);
+  std::cerr << ", publish " << median_of(out["publish"]) << ", checkpoint " << median_of(out["checkpoint"])
+            << " (fsync of 4 KB alone " << median_of(out["fsync_4kb"]) << ")\n";
   return out;
 }
 
@@ -391,16 +497,19 @@ json run_session(const std::string& shape, const std::string& policy_dir, const 
   apps::Child child(argv);
   child.send(turn(0));
   double ready_ms = 0, first_ms = 0;
-  std::vector<double> decision_ms, update_ms, round_trip_ms;
+  std::vector<double> decision_ms, update_ms, update_turns, round_trip_ms;
   int updates = 0;
+  // Every wait is bounded: a session that stops answering is killed and reported, never waited for.
+  constexpr int kReplyTimeoutMs = 300000;
   auto read_until = [&](const std::string& type) {
     for (;;) {
-      auto j = child.receive();
+      auto j = child.receive(kReplyTimeoutMs);
       const auto t = j.value("type", "");
       if (t == "ready") ready_ms = ms_since(t0);
       if (t == "update") {
         ++updates;
         update_ms.push_back(j.value("ms", 0.0));
+        update_turns.push_back(j.value("batch", 0.0));
       }
       if (t == "error") throw std::runtime_error("grpo online answered an error: " + j.dump());
       if (t == type) return j;
@@ -421,13 +530,24 @@ json run_session(const std::string& shape, const std::string& policy_dir, const 
     child.send({{"type", "feedback"}, {"id", "b" + std::to_string(i)}, {"approved", rng() % 3 != 0}});
     read_until("ack");
   }
-  const int expected = n / 8;  // the loop's batch
-  while (updates < expected) {
-    auto j = child.receive();
-    if (j.value("type", "") == "update") {
-      ++updates;
-      update_ms.push_back(j.value("ms", 0.0));
+  // Until every answer that fills a batch is applied: a learner that fell behind merges waiting
+  // turns into larger updates, so the number of updates is not known in advance; the stats say
+  // when nothing is running and less than a batch waits.
+  const auto settle_deadline = Clock::now() + std::chrono::milliseconds(kReplyTimeoutMs);
+  for (int k = 0;; ++k) {
+    child.send({{"type", "stats"}, {"id", "settle" + std::to_string(k)}});
+    const auto st = read_until("stats");
+    if (!st.value("update_running", true) && st.value("buffered", 0) < 8) break;  // 8: grpo online's batch
+    if (Clock::now() > settle_deadline) {
+      child.kill();
+      throw std::runtime_error("grpo online's updates did not finish within " + std::to_string(kReplyTimeoutMs / 1000) + " s");
     }
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  double applied = 0, update_total = 0;
+  for (std::size_t i = 0; i < update_ms.size(); ++i) {
+    applied += update_turns[i];
+    update_total += update_ms[i];
   }
   const auto mem = proc_status_kb(child.pid());
   child.close_input();
@@ -438,7 +558,8 @@ json run_session(const std::string& shape, const std::string& policy_dir, const 
   return {{"precision", precision_name(precision)}, {"start_to_ready_ms", ready_ms}, {"start_to_first_decision_ms", first_ms},
           {"decisions", n}, {"updates", updates}, {"first_decision_latency_ms", first_latency},
           {"decision_latency_ms", summary(decision_ms)}, {"decision_round_trip_ms", summary(round_trip_ms)},
-          {"update_ms", summary(update_ms)},
+          {"update_ms", summary(update_ms)}, {"update_turns", summary(update_turns)},
+          {"update_ms_per_turn", applied > 0 ? update_total / applied : 0.0},
           {"vmhwm_mb", mem.count("VmHWM") ? mem.at("VmHWM") / 1024.0 : 0.0},
           {"vmrss_mb", mem.count("VmRSS") ? mem.at("VmRSS") / 1024.0 : 0.0}};
 }
@@ -485,8 +606,11 @@ json run_benchmark(const BenchOptions& o) {
   if (o.runs < 1 || o.warmup < 0) throw std::invalid_argument("--runs must be >= 1 and --warmup >= 0");
   json result = {{"machine", machine()}, {"shapes", json::array()}};
   auto gen = at::make_generator<at::CPUGeneratorImpl>(o.seed);
+  if (o.spm_model.empty() || o.work_dir.empty())
+    throw std::invalid_argument("the loop's update and the sessions need a tokenizer (--spm) and a work directory");
+  const auto tokenizer_vocab = text::DebertaTokenizer::load(o.spm_model).vocab_size();
   for (const auto& shape : o.shapes) {
-    const auto c = shape_config(shape);
+    const auto c = shape_config(shape, tokenizer_vocab);
     std::cerr << "grpo bench: " << shape << " shape (" << c.num_hidden_layers << " layers, hidden " << c.hidden_size
               << ", vocabulary " << c.vocab_size << "), " << num_threads() << " thread(s), "
               << matmul_kernels_name(matmul_kernels()) << " kernels\n";
@@ -507,14 +631,16 @@ json run_benchmark(const BenchOptions& o) {
       reduced = policy::EmotionPolicy(nullptr);
       s["embeddings16_max_prob_diff"] = embeddings16_effect(*p, c, gen);
       s["update"] = bench_update(*p, c, o, gen);
+      // The loop's own update and the sessions run on this policy saved as a directory.
+      const auto dir = (fs::path(o.work_dir) / (shape + "-policy")).string();
+      fs::remove_all(dir);
+      policy::remove_adapters(*p);
+      policy::save_policy(*p, o.spm_model, data::LabelSet::paper_default(), 128, dir);
+      p = policy::EmotionPolicy(nullptr);  // measured alone: the loop's manager, then a session's process
+      s["update_loop"] = bench_loop_update(dir, o, shape, online::OnlineOptions().replay_turns);
+      s["update_loop_no_replay"] = bench_loop_update(dir, o, shape, 0);
       if (o.session) {
-        if (o.spm_model.empty() || o.grpo_binary.empty() || o.work_dir.empty())
-          throw std::invalid_argument("a session needs the grpo binary, a tokenizer (--spm) and a work directory");
-        const auto dir = (fs::path(o.work_dir) / (shape + "-policy")).string();
-        fs::remove_all(dir);
-        policy::remove_adapters(*p);
-        policy::save_policy(*p, o.spm_model, data::LabelSet::paper_default(), 128, dir);
-        p = policy::EmotionPolicy(nullptr);  // the session's process is measured alone
+        if (o.grpo_binary.empty()) throw std::invalid_argument("a session needs the grpo binary");
         std::cerr << "  session: " << o.session_decisions << " decisions through grpo online\n";
         s["session"] = run_session(shape, dir, o, Precision::kFloat32);
         std::cerr << "  session: first decision after " << s["session"]["start_to_first_decision_ms"].get<double>()
@@ -525,8 +651,8 @@ json run_benchmark(const BenchOptions& o) {
                     << s["session_bfloat16"]["start_to_first_decision_ms"].get<double>() << " ms, VmHWM "
                     << s["session_bfloat16"]["vmhwm_mb"].get<double>() << " MB\n";
         }
-        fs::remove_all(dir);
       }
+      fs::remove_all(dir);
     }
     result["shapes"].push_back(s);
   }
@@ -556,11 +682,30 @@ std::string format_tables(const json& r) {
           << d.at("cached_over_floor").get<double>() << "x |\n";
     }
     const auto& u = s.at("update");
-    out << "| " << shape << " | update, " << u.at("batch").get<std::int64_t>() << " turns x " << u.at("length").get<std::int64_t>()
-        << " tokens, G = " << u.at("group").get<std::int64_t>() << " | " << ms(u.at("cached")) << " / " << p95(u.at("cached"))
-        << " | " << ms(u.at("naive")) << " / " << p95(u.at("naive")) << " | " << u.at("naive_over_cached").get<double>()
-        << "x | | |\n";
+    out << "| " << shape << " | one optimizer pass, " << u.at("batch").get<std::int64_t>() << " turns x "
+        << u.at("length").get<std::int64_t>() << " tokens, G = " << u.at("group").get<std::int64_t>()
+        << " (grpo: adapted layers from the kept frozen outputs; naive: forward with gradients, reference forward, step) | "
+        << ms(u.at("one_pass")) << " / " << p95(u.at("one_pass")) << " | " << ms(u.at("naive")) << " / " << p95(u.at("naive"))
+        << " | " << u.at("naive_over_one_pass").get<double>() << "x | | |\n";
   }
+  out << "\nThe loop's update (EmotionManager's own, each part timed by it; median ms):\n\n"
+      << "| shape | learner | turns x tokens | total / p95 | without checkpoint | prepare | reference pass | optimizer passes | publish | checkpoint | fsync of 4 KB alone |\n"
+      << "|---|---|---|---|---|---|---|---|---|---|---|\n";
+  for (const auto& s : r.at("shapes"))
+    for (const char* key : {"update_loop", "update_loop_no_replay"}) {
+      if (!s.contains(key)) continue;
+      const auto& u = s.at(key);
+      out << "| " << s.at("shape").get<std::string>() << " | " << (std::string(key) == "update_loop" ? "default" : "no replay")
+          << " | " << u.at("new_turns").get<std::int64_t>() << " new + " << ms(u.at("replayed_turns")) << " replayed x "
+          << ms(u.at("tokens_per_turn")) << " | " << ms(u.at("total")) << " / " << p95(u.at("total")) << " | "
+          << ms(u.at("without_checkpoint")) << " | " << ms(u.at("prepare")) << " | " << ms(u.at("reference")) << " | ";
+      bool first = true;
+      for (const auto& pass : u.at("pass")) {
+        out << (first ? "" : " + ") << ms(pass);
+        first = false;
+      }
+      out << " | " << ms(u.at("publish")) << " | " << ms(u.at("checkpoint")) << " | " << ms(u.at("fsync_4kb")) << " |\n";
+    }
   bool opt_in = false;
   for (const auto& s : r.at("shapes"))
     for (const auto& d : s.at("decision")) opt_in = opt_in || d.contains("bfloat16") || d.contains("batched");
@@ -587,8 +732,8 @@ std::string format_tables(const json& r) {
           out << " | |\n";
       }
   }
-  out << "\n| shape | precision | start to first decision (ms) | VmHWM (MB) | decision in session (median / p99 ms) | update in session (median ms, 4 passes + checkpoint) | updates |\n"
-      << "|---|---|---|---|---|---|---|\n";
+  out << "\n| shape | precision | start to first decision (ms) | VmHWM (MB) | decision in session (median / p99 ms) | update in session (median ms) | turns per update (median) | update ms per applied turn | updates |\n"
+      << "|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& s : r.at("shapes"))
     for (const char* key : {"session", "session_bfloat16"}) {
       if (!s.contains(key)) continue;
@@ -596,7 +741,8 @@ std::string format_tables(const json& r) {
       out << "| " << s.at("shape").get<std::string>() << " | " << x.value("precision", "float32") << " | "
           << x.at("start_to_first_decision_ms").get<double>() << " | " << x.at("vmhwm_mb").get<double>() << " | "
           << ms(x.at("decision_latency_ms")) << " / " << x.at("decision_latency_ms").at("p99").get<double>() << " | "
-          << ms(x.at("update_ms")) << " | " << x.at("updates").get<int>() << " |\n";
+          << ms(x.at("update_ms")) << " | " << ms(x.at("update_turns")) << " | " << x.at("update_ms_per_turn").get<double>()
+          << " | " << x.at("updates").get<int>() << " |\n";
     }
   out << "\nReference log-probabilities of a buffered turn (computed off the decision's path), median ms:";
   for (const auto& s : r.at("shapes"))

@@ -1,8 +1,9 @@
 #pragma once
 // `grpo bench`: decision and update latency, the GEMM floor, start-up time and peak memory of the
 // online loop, at the DeBERTa-v3-base shape (random weights, nothing downloaded) and the tiny
-// default shape. Every figure is measured twice in the same run: the way grpo does it ("cached")
-// and the straightforward way ("naive"), with the same threads and kernels; see docs/performance.md.
+// default shape. A decision and one optimizer pass are measured twice in the same run, the way grpo
+// does it and the straightforward way ("naive"), with the same threads and kernels; the loop's
+// update is EmotionManager's own, in parts; sessions run `grpo online`. See docs/performance.md.
 
 #include <nlohmann/json.hpp>
 

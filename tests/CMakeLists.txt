@@ -95,6 +95,12 @@ if(TARGET grpo_cli)
             -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/pretrained_rebuild_work
             -P ${CMAKE_CURRENT_SOURCE_DIR}/cli/pretrained_rebuild_test.cmake)
   set_tests_properties(pretrained_encoder_rebuild PROPERTIES TIMEOUT 600)
+  # grpo bench at the tiny shape, its session included, within a time bound (it once hung).
+  add_test(NAME cli_bench_tiny
+    COMMAND ${CMAKE_COMMAND} -DGRPO_CLI=$<TARGET_FILE:grpo_cli> -DMODEL_DIR=${GRPO_TEST_MODEL_DIR}
+            -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/cli_bench_work
+            -P ${CMAKE_CURRENT_SOURCE_DIR}/cli/bench_test.cmake)
+  set_tests_properties(cli_bench_tiny PROPERTIES FIXTURES_REQUIRED default_model TIMEOUT 300)
 endif()
 
 # The online loop on the shared trained model: in process (learning, concurrency, state) and through

@@ -864,6 +864,7 @@ UpdateReport EmotionManager::Impl::run_update(std::vector<Turn> batch) {
 
   // Publish: the new relative projections come from the trainer (same values), then one short
   // locked copy into the deciding policy.
+  const auto publish_start = Clock::now();
   auto& policy = *trainer;
   auto named = policy::adapter_state(policy);
   auto new_proj = policy.deberta->encoder->relative_projections(first);  // the frozen layers' never change
@@ -886,11 +887,14 @@ UpdateReport EmotionManager::Impl::run_update(std::vector<Turn> batch) {
     rep.turns = applied_turns;
   }
   applied.insert(applied.end(), keys.begin(), keys.end());
+  rep.times.publish = ms_since(publish_start);
+  const auto checkpoint_start = Clock::now();
   try {
     write_checkpoint_locked();
   } catch (const std::exception& e) {
     rep.error = std::string("checkpoint failed: ") + first_line(e.what());
   }
+  rep.times.checkpoint = ms_since(checkpoint_start);
   rep.ms = ms_since(t0);
   safe_log({{"type", "update"}, {"session", session}, {"step", rep.step}, {"turns", rep.turns}, {"batch", rep.batch},
             {"turn_keys", keys}, {"loss", rep.loss}, {"kl", rep.kl}, {"kl_max", rep.kl_max}, {"clip_frac", rep.clip_frac},
@@ -925,6 +929,13 @@ void EmotionManager::Impl::remember(std::vector<Turn>& batch) {
 
 void EmotionManager::Impl::train_step(const std::vector<Turn>& new_turns, UpdateReport& rep) {
   detail::slow_update_hook();
+  auto phase_start = Clock::now();
+  auto phase_ms = [&phase_start] {  // since the previous call
+    const auto now = Clock::now();
+    const double ms = std::chrono::duration<double, std::milli>(now - phase_start).count();
+    phase_start = now;
+    return ms;
+  };
   auto& policy = *trainer;
   const auto device = policy.classifier->weight.device();
   // The new turns, then the replayed ones.
@@ -962,6 +973,7 @@ void EmotionManager::Impl::train_step(const std::vector<Turn>& new_turns, Update
   auto adv = rl::group_advantages(rewards, scaling);
   const bool all_classes = options.objective == "all-classes";
   const auto rewards_all = all_classes ? rl::similarity_rewards_all(shown_t, approved_t, similar) : at::Tensor();
+  rep.times.prepare = phase_ms();
   at::Tensor logp_ref;
   {
     at::NoGradGuard no_grad;
@@ -976,6 +988,7 @@ void EmotionManager::Impl::train_step(const std::vector<Turn>& new_turns, Update
       logp_old_all.slice(0, B_new, B).copy_(now.slice(0, B_new, B));
     }
   }
+  rep.times.reference = phase_ms();
 
   rep.reward_mean = rewards.slice(0, 0, B_new).mean().item<double>();
   rep.zero_std_frac = static_cast<double>(adv.zero_std_groups) / static_cast<double>(B);
@@ -989,6 +1002,7 @@ void EmotionManager::Impl::train_step(const std::vector<Turn>& new_turns, Update
   std::map<std::string, at::Tensor> before;
   for (auto& [k, t] : named) before[k] = t.detach().clone();
   const auto opt_before = detail::snapshot_optimizer(*optimizer, named);
+  rep.times.prepare += phase_ms();  // the copies a rollback would restore belong to putting the update together
   auto rollback = [&](const std::string& why) {
     at::NoGradGuard no_grad;
     for (auto& [k, t] : named) t.copy_(before.at(k));
@@ -1033,6 +1047,7 @@ void EmotionManager::Impl::train_step(const std::vector<Turn>& new_turns, Update
       rep.clip_frac = terms.clip_fraction;
       rep.entropy = terms.entropy;
       rep.grad_norm = norm;
+      rep.times.passes.push_back(phase_ms());
       detail::fault_point("update");
     }
     if (!rep.discarded) {

@@ -342,6 +342,19 @@ TEST_CASE("online: an update with a non-finite loss is discarded, never publishe
   REQUIRE(reports.size() == 2);
   CHECK_FALSE(reports[1].discarded);
   CHECK(m.stats().updates == 1);
+  // Where its time went (grpo bench reports these parts): one entry per optimizer pass, every part
+  // measured, together no more than the whole.
+  const auto& t = reports[1].times;
+  CHECK(t.passes.size() == static_cast<std::size_t>(o.update_epochs));
+  double parts = t.prepare + t.reference + t.publish + t.checkpoint;
+  for (double p : t.passes) {
+    CHECK(p > 0);
+    parts += p;
+  }
+  CHECK(t.reference > 0);
+  CHECK(t.checkpoint > 0);
+  CHECK(parts <= reports[1].ms + 1e-6);
+  CHECK(parts > 0.5 * reports[1].ms);
 }
 
 TEST_CASE("online: export writes the adapted policy, merged or with its adapters alongside") {

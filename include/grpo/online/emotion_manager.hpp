@@ -159,6 +159,14 @@ struct UpdateReport {
   std::int64_t gradient_turns = 0;  ///< turns (new and replayed) whose rewards differ between candidates
   bool discarded = false;    ///< the loss or a gradient was not finite: nothing was published or saved
   std::string error;         ///< why it was discarded, or why its checkpoint failed
+  /// Where `ms` went (milliseconds): the batch put together (frozen outputs, rewards, advantages),
+  /// the reference's pass (adapters off), each optimizer pass (forward, loss, backward, clipping,
+  /// AdamW), the new adapters copied into the deciding policy, the checkpoint written (its fsyncs
+  /// included). grpo bench reports them (docs/performance.md).
+  struct Times {
+    double prepare = 0, reference = 0, publish = 0, checkpoint = 0;
+    std::vector<double> passes;
+  } times;
 };
 
 /// Counters for stats(); approval counts answered turns only.

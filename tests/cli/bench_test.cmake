@@ -1,0 +1,41 @@
+# grpo bench end to end at the tiny shape, with its session, under ctest's time bound: every figure
+# it prints is measured (the loop's own update in parts, a grpo online session that settles), so
+# that the benchmark cannot silently break or hang again.
+foreach(var GRPO_CLI MODEL_DIR WORK_DIR)
+  if(NOT DEFINED ${var})
+    message(FATAL_ERROR "bench_test.cmake needs -D${var}=...")
+  endif()
+endforeach()
+file(REMOVE_RECURSE ${WORK_DIR})
+file(MAKE_DIRECTORY ${WORK_DIR})
+execute_process(COMMAND ${GRPO_CLI} bench --shape tiny --runs 3 --warmup 1 --lengths 16 --decisions 24 --batch 2
+                        --no-bfloat16 --threads 1 --spm ${MODEL_DIR}/policy/spm.model --work-dir ${WORK_DIR}/work
+                        --json ${WORK_DIR}/bench.json
+                RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err)
+if(NOT rc EQUAL 0)
+  message(FATAL_ERROR "grpo bench failed (${rc}):\n${out}\n${err}")
+endif()
+foreach(text "decision, L = 16" "one optimizer pass" "The loop's update" "| tiny | default |" "| tiny | no replay |"
+             "turns per update")
+  string(FIND "${out}" "${text}" pos)
+  if(pos EQUAL -1)
+    message(FATAL_ERROR "grpo bench's tables lack '${text}':\n${out}")
+  endif()
+endforeach()
+file(READ ${WORK_DIR}/bench.json j)
+string(JSON total GET "${j}" shapes 0 update_loop total median)
+string(JSON passes LENGTH "${j}" shapes 0 update_loop pass)
+string(JSON replayed GET "${j}" shapes 0 update_loop replayed_turns median)
+string(JSON checkpoint GET "${j}" shapes 0 update_loop checkpoint median)
+string(JSON fsync GET "${j}" shapes 0 update_loop fsync_4kb median)
+string(JSON updates GET "${j}" shapes 0 session updates)
+string(JSON per_turn GET "${j}" shapes 0 session update_ms_per_turn)
+if(NOT total GREATER 0 OR NOT passes EQUAL 4 OR NOT replayed EQUAL 32 OR NOT checkpoint GREATER 0 OR NOT fsync GREATER_EQUAL 0)
+  message(FATAL_ERROR "the loop's update figures are off: total ${total}, ${passes} passes, ${replayed} replayed, checkpoint ${checkpoint}, fsync ${fsync}")
+endif()
+if(updates LESS 1 OR NOT per_turn GREATER 0)
+  message(FATAL_ERROR "the session's updates: ${updates} updates, ${per_turn} ms per turn")
+endif()
+if(EXISTS ${WORK_DIR}/work/tiny-policy OR EXISTS ${WORK_DIR}/work/tiny-state OR EXISTS ${WORK_DIR}/work/tiny-update-state)
+  message(FATAL_ERROR "grpo bench left its policy or states behind in ${WORK_DIR}/work")
+endif()
