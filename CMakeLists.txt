@@ -76,6 +76,7 @@ add_library(grpo_core STATIC
   src/online/protocol.cpp
   src/online/interaction_log.cpp
   src/online/checkpoint_store.cpp
+  src/online/state_lock.cpp
   src/online/report.cpp
   src/study/design.cpp
   src/study/questionnaire.cpp

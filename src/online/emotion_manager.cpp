@@ -2,6 +2,7 @@
 
 #include "grpo/online/checkpoint_store.hpp"
 #include "grpo/online/interaction_log.hpp"
+#include "grpo/online/state_lock.hpp"
 #include "grpo/online/update_thread.hpp"
 #include "grpo/policy/adapters.hpp"
 #include "grpo/policy/policy_io.hpp"
@@ -179,6 +180,8 @@ struct LoadedState {
 }  // namespace
 
 struct EmotionManager::Impl {
+  // First, so that it goes last: the state is written by this manager alone while it lives.
+  std::unique_ptr<StateLock> state_lock;
   OnlineOptions options;
   OpenReport report;
   std::vector<std::string> label_names;
@@ -263,9 +266,20 @@ policy::LoadedPolicy load_checked(const OnlineOptions& o) {
   lo.float16_word_embeddings = o.embeddings == "float16";  // read as float16: never a float32 copy in memory
   return policy::load_policy(o.policy_dir, lo);
 }
+
+// The state's lock, taken before anything is loaded so that a second writer is refused at once
+// (a manager that only evaluates reads the state and takes none).
+std::unique_ptr<StateLock> lock_state(const OnlineOptions& o) {
+  check_options(o);  // a bad option is reported as such, also on a state in use
+  if (o.state_dir.empty() || o.no_update) return nullptr;
+  std::error_code ec;
+  fs::create_directories(o.state_dir, ec);
+  if (ec) throw std::runtime_error("state " + o.state_dir + ": cannot create it: " + ec.message());
+  return std::make_unique<StateLock>(o.state_dir);
+}
 }  // namespace
 
-EmotionManager::Impl::Impl(const OnlineOptions& o) : options(o), loaded(load_checked(o)) {
+EmotionManager::Impl::Impl(const OnlineOptions& o) : state_lock(lock_state(o)), options(o), loaded(load_checked(o)) {
   sampler.group_size = options.group_size;
   sampler.temperature = options.temperature;
   sampler.display = parse_display(options.display);
@@ -285,6 +299,7 @@ EmotionManager::Impl::Impl(const OnlineOptions& o) : options(o), loaded(load_che
   gen = at::make_generator<at::CPUGeneratorImpl>(options.seed);
   if (!options.state_dir.empty() && (!options.no_update || fs::is_directory(options.state_dir)))
     store = std::make_unique<CheckpointStore>(options.state_dir);
+
   open_state();
 }
 

@@ -195,6 +195,7 @@ class Process {
     return all;
   }
   void signal(int sig) { ::kill(pid_, sig); }
+  pid_t pid() const { return pid_; }
   /// Waits for it to exit (killing it after `timeout_ms`); its exit code, or 128 + signal.
   int wait(int timeout_ms = 120000) {
     const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);

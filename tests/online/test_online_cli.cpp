@@ -3,6 +3,8 @@
 
 #include "online/online_test_util.hpp"
 
+#include <grpo/online/emotion_manager.hpp>
+
 #include <doctest/doctest.h>
 
 #include <algorithm>
@@ -10,6 +12,8 @@
 #include <filesystem>
 #include <set>
 
+#include <fcntl.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 using grpo::test::quote;
@@ -490,4 +494,46 @@ TEST_CASE("grpo online: an unwritable state directory keeps the previous checkpo
   const auto stats = grpo::test::of_type(out2, "stats").at(0);
   CHECK(stats["all_sessions"]["answered"] == 18);
   CHECK(stats["applied_turns"].get<int>() + stats["buffered"].get<int>() == 18);
+}
+
+TEST_CASE("grpo online: one writer per state; a second is refused naming the holder; a killed holder's lock is free") {
+  TempDir tmp;
+  const auto model = grpo::test::test_model_dir();
+  const auto state = tmp / "s";
+  const auto fifo = tmp / "stdin";
+  REQUIRE(::mkfifo(fifo.c_str(), 0600) == 0);
+  const std::vector<std::string> argv = {grpo::test::cli(), "online", "--mode", "jsonl", "--policy", (model / "policy").string(),
+                                         "--init-adapters", (model / "grpo").string(), "--state", state.string(),
+                                         "--threads", "1"};
+  grpo::test::Process first(argv, tmp / "err1.txt", fifo.string());
+  const int writer = ::open(fifo.c_str(), O_WRONLY);  // the first's stdin: open, silent
+  REQUIRE(writer >= 0);
+  const auto ready = json::parse(first.read_line());
+  REQUIRE(ready["type"] == "ready");
+
+  // Another process on the same state: refused at once, one line naming the holder.
+  auto rc = grpo::test::run_shell(online_command(state, "--mode jsonl") + " < /dev/null > /dev/null 2> " + quote(tmp / "err2.txt"));
+  CHECK(rc.exit_code != 0);
+  const auto err = grpo::test::read_file(tmp / "err2.txt");
+  INFO(err);
+  CHECK(err.find("is in use by PID " + std::to_string(first.pid()) + " (") != std::string::npos);
+  CHECK(err.find(" online --mode jsonl") != std::string::npos);
+  CHECK(std::count(err.begin(), err.end(), '\n') == 1);
+  // In this process too (the lock is per open, not per process).
+  auto o = grpo::test::model_options(state);
+  CHECK_THROWS_WITH_AS(grpo::online::EmotionManager{o}, doctest::Contains("is in use by PID"), std::runtime_error);
+  // An evaluation only reads the state: it takes no lock.
+  o.no_update = true;
+  CHECK_NOTHROW(grpo::online::EmotionManager{o});
+
+  // The holder killed: the kernel released its lock, and the next process takes the state over.
+  first.signal(SIGKILL);
+  CHECK(first.wait() == 128 + SIGKILL);
+  ::close(writer);
+  rc = grpo::test::run_shell(online_command(state, "--mode jsonl") + " < /dev/null > " + quote(tmp / "out3.txt") + " 2>&1");
+  INFO(grpo::test::read_file(tmp / "out3.txt"));
+  CHECK(rc.exit_code == 0);
+  o.no_update = false;
+  { grpo::online::EmotionManager again(o); }  // and once that one ended, this process
+  CHECK(grpo::test::read_file(state / "LOCK").find("\"pid\"") != std::string::npos);
 }
