@@ -75,7 +75,7 @@ class Child {
         const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
         if (left.count() <= 0) {
           kill();
-          throw std::runtime_error("grpo online sent nothing for " + std::to_string(timeout_ms / 1000) + " s: stopped it");
+          throw std::runtime_error("grpo online sent nothing for " + std::to_string(timeout_ms) + " ms: stopped it");
         }
         wait = static_cast<int>(left.count());
       }

@@ -314,11 +314,24 @@ class Server {
     u.releasing = false;
     if (!error.empty())
       std::cerr << "grpo serve: user " << it->first << ": the checkpoint at release failed: " << first_line(error.c_str()) << "\n";
-    if (u.queue.empty() || stopping_) {
+    if (!u.queue.empty() && stopping_) {
+      for (auto& p : u.queue) reply_error(p.envelope, p.request.id, it->first, "internal", "grpo serve is stopping");
+      u.queue.clear();
+    }
+    if (u.queue.empty()) {
       users_.erase(it);
       return;
     }
-    u.loading = true;  // they came back while being released: load them again
+    // They came back while being released: load them again, within --max-users (they count now).
+    if (held_users() > args_.max_users && !release_idle_user()) {
+      for (auto& p : u.queue)
+        reply_error(p.envelope, p.request.id, it->first, "too_many_users",
+                    "this server holds " + std::to_string(args_.max_users) +
+                        " users (--max-users) and none is idle (each has requests, turns waiting for answers, or an update)");
+      users_.erase(it);
+      return;
+    }
+    u.loading = true;
     {
       std::lock_guard<std::mutex> lock(mutex_);
       to_load_.push_back(it->first);

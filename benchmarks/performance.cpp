@@ -506,7 +506,7 @@ json run_session(const std::string& shape, const std::string& policy_dir, const 
       auto j = child.receive(kReplyTimeoutMs);
       const auto t = j.value("type", "");
       if (t == "ready") ready_ms = ms_since(t0);
-      if (t == "update") {
+      if (t == "update" && !j.value("discarded", false)) {  // a discarded update applied nothing
         ++updates;
         update_ms.push_back(j.value("ms", 0.0));
         update_turns.push_back(j.value("batch", 0.0));

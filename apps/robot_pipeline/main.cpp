@@ -247,12 +247,7 @@ int run(Args& a) {
              {"behaviors", a.gred_command.empty() && a.gred_connect.empty() ? "synthesized" : "gred"},
              {"no_update", a.online.no_update}});
 
-  // Typed lines and recognised speech are separate utterances: a "y" typed while the person is
-  // still talking is an answer, not a word of their utterance.
-  UtteranceStage utterance("stdin", /*typed=*/true), spoken("retico", /*typed=*/false);
-  EmotionStage emotion(manager, console);
-  BehaviorStage behavior(std::move(behaviors));
-  RobotStage robot_stage(*executor, console);
+  // The last stage's sink first, so that it outlives the stages that call it (also on an exception).
   std::mutex log_mutex;
   std::string log_error;
   robot::CallbackSink<TurnEvent> sink([&](const robot::Update<TurnEvent>& u) {
@@ -266,6 +261,13 @@ int run(Args& a) {
       log_error = e.what();
     }
   });
+
+  // Typed lines and recognised speech are separate utterances: a "y" typed while the person is
+  // still talking is an answer, not a word of their utterance.
+  UtteranceStage utterance("stdin", /*typed=*/true), spoken("retico", /*typed=*/false);
+  EmotionStage emotion(manager, console);
+  BehaviorStage behavior(std::move(behaviors));
+  RobotStage robot_stage(*executor, console);
   words.subscribe(utterance);
   asr_words.subscribe(spoken);
   utterance.subscribe(reply);
@@ -360,7 +362,7 @@ int main(int argc, char** argv) {
   app.add_option("--asr-topic", a.asr_topic, "Topic of the ASR words")->capture_default_str();
   app.add_option("--feedback-topic", a.feedback_topic, "Topic of feedback messages on the same endpoint")->capture_default_str();
   app.add_option("--asr-silence-ms", a.asr_silence_ms,
-                 "End an utterance whose words were never committed after this long without a frame (0: never; "
+                 "End an utterance whose words were never committed after this long without a word frame (0: never; "
                  "Retico's IncrementalizeASRModule sends no COMMIT)")
       ->check(CLI::Range(0, 600000))->capture_default_str();
   app.add_option("--responder", a.responder, "toddler, command, zmq or none")

@@ -112,19 +112,17 @@ class ReticoInput {
 
   void run() {
     while (!stopping_) {
-      if (!readable(socket_, std::chrono::milliseconds(50))) {
-        if (!open_.empty() && silence_.count() > 0 && Clock::now() - last_frame_ >= silence_) {
-          once(kSilence, "retico: " + std::to_string(silence_.count()) +
-                             " ms without a frame ended the utterance (no COMMIT came; Retico's "
-                             "IncrementalizeASRModule sends none; --asr-silence-ms)");
-          commit_all();
-        }
-        continue;
+      // The silence is counted from the last word frame: answers and other topics do not extend it.
+      if (!open_.empty() && silence_.count() > 0 && Clock::now() - last_word_ >= silence_) {
+        once(kSilence, "retico: " + std::to_string(silence_.count()) +
+                           " ms without a word ended the utterance (no COMMIT came; Retico's "
+                           "IncrementalizeASRModule sends none; --asr-silence-ms)");
+        commit_all();
       }
+      if (!readable(socket_, std::chrono::milliseconds(50))) continue;
       zmq::message_t msg;
       if (!socket_.recv(msg, zmq::recv_flags::dontwait)) continue;
       ++frames_;
-      last_frame_ = Clock::now();
       if (msg.more()) {  // [topic, body] as a pickling writer sends it: read the rest, explain once
         while (msg.more() && socket_.recv(msg, zmq::recv_flags::none)) {
         }
@@ -161,10 +159,14 @@ class ReticoInput {
     // Retico's text IUs are strings; an object may carry its text and whether the utterance ends.
     const bool object = m.message.is_object() && m.message.contains("text") && m.message["text"].is_string();
     const auto text = object ? m.message["text"].get<std::string>() : payload_text(m.message);
+    last_word_ = Clock::now();
     switch (m.update_type) {
       case robot::UpdateType::kAdd: {
         open_.push_back(words_.add(text));
-        auto flag = [&](const char* key) { return object && m.message.value(key, false) == true; };
+        auto flag = [&](const char* key) {
+          const auto it = object ? m.message.find(key) : m.message.end();
+          return object && it != m.message.end() && it->is_boolean() && it->get<bool>();
+        };
         if (flag("committed") || flag("final")) commit_all();
         break;
       }
@@ -210,7 +212,7 @@ class ReticoInput {
   Console& console_;
   std::chrono::milliseconds silence_;
   std::vector<robot::IncrementalUnit<std::string>> open_;
-  Clock::time_point last_frame_ = Clock::now();
+  Clock::time_point last_word_ = Clock::now();
   bool said_[kNotes] = {};
   std::atomic<bool> stopping_{false};
   std::atomic<std::size_t> frames_{0};

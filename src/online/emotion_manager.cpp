@@ -404,7 +404,7 @@ void EmotionManager::Impl::open_state() {
       for (const char* k : {"lora_rank", "lora_alpha", "layers", "targets", "head", "target_pattern"})
         if (init_opts.value(k, json()) != actual.value(k, json()))
           throw std::runtime_error("--init-adapters " + options.init_adapters + " differs from the state's adapters (" +
-                                   k + " " + init_opts.at(k).dump() + " vs " + actual.at(k).dump() + ")");
+                                   k + " " + init_opts.value(k, json()).dump() + " vs " + actual.value(k, json()).dump() + ")");
       report.notes.push_back("the state's adapters are used; " + options.init_adapters + " was only checked against them");
     }
   } else if (!options.init_adapters.empty()) {

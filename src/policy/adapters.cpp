@@ -229,6 +229,9 @@ void save_adapters(EmotionPolicyImpl& policy, const AdapterOptions& options, con
   config["lora_dropout"] = options.lora.dropout();
   if (options.lora.use_rslora()) config["use_rslora"] = true;  // PEFT >= 0.8 reads it; older ones scale by alpha / r
   if (!options.target_pattern.empty()) {
+    if (options.head == HeadMode::kLora && !std::regex_match(std::string("classifier"), target_regex(options.target_pattern)))
+      throw std::invalid_argument("a LoRA head with target pattern '" + options.target_pattern +
+                                  "': PEFT would not apply it; let the pattern match 'classifier' too (add |classifier)");
     config["target_modules"] = options.target_pattern;
     config["layers_to_transform"] = nullptr;
     config["layers_pattern"] = nullptr;
@@ -257,10 +260,15 @@ void save_adapters(EmotionPolicyImpl& policy, const AdapterOptions& options, con
 
 namespace {
 
-struct ReadConfig {
-  AdapterOptions options;
-  bool head_from_task_type = false;  // SEQ_CLS implies a head copy, if the weights carry one
-};
+// Whether the directory's weights hold a head copy. PEFT's sequence classification (task_type
+// SEQ_CLS) always trains and saves `classifier`; a directory whose weights lack it keeps the
+// policy's head, as PEFT then does (its copy equals the original). Weights that are missing or a
+// pickle count as holding it: loading them fails with its own message.
+bool weights_hold_head(const std::string& dir) {
+  const auto path = (std::filesystem::path(dir) / kWeightsFile).string();
+  if (!std::filesystem::exists(path)) return true;
+  return io::SafetensorsFile::open(path).find(kPeftPrefix + "classifier.weight") != nullptr;
+}
 
 bool json_truthy(const json& j) {
   return !(j.is_null() || (j.is_boolean() && !j.get<bool>()) || (j.is_object() && j.empty()) ||
@@ -297,7 +305,7 @@ OwnFields read_own_fields(const std::string& dir, const json& config, const std:
   return out;
 }
 
-ReadConfig read_config(const std::string& dir) {
+AdapterOptions read_config(const std::string& dir) {
   const auto path = (std::filesystem::path(dir) / kConfigFile).string();
   const json j = json::parse(io::read_text_file(path), nullptr, /*allow_exceptions=*/false);
   if (j.is_discarded() || !j.is_object()) throw std::runtime_error(path + ": not a valid JSON object");
@@ -320,8 +328,7 @@ ReadConfig read_config(const std::string& dir) {
     if (j.value("use_dora", false)) unsupported("use_dora: true");
     if (j.contains("layer_replication") && json_truthy(j["layer_replication"])) unsupported("layer_replication");
 
-    ReadConfig read;
-    AdapterOptions& o = read.options;
+    AdapterOptions o;
     o.lora = nn::LoraOptions(need("r").get<std::int64_t>())
                  .alpha(need("lora_alpha").get<double>())
                  .dropout(j.value("lora_dropout", 0.0))
@@ -364,14 +371,13 @@ ReadConfig read_config(const std::string& dir) {
       o.head = HeadMode::kFullCopy;
     } else if (head_lora) {
       o.head = HeadMode::kLora;
-    } else if (seq_cls) {  // PEFT's sequence classification always trains and saves `classifier`
-      o.head = HeadMode::kFullCopy;
-      read.head_from_task_type = true;
+    } else if (seq_cls) {
+      o.head = weights_hold_head(dir) ? HeadMode::kFullCopy : HeadMode::kFrozen;
     } else {
       o.head = HeadMode::kFrozen;
     }
     o.fingerprint = own.fingerprint;
-    return read;
+    return o;
   } catch (const std::exception& e) {  // what is wrong, after the file it is in
     throw std::runtime_error(path + ": " + e.what());
   }
@@ -379,11 +385,11 @@ ReadConfig read_config(const std::string& dir) {
 
 }  // namespace
 
-AdapterOptions read_adapter_config(const std::string& dir) { return read_config(dir).options; }
+AdapterOptions read_adapter_config(const std::string& dir) { return read_config(dir); }
 
 AdapterOptions load_adapters(EmotionPolicyImpl& policy, const std::string& dir, const std::string& expected_fingerprint) {
   if (policy.has_adapters()) throw std::invalid_argument("load_adapters: the policy already has adapters");
-  auto [options, head_from_task_type] = read_config(dir);
+  const auto options = read_config(dir);
   const auto config_path = (std::filesystem::path(dir) / kConfigFile).string();
   const auto& stored = options.fingerprint;
   if (!expected_fingerprint.empty() && !stored.empty() && stored != expected_fingerprint)
@@ -397,8 +403,6 @@ AdapterOptions load_adapters(EmotionPolicyImpl& policy, const std::string& dir, 
                              "convert it once with: python3 -c \"import torch, safetensors.torch as st; st.save_file({k: v.contiguous() " +
                              "for k, v in torch.load('" + pickle_path + "', map_location='cpu').items()}, '" + weights_path + "')\"");
   const auto file = io::SafetensorsFile::open(weights_path);
-  if (head_from_task_type && file.find(kPeftPrefix + "classifier.weight") == nullptr)
-    options.head = HeadMode::kFrozen;  // SEQ_CLS without a saved head: PEFT's copy equals the original
   try {
     inject_adapters(policy, options);
   } catch (const std::invalid_argument& e) {

@@ -215,11 +215,14 @@ std::string with_true_wav_sizes(std::string w) {
     const auto id = std::string_view(w).substr(at, 4);
     const std::uint64_t size = le32(w, at + 4);
     if (id == "data") {
-      std::uint64_t present = w.size() - (at + 8);
-      if (size < present) present = size;  // bytes after a true data chunk (other chunks) stay
-      present &= ~std::uint64_t{1};         // whole 16-bit samples
-      const std::size_t end = at + 8 + present;
-      if (size >= w.size() - (at + 8)) w.resize(end);  // a placeholder size: the data runs to the end
+      const std::uint64_t after = w.size() - (at + 8);
+      if (size < after) {  // a true size with chunks after it: the data chunk stays as it is
+        put32(4, w.size() - 8);
+        return w;
+      }
+      // A placeholder (or a cut-off file): the data runs to the end, in whole 16-bit samples.
+      const std::uint64_t present = after & ~std::uint64_t{1};
+      w.resize(at + 8 + present);
       put32(at + 4, present);
       put32(4, w.size() - 8);
       return w;

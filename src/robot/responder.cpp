@@ -53,7 +53,41 @@ ToddlerResponder::ToddlerResponder(std::uint64_t seed, std::size_t max_words) : 
   if (max_words < 2) throw std::invalid_argument("a toddler reply needs at least 2 words");
 }
 
-std::string ToddlerResponder::reply(const std::string& human) {
+namespace {
+
+// Typographic punctuation as ASCII: the right single quote as an apostrophe ("it’s"), the other
+// marks of Unicode's General Punctuation block (U+2000..U+207F: spaces, dashes, quotes, the
+// ellipsis) and the no-break space as word breaks, so that only letters join words.
+std::string plain_punctuation(const std::string& s) {
+  std::string out;
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    const auto b0 = static_cast<unsigned char>(s[i]);
+    const auto b1 = i + 1 < s.size() ? static_cast<unsigned char>(s[i + 1]) : 0;
+    const auto b2 = i + 2 < s.size() ? static_cast<unsigned char>(s[i + 2]) : 0;
+    if (b0 == 0xE2 && (b1 == 0x80 || b1 == 0x81) && b2 >= 0x80 && b2 <= 0xBF) {
+      out += b1 == 0x80 && b2 == 0x99 ? '\'' : ' ';
+      i += 2;
+    } else if (b0 == 0xC2 && b1 == 0xA0) {
+      out += ' ';
+      i += 1;
+    } else {
+      out += s[i];
+    }
+  }
+  return out;
+}
+
+// Characters (UTF-8 code points) of a word, not bytes.
+std::size_t letters(const std::string& w) {
+  std::size_t n = 0;
+  for (char c : w) n += (static_cast<unsigned char>(c) & 0xC0) != 0x80 ? 1 : 0;
+  return n;
+}
+
+}  // namespace
+
+std::string ToddlerResponder::reply(const std::string& human_text) {
+  const std::string human = plain_punctuation(human_text);
   std::vector<std::string> words;
   std::string w;
   for (char c : human) {
@@ -73,7 +107,7 @@ std::string ToddlerResponder::reply(const std::string& human) {
   for (const auto& x : words) {
     sad = sad || kSad.count(x) > 0;
     play = play || kPlay.count(x) > 0;
-    if (x.size() >= 3 && !kStop.count(x) && !kSad.count(x)) noun = x;  // the last content word
+    if (letters(x) >= 3 && !kStop.count(x) && !kSad.count(x)) noun = x;  // the last content word
   }
   const bool question = human.find('?') != std::string::npos;
   std::vector<std::string> choices;

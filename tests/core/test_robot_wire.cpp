@@ -139,6 +139,10 @@ TEST_CASE("responders: toddler replies are short and fit the utterance; a comman
   CHECK(grpo::robot::ToddlerResponder(1).reply("the big dog").find("Dog") != std::string::npos);
   CHECK(grpo::robot::ToddlerResponder(1).reply("un café crème").find("Crème") != std::string::npos);  // accents kept
   CHECK(grpo::robot::ToddlerResponder(1).reply("ein Käsebrot").find("Käsebrot") != std::string::npos);
+  // Typographic punctuation breaks words as ASCII does: "it’s" is a stop word, "ball…" is "ball".
+  CHECK(grpo::robot::ToddlerResponder(1).reply("it’s my ball…").find("Ball") != std::string::npos);
+  CHECK(grpo::robot::ToddlerResponder(1).reply("it’s my ball…").find("…") == std::string::npos);
+  CHECK(grpo::robot::ToddlerResponder(1).reply("the\u00a0dog").find("Dog") != std::string::npos);
   CHECK(grpo::robot::first_words("  one two   three four ", 3) == "one two three");
 
   // An external command (ChildLM's place): the utterance on stdin, the first output line back.

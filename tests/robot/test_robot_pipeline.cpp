@@ -300,7 +300,7 @@ TEST_CASE("grpo-robot: IncrementalizeASRModule's frames (ADDs, no COMMIT) end a 
     for (auto at = err.find(what); at != std::string::npos; at = err.find(what, at + 1)) ++n;
     return n;
   };
-  CHECK(count("ms without a frame ended the utterance") == 1);
+  CHECK(count("ms without a word ended the utterance") == 1);
   CHECK(count("a message of several frames was dropped") == 1);
   CHECK(count("that are not JSON were dropped") == 1);
   CHECK(count("feedback sent as UpdateType.COMMIT is ignored") == 1);

@@ -116,10 +116,12 @@ TEST_CASE("a SEQ_CLS directory without a saved head keeps the policy's head, as 
   tensors.erase("base_model.model.classifier.weight");
   tensors.erase("base_model.model.classifier.bias");
   io::save_tensors(weights, tensors);
+  CHECK(policy::read_adapter_config(dir.string()).head == policy::HeadMode::kFrozen);  // as load_adapters has it
   auto loaded = policy::load_policy(fixture_dir("policy"));
   const auto options = policy::load_adapters(*loaded.policy, dir.string());
   CHECK(options.head == policy::HeadMode::kFrozen);
   CHECK_FALSE(loaded.policy->trainable_classifier);
+  CHECK(policy::read_adapter_config(fixture_dir("peft-0.4.0/seq-cls-no-modules-to-save")).head == policy::HeadMode::kFullCopy);
 }
 
 TEST_CASE("what grpo writes: only keys PEFT 0.4.0 itself writes (PEFT 0.6-0.13 refuse others), the rest beside it") {
@@ -138,7 +140,7 @@ TEST_CASE("what grpo writes: only keys PEFT 0.4.0 itself writes (PEFT 0.6-0.13 r
   cases[1].options.targets = {"query_proj", "value_proj"};
   cases[1].options.head = policy::HeadMode::kFrozen;
   cases[2].name = "pattern, head LoRA";
-  cases[2].options.target_pattern = R"(.*\.layer\.(1|3)\.attention\.self\.(query|value)_proj)";
+  cases[2].options.target_pattern = R"(.*\.layer\.(1|3)\.attention\.self\.(query|value)_proj|classifier)";
   cases[2].options.all_layers = true;
   cases[2].options.head = policy::HeadMode::kLora;
   cases[3].name = "rsLoRA";
@@ -170,6 +172,19 @@ TEST_CASE("what grpo writes: only keys PEFT 0.4.0 itself writes (PEFT 0.6-0.13 r
     CHECK(adapted_modules(*again.policy) == modules);
     CHECK(at::equal(probabilities(*again.policy), probabilities(*source.policy)));
   }
+}
+
+TEST_CASE("a LoRA head with a target pattern that PEFT would not apply to it is refused before anything is written") {
+  auto source = policy::load_policy(fixture_dir("policy"));
+  policy::AdapterOptions options;
+  options.target_pattern = R"(.*\.layer\.3\.attention\.self\.query_proj)";
+  options.all_layers = true;
+  options.head = policy::HeadMode::kLora;
+  policy::inject_adapters(*source.policy, options);
+  grpo::test::TempDir tmp;
+  CHECK_THROWS_WITH_AS(policy::save_adapters(*source.policy, options, (tmp / "a").string(), "policy"),
+                       doctest::Contains("add |classifier"), std::invalid_argument);
+  CHECK_FALSE(fs::exists(tmp / "a" / "adapter_config.json"));
 }
 
 TEST_CASE("directories written before grpo_adapter.json (grpo_* keys in adapter_config.json) still read") {

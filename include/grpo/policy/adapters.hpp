@@ -90,13 +90,15 @@ std::map<std::string, torch::Tensor> adapter_state(EmotionPolicyImpl& policy);
 
 /// Writes adapter_model.safetensors, grpo_adapter.json and adapter_config.json into `dir` (created),
 /// each atomically. `base_model` is recorded as base_model_name_or_path; `fingerprint` (of the base
-/// policy) lets a loader refuse adapters made for another base.
+/// policy) lets a loader refuse adapters made for another base. Throws std::invalid_argument, writing
+/// nothing, for a LoRA head with a target_pattern that does not match "classifier" (PEFT would not
+/// apply the head's adapter).
 void save_adapters(EmotionPolicyImpl& policy, const AdapterOptions& options, const std::string& dir,
                    const std::string& base_model, const std::string& fingerprint = "");
 
 /// Reads the options of an adapter directory (adapter_config.json and grpo_adapter.json when there is
-/// one). For a SEQ_CLS directory without grpo_adapter.json the head is a copy (PEFT's rule);
-/// load_adapters makes it frozen when the weights hold no classifier tensors.
+/// one). For a SEQ_CLS directory without grpo_adapter.json the head is a copy when the weights hold
+/// one (PEFT's rule), else frozen.
 AdapterOptions read_adapter_config(const std::string& dir);
 
 /// Injects the adapters described in `dir` into a policy without adapters and loads their weights.
