@@ -353,13 +353,19 @@ json bench_update(policy::EmotionPolicyImpl& p, const model::DebertaConfig& c, c
 
 std::string turn_text(std::mt19937_64& rng, int words);  // below, with the sessions
 
-// A turn of about `tokens` tokens with this tokenizer (words added until it is that long).
-std::pair<std::string, std::string> turn_of_length(const text::DebertaTokenizer& tok, std::mt19937_64& rng,
-                                                   std::int64_t tokens) {
-  std::string human = turn_text(rng, 1), robot = "Wow!";
-  while (static_cast<std::int64_t>(tok.encode(text::format_turn(human, robot)).size()) < tokens)
-    human += " " + turn_text(rng, 1);
-  return {human, robot};
+struct SizedTurn {
+  std::string human, robot;
+  std::int64_t tokens = 0;  // of format_turn(human, robot)
+};
+
+// A turn of at least `tokens` tokens with this tokenizer (words added until it is that long).
+SizedTurn turn_of_length(const text::DebertaTokenizer& tok, std::mt19937_64& rng, std::int64_t tokens) {
+  SizedTurn t{turn_text(rng, 1), "Wow!", 0};
+  for (;;) {
+    t.tokens = static_cast<std::int64_t>(tok.encode(text::format_turn(t.human, t.robot)).size());
+    if (t.tokens >= tokens) return t;
+    t.human += " " + turn_text(rng, 1);
+  }
 }
 
 // Median of fsync() of a freshly written 4 KB file in `dir`: what each file of a checkpoint pays.
@@ -410,9 +416,9 @@ json bench_loop_update(const std::string& policy_dir, const BenchOptions& o, con
     std::vector<double> tokens;
     for (int u = 0; u < warm + timed; ++u)
       for (std::int64_t k = 0; k < o.update_batch; ++k) {
-        const auto [human, robot] = turn_of_length(tok, rng, o.update_length);
-        tokens.push_back(static_cast<double>(tok.encode(text::format_turn(human, robot)).size()));
-        const auto d = m.decide(human, robot);
+        const auto turn = turn_of_length(tok, rng, o.update_length);
+        tokens.push_back(static_cast<double>(turn.tokens));
+        const auto d = m.decide(turn.human, turn.robot);
         m.feedback(d.id, rng() % 3 != 0);  // the batch's last answer returns after its update
       }
     m.finish();

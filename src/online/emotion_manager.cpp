@@ -256,8 +256,7 @@ struct EmotionManager::Impl {
 };
 
 namespace {
-policy::LoadedPolicy load_checked(const OnlineOptions& o) {
-  check_options(o);
+policy::LoadedPolicy load_checked(const OnlineOptions& o) {  // after lock_state, which checked the options
   set_num_threads(o.num_threads);
   set_matmul_kernels(parse_matmul_kernels(o.kernels));
   check_device(o.device);
@@ -412,8 +411,7 @@ void EmotionManager::Impl::open_state() {
   } else {
     adapter_options = fresh;
     // A new state's adapters are drawn from its seed, on a stream of their own (not the sampling one).
-    policy::inject_adapters(serving, adapter_options,
-                            at::make_generator<at::CPUGeneratorImpl>(train::detail::SplitMix64{options.seed}.next()));
+    policy::inject_adapters(serving, adapter_options, policy::adapter_init_generator(options.seed));
   }
   first = policy::first_adapted_layer(serving);
   serving.eval();

@@ -4,8 +4,10 @@
 #include "grpo/io/tensor_io.hpp"
 #include "io/file_util.hpp"
 #include "detail/shape_string.hpp"
+#include "train/batching.hpp"
 
 #include <ATen/ATen.h>
+#include <ATen/CPUGeneratorImpl.h>
 #include <torch/csrc/autograd/grad_mode.h>
 #include <nlohmann/json.hpp>
 
@@ -95,6 +97,10 @@ std::vector<std::int64_t> AdapterOptions::resolved_layers(std::int64_t num_layer
       throw std::invalid_argument("adapter layer " + std::to_string(i) + " outside the encoder's layers 0.." +
                                   std::to_string(num_layers - 1));
   return out;
+}
+
+at::Generator adapter_init_generator(std::uint64_t seed) {
+  return at::make_generator<at::CPUGeneratorImpl>(train::detail::SplitMix64{seed}.next());
 }
 
 void remove_adapters(EmotionPolicyImpl& policy) {

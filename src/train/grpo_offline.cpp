@@ -135,7 +135,7 @@ GrpoOfflineResult train_grpo_offline(policy::EmotionPolicyImpl& policy, const te
     throw std::invalid_argument("GRPO: the policy already carries adapters; offline GRPO starts from a base policy "
                                 "(its reference is the same policy with adapters off)");
   // The adapters' initial draw comes from the seed too, on a stream of its own (not the sampling one).
-  policy::inject_adapters(policy, o.adapters, at::make_generator<at::CPUGeneratorImpl>(detail::SplitMix64{o.seed}.next()));
+  policy::inject_adapters(policy, o.adapters, policy::adapter_init_generator(o.seed));
   // The lowest layer that trains: everything below it is frozen and shared with the reference.
   const std::int64_t first = policy::first_adapted_layer(policy);
   policy.eval();  // dropout off: cached values are exact, ratios are not noise

@@ -56,6 +56,20 @@ void check_turn_record(const json& r) {
   }
 }
 
+// The topics of the first `n` subscriptions that reach our stand-in for Retico's writer (an XPUB
+// receives each as "\x01TOPIC"): grpo-robot has connected and subscribed once they are all here.
+std::set<std::string> subscriptions(zmq::socket_t& xpub, std::size_t n, const std::filesystem::path& err) {
+  std::set<std::string> subs;
+  xpub.set(zmq::sockopt::rcvtimeo, 60000);
+  while (subs.size() < n) {
+    zmq::message_t m;
+    REQUIRE_MESSAGE(xpub.recv(m), test::read_file(err));
+    const auto s = m.to_string();
+    if (!s.empty() && s[0] == '\x01') subs.insert(s.substr(1));
+  }
+  return subs;
+}
+
 }  // namespace
 
 TEST_CASE("grpo-robot: typed turns and answers, stdin to the dry run, learning on") {
@@ -181,15 +195,8 @@ TEST_CASE("grpo-robot: Retico ASR frames in, feedback over ZeroMQ, pycozmo comma
                            "--robot-wait-ms", "300", "--speech", "text"});
   test::Process robot(args, tmp / "err.txt");
 
-  // Both subscriptions (asr, feedback) arrive as XPUB messages "\x01TOPIC_!_".
-  std::set<std::string> subs;
-  asr.set(zmq::sockopt::rcvtimeo, 60000);
-  while (subs.size() < 2) {
-    zmq::message_t m;
-    REQUIRE_MESSAGE(asr.recv(m), test::read_file(tmp / "err.txt"));
-    const auto s = m.to_string();
-    if (!s.empty() && s[0] == '\x01') subs.insert(s.substr(1));
-  }
+  // Both subscriptions (asr, feedback) arrive as XPUB messages "\x01TOPIC".
+  const auto subs = subscriptions(asr, 2, tmp / "err.txt");
   CHECK(subs == std::set<std::string>{"asr", "feedback"});  // bare topics: other frames get explained
 
   auto frame = [&](const std::string& text) { asr.send(zmq::buffer(text), zmq::send_flags::none); };
@@ -255,14 +262,7 @@ TEST_CASE("grpo-robot: IncrementalizeASRModule's frames (ADDs, no COMMIT) end a 
   args.insert(args.end(), {"--input", "retico", "--retico-connect", asr.get(zmq::sockopt::last_endpoint),
                            "--asr-silence-ms", "400", "--responder", "none"});
   test::Process robot(args, tmp / "err.txt");
-  std::set<std::string> subs;
-  asr.set(zmq::sockopt::rcvtimeo, 60000);
-  while (subs.size() < 2) {
-    zmq::message_t m;
-    REQUIRE_MESSAGE(asr.recv(m), test::read_file(tmp / "err.txt"));
-    const auto s = m.to_string();
-    if (!s.empty() && s[0] == '\x01') subs.insert(s.substr(1));
-  }
+  subscriptions(asr, 2, tmp / "err.txt");
   auto frame = [&](const std::string& text) { asr.send(zmq::buffer(text), zmq::send_flags::none); };
   // Sent at once, while the model may still be loading: subscribed first, nothing is lost.
   // What Retico's IncrementalizeASRModule gives its ZeroMQ writer: an ADD per increment of the

@@ -74,6 +74,10 @@ struct AdapterOptions {
 std::vector<std::string> inject_adapters(EmotionPolicyImpl& policy, const AdapterOptions& options,
                                          const at::Generator& generator = {});
 
+/// The generator of the adapters' first draw for a run seeded with `seed`: a stream of its own
+/// (SplitMix64 of the seed), apart from the run's sampling stream seeded with `seed` itself.
+at::Generator adapter_init_generator(std::uint64_t seed);
+
 /// Removes every adapter and the head copy and makes all parameters trainable again (the state of
 /// a freshly built policy). inject_adapters and load_adapters call it to roll back on failure.
 void remove_adapters(EmotionPolicyImpl& policy);
