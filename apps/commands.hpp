@@ -43,7 +43,7 @@ void add_load_command(CLI::App& app);
 void add_learner_options(CLI::App* cmd, online::OnlineOptions& o);
 
 /// The options of the online loop shared by grpo online and grpo serve: the learner's, and sync
-/// updates, no-update, seed, threads, kernels, embeddings, precision.
+/// updates, no-update, answer durability, seed, threads, kernels, embeddings, precision.
 void add_learning_options(CLI::App* cmd, online::OnlineOptions& o);
 
 }  // namespace grpo::apps

@@ -2,6 +2,7 @@
 // grpo export: the adapted policy of an online state as a policy directory. See docs/protocol.md.
 
 #include "commands.hpp"
+#include "durability_option.hpp"
 #include "protocol_json.hpp"
 #include "stop_signals.hpp"
 #include "questionnaire_prompt.hpp"
@@ -18,8 +19,12 @@
 #include <iostream>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <sstream>
 #include <string>
+#include <utility>
+#include <variant>
+#include <vector>
 #include <unistd.h>
 
 namespace grpo::apps {
@@ -44,8 +49,13 @@ extern "C" void on_interrupt(int) { g_interrupted = true; }
 constexpr std::size_t kMaxLineBytes = 256 * 1024;
 bool g_input_eof = false;
 
+std::string g_pending;  // read from stdin, not yet returned as lines
+
+// Whether a whole line is already read (read_line() returns it without waiting for input).
+bool line_ready() { return g_pending.find('\n') != std::string::npos; }
+
 bool read_line(std::string& line, bool* too_long = nullptr) {
-  static std::string pending;
+  std::string& pending = g_pending;
   static bool dropping = false;  // inside a line that is too long
   bool& eof = g_input_eof;
   if (too_long != nullptr) *too_long = false;
@@ -111,21 +121,40 @@ void run_jsonl(online::EmotionManager& manager) {
   out.write({{"type", "ready"}, {"protocol", online::kProtocolVersion}, {"session", report.session},
              {"labels", manager.labels()}, {"policy_step", manager.stats().updates}, {"checkpoint", report.checkpoint},
              {"rebuilt_turns", report.rebuilt_turns}, {"notes", report.notes}});
-  std::string line;
+  // Each request is answered in order. Answers that arrived together (lines already read when
+  // one is taken) are given to the manager as one batch, so that one log sync makes them durable.
   std::int64_t line_no = 0;
+  auto request_error = [&](const std::string& id, const std::exception& e) {
+    if (const auto* p = dynamic_cast<const online::ProtocolError*>(&e))
+      return error_json(p->id(), line_no, "bad_request", p->what());
+    if (const auto* o = dynamic_cast<const online::OnlineError*>(&e)) return error_json(id, line_no, o->code(), o->what());
+    return error_json(id, line_no, "internal", first_line(e.what()));
+  };
+  std::optional<online::Request> carried;  // a request read while gathering answers, not an answer
+  std::string line;
   bool too_long = false;
-  while (read_line(line, &too_long)) {
-    ++line_no;
-    if (too_long) {
-      out.write(error_json("", line_no, "bad_request",
-                           "line longer than " + std::to_string(kMaxLineBytes) + " bytes (the most a request may have)"));
-      continue;
+  for (;;) {
+    online::Request req;
+    if (carried) {
+      req = std::move(*carried);
+      carried.reset();
+    } else {
+      if (!read_line(line, &too_long)) break;
+      ++line_no;
+      if (too_long) {
+        out.write(error_json("", line_no, "bad_request",
+                             "line longer than " + std::to_string(kMaxLineBytes) + " bytes (the most a request may have)"));
+        continue;
+      }
+      if (line.find_first_not_of(" \t\r") == std::string::npos) continue;  // blank lines are ignored
+      try {
+        req = online::parse_request(line);
+      } catch (const std::exception& e) {
+        out.write(request_error("", e));
+        continue;
+      }
     }
-    if (line.find_first_not_of(" \t\r") == std::string::npos) continue;  // blank lines are ignored
-    std::string id;
     try {
-      const auto req = online::parse_request(line);
-      id = req.id;
       switch (req.type) {
         case online::RequestType::kTurn:
           out.write(decision_json(manager.decide(req.human, req.has_robot ? std::optional<std::string>(req.robot)
@@ -133,8 +162,49 @@ void run_jsonl(online::EmotionManager& manager) {
                                                  req.id)));
           break;
         case online::RequestType::kFeedback: {
-          const auto r = manager.feedback(req.id, req.approved);
-          out.write(ack_json(r));
+          std::vector<online::Answer> answers{{req.id, req.approved}};
+          std::vector<std::int64_t> lines{line_no};
+          std::vector<std::pair<std::int64_t, json>> refused;  // lines that do not parse, answered after the batch
+          while (!carried && line_ready() && read_line(line, &too_long)) {
+            ++line_no;
+            if (too_long || line.find_first_not_of(" \t\r") == std::string::npos) {
+              if (too_long)
+                refused.emplace_back(line_no, error_json("", line_no, "bad_request", "line longer than " +
+                                                                                       std::to_string(kMaxLineBytes) + " bytes"));
+              continue;
+            }
+            try {
+              auto next = online::parse_request(line);
+              if (next.type != online::RequestType::kFeedback) {
+                carried = std::move(next);
+                break;
+              }
+              answers.push_back({next.id, next.approved});
+              lines.push_back(line_no);
+            } catch (const std::exception& e) {
+              refused.emplace_back(line_no, request_error("", e));
+            }
+          }
+          std::vector<online::FeedbackOutcome> outcomes;
+          try {
+            outcomes = manager.feedback_batch(answers);
+          } catch (const std::exception& e) {  // the log failed: none of them is acknowledged
+            for (std::size_t i = 0; i < answers.size(); ++i)
+              outcomes.emplace_back(online::OnlineError("internal", first_line(e.what())));
+          }
+          for (std::size_t i = 0; i < outcomes.size(); ++i) {
+            for (auto r = refused.begin(); r != refused.end() && r->first < lines[i];) {  // in line order
+              out.write(r->second);
+              r = refused.erase(r);
+            }
+            if (const auto* r = std::get_if<online::FeedbackResult>(&outcomes[i])) {
+              out.write(ack_json(*r));
+            } else {
+              const auto& e = std::get<online::OnlineError>(outcomes[i]);
+              out.write(error_json(answers[i].id, lines[i], e.code(), e.what()));
+            }
+          }
+          for (const auto& r : refused) out.write(r.second);
           break;
         }
         case online::RequestType::kSave: {
@@ -152,12 +222,8 @@ void run_jsonl(online::EmotionManager& manager) {
           break;
         }
       }
-    } catch (const online::ProtocolError& e) {
-      out.write(error_json(e.id(), line_no, "bad_request", e.what()));
-    } catch (const online::OnlineError& e) {
-      out.write(error_json(id, line_no, e.code(), e.what()));
     } catch (const std::exception& e) {
-      out.write(error_json(id, line_no, "internal", first_line(e.what())));
+      out.write(request_error(req.id, e));
     }
   }
   const auto s = manager.finish();  // also drops the callback, which captures `out`
@@ -330,6 +396,7 @@ void add_learning_options(CLI::App* cmd, online::OnlineOptions& o) {
   add_learner_options(cmd, o);
   cmd->add_flag("--sync-updates", o.sync_updates, "Run each update before the next decision (reproducible runs)");
   cmd->add_flag("--no-update", o.no_update, "Evaluate only: never learn, never write the state");
+  add_answer_durability_option(cmd, o);
   cmd->add_option("--seed", o.seed, "Sampling seed of a new state")->check(non_negative_integer())->capture_default_str();
   cmd->add_option("--threads", o.num_threads, "libtorch threads (0 = OMP_NUM_THREADS, else one per core)")->check(non_negative_integer());
   cmd->add_option("--kernels", o.kernels, "matmul kernels: auto (oneDNN when available), onednn or blas")

@@ -39,7 +39,7 @@ inline json stats_json(const online::Stats& s, const char* type) {
   return {{"type", type},           {"session", s.session},           {"this_session", counts_json(s.this_session)},
           {"all_sessions", counts_json(s.all_sessions)}, {"updates", s.updates}, {"applied_turns", s.applied_turns},
           {"buffered", s.buffered}, {"pending", s.pending},           {"kl", s.last_kl},
-          {"update_running", s.update_running}};
+          {"update_running", s.update_running}, {"log_syncs", s.log_syncs}};
 }
 
 // libtorch's messages carry a stack trace after the first line.

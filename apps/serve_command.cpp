@@ -28,6 +28,7 @@
 #include <mutex>
 #include <optional>
 #include <thread>
+#include <variant>
 
 namespace fs = std::filesystem;
 
@@ -421,6 +422,8 @@ class Server {
       while (!u.queue.empty()) {
         if (u.queue.front().request.type == online::RequestType::kTurn) {
           decide_turns(name, u);
+        } else if (u.queue.front().request.type == online::RequestType::kFeedback) {
+          answer_all(name, u);
         } else {
           serve_one(name, *u.manager, u.queue.front());
           u.queue.pop_front();
@@ -459,6 +462,35 @@ class Server {
       }
     }
     for (auto& p : turns) serve_one(name, *u.manager, p);
+  }
+
+  // The answers at the head of a user's queue, taken together: one log sync makes them durable.
+  void answer_all(const std::string& name, User& u) {
+    std::vector<Pending> answers;
+    while (!u.queue.empty() && u.queue.front().request.type == online::RequestType::kFeedback) {
+      answers.push_back(std::move(u.queue.front()));
+      u.queue.pop_front();
+    }
+    std::vector<online::Answer> inputs;
+    for (const auto& p : answers) inputs.push_back({p.request.id, p.request.approved});
+    std::vector<online::FeedbackOutcome> outcomes;
+    try {
+      outcomes = u.manager->feedback_batch(inputs);
+    } catch (const std::exception& e) {  // the log failed: none of them is acknowledged
+      for (auto& p : answers) reply_error(p.envelope, p.request.id, name, "internal", first_line(e.what()));
+      return;
+    }
+    for (std::size_t i = 0; i < answers.size(); ++i) {
+      if (const auto* r = std::get_if<online::FeedbackResult>(&outcomes[i])) {
+        auto j = ack_json(*r);
+        j["user"] = name;
+        if (answers.size() > 1) j["batch"] = answers.size();
+        reply(answers[i].envelope, j);
+      } else {
+        const auto& e = std::get<online::OnlineError>(outcomes[i]);
+        reply_error(answers[i].envelope, answers[i].request.id, name, e.code(), e.what());
+      }
+    }
   }
 
   void serve_one(const std::string& name, online::EmotionManager& m, Pending& p) {

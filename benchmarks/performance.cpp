@@ -459,6 +459,49 @@ json bench_loop_update(const std::string& policy_dir, const BenchOptions& o, con
   return out;
 }
 
+// How long feedback() takes to acknowledge an answer, per answer (median ms), with its log record
+// synced (disk, the default), handed to the kernel only (os), and eight answers given together
+// (feedback_batch, one sync; the time divided by 8). No update runs: the answers stay buffered.
+json bench_answer_ack(const std::string& policy_dir, const BenchOptions& o, const std::string& shape) {
+  const auto tok = text::DebertaTokenizer::load((fs::path(policy_dir) / "spm.model").string());
+  json out;
+  for (const char* mode : {"disk", "os", "disk_batch_of_8"}) {
+    const auto state = (fs::path(o.work_dir) / (shape + "-ack-state")).string();
+    fs::remove_all(state);
+    online::OnlineOptions oo;
+    oo.policy_dir = policy_dir;
+    oo.state_dir = state;
+    oo.batch_turns = 100000;  // never an update: only the answer's own cost is timed
+    oo.feedback_window = 100000;
+    oo.num_threads = o.threads;
+    oo.kernels = o.kernels;
+    oo.seed = o.seed;
+    oo.answer_durability = std::string(mode) == "os" ? online::AnswerDurability::kOs : online::AnswerDurability::kDisk;
+    const bool batched = std::string(mode) == "disk_batch_of_8";
+    std::vector<double> per_answer;
+    {
+      online::EmotionManager m(oo);
+      std::mt19937_64 rng(o.seed + 13);
+      const auto turn = turn_of_length(tok, rng, 16);
+      const int rounds = std::max(20, o.runs);
+      for (int r = 0; r < rounds; ++r) {
+        std::vector<online::Answer> answers;
+        for (int k = 0; k < (batched ? 8 : 1); ++k) answers.push_back({m.decide(turn.human, turn.robot).id, rng() % 2 == 0});
+        const auto t0 = Clock::now();
+        if (batched) m.feedback_batch(answers);
+        else m.feedback(answers[0].id, answers[0].approved);
+        per_answer.push_back(ms_since(t0) / static_cast<double>(answers.size()));
+      }
+      m.finish();
+    }
+    fs::remove_all(state);
+    out[mode] = summary(per_answer);
+  }
+  std::cerr << "  an answer acknowledged: disk " << median_of(out["disk"]) << " ms, os " << median_of(out["os"])
+            << " ms, disk in a batch of 8 " << median_of(out["disk_batch_of_8"]) << " ms per answer\n";
+  return out;
+}
+
 // ---------------------------------------------------------------------------------------------
 // Sessions: `grpo online` as a robot stack drives it, in a fresh process.
 
@@ -645,6 +688,7 @@ json run_benchmark(const BenchOptions& o) {
       p = policy::EmotionPolicy(nullptr);  // measured alone: the loop's manager, then a session's process
       s["update_loop"] = bench_loop_update(dir, o, shape, online::OnlineOptions().replay_turns);
       s["update_loop_no_replay"] = bench_loop_update(dir, o, shape, 0);
+      s["answer_ack"] = bench_answer_ack(dir, o, shape);
       if (o.session) {
         if (o.grpo_binary.empty()) throw std::invalid_argument("a session needs the grpo binary");
         std::cerr << "  session: " << o.session_decisions << " decisions through grpo online\n";
@@ -712,6 +756,15 @@ std::string format_tables(const json& r) {
       }
       out << " | " << ms(u.at("publish")) << " | " << ms(u.at("checkpoint")) << " | " << ms(u.at("fsync_4kb")) << " |\n";
     }
+  out << "\nAn answer acknowledged (feedback() until it returns, per answer, median / p95 ms; no update running):\n\n"
+      << "| shape | disk (record synced, the default) | os (handed to the kernel) | disk, 8 answers together |\n|---|---|---|---|\n";
+  for (const auto& s : r.at("shapes")) {
+    if (!s.contains("answer_ack")) continue;
+    const auto& a = s.at("answer_ack");
+    out << "| " << s.at("shape").get<std::string>();
+    for (const char* key : {"disk", "os", "disk_batch_of_8"}) out << " | " << ms(a.at(key)) << " / " << p95(a.at(key));
+    out << " |\n";
+  }
   bool opt_in = false;
   for (const auto& s : r.at("shapes"))
     for (const auto& d : s.at("decision")) opt_in = opt_in || d.contains("bfloat16") || d.contains("batched");

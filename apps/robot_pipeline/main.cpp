@@ -8,6 +8,7 @@
 
 #include "stages.hpp"
 #include "zmq_links.hpp"
+#include "../durability_option.hpp"
 #include "../stop_signals.hpp"
 
 #include <grpo/data/labels.hpp>
@@ -353,6 +354,7 @@ int main(int argc, char** argv) {
   app.add_flag("--no-update", o.no_update, "Decide only: never learn, never write the state");
   app.add_option("--batch", o.batch_turns, "Answered turns per update")->check(CLI::Range(1, 100000))->capture_default_str();
   app.add_flag("--sync-updates", o.sync_updates, "Run each update before the next turn (reproducible runs, tests)");
+  grpo::add_answer_durability_option(&app, o);
   app.add_option("--precision", o.precision, "float32 or bfloat16")->check(CLI::IsMember({"float32", "bfloat16"}))->capture_default_str();
   app.add_option("--seed", a.seed, "Seed of the responder and the behaviour synthesis")->capture_default_str();
   app.add_option("--threads", o.num_threads, "libtorch threads (0 = one per core)")->check(CLI::NonNegativeNumber);

@@ -239,7 +239,8 @@ struct EmotionManager::Impl {
   FrozenBatch frozen_hidden(const std::vector<std::string>& texts);  // the frozen layers, batched
   at::Tensor frozen_hidden(const std::string& text);                  // one turn: [L, H]
   std::vector<Decision> decide(const std::vector<TurnInput>& turns);
-  FeedbackResult feedback(const std::string& id, bool approved);
+  std::vector<FeedbackOutcome> feedback(const std::vector<Answer>& answers);
+  FeedbackResult record_answer_locked(const Answer& a, std::uint64_t& log_position);  // m held
   void maybe_start_locked(std::unique_lock<std::mutex>& lock);
   void start_updates(std::unique_lock<std::mutex>& lock);  // m held
   void worker_loop();
@@ -709,8 +710,37 @@ std::vector<Decision> EmotionManager::Impl::decide(const std::vector<TurnInput>&
   return decisions;
 }
 
-FeedbackResult EmotionManager::Impl::feedback(const std::string& id, bool approved) {
+std::vector<FeedbackOutcome> EmotionManager::Impl::feedback(const std::vector<Answer>& answers) {
+  std::vector<FeedbackOutcome> out;
+  out.reserve(answers.size());
+  std::uint64_t log_position = 0;  // the end of the last answer's record
+  std::exception_ptr failed;       // a log write that failed: the answers before it stand, none is acknowledged
+  {
+    std::lock_guard<std::mutex> lock(m);
+    for (const auto& a : answers) {
+      try {
+        out.emplace_back(record_answer_locked(a, log_position));
+      } catch (const OnlineError& e) {
+        out.emplace_back(e);
+      } catch (...) {
+        failed = std::current_exception();
+        break;
+      }
+    }
+  }
+  // Durable before acknowledged (and before an update may apply them): one sync for the batch.
+  if (log && log_position > 0 && options.answer_durability == AnswerDurability::kDisk && !failed)
+    log->sync_through(log_position);
   std::unique_lock<std::mutex> lock(m);
+  if (!options.no_update) start_updates(lock);
+  for (auto& o : out)
+    if (auto* r = std::get_if<FeedbackResult>(&o)) r->buffered = buffer.size();
+  if (failed) std::rethrow_exception(failed);
+  return out;
+}
+
+FeedbackResult EmotionManager::Impl::record_answer_locked(const Answer& a, std::uint64_t& log_position) {
+  const std::string& id = a.id;
   if (finished) throw OnlineError("bad_request", "the session is finished");
   auto it = pending.find(id);
   if (it == pending.end()) {
@@ -726,31 +756,29 @@ FeedbackResult EmotionManager::Impl::feedback(const std::string& id, bool approv
   const auto shown = waiting.candidates[static_cast<std::size_t>(waiting.shown)];
   auto cands = at::tensor(waiting.candidates, at::kLong).view({1, G});
   auto rewards = rl::similarity_rewards(cands, at::tensor(std::vector<std::int64_t>{shown}, at::kLong),
-                                        at::full({1}, approved, at::kBool), similar)[0];
+                                        at::full({1}, a.approved, at::kBool), similar)[0];
   FeedbackResult r;
   r.id = id;
-  r.approved = approved;
+  r.approved = a.approved;
   for (std::int64_t g = 0; g < G; ++g) r.rewards.push_back(rewards[g].item<double>());
-  json record = {{"type", "feedback"}, {"session", waiting.session}, {"id", id}, {"approved", approved},
+  json record = {{"type", "feedback"}, {"session", waiting.session}, {"id", id}, {"approved", a.approved},
                  {"emotion", label_names[static_cast<std::size_t>(shown)]}, {"rewards", r.rewards}};
   if (options.no_update) record["no_update"] = true;  // never rebuilt into a learning run's buffer
-  log_record(record);  // the answer is on record before anything changes
+  if (log) log_position = log->append(record);  // the answer is on record before anything changes
 
   Turn turn = std::move(it->second);
   pending.erase(it);
   answered_ids.insert(id);
-  turn.approved = approved;
+  turn.approved = a.approved;
   session_counts.answered++;
   all_counts.answered++;
-  if (approved) {
+  if (a.approved) {
     session_counts.approved++;
     all_counts.approved++;
   }
   if (options.no_update) return r;
   buffer.push_back(std::move(turn));
   r.update_started = buffer.size() >= static_cast<std::size_t>(options.batch_turns);
-  start_updates(lock);
-  r.buffered = buffer.size();
   return r;
 }
 
@@ -1078,6 +1106,9 @@ void EmotionManager::Impl::train_step(const std::vector<Turn>& new_turns, Update
 
 void EmotionManager::Impl::write_checkpoint_locked() {
   if (!store || options.no_update) return;
+  // The log first: a checkpoint must never count answers (or name turns) that a power cut could
+  // take out of the log, whatever answer_durability says.
+  if (log) log->sync();
   detail::LearnerState s;
   s.fingerprint = loaded.fingerprint;
   s.policy_dir = fs::absolute(options.policy_dir).lexically_normal().string();
@@ -1137,7 +1168,16 @@ Decision EmotionManager::decide(const std::string& human, const std::optional<st
 
 std::vector<Decision> EmotionManager::decide_batch(const std::vector<TurnInput>& turns) { return impl_->decide(turns); }
 
-FeedbackResult EmotionManager::feedback(const std::string& id, bool approved) { return impl_->feedback(id, approved); }
+FeedbackResult EmotionManager::feedback(const std::string& id, bool approved) {
+  auto outcome = std::move(impl_->feedback({Answer{id, approved}}).front());
+  if (auto* e = std::get_if<OnlineError>(&outcome)) throw *e;
+  return std::get<FeedbackResult>(std::move(outcome));
+}
+
+std::vector<FeedbackOutcome> EmotionManager::feedback_batch(const std::vector<Answer>& answers) {
+  if (answers.empty()) return {};
+  return impl_->feedback(answers);
+}
 
 std::vector<double> EmotionManager::probabilities(const std::string& human, const std::optional<std::string>& robot) {
   auto& impl = *impl_;
@@ -1196,6 +1236,16 @@ std::string EmotionManager::export_policy(const std::string& out_dir, bool merge
   return fingerprint;
 }
 
+AnswerDurability parse_answer_durability(const std::string& name) {
+  if (name == "disk") return AnswerDurability::kDisk;
+  if (name == "os") return AnswerDurability::kOs;
+  throw std::invalid_argument("unknown answer durability '" + name + "' (disk or os)");
+}
+
+const char* answer_durability_name(AnswerDurability durability) {
+  return durability == AnswerDurability::kDisk ? "disk" : "os";
+}
+
 std::uint64_t user_seed(std::uint64_t seed, const std::string& user) {
   grpo::detail::Fnv1a name;
   name.add(user);
@@ -1227,6 +1277,7 @@ Stats EmotionManager::stats() const {
   s.pending = impl_->pending.size();
   s.last_kl = impl_->last_kl;
   s.update_running = impl_->running;
+  s.log_syncs = impl_->log ? impl_->log->syncs() : 0;
   return s;
 }
 

@@ -2,6 +2,7 @@
 
 #include "io/file_util.hpp"
 
+#include <algorithm>
 #include <cctype>
 #include <cerrno>
 #include <cstring>
@@ -128,6 +129,9 @@ InteractionLog::InteractionLog(const std::string& path) : path_(path) {
       repaired_bytes_ = text.size() - scan.keep;
     }
     existing_ = std::move(scan.records);
+    // What an earlier run left may still be only in the page cache (a killed process): on disk now.
+    if (::fdatasync(fd_) != 0) throw std::runtime_error("cannot sync the log " + path + ": " + errno_text());
+    end_ = synced_ = scan.keep;
     if (!existed) sync_directory(p.parent_path());
   } catch (...) {
     ::close(fd_);
@@ -139,12 +143,7 @@ InteractionLog::~InteractionLog() {
   if (fd_ >= 0) ::close(fd_);
 }
 
-void InteractionLog::set_sync(bool sync) {
-  std::lock_guard<std::mutex> lock(mutex_);
-  sync_ = sync;
-}
-
-void InteractionLog::append(const json& record) {
+std::uint64_t InteractionLog::append(const json& record) {
   if (!record.is_object())
     throw std::invalid_argument("cannot append to the log " + path_ + ": a record must be a JSON object, got " +
                                 record.type_name());
@@ -153,8 +152,7 @@ void InteractionLog::append(const json& record) {
   line.push_back('\n');
 
   std::lock_guard<std::mutex> lock(mutex_);
-  if (broken_)
-    throw std::runtime_error("cannot append to the log " + path_ + ": an earlier failed write left a partial line");
+  if (!broken_.empty()) throw std::runtime_error("cannot append to the log " + path_ + ": " + broken_);
   std::size_t written = 0;
   while (written < line.size()) {
     const ssize_t n = ::write(fd_, line.data() + written, line.size() - written);
@@ -162,15 +160,56 @@ void InteractionLog::append(const json& record) {
     if (n <= 0) {
       const std::string reason = n < 0 ? errno_text() : "nothing written";
       if (written > 0) {  // cut the partial line off so that the next record starts a clean line
-        struct stat st {};
-        if (::fstat(fd_, &st) != 0 || ::ftruncate(fd_, st.st_size - static_cast<off_t>(written)) != 0)
-          broken_ = true;
+        if (::ftruncate(fd_, static_cast<off_t>(end_)) != 0) broken_ = "an earlier failed write left a partial line";
       }
       throw std::runtime_error("cannot append to the log " + path_ + ": " + reason);
     }
     written += static_cast<std::size_t>(n);
   }
-  if (sync_ && ::fsync(fd_) != 0) throw std::runtime_error("cannot sync the log " + path_ + ": " + errno_text());
+  end_ += line.size();
+  return end_;
+}
+
+void InteractionLog::sync_through(std::uint64_t position) {
+  std::unique_lock<std::mutex> lock(mutex_);
+  for (;;) {
+    if (!broken_.empty() && synced_ < position)
+      throw std::runtime_error("cannot make the log " + path_ + " durable: " + broken_);
+    if (synced_ >= position) return;
+    if (!syncing_) break;
+    synced_cv_.wait(lock);  // a sync is running; it may cover `position`
+  }
+  syncing_ = true;
+  const std::uint64_t target = end_;  // everything appended so far, `position` included
+  lock.unlock();
+  int rc;
+  do rc = ::fdatasync(fd_);
+  while (rc != 0 && errno == EINTR);
+  const std::string reason = rc != 0 ? errno_text() : "";
+  lock.lock();
+  syncing_ = false;
+  if (rc == 0) {
+    synced_ = std::max(synced_, target);
+    ++syncs_;
+  } else {
+    broken_ = "a sync failed (" + reason + "); records after the last good sync may be lost, so no more are accepted";
+  }
+  synced_cv_.notify_all();
+  if (rc != 0) throw std::runtime_error("cannot sync the log " + path_ + ": " + reason);
+}
+
+void InteractionLog::sync() {
+  std::uint64_t end;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    end = end_;
+  }
+  sync_through(end);
+}
+
+std::uint64_t InteractionLog::syncs() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return syncs_;
 }
 
 std::vector<json> read_log(const std::string& path) {

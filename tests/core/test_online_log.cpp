@@ -64,14 +64,45 @@ TEST_CASE("online log: appends are single lines; reopening reads them back") {
   CHECK(all[3] == json{{"n", 4}});
 }
 
-TEST_CASE("online log: with sync on, appends still land") {
+TEST_CASE("online log: sync_through syncs once for everything appended before it") {
   TempDir tmp;
   const std::string path = (tmp / "log.jsonl").string();
   InteractionLog log(path);
-  log.set_sync(true);
-  log.append({{"n", 1}});
-  log.append({{"n", 2}});
-  CHECK(read_file(path) == "{\"n\":1}\n{\"n\":2}\n");
+  CHECK(log.syncs() == 0);
+  const auto a = log.append({{"n", 1}});
+  const auto b = log.append({{"n", 2}});
+  CHECK(a == 8);  // {"n":1} and its newline
+  CHECK(b == 16);
+  log.sync_through(a);  // covers b too: one sync for the records appended together
+  CHECK(log.syncs() == 1);
+  log.sync_through(b);
+  log.sync_through(a);
+  CHECK(log.syncs() == 1);
+  log.sync();  // nothing new
+  CHECK(log.syncs() == 1);
+  const auto c = log.append({{"n", 3}});
+  log.sync_through(c);
+  CHECK(log.syncs() == 2);
+  CHECK(read_file(path) == "{\"n\":1}\n{\"n\":2}\n{\"n\":3}\n");
+  InteractionLog reopened(path);  // positions continue from the size found
+  CHECK(reopened.append({{"n", 4}}) == 32);
+}
+
+TEST_CASE("online log: threads that append and sync together share syncs and lose nothing") {
+  TempDir tmp;
+  const std::string path = (tmp / "log.jsonl").string();
+  InteractionLog log(path);
+  constexpr int kThreads = 4, kEach = 50;
+  std::vector<std::thread> threads;
+  for (int t = 0; t < kThreads; ++t)
+    threads.emplace_back([&log, t] {
+      for (int i = 0; i < kEach; ++i) log.sync_through(log.append({{"t", t}, {"i", i}}));
+    });
+  for (auto& th : threads) th.join();
+  const auto all = read_log(path);
+  CHECK(all.size() == static_cast<std::size_t>(kThreads * kEach));
+  CHECK(log.syncs() >= 1);
+  CHECK(log.syncs() <= static_cast<std::uint64_t>(kThreads * kEach));
 }
 
 TEST_CASE("online log: a torn last line is cut off and later appends start on a clean line") {

@@ -537,3 +537,36 @@ TEST_CASE("grpo online: one writer per state; a second is refused naming the hol
   { grpo::online::EmotionManager again(o); }  // and once that one ended, this process
   CHECK(grpo::test::read_file(state / "LOCK").find("\"pid\"") != std::string::npos);
 }
+
+TEST_CASE("grpo online --mode jsonl: answers sent together are acked in order after one sync of the log") {
+  TempDir tmp;
+  const auto records = grpo::test::split_records("grpo");
+  std::string input;
+  for (int i = 0; i < 4; ++i) input += grpo::test::turn_line(records[static_cast<std::size_t>(i)], "t" + std::to_string(i)).dump() + "\n";
+  input += grpo::test::feedback_line("t0", true).dump() + "\n";                 // 5
+  input += grpo::test::feedback_line("t1", false).dump() + "\n";                // 6
+  input += "{not json\n";                                                        // 7: refused, in line order
+  input += R"({"type": "feedback", "id": "nope", "answer": "yes"})" "\n";       // 8: unknown_turn
+  input += grpo::test::feedback_line("t2", true).dump() + "\n";                 // 9
+  input += R"({"type": "stats", "id": "st"})" "\n";                             // 10: ends the batch
+  input += grpo::test::feedback_line("t3", true).dump() + "\n";                 // 11: a batch of its own
+  grpo::test::write_file(tmp / "in.jsonl", input);
+  const auto rc = grpo::test::run_shell(online_command(tmp / "state", "--mode jsonl") + " < " + quote(tmp / "in.jsonl") +
+                                        " > " + quote(tmp / "out.jsonl") + " 2> " + quote(tmp / "err.txt"));
+  INFO(grpo::test::read_file(tmp / "err.txt"));
+  REQUIRE(rc.exit_code == 0);
+  const auto out = grpo::test::read_jsonl(tmp / "out.jsonl");
+  std::vector<std::string> replies;  // type:id (or type:line) of every reply after the decisions
+  for (const auto& j : out) {
+    const auto type = j.at("type").get<std::string>();
+    if (type == "ack") replies.push_back("ack:" + j.at("id").get<std::string>());
+    if (type == "error") replies.push_back("error:" + std::to_string(j.at("line").get<int>()) + ":" + j.at("code").get<std::string>());
+    if (type == "stats") replies.push_back("stats:" + std::to_string(j.at("log_syncs").get<int>()));
+  }
+  const std::vector<std::string> expected = {"ack:t0", "ack:t1", "error:7:bad_request", "error:8:unknown_turn",
+                                             "ack:t2", "stats:1", "ack:t3"};
+  CHECK(replies == expected);
+  CHECK(out.back().at("type") == "summary");
+  CHECK(out.back().at("log_syncs") == 2);
+  CHECK(grpo::test::of_type(grpo::test::read_jsonl(tmp / "state" / "log.jsonl"), "feedback").size() == 4);
+}

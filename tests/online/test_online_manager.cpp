@@ -17,6 +17,7 @@
 #include <chrono>
 #include <cmath>
 #include <thread>
+#include <variant>
 
 using grpo::online::EmotionManager;
 using grpo::online::OnlineError;
@@ -188,6 +189,49 @@ TEST_CASE("online: bad requests get a coded error and change nothing") {
   CHECK(s.this_session.answered == 2);
   CHECK(s.this_session.approved == 1);
   CHECK(s.pending == 2);  // c and d
+}
+
+TEST_CASE("online: an answer is synced to disk before it is acknowledged; answers given together share one sync") {
+  TempDir tmp;
+  auto o = grpo::test::model_options(tmp / "state");
+  o.batch_turns = 1000;  // no update: only the answers' own syncs are counted
+  {
+    EmotionManager m(o);
+    CHECK(m.stats().log_syncs == 0);
+    for (const char* id : {"a", "b", "c"}) m.decide("Hi", std::nullopt, id);
+    m.feedback("a", true);
+    CHECK(m.stats().log_syncs == 1);
+    m.feedback("b", false);
+    CHECK(m.stats().log_syncs == 2);
+    for (const char* id : {"d", "e", "f", "g"}) m.decide("Look at this!", std::nullopt, id);
+    // Four answers and a refused one together: one sync; the refused answer does not stop the others.
+    const auto outcomes = m.feedback_batch({{"c", true}, {"nope", true}, {"d", false}, {"c", false}, {"e", true}});
+    REQUIRE(outcomes.size() == 5);
+    CHECK(std::get<grpo::online::FeedbackResult>(outcomes[0]).id == "c");
+    CHECK(std::get<OnlineError>(outcomes[1]).code() == "unknown_turn");
+    CHECK(std::get<grpo::online::FeedbackResult>(outcomes[2]).id == "d");
+    CHECK(std::get<OnlineError>(outcomes[3]).code() == "already_answered");
+    CHECK(std::get<grpo::online::FeedbackResult>(outcomes[4]).buffered == 5);
+    CHECK(m.stats().log_syncs == 3);
+    CHECK(m.stats().this_session.answered == 5);
+    CHECK(m.feedback_batch({}).empty());
+    CHECK(m.stats().log_syncs == 3);
+  }
+  // The relaxed setting never syncs for an answer (a checkpoint still syncs the log first).
+  auto relaxed = grpo::test::model_options(tmp / "relaxed");
+  relaxed.answer_durability = grpo::online::AnswerDurability::kOs;
+  relaxed.batch_turns = 2;
+  relaxed.sync_updates = true;
+  EmotionManager m(relaxed);
+  m.feedback(m.decide("Hi").id, true);
+  CHECK(m.stats().log_syncs == 0);
+  m.feedback(m.decide("Hello").id, true);  // completes a batch: the update's checkpoint syncs the log
+  CHECK(m.stats().updates == 1);
+  CHECK(m.stats().log_syncs == 1);
+  CHECK(grpo::online::parse_answer_durability("disk") == grpo::online::AnswerDurability::kDisk);
+  CHECK(std::string(grpo::online::answer_durability_name(grpo::online::AnswerDurability::kOs)) == "os");
+  CHECK_THROWS_WITH_AS(grpo::online::parse_answer_durability("fsync"), "unknown answer durability 'fsync' (disk or os)",
+                       std::invalid_argument);
 }
 
 TEST_CASE("online: a resumed state opens a new session, keeps its adapters and rebuilds unapplied answers") {

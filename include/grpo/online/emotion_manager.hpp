@@ -36,11 +36,22 @@
 #include <optional>
 #include <stdexcept>
 #include <string>
+#include <variant>
 #include <vector>
 
 namespace grpo::online {
 
 class UpdateThread;
+
+/// When feedback() acknowledges an answer (returns). A person's answers are the one thing the
+/// system cannot recompute, so by default they are on disk first.
+enum class AnswerDurability {
+  kDisk,  ///< after its log record is on disk (fdatasync; answers given together share one): a power cut loses no acknowledged answer
+  kOs,    ///< once the operating system has it (write(2)): a killed process loses nothing, a power cut may lose the last answers
+};
+/// "disk" | "os"; anything else throws std::invalid_argument naming the accepted values.
+AnswerDurability parse_answer_durability(const std::string& name);
+const char* answer_durability_name(AnswerDurability durability);
 
 /// Settings of an online run. The defaults are those that measured best on the natural kit's dev
 /// split (docs/online.md "Learning from every answer"): G = 4 distinct candidates, the most probable
@@ -100,6 +111,9 @@ struct OnlineOptions {
   std::int64_t lora_rank = 8, top_layers = 2;  ///< fresh adapters only
   double lora_alpha = 8;
   bool sync_updates = false;          ///< run each update before returning from feedback() (reproducible)
+  /// When an answer is acknowledged (docs/reliability.md measures what each costs). Whatever this
+  /// says, a checkpoint is written only after the log records of the answers it applied are on disk.
+  AnswerDurability answer_durability = AnswerDurability::kDisk;
   bool no_update = false;             ///< evaluate only: never train, never write the state
   std::uint64_t seed = 1;             ///< sampling RNG of a new state (a resumed state restores its own)
   std::string device = "cpu";
@@ -169,6 +183,12 @@ struct UpdateReport {
   } times;
 };
 
+/// One answer of feedback_batch().
+struct Answer {
+  std::string id;
+  bool approved = false;
+};
+
 /// Counters for stats(); approval counts answered turns only.
 struct Counts {
   std::int64_t turns = 0, answered = 0, approved = 0;
@@ -184,6 +204,7 @@ struct Stats {
   std::size_t pending = 0;        ///< turns waiting for an answer
   double last_kl = 0;             ///< KL to the reference at the last update
   bool update_running = false;
+  std::uint64_t log_syncs = 0;    ///< fdatasync calls on the log this session (answers made durable, checkpoints)
   std::string checkpoint_error;   ///< finish(): why the final checkpoint could not be written ("" = written)
 };
 
@@ -197,6 +218,9 @@ class OnlineError : public std::runtime_error {
  private:
   std::string code_;
 };
+
+/// What feedback_batch() made of one answer: its result, or why it was refused.
+using FeedbackOutcome = std::variant<FeedbackResult, OnlineError>;
 
 /// What opening a state found.
 struct OpenReport {
@@ -248,9 +272,20 @@ class EmotionManager {
   /// The current policy's probabilities over the classes for a turn, without sampling, logging or
   /// any other effect (for evaluation and display).
   std::vector<double> probabilities(const std::string& human, const std::optional<std::string>& robot = std::nullopt);
-  /// The answer about turn `id`'s shown emotion. Throws OnlineError (unknown_turn, expired,
-  /// already_answered). May start an update (in the background unless sync_updates).
+  /// The answer about turn `id`'s shown emotion. Returns once the answer is durable as
+  /// OnlineOptions::answer_durability says (by default: its log record is on disk). Throws
+  /// OnlineError (unknown_turn, expired, already_answered) and std::runtime_error when the log
+  /// cannot be written or synced (the answer is then not acknowledged; the log refuses further
+  /// records after a failed sync, see grpo/online/interaction_log.hpp). May start an update (in the
+  /// background unless sync_updates).
   FeedbackResult feedback(const std::string& id, bool approved);
+  /// Several answers that arrived together (a client that sent them back to back): each is taken
+  /// as feedback() would take it, in order, and one log sync makes them all durable. A refused
+  /// answer (unknown_turn, ...) is returned as its OnlineError and does not stop the others. A log
+  /// write or sync that fails throws std::runtime_error: none of the batch is acknowledged (the
+  /// answers recorded before the failure are answered in memory; asked again they are
+  /// already_answered).
+  std::vector<FeedbackOutcome> feedback_batch(const std::vector<Answer>& answers);
   /// Appends a record of the caller's to the interaction log (e.g. a simulated tutor's truth); the
   /// session number is added. `record` must be a JSON object with a "type". Nothing without a log.
   void log_extra(const nlohmann::json& record);

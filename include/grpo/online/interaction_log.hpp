@@ -14,15 +14,24 @@
 /// the file as it is. Blank lines are skipped, never an error.
 ///
 /// Appends reach the operating system before append() returns, so they survive a kill of the
-/// process; set_sync(true) also makes them survive a power loss (one fsync per record).
+/// process. sync_through() makes them survive a power loss too (fdatasync): the records the caller
+/// acknowledges to a person (their answers) are synced before the acknowledgement, and records
+/// appended together share one sync (a sync covers everything appended before it, so a second call
+/// for an earlier position returns at once). A failed sync is not retried: after it the kernel may
+/// have dropped the unsynced pages, so the log refuses every later record (restart to recover from
+/// what is on disk; the lesson of PostgreSQL's "fsyncgate").
 ///
 /// Example:
 ///
 ///     grpo::online::InteractionLog log("state/log.jsonl");
 ///     for (const auto& r : log.existing_records()) replay(r);  // what earlier sessions wrote
 ///     log.append({{"v", 1}, {"type", "turn"}, {"id", "t7"}, {"human", "Hello!"}});
+///     const auto at = log.append({{"v", 1}, {"type", "feedback"}, {"id", "t7"}, {"approved", true}});
+///     log.sync_through(at);  // on disk now: acknowledge the answer
 
+#include <condition_variable>
 #include <cstddef>
+#include <cstdint>
 #include <mutex>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -47,10 +56,17 @@ class InteractionLog {
   /// line with one write(2) call (repeated only for a partial write or EINTR). Strings that are not
   /// valid UTF-8 are written with U+FFFD for the bad bytes, so bad bytes never make it throw.
   /// Thread-safe. Throws std::runtime_error naming the path when the write fails; a partly written
-  /// line is then cut off again, so the log stays well-formed.
-  void append(const nlohmann::json& record);
-  /// Also fsync after every append (survives a power loss; off by default).
-  void set_sync(bool sync);
+  /// line is then cut off again, so the log stays well-formed. Returns the log's size in bytes
+  /// after this record: the position to pass to sync_through().
+  std::uint64_t append(const nlohmann::json& record);
+  /// Returns once every record up to byte `position` is on disk (fdatasync), syncing unless an
+  /// earlier sync covered it; concurrent callers share one sync. Thread-safe, also beside append().
+  /// Throws std::runtime_error naming the path when the sync fails; the log then refuses appends.
+  void sync_through(std::uint64_t position);
+  /// sync_through() the end of everything appended so far.
+  void sync();
+  /// Syncs (fdatasync calls) done so far: how many times records were made durable.
+  std::uint64_t syncs() const;
   /// Bytes cut off when the log was opened (0 when it was intact).
   std::size_t repaired_bytes() const { return repaired_bytes_; }
   const std::string& path() const { return path_; }
@@ -61,11 +77,15 @@ class InteractionLog {
  private:
   std::string path_;
   int fd_ = -1;
-  bool sync_ = false;
-  bool broken_ = false;  // a failed write could not be rolled back; refuse further appends
+  std::string broken_;          // why appends are refused: a write that could not be rolled back, a failed sync
+  std::uint64_t end_ = 0;       // bytes in the file (complete records only)
+  std::uint64_t synced_ = 0;    // bytes known to be on disk
+  std::uint64_t syncs_ = 0;
+  bool syncing_ = false;        // a sync is running (outside the mutex, so that appends go on)
   std::size_t repaired_bytes_ = 0;
   std::vector<nlohmann::json> existing_;
-  std::mutex mutex_;
+  mutable std::mutex mutex_;
+  std::condition_variable synced_cv_;
 };
 
 /// Reads a log without changing it: every complete line as a JSON object, blank lines skipped; a
