@@ -21,7 +21,8 @@ function(grpo_add_test_binary name)
     # the build type's flags.
     target_compile_options(${name} PRIVATE -O0)
   endif()
-  add_test(NAME ${name} COMMAND ${name} --no-intro --force-colors=0)
+  # GRPO_TEST_ARGS_<name>: extra doctest arguments of its ctest entry (e.g. cases left to another entry).
+  add_test(NAME ${name} COMMAND ${name} --no-intro --force-colors=0 ${GRPO_TEST_ARGS_${name}})
 endfunction()
 
 # The test files' precompiled headers. Under a sanitizer the test files are compiled at -O0 (see
@@ -54,7 +55,7 @@ endfunction()
 grpo_add_header_check(grpo_header_check grpo ${PROJECT_SOURCE_DIR}/include/grpo)
 
 # Torch-free tests: file formats, configs, tokenizer (starts in milliseconds).
-grpo_add_test_binary(grpo_core_tests ${CMAKE_CURRENT_SOURCE_DIR}/core/*.cpp)
+grpo_add_test_binary(grpo_core_tests ${CMAKE_CURRENT_SOURCE_DIR}/core/*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/crash/crash_states.cpp)
 target_link_libraries(grpo_core_tests PRIVATE grpo_core)
 grpo_test_headers(grpo_core_tests CORE)
 
@@ -106,12 +107,27 @@ endif()
 # The online loop on the shared trained model: in process (learning, concurrency, state) and through
 # the CLI (the JSONL protocol, fault injection with SIGKILL).
 if(TARGET grpo_cli)
-  grpo_add_test_binary(grpo_online_tests ${CMAKE_CURRENT_SOURCE_DIR}/online/*.cpp)
+  # The crash-state exploration (about a minute) is an entry of its own, so that ctest -j2 runs it
+  # beside the rest of the online tests.
+  set(GRPO_TEST_ARGS_grpo_online_tests "--test-case-exclude=crash states*")
+  grpo_add_test_binary(grpo_online_tests ${CMAKE_CURRENT_SOURCE_DIR}/online/*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/crash/crash_states.cpp)
+  add_test(NAME grpo_crash_states COMMAND grpo_online_tests --no-intro --force-colors=0 "--test-case=crash states*")
   target_link_libraries(grpo_online_tests PRIVATE grpo)
   grpo_test_headers(grpo_online_tests TORCH)
-  set_tests_properties(grpo_online_tests PROPERTIES
+  set(grpo_online_env "GRPO_CLI=$<TARGET_FILE:grpo_cli>;GRPO_TEST_MODEL_DIR=${GRPO_TEST_MODEL_DIR}")
+  # The crash-state exploration records grpo online's file operations through an LD_PRELOAD
+  # library (tests/crash/fs_recorder.cpp). A sanitizer's runtime must come first in a process, so
+  # under a sanitizer it is not built and that test says it was skipped.
+  if(NOT GRPO_SANITIZE)
+    add_library(grpo_fs_recorder SHARED crash/fs_recorder.cpp)
+    target_link_libraries(grpo_fs_recorder PRIVATE ${CMAKE_DL_LIBS})
+    grpo_set_warnings(grpo_fs_recorder)
+    add_dependencies(grpo_online_tests grpo_fs_recorder)
+    list(APPEND grpo_online_env "GRPO_FS_RECORDER=$<TARGET_FILE:grpo_fs_recorder>")
+  endif()
+  set_tests_properties(grpo_online_tests grpo_crash_states PROPERTIES
     FIXTURES_REQUIRED default_model TIMEOUT 900
-    ENVIRONMENT "GRPO_CLI=$<TARGET_FILE:grpo_cli>;GRPO_TEST_MODEL_DIR=${GRPO_TEST_MODEL_DIR}")
+    ENVIRONMENT "${grpo_online_env}")
 endif()
 
 # The robot pipeline (grpo-robot) and the ZeroMQ service (grpo serve), each as a separate process

@@ -8,6 +8,8 @@
 #include <iterator>
 #include <random>
 #include <stdexcept>
+#include <sys/stat.h>
+#include <vector>
 #include <unistd.h>
 
 namespace grpo::io {
@@ -53,6 +55,34 @@ void write_file_atomic(const std::string& path, std::string_view bytes) {
     ::unlink(tmp.c_str());
     throw std::runtime_error("cannot write " + path + ": rename failed: " + reason);
   }
+}
+
+void sync_directory(const std::string& dir) {
+  const int fd = ::open(dir.empty() ? "." : dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (fd < 0) throw std::runtime_error("cannot open the directory " + dir + " to sync it: " + std::strerror(errno));
+  if (::fsync(fd) != 0 && errno != EINVAL) {
+    const std::string reason = std::strerror(errno);
+    ::close(fd);
+    throw std::runtime_error("cannot sync the directory " + dir + ": " + reason);
+  }
+  ::close(fd);
+}
+
+void create_directories_durably(const std::string& dir) {
+  namespace fs = std::filesystem;
+  std::vector<fs::path> missing;  // innermost first
+  std::error_code ec;
+  for (fs::path p = fs::path(dir).lexically_normal(); !p.empty() && !fs::exists(p, ec); p = p.parent_path()) {
+    missing.push_back(p);
+    if (p == p.parent_path()) break;
+  }
+  for (auto it = missing.rbegin(); it != missing.rend(); ++it) {
+    if (::mkdir(it->c_str(), 0755) != 0 && errno != EEXIST)
+      throw std::runtime_error("cannot create the directory " + dir + ": " + it->string() + ": " + std::strerror(errno));
+    const fs::path parent = it->has_parent_path() ? it->parent_path() : fs::path(".");
+    sync_directory(parent.string());
+  }
+  if (!fs::is_directory(dir, ec)) throw std::runtime_error("cannot create the directory " + dir + ": not a directory");
 }
 
 }  // namespace grpo::io

@@ -1,5 +1,7 @@
 #include "grpo/online/checkpoint_store.hpp"
 
+#include "io/file_util.hpp"
+
 #include <algorithm>
 #include <cctype>
 #include <cerrno>
@@ -95,9 +97,13 @@ void write_durably(const fs::path& path, const std::string& bytes) {
 CheckpointStore::CheckpointStore(std::string dir) : dir_(std::move(dir)) {
   if (dir_.empty()) throw std::invalid_argument("the checkpoint state directory must not be empty");
   std::error_code ec;
-  fs::create_directories(dir_, ec);
-  if (ec) throw std::runtime_error("cannot create the state directory " + dir_ + ": " + ec.message());
-  if (!fs::is_directory(dir_, ec)) throw std::runtime_error("the state directory " + dir_ + " is not a directory");
+  if (fs::exists(dir_, ec) && !fs::is_directory(dir_, ec))
+    throw std::runtime_error("the state directory " + dir_ + " is not a directory");
+  try {
+    io::create_directories_durably(dir_);  // a power cut must not take the state's own name away
+  } catch (const std::exception& e) {
+    throw std::runtime_error("cannot create the state directory " + dir_ + ": " + e.what());
+  }
 }
 
 std::string CheckpointStore::dir_name(std::int64_t number) {
@@ -180,6 +186,10 @@ void CheckpointStore::commit(std::int64_t number) {
   }
   if (ec) throw std::runtime_error("cannot list " + path.string() + ": " + ec.message());
   sync_path(path, true);
+  // The checkpoint's own name in the state directory before CURRENT may name it: directory
+  // operations are not ordered, and a CURRENT naming a directory that a crash took away would
+  // hide the previous checkpoint (tests/online/test_crash_states.cpp found it).
+  sync_path(dir_, true);
   write_durably(fs::path(dir_) / kCurrent, dir_name(number) + "\n");
 
   // Keep the new current checkpoint and its predecessor; remove the rest (best effort).

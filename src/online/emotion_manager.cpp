@@ -272,9 +272,11 @@ policy::LoadedPolicy load_checked(const OnlineOptions& o) {  // after lock_state
 std::unique_ptr<StateLock> lock_state(const OnlineOptions& o) {
   check_options(o);  // a bad option is reported as such, also on a state in use
   if (o.state_dir.empty() || o.no_update) return nullptr;
-  std::error_code ec;
-  fs::create_directories(o.state_dir, ec);
-  if (ec) throw std::runtime_error("state " + o.state_dir + ": cannot create it: " + ec.message());
+  try {
+    io::create_directories_durably(o.state_dir);  // its name survives a power cut, as what is synced into it
+  } catch (const std::exception& e) {
+    throw std::runtime_error("state " + o.state_dir + ": " + e.what());
+  }
   return std::make_unique<StateLock>(o.state_dir);
 }
 }  // namespace
@@ -523,6 +525,9 @@ void EmotionManager::Impl::open_log_and_rebuild(const detail::LearnerState* lear
   log = std::make_unique<InteractionLog>(path);
   if (log->repaired_bytes() > 0)
     report.notes.push_back(path + ": cut off a torn last line (" + std::to_string(log->repaired_bytes()) + " bytes)");
+  if (log->debris_lines() > 0)
+    report.notes.push_back(path + ": skipped " + std::to_string(log->debris_lines()) +
+                           " line(s) of crash debris (NUL bytes where unsynced records never reached the disk)");
 
   // What the log knows: every session's counts, the answered turns, and the turns already consumed.
   const std::unordered_set<std::string> applied_set(applied.begin(), applied.end());
@@ -582,14 +587,26 @@ void EmotionManager::Impl::open_log_and_rebuild(const detail::LearnerState* lear
   // Answered turns that no loaded checkpoint applied go back into the buffer; the newest applied
   // ones into the replay memory.
   std::vector<std::pair<std::string, bool>> applied_answers;
+  std::int64_t orphans = 0;
   for (const auto& [key, approved] : answers) {
     if (discarded.count(key)) continue;
     if (applied_set.count(key)) {
       applied_answers.emplace_back(key, approved);
       continue;
     }
+    if (!turns.count(key)) {
+      // A power cut kept the answer's record but lost its turn's (neither was synced, so the
+      // answer was never acknowledged): nothing to learn from, and not counted as answered.
+      ++orphans;
+      all_counts.answered--;
+      if (approved) all_counts.approved--;
+      continue;
+    }
     if (auto t = rebuild(key, approved)) buffer.push_back(std::move(*t));
   }
+  if (orphans > 0)
+    report.notes.push_back(std::to_string(orphans) + " answer(s) in the log without their turn's record (lost in a crash "
+                           "before either was synced, so never acknowledged): not counted");
   report.rebuilt_turns = buffer.size();
   if (!buffer.empty())
     report.notes.push_back(std::to_string(buffer.size()) + " answered turn(s) not applied by the checkpoint were put back into the buffer");

@@ -44,7 +44,8 @@ std::optional<std::string> parse_record(std::string_view content, json& out) {
 
 struct Scan {
   std::vector<json> records;
-  std::size_t keep = 0;  // bytes of the file that hold complete lines; the rest is a torn tail
+  std::size_t keep = 0;    // bytes of the file that hold complete lines; the rest is a torn tail
+  std::size_t debris = 0;  // lines with NUL bytes: what a crash left where data never reached the disk
 };
 
 // Splits a log into records. A bad line is only tolerated as the last non-blank line (a torn
@@ -75,6 +76,14 @@ Scan scan_log(std::string_view text, const std::string& path) {
     }
     if (bad) throw damage(*bad);
     json record;
+    if (const auto nul = content.rfind('\0'); nul != std::string_view::npos) {
+      // Never written by append(), which escapes every control character: a region a crash left
+      // as zeros (or a write torn before it). A whole record after the zeros is kept.
+      ++scan.debris;
+      if (!parse_record(content.substr(nul + 1), record)) scan.records.push_back(std::move(record));
+      scan.keep = pos;
+      continue;
+    }
     if (auto reason = parse_record(content, record)) {
       bad = Bad{line, *reason};
       continue;
@@ -87,22 +96,16 @@ Scan scan_log(std::string_view text, const std::string& path) {
 
 std::string errno_text() { return std::strerror(errno); }
 
-// Makes the directory entry of a file that was just created durable.
-void sync_directory(const fs::path& dir) {
-  const int fd = ::open(dir.empty() ? "." : dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (fd < 0) return;  // best effort: the file itself is intact either way
-  (void)::fsync(fd);
-  ::close(fd);
-}
-
 }  // namespace
 
 InteractionLog::InteractionLog(const std::string& path) : path_(path) {
   const fs::path p(path);
   if (p.has_parent_path()) {
-    std::error_code ec;
-    fs::create_directories(p.parent_path(), ec);
-    if (ec) throw std::runtime_error("cannot create the directory of the log " + path + ": " + ec.message());
+    try {
+      io::create_directories_durably(p.parent_path().string());
+    } catch (const std::exception& e) {
+      throw std::runtime_error("cannot create the directory of the log " + path + ": " + e.what());
+    }
   }
   std::error_code ec;
   const bool existed = fs::exists(p, ec);
@@ -129,10 +132,11 @@ InteractionLog::InteractionLog(const std::string& path) : path_(path) {
       repaired_bytes_ = text.size() - scan.keep;
     }
     existing_ = std::move(scan.records);
+    debris_lines_ = scan.debris;
     // What an earlier run left may still be only in the page cache (a killed process): on disk now.
     if (::fdatasync(fd_) != 0) throw std::runtime_error("cannot sync the log " + path + ": " + errno_text());
     end_ = synced_ = scan.keep;
-    if (!existed) sync_directory(p.parent_path());
+    if (!existed) io::sync_directory(p.has_parent_path() ? p.parent_path().string() : ".");  // its name, durable
   } catch (...) {
     ::close(fd_);
     throw;

@@ -243,3 +243,25 @@ TEST_CASE("online log: a record must be an object; bad paths name themselves") {
 }
 
 }  // TEST_SUITE
+
+TEST_CASE("online log: zeros a crash left where records never reached the disk are skipped, whole records after them kept") {
+  TempDir tmp;
+  const auto path = tmp / "log.jsonl";
+  // A record, a hole of zeros, a record torn before zeros, a whole record after them, a last record.
+  const std::string text = std::string("{\"n\":1}\n") + std::string(12, '\0') + "{\"n\":2}\n" + "{\"n\":3,\"x\":\"ab" +
+                           std::string(5, '\0') + "\n" + "{\"n\":4}\n";
+  write_file(path, text);
+  const auto records = read_log(path.string());
+  REQUIRE(records.size() == 3);
+  CHECK(records[0] == json{{"n", 1}});
+  CHECK(records[1] == json{{"n", 2}});  // the whole record after the zeros
+  CHECK(records[2] == json{{"n", 4}});  // the torn record 3 is gone, nothing else
+  InteractionLog log(path.string());
+  CHECK(log.debris_lines() == 2);
+  CHECK(log.repaired_bytes() == 0);
+  CHECK(log.existing_records().size() == 3);
+  CHECK(read_file(path) == text);  // left as it is: only a torn tail is ever cut
+  // A NUL byte inside a string is written escaped, so a record never looks like debris.
+  log.append({{"s", std::string("a\0b", 3)}});
+  CHECK(read_log(path.string()).back().at("s").get<std::string>() == std::string("a\0b", 3));
+}

@@ -10,8 +10,12 @@
 /// append is one write(2) of the whole line on an O_APPEND descriptor, so a record is either in the
 /// file whole or (after a crash in the middle of a write, which only a full disk or a power loss can
 /// cause) a torn last line without its '\n'. Opening a log repairs that: the torn tail is cut off.
-/// A malformed line anywhere else is not a crash artefact but damage, and is an error that leaves
-/// the file as it is. Blank lines are skipped, never an error.
+/// A power cut can also leave zeros where appended data never reached the disk (the file's size
+/// did), torn records before them: a line with a NUL byte, which append() never writes (it escapes
+/// every control character), is such debris; a whole record after its last NUL is kept, the rest
+/// of the line is skipped, and debris_lines() counts them. Any other malformed line before the
+/// last is not a crash artefact but damage, and is an error that leaves the file as it is. Blank
+/// lines are skipped, never an error.
 ///
 /// Appends reach the operating system before append() returns, so they survive a kill of the
 /// process. sync_through() makes them survive a power loss too (fdatasync): the records the caller
@@ -69,6 +73,8 @@ class InteractionLog {
   std::uint64_t syncs() const;
   /// Bytes cut off when the log was opened (0 when it was intact).
   std::size_t repaired_bytes() const { return repaired_bytes_; }
+  /// Lines of crash debris (NUL bytes) skipped when the log was opened.
+  std::size_t debris_lines() const { return debris_lines_; }
   const std::string& path() const { return path_; }
   /// Every complete record of the log as it was when opened (later appends are not included); see
   /// read_log().
@@ -83,13 +89,14 @@ class InteractionLog {
   std::uint64_t syncs_ = 0;
   bool syncing_ = false;        // a sync is running (outside the mutex, so that appends go on)
   std::size_t repaired_bytes_ = 0;
+  std::size_t debris_lines_ = 0;
   std::vector<nlohmann::json> existing_;
   mutable std::mutex mutex_;
   std::condition_variable synced_cv_;
 };
 
-/// Reads a log without changing it: every complete line as a JSON object, blank lines skipped; a
-/// torn last line (no '\n', or not a JSON object) is ignored; a malformed line before the last is
+/// Reads a log without changing it: every complete line as a JSON object, blank lines and crash
+/// debris skipped as above; a torn last line (no '\n', or not a JSON object) is ignored; a malformed line before the last is
 /// an error "PATH:LINE: not a JSON object (...)". A missing file is an empty log.
 std::vector<nlohmann::json> read_log(const std::string& path);
 
