@@ -17,6 +17,7 @@ add_executable(grpo_cli
   bench_command.cpp
   serve_command.cpp
   load_command.cpp
+  keygen_command.cpp
 )
 set_target_properties(grpo_cli PROPERTIES OUTPUT_NAME grpo)
 target_link_libraries(grpo_cli PRIVATE grpo grpo_perf CLI11::CLI11 nlohmann_json::nlohmann_json cppzmq)

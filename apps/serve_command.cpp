@@ -8,6 +8,7 @@
 // closed on the saver thread; their state reloads when they come back).
 
 #include "commands.hpp"
+#include "curve_keys.hpp"
 #include "protocol_json.hpp"
 #include "stop_signals.hpp"
 
@@ -17,6 +18,7 @@
 
 #include <zmq.hpp>
 
+#include <algorithm>
 #include <atomic>
 #include <condition_variable>
 #include <csignal>
@@ -45,6 +47,8 @@ struct ServeArgs {
   int max_users = 16;
   int max_batch = 32;
   int max_queue = 1024;  // requests waiting for one user
+  std::string curve_secret;  // the server's secret certificate: CURVE on both sockets
+  std::string clients_dir;   // NAME.key: the public certificate of user NAME
 };
 
 // The largest request the ROUTER takes (ZeroMQ drops a longer message and the peer's connection).
@@ -52,14 +56,48 @@ constexpr std::int64_t kMaxRequestBytes = 1 << 20;
 
 // A user name is a directory name under STATE_ROOT/users: 1..64 of [A-Za-z0-9._-], not starting
 // with '.', so that no request can reach outside the state root.
+bool is_user_name(const std::string& u) {
+  return !u.empty() && u.size() <= 64 && u.front() != '.' &&
+         u.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789._-") == std::string::npos;
+}
+
 std::string check_user(const json& j) {
   if (!j.contains("user") || j["user"].is_null()) throw online::ProtocolError("missing \"user\" (grpo serve needs it in every request)");
   if (!j["user"].is_string()) throw online::ProtocolError("\"user\" must be a string, got " + j["user"].dump());
   const auto u = j["user"].get<std::string>();
-  if (u.empty() || u.size() > 64 || u.front() == '.' ||
-      u.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789._-") != std::string::npos)
+  if (!is_user_name(u))
     throw online::ProtocolError("bad user name \"" + u + "\" (1..64 letters, digits, '.', '_', '-'; not starting with '.')");
   return u;
+}
+
+// --clients DIR: every NAME.key in it is the public certificate of user NAME. A secret
+// certificate there is refused (it belongs to the client alone), as a key given to two users.
+std::map<std::string, std::string> read_client_keys(const std::string& dir) {
+  std::map<std::string, std::string> users;  // public key (Z85) -> user
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec)) throw std::runtime_error("--clients " + dir + ": not a directory");
+  std::vector<fs::path> files;
+  for (const auto& e : fs::directory_iterator(dir)) files.push_back(e.path());
+  std::sort(files.begin(), files.end());
+  for (const auto& f : files) {
+    const auto ext = f.extension().string();
+    if (ext == ".key_secret")
+      throw std::runtime_error(f.string() + ": a secret key in the clients directory (give it to that client; keep only " +
+                               f.stem().string() + ".key here)");
+    if (ext != ".key") continue;
+    const auto user = f.stem().string();
+    if (!is_user_name(user)) throw std::runtime_error(f.string() + ": '" + user + "' is not a user name grpo serve accepts");
+    const auto cert = io::read_curve_certificate(f.string());
+    auto [it, fresh] = users.emplace(cert.public_key, user);
+    if (!fresh) throw std::runtime_error(f.string() + ": the same key as user " + it->second);
+  }
+  if (users.empty()) throw std::runtime_error("--clients " + dir + ": no NAME.key certificates");
+  return users;
+}
+
+bool is_loopback(const std::string& endpoint) {
+  return endpoint.rfind("tcp://127.", 0) == 0 || endpoint.rfind("tcp://localhost:", 0) == 0 ||
+         endpoint.rfind("tcp://[::1]:", 0) == 0 || endpoint.rfind("ipc://", 0) == 0 || endpoint.rfind("inproc://", 0) == 0;
 }
 
 // One request waiting to be served: the ROUTER envelope to answer to, and the request.
@@ -86,6 +124,24 @@ class Server {
     router_.set(zmq::sockopt::maxmsgsize, kMaxRequestBytes);
     router_.set(zmq::sockopt::linger, 0);  // a peer that stopped reading never holds up the exit
     pub_.set(zmq::sockopt::linger, 0);
+    if (!args_.curve_secret.empty()) {
+      // CURVE on both sockets; the ZAP handler (this thread, beside the requests) admits the keys
+      // of --clients and names each connection's user. Bound before the sockets, so that no
+      // handshake ever finds it missing (libzmq would then admit everyone).
+      const auto server = io::read_curve_certificate(args_.curve_secret);
+      if (server.secret_key.empty())
+        throw std::runtime_error("--curve-secret " + args_.curve_secret + ": a public certificate (give the .key_secret file)");
+      client_users_ = read_client_keys(args_.clients_dir);
+      zap_ = zmq::socket_t(ctx_, zmq::socket_type::rep);
+      zap_.set(zmq::sockopt::linger, 0);
+      zap_.bind("inproc://zeromq.zap.01");
+      make_curve_server(router_, server);
+      make_curve_server(pub_, server);
+      std::cerr << "grpo serve: CURVE on, " << client_users_.size() << " client key(s) from " << args_.clients_dir << "\n";
+    } else if (!is_loopback(args_.router) || !is_loopback(args_.pub)) {
+      std::cerr << "grpo serve: warning: " << args_.router << " is reachable from other hosts and requests are not "
+                   "authenticated; anyone who reaches it can act as any user (--curve-secret, --clients)\n";
+    }
     router_.bind(args_.router);
     pub_.bind(args_.pub);
     loader_ = std::thread([this] { load_loop(); });
@@ -110,20 +166,24 @@ class Server {
 
   void run() {
     while (!g_stop) {
-      zmq::pollitem_t item{router_.handle(), 0, ZMQ_POLLIN, 0};
+      zmq::pollitem_t items[] = {{router_.handle(), 0, ZMQ_POLLIN, 0}, {zap_.handle(), 0, ZMQ_POLLIN, 0}};
       try {
-        zmq::poll(&item, 1, std::chrono::milliseconds(10));
+        zmq::poll(items, zap_ ? 2 : 1, std::chrono::milliseconds(10));
       } catch (const zmq::error_t& e) {
         if (e.num() == EINTR) continue;  // SIGINT / SIGTERM: the loop condition sees it
         throw;
       }
+      if (zap_ && (items[1].revents & ZMQ_POLLIN)) answer_zap();
       publish_events();
       take_loaded();
       send_saved();
-      if (item.revents & ZMQ_POLLIN) receive_all();
+      if (items[0].revents & ZMQ_POLLIN) receive_all();
       serve_queues();
     }
   }
+
+  std::int64_t refused_connections() const { return refused_; }
+  std::int64_t forbidden_requests() const { return forbidden_; }
 
   // Finishes every user: running updates, last checkpoints, the logs' end records.
   int finish() {
@@ -346,6 +406,47 @@ class Server {
     return n;
   }
 
+  // ---- ZAP (RFC 27): a CURVE handshake asks whether a client key may connect, and as whom
+  void answer_zap() {
+    for (;;) {
+      std::vector<zmq::message_t> f;
+      for (;;) {
+        zmq::message_t m;
+        if (!zap_.recv(m, zmq::recv_flags::dontwait)) break;
+        const bool more = m.more();
+        f.push_back(std::move(m));
+        if (!more) break;
+      }
+      if (f.empty()) return;
+      // version, request id, domain, address, routing id, mechanism, credentials...
+      const std::string request_id = f.size() > 1 ? f[1].to_string() : "";
+      const std::string address = f.size() > 3 ? f[3].to_string() : "?";
+      const std::string mechanism = f.size() > 5 ? f[5].to_string() : "";
+      std::string user, why;
+      if (mechanism != "CURVE" || f.size() < 7 || f[6].size() != 32) {
+        why = "not a CURVE handshake (" + mechanism + ")";
+      } else {
+        const auto key = z85_of(f[6].to_string());
+        auto it = client_users_.find(key);
+        if (it != client_users_.end()) user = it->second;
+        else why = "unknown client key " + key;
+      }
+      const bool ok = !user.empty();
+      if (!ok) {
+        ++refused_;
+        std::cerr << "grpo serve: refused a connection from " << address << ": " << why << " (" << refused_
+                  << " refused so far)\n";
+      }
+      const std::string status = ok ? "200" : "400", text = ok ? "OK" : "unknown key";
+      zap_.send(zmq::buffer(std::string("1.0")), zmq::send_flags::sndmore);
+      zap_.send(zmq::buffer(request_id), zmq::send_flags::sndmore);
+      zap_.send(zmq::buffer(status), zmq::send_flags::sndmore);
+      zap_.send(zmq::buffer(text), zmq::send_flags::sndmore);
+      zap_.send(zmq::buffer(user), zmq::send_flags::sndmore);
+      zap_.send(zmq::buffer(std::string()), zmq::send_flags::none);
+    }
+  }
+
   // ---- requests
   void reply(std::vector<zmq::message_t>& envelope, const json& j) {
     for (auto& frame : envelope) router_.send(frame, zmq::send_flags::sndmore);
@@ -375,6 +476,8 @@ class Server {
       if (frames.size() < 2) continue;  // no envelope: nobody to answer
       Pending p;
       const std::string body = frames.back().to_string();
+      // With CURVE, the user the connection's key belongs to (ZAP named it): the only one it may act for.
+      const std::string authenticated = zap_ ? std::string(frames.back().gets("User-Id")) : std::string();
       frames.pop_back();
       p.envelope = std::move(frames);
       std::string id;
@@ -388,6 +491,13 @@ class Server {
         p.user = check_user(j);
       } catch (const online::ProtocolError& e) {
         reply_error(p.envelope, e.id().empty() ? id : e.id(), user, "bad_request", e.what());
+        continue;
+      }
+      if (zap_ && p.user != authenticated) {
+        ++forbidden_;
+        std::cerr << "grpo serve: refused a request of " << authenticated << " for user " << p.user << "\n";
+        reply_error(p.envelope, id, p.user, "forbidden",
+                    "this connection's key is user " + authenticated + "'s; it cannot act for " + p.user);
         continue;
       }
       auto it = users_.find(p.user);
@@ -541,6 +651,9 @@ class Server {
   ServeArgs args_;
   zmq::context_t ctx_;
   zmq::socket_t router_, pub_;
+  zmq::socket_t zap_;                                // CURVE only
+  std::map<std::string, std::string> client_users_;  // public key -> user
+  std::int64_t refused_ = 0, forbidden_ = 0;
   std::shared_ptr<online::UpdateThread> learner_;
 
   std::mutex mutex_;  // guards what follows, up to the threads
@@ -570,7 +683,10 @@ void run_serve(const ServeArgs& a) {
   server.run();
   std::cerr << "grpo serve: stopping, saving every user\n";
   const int status = server.finish();
-  std::cout << json{{"type", "summary"}, {"stopped", true}}.dump() << std::endl;
+  std::cout << json{{"type", "summary"}, {"stopped", true}, {"refused_connections", server.refused_connections()},
+                    {"forbidden_requests", server.forbidden_requests()}}
+                   .dump()
+            << std::endl;
   if (status != 0) throw std::runtime_error("a final checkpoint failed (see above)");
 }
 
@@ -590,8 +706,15 @@ void add_serve_command(CLI::App& app) {
   cmd->add_option("--max-users", a->max_users, "Users held at once (each holds a model)")->check(CLI::Range(1, 100000))->capture_default_str();
   cmd->add_option("--max-batch", a->max_batch, "Pending turns of a user decided in one pass")->check(CLI::Range(1, 4096))->capture_default_str();
   cmd->add_option("--max-queue", a->max_queue, "Requests that may wait for one user (more: overloaded)")->check(CLI::Range(1, 1000000))->capture_default_str();
+  cmd->add_option("--curve-secret", a->curve_secret,
+                  "The server's CURVE secret certificate (grpo keygen): requests and events encrypted, clients authenticated")
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--clients", a->clients_dir, "With --curve-secret: a directory of NAME.key, the public certificate of user NAME")
+      ->check(CLI::ExistingDirectory);
   add_learning_options(cmd, o);
   cmd->callback([a] {
+    if (a->curve_secret.empty() != a->clients_dir.empty())
+      throw std::invalid_argument("--curve-secret and --clients go together");
     if (a->o.sync_updates) throw std::invalid_argument("--sync-updates would make every decision wait: grpo serve runs updates in the background");
     run_serve(*a);
   });

@@ -3,9 +3,14 @@
 
 #include "robot/robot_test_util.hpp"
 
+#include <grpo/io/curve_certificate.hpp>
+
 #include <doctest/doctest.h>
 
+#include <csignal>
+#include <optional>
 #include <set>
+#include <tuple>
 
 using namespace grpo;
 using grpo::test::TempDir;
@@ -247,4 +252,110 @@ TEST_CASE("grpo serve --max-users: the least recently used idle user is released
   CHECK(err.find("releasing user ann") != std::string::npos);
   CHECK(err.find("releasing user cal") != std::string::npos);
   CHECK(err.find("releasing user ben") == std::string::npos);  // a turn waits for its answer
+}
+
+TEST_CASE("grpo serve with CURVE: an allowed key works, an unknown key gets nothing, a key acts for its own user only") {
+  TempDir tmp;
+  zmq::context_t ctx;
+  // Keys as a user makes them: grpo keygen, the server's pair, ann's and bob's public keys in
+  // clients/, and a key nobody allowed.
+  for (const char* who : {"server", "clients/ann", "clients/bob", "mallory"})
+    REQUIRE(test::run_shell(test::cli() + " keygen --out " + test::quote(tmp / who) + " > /dev/null").exit_code == 0);
+  CHECK(test::run_shell(test::cli() + " keygen --out " + test::quote(tmp / "server") + " 2> /dev/null").exit_code != 0);  // never overwritten
+  CHECK((std::filesystem::status(tmp / "server.key_secret").permissions() & std::filesystem::perms::others_read) ==
+        std::filesystem::perms::none);
+  const auto server_key = io::read_curve_certificate((tmp / "server.key").string());
+  CHECK(server_key.secret_key.empty());  // the public certificate holds no secret
+  // The secret keys stay with their owners; the clients directory holds public certificates only.
+  std::filesystem::rename(tmp / "clients" / "ann.key_secret", tmp / "ann.key_secret");
+  std::filesystem::rename(tmp / "clients" / "bob.key_secret", tmp / "bob.key_secret");
+
+  auto args = serve_args(tmp);
+  args.insert(args.end(), {"--curve-secret", (tmp / "server.key_secret").string(), "--clients", (tmp / "clients").string()});
+  test::Process server(args, tmp / "err.txt");
+  const auto ready = json::parse(server.read_line());
+  REQUIRE(ready["type"] == "ready");
+  auto dealer_as = [&](const std::string& key_secret) {
+    zmq::socket_t d(ctx, zmq::socket_type::dealer);
+    const auto me = io::read_curve_certificate((tmp / key_secret).string());
+    d.set(zmq::sockopt::curve_serverkey, server_key.public_key);
+    d.set(zmq::sockopt::curve_publickey, me.public_key);
+    d.set(zmq::sockopt::curve_secretkey, me.secret_key);
+    d.set(zmq::sockopt::linger, 0);
+    d.connect(ready["router"].get<std::string>());
+    return d;
+  };
+  auto ask = [](zmq::socket_t& d, const json& j, int timeout_ms) -> std::optional<json> {
+    d.set(zmq::sockopt::rcvtimeo, timeout_ms);
+    d.send(zmq::buffer(j.dump()), zmq::send_flags::none);
+    zmq::message_t m;
+    if (!d.recv(m)) return std::nullopt;
+    return json::parse(m.to_string());
+  };
+
+  auto ann = dealer_as("ann.key_secret");
+  const auto d = ask(ann, turn("ann", "t1", "Look at my drawing!"), 60000);
+  REQUIRE(d.has_value());
+  CHECK((*d)["type"] == "decision");
+  const auto ack = ask(ann, feedback("ann", "t1", true), 60000);
+  REQUIRE(ack.has_value());
+  CHECK((*ack)["type"] == "ack");
+  // ann's key cannot act for bob: refused, and nothing of bob's is created.
+  const auto other = ask(ann, turn("bob", "t2", "Hi!"), 60000);
+  REQUIRE(other.has_value());
+  CHECK((*other)["type"] == "error");
+  CHECK((*other)["code"] == "forbidden");
+  CHECK((*other)["message"] == "this connection's key is user ann's; it cannot act for bob");
+  CHECK_FALSE(std::filesystem::exists(tmp / "root" / "users" / "bob"));
+  // bob's own key acts for bob.
+  auto bob = dealer_as("bob.key_secret");
+  const auto b = ask(bob, turn("bob", "b1", "Hello!"), 60000);
+  REQUIRE(b.has_value());
+  CHECK((*b)["type"] == "decision");
+  // A key nobody allowed, and a client without CURVE, get nothing at all.
+  auto mallory = dealer_as("mallory.key_secret");
+  CHECK_FALSE(ask(mallory, turn("ann", "m1", "Hi!"), 1500).has_value());
+  zmq::socket_t plain(ctx, zmq::socket_type::dealer);
+  plain.set(zmq::sockopt::linger, 0);
+  plain.connect(ready["router"].get<std::string>());
+  CHECK_FALSE(ask(plain, turn("ann", "p1", "Hi!"), 1500).has_value());
+
+  server.signal(SIGTERM);
+  const auto rest = server.read_rest();
+  CHECK(server.wait() == 0);
+  const auto summary = json::parse(rest.substr(rest.rfind('{')));
+  CHECK(summary["type"] == "summary");
+  CHECK(summary["forbidden_requests"] == 1);
+  CHECK(summary["refused_connections"].get<int>() >= 1);  // mallory (libzmq may retry a handshake)
+  const auto err = test::read_file(tmp / "err.txt");
+  CHECK(err.find("refused a connection from 127.0.0.1: unknown client key " + io::read_curve_certificate((tmp / "mallory.key").string()).public_key) !=
+        std::string::npos);
+  CHECK(err.find("refused a request of ann for user bob") != std::string::npos);
+}
+
+TEST_CASE("grpo serve with CURVE: bad key files are refused at start with one line") {
+  TempDir tmp;
+  REQUIRE(test::run_shell(test::cli() + " keygen --out " + test::quote(tmp / "server") + " > /dev/null").exit_code == 0);
+  REQUIRE(test::run_shell(test::cli() + " keygen --out " + test::quote(tmp / "clients" / "ann") + " > /dev/null").exit_code == 0);
+  auto start = [&](const std::string& secret) {
+    auto args = serve_args(tmp);
+    std::string cmd;
+    for (const auto& a : args) cmd += test::quote(a) + " ";
+    cmd += "--curve-secret " + test::quote(secret) + " --clients " + test::quote(tmp / "clients") + " < /dev/null > /dev/null 2> " +
+           test::quote(tmp / "err.txt");
+    const auto rc = test::run_shell(cmd).exit_code;
+    return std::make_pair(rc, test::read_file(tmp / "err.txt"));
+  };
+  auto [rc, err] = start((tmp / "clients" / "ann.key_secret").string());  // a client's secret left in clients/
+  CHECK(rc != 0);
+  CHECK(err.find("ann.key_secret: a secret key in the clients directory (give it to that client; keep only ann.key here)") !=
+        std::string::npos);
+  std::filesystem::remove(tmp / "clients" / "ann.key_secret");
+  std::tie(rc, err) = start((tmp / "server.key").string());  // the public half given as the secret
+  CHECK(rc != 0);
+  CHECK(err.find("a public certificate (give the .key_secret file)") != std::string::npos);
+  test::write_file(tmp / "clients" / "eve.key", "metadata\ncurve\n    public-key = \"not-a-key\"\n");
+  std::tie(rc, err) = start((tmp / "server.key_secret").string());
+  CHECK(rc != 0);
+  CHECK(err.find("eve.key:3: public-key is not a 40-character Z85 CURVE key") != std::string::npos);
 }
