@@ -70,28 +70,12 @@ std::string check_user(const json& j) {
   return u;
 }
 
-// --clients DIR: every NAME.key in it is the public certificate of user NAME. A secret
-// certificate there is refused (it belongs to the client alone), as a key given to two users.
+// --clients DIR: every NAME.key in it is the public certificate of user NAME (curve_keys.hpp).
 std::map<std::string, std::string> read_client_keys(const std::string& dir) {
-  std::map<std::string, std::string> users;  // public key (Z85) -> user
-  std::error_code ec;
-  if (!fs::is_directory(dir, ec)) throw std::runtime_error("--clients " + dir + ": not a directory");
-  std::vector<fs::path> files;
-  for (const auto& e : fs::directory_iterator(dir)) files.push_back(e.path());
-  std::sort(files.begin(), files.end());
-  for (const auto& f : files) {
-    const auto ext = f.extension().string();
-    if (ext == ".key_secret")
-      throw std::runtime_error(f.string() + ": a secret key in the clients directory (give it to that client; keep only " +
-                               f.stem().string() + ".key here)");
-    if (ext != ".key") continue;
-    const auto user = f.stem().string();
-    if (!is_user_name(user)) throw std::runtime_error(f.string() + ": '" + user + "' is not a user name grpo serve accepts");
-    const auto cert = io::read_curve_certificate(f.string());
-    auto [it, fresh] = users.emplace(cert.public_key, user);
-    if (!fresh) throw std::runtime_error(f.string() + ": the same key as user " + it->second);
-  }
-  if (users.empty()) throw std::runtime_error("--clients " + dir + ": no NAME.key certificates");
+  auto users = read_curve_clients(dir);  // public key -> user
+  for (const auto& [key, user] : users)
+    if (!is_user_name(user))
+      throw std::runtime_error((fs::path(dir) / (user + ".key")).string() + ": '" + user + "' is not a user name grpo serve accepts");
   return users;
 }
 
@@ -408,42 +392,11 @@ class Server {
 
   // ---- ZAP (RFC 27): a CURVE handshake asks whether a client key may connect, and as whom
   void answer_zap() {
-    for (;;) {
-      std::vector<zmq::message_t> f;
-      for (;;) {
-        zmq::message_t m;
-        if (!zap_.recv(m, zmq::recv_flags::dontwait)) break;
-        const bool more = m.more();
-        f.push_back(std::move(m));
-        if (!more) break;
-      }
-      if (f.empty()) return;
-      // version, request id, domain, address, routing id, mechanism, credentials...
-      const std::string request_id = f.size() > 1 ? f[1].to_string() : "";
-      const std::string address = f.size() > 3 ? f[3].to_string() : "?";
-      const std::string mechanism = f.size() > 5 ? f[5].to_string() : "";
-      std::string user, why;
-      if (mechanism != "CURVE" || f.size() < 7 || f[6].size() != 32) {
-        why = "not a CURVE handshake (" + mechanism + ")";
-      } else {
-        const auto key = z85_of(f[6].to_string());
-        auto it = client_users_.find(key);
-        if (it != client_users_.end()) user = it->second;
-        else why = "unknown client key " + key;
-      }
-      const bool ok = !user.empty();
-      if (!ok) {
-        ++refused_;
-        std::cerr << "grpo serve: refused a connection from " << address << ": " << why << " (" << refused_
-                  << " refused so far)\n";
-      }
-      const std::string status = ok ? "200" : "400", text = ok ? "OK" : "unknown key";
-      zap_.send(zmq::buffer(std::string("1.0")), zmq::send_flags::sndmore);
-      zap_.send(zmq::buffer(request_id), zmq::send_flags::sndmore);
-      zap_.send(zmq::buffer(status), zmq::send_flags::sndmore);
-      zap_.send(zmq::buffer(text), zmq::send_flags::sndmore);
-      zap_.send(zmq::buffer(user), zmq::send_flags::sndmore);
-      zap_.send(zmq::buffer(std::string()), zmq::send_flags::none);
+    while (const auto d = answer_zap_request(zap_, client_users_)) {
+      if (d->admitted) continue;
+      ++refused_;
+      std::cerr << "grpo serve: refused a connection from " << d->address << ": " << d->why << " (" << refused_
+                << " refused so far)\n";
     }
   }
 

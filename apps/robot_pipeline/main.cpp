@@ -47,6 +47,7 @@ struct Args {
   int gred_timeout_ms = 2000;
   std::string executor = "dry-run", robot_bind = "tcp://*:5557", robot_topic = "cozmo", speech = "espeak", voice = "en-us";
   int robot_wait_ms = 1000;
+  LinkSecurityOptions curve;
   double track_width_mm = 45;
   std::string log;
   std::uint64_t seed = 1;
@@ -166,7 +167,7 @@ void read_stdin(robot::Source<std::string>& words) {
   }
 }
 
-std::unique_ptr<robot::Responder> make_responder(const Args& a, zmq::context_t& ctx) {
+std::unique_ptr<robot::Responder> make_responder(const Args& a, zmq::context_t& ctx, const LinkSecurity& security) {
   if (a.responder == "none") return nullptr;
   if (a.responder == "toddler") return std::make_unique<robot::ToddlerResponder>(a.seed);
   if (a.responder == "command") {
@@ -174,10 +175,10 @@ std::unique_ptr<robot::Responder> make_responder(const Args& a, zmq::context_t& 
     return std::make_unique<robot::CommandResponder>(split_words(a.reply_command), a.reply_timeout_ms);
   }
   if (a.reply_connect.empty()) throw std::invalid_argument("--responder zmq needs --reply-connect");
-  return std::make_unique<ZmqResponder>(ctx, a.reply_connect, a.reply_timeout_ms);
+  return std::make_unique<ZmqResponder>(ctx, a.reply_connect, a.reply_timeout_ms, security);
 }
 
-std::unique_ptr<BehaviorMaker> make_behaviors(const Args& a, zmq::context_t& ctx) {
+std::unique_ptr<BehaviorMaker> make_behaviors(const Args& a, zmq::context_t& ctx, const LinkSecurity& security) {
   data::LabelSet labels = data::LabelSet::paper_default();
   const auto labels_path = fs::path(a.online.policy_dir) / "labels.json";
   if (fs::exists(labels_path)) labels = data::LabelSet::load(labels_path.string());
@@ -190,7 +191,7 @@ std::unique_ptr<BehaviorMaker> make_behaviors(const Args& a, zmq::context_t& ctx
   if (!a.gred_connect.empty()) {
     if (a.gred_request_bind.empty()) throw std::invalid_argument("--gred-connect needs --gred-request-bind (where the emotions go)");
     return std::make_unique<GredTopicBehaviors>(ctx, a.gred_request_bind, a.gred_connect, a.gred_topic, a.gred_timeout_ms,
-                                                robot::CozmoLimits(), synth());
+                                                robot::CozmoLimits(), synth(), security);
   }
   return synth();
 }
@@ -203,15 +204,16 @@ int run(Args& a) {
 
   Console console(std::cout, a.quiet);
   zmq::context_t ctx;
-  auto behaviors = make_behaviors(a, ctx);  // the library is checked before the model loads
-  auto responder = make_responder(a, ctx);
+  const LinkSecurity security(ctx, a.curve, console);  // its ZAP handler before any link binds
+  auto behaviors = make_behaviors(a, ctx, security);  // the library is checked before the model loads
+  auto responder = make_responder(a, ctx, security);
   std::unique_ptr<robot::Executor> executor;
   if (a.executor == "zmq") {
     robot::PycozmoOptions po;
     po.track_width_mm = a.track_width_mm;
     executor = std::make_unique<ZmqExecutor>(ctx, a.robot_bind, a.robot_topic, po,
                                              a.speech == "espeak" ? robot::espeak_speech(a.voice) : robot::SpeechFunction(),
-                                             a.robot_wait_ms);
+                                             a.robot_wait_ms, security);
   } else {
     executor = std::make_unique<DryRun>();
   }
@@ -226,7 +228,7 @@ int run(Args& a) {
     retico = std::make_unique<ReticoInput>(
         ctx, a.retico_connect, a.asr_topic, a.feedback_topic, asr_words,
         [&](TurnEvent ev) { reply.receive({robot::UpdateType::kCommit, feedback_source.create(std::move(ev))}); }, console,
-        a.asr_silence_ms);
+        a.asr_silence_ms, security);
     console.error("grpo-robot: subscribed to Retico words on " + a.retico_connect + " (topic " + a.asr_topic +
                   "); what is said from now on is kept while the model loads");
   }
@@ -361,6 +363,12 @@ int main(int argc, char** argv) {
   app.add_option("--input", a.input, "stdin, or retico (Retico ASR words over ZeroMQ; stdin still takes answers)")
       ->check(CLI::IsMember({"stdin", "retico"}))->capture_default_str();
   app.add_option("--retico-connect", a.retico_connect, "Retico's PUB endpoint (its writer binds)")->capture_default_str();
+  app.add_option("--curve-key", a.curve.key, "grpo-robot's CURVE secret certificate (grpo keygen): every ZeroMQ link encrypted")
+      ->check(CLI::ExistingFile);
+  app.add_option("--curve-server-key", a.curve.server_key, "The public certificate of the peers grpo-robot connects to")
+      ->check(CLI::ExistingFile);
+  app.add_option("--curve-clients", a.curve.clients, "NAME.key of each peer allowed on the links grpo-robot binds")
+      ->check(CLI::ExistingDirectory);
   app.add_option("--asr-topic", a.asr_topic, "Topic of the ASR words")->capture_default_str();
   app.add_option("--feedback-topic", a.feedback_topic, "Topic of feedback messages on the same endpoint")->capture_default_str();
   app.add_option("--asr-silence-ms", a.asr_silence_ms,

@@ -2,6 +2,7 @@
 // grpo-robot's ZeroMQ links: Retico ASR words and feedback in (SUB), behaviours out to a pycozmo
 // bridge (PUB), a reply peer (REQ) and a GRED peer (PUB request, SUB answer). docs/robot.md.
 
+#include "link_security.hpp"
 #include "stages.hpp"
 
 #include <grpo/robot/cozmo_commands.hpp>
@@ -88,9 +89,10 @@ class ReticoInput {
  public:
   ReticoInput(zmq::context_t& ctx, const std::string& endpoint, std::string asr_topic, std::string feedback_topic,
               robot::Source<std::string>& words, std::function<void(TurnEvent)> on_feedback, Console& console,
-              int silence_ms)
+              int silence_ms, const LinkSecurity& security)
       : socket_(ctx, zmq::socket_type::sub), asr_(std::move(asr_topic)), feedback_(std::move(feedback_topic)),
         words_(words), on_feedback_(std::move(on_feedback)), console_(console), silence_(silence_ms) {
+    security.client(socket_, "--input retico");
     socket_.set(zmq::sockopt::linger, 0);
     socket_.set(zmq::sockopt::maxmsgsize, std::int64_t{1} << 20);
     socket_.connect(endpoint);  // Retico's writer binds its PUB: its readers connect
@@ -224,8 +226,9 @@ class ReticoInput {
 class ZmqExecutor : public robot::Executor {
  public:
   ZmqExecutor(zmq::context_t& ctx, const std::string& endpoint, std::string topic, robot::PycozmoOptions options,
-              robot::SpeechFunction speech, int wait_after_bind_ms)
+              robot::SpeechFunction speech, int wait_after_bind_ms, const LinkSecurity& security)
       : socket_(ctx, zmq::socket_type::pub), topic_(std::move(topic)), options_(options), speech_(std::move(speech)) {
+    security.server(socket_, "--executor zmq");
     socket_.set(zmq::sockopt::linger, 0);
     socket_.bind(endpoint);
     // The slow joiner: a bridge's subscription takes a moment to arrive after the bind.
@@ -262,8 +265,8 @@ class ZmqExecutor : public robot::Executor {
 // lost its answer cannot send again).
 class ZmqResponder : public robot::Responder {
  public:
-  ZmqResponder(zmq::context_t& ctx, std::string endpoint, int timeout_ms, std::size_t max_words = 10)
-      : ctx_(ctx), endpoint_(std::move(endpoint)), timeout_ms_(timeout_ms), max_words_(max_words) {
+  ZmqResponder(zmq::context_t& ctx, std::string endpoint, int timeout_ms, const LinkSecurity& security, std::size_t max_words = 10)
+      : ctx_(ctx), endpoint_(std::move(endpoint)), timeout_ms_(timeout_ms), max_words_(max_words), security_(security) {
     connect();
   }
   std::string reply(const std::string& human) override {
@@ -285,6 +288,7 @@ class ZmqResponder : public robot::Responder {
  private:
   void connect() {
     socket_ = std::make_unique<zmq::socket_t>(ctx_, zmq::socket_type::req);
+    security_.client(*socket_, "--responder zmq");
     socket_->set(zmq::sockopt::linger, 0);
     socket_->set(zmq::sockopt::maxmsgsize, std::int64_t{1} << 20);
     socket_->connect(endpoint_);
@@ -293,6 +297,7 @@ class ZmqResponder : public robot::Responder {
   std::string endpoint_;
   int timeout_ms_;
   std::size_t max_words_;
+  const LinkSecurity& security_;
   std::unique_ptr<zmq::socket_t> socket_;
 };
 
@@ -305,9 +310,11 @@ class GredTopicBehaviors : public BehaviorMaker {
  public:
   GredTopicBehaviors(zmq::context_t& ctx, const std::string& request_bind, const std::string& answer_connect,
                      std::string answer_topic, int timeout_ms, robot::CozmoLimits limits,
-                     std::unique_ptr<BehaviorMaker> when_silent)
+                     std::unique_ptr<BehaviorMaker> when_silent, const LinkSecurity& security)
       : pub_(ctx, zmq::socket_type::xpub), sub_(ctx, zmq::socket_type::sub), topic_(std::move(answer_topic)),
         timeout_ms_(timeout_ms), limits_(limits), when_silent_(std::move(when_silent)) {
+    security.server(pub_, "--gred-request-bind");
+    security.client(sub_, "--gred-connect");
     pub_.set(zmq::sockopt::linger, 0);
     sub_.set(zmq::sockopt::linger, 0);
     pub_.bind(request_bind);

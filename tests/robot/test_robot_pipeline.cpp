@@ -4,6 +4,7 @@
 
 #include "robot/robot_test_util.hpp"
 
+#include <grpo/io/curve_certificate.hpp>
 #include <grpo/robot/behavior.hpp>
 #include <grpo/robot/cozmo_commands.hpp>
 #include <grpo/robot/retico_wire.hpp>
@@ -374,4 +375,67 @@ TEST_CASE("grpo-robot: replies from a ZeroMQ peer, behaviours from a Retico GRED
   CHECK(r["behavior_source"] == "gred");
   CHECK(r["behavior"] == "display_oled_face_image_face3_1 say_text_yay!_1_1 set_lift_height_1_0.5");  // clamped
   CHECK(r["behavior_notes"].dump().find("set_lift_height") != std::string::npos);
+}
+
+TEST_CASE("grpo-robot with CURVE: encrypted Retico words in, commands out only to an allowed bridge") {
+  TempDir tmp;
+  zmq::context_t ctx;
+  for (const char* who : {"retico", "robot", "bridges/bridge", "stranger"})
+    REQUIRE(test::run_shell(test::cli() + " keygen --out " + test::quote(tmp / who) + " > /dev/null").exit_code == 0);
+  std::filesystem::rename(tmp / "bridges" / "bridge.key_secret", tmp / "bridge.key_secret");
+  auto cert = [&](const std::string& f) { return io::read_curve_certificate((tmp / f).string()); };
+
+  // Retico's writer as a CURVE server; grpo-robot must know its public key to connect.
+  zmq::socket_t asr(ctx, zmq::socket_type::xpub);
+  asr.set(zmq::sockopt::curve_server, 1);
+  asr.set(zmq::sockopt::curve_secretkey, cert("retico.key_secret").secret_key);
+  asr.bind("tcp://127.0.0.1:*");
+  const auto asr_ep = asr.get(zmq::sockopt::last_endpoint);
+  const auto robot_ep = test::free_endpoint(ctx);
+  auto subscriber = [&](const std::string& key_secret) {
+    zmq::socket_t s(ctx, zmq::socket_type::sub);
+    const auto me = cert(key_secret);
+    s.set(zmq::sockopt::curve_serverkey, cert("robot.key").public_key);
+    s.set(zmq::sockopt::curve_publickey, me.public_key);
+    s.set(zmq::sockopt::curve_secretkey, me.secret_key);
+    s.set(zmq::sockopt::subscribe, "cozmo");
+    s.connect(robot_ep);
+    return s;
+  };
+  auto bridge = subscriber("bridge.key_secret");
+  auto stranger = subscriber("stranger.key_secret");
+
+  auto args = robot_args(tmp, "state");
+  args.insert(args.end(), {"--input", "retico", "--retico-connect", asr_ep, "--executor", "zmq", "--robot-bind", robot_ep,
+                           "--robot-wait-ms", "1500", "--speech", "text", "--curve-key", (tmp / "robot.key_secret").string(),
+                           "--curve-server-key", (tmp / "retico.key").string(), "--curve-clients", (tmp / "bridges").string()});
+  test::Process robot(args, tmp / "err.txt");
+  subscriptions(asr, 2, tmp / "err.txt");  // grpo-robot connected over CURVE and subscribed
+  for (const char* type : {"ADD", "COMMIT"})
+    for (const char* word : {"look", "a", "rainbow"})
+      asr.send(zmq::buffer(std::string(R"(asr_!_{"originatingTime": "2026-12-13T00:14:51.697636", "message": ")") + word +
+                           R"(", "update_type": "UpdateType.)" + type + R"("})"),
+               zmq::send_flags::none);
+  bridge.set(zmq::sockopt::rcvtimeo, 60000);
+  zmq::message_t topic, body;
+  REQUIRE_MESSAGE(bridge.recv(topic), test::read_file(tmp / "err.txt"));
+  CHECK(topic.to_string() == "cozmo");
+  REQUIRE(bridge.recv(body));
+  CHECK(json::parse(body.to_string()).contains("cmd"));
+  stranger.set(zmq::sockopt::rcvtimeo, 1000);
+  zmq::message_t nothing;
+  CHECK_FALSE(stranger.recv(nothing));  // its handshake was refused: not a single command
+  robot.signal(SIGTERM);
+  CHECK(robot.wait() == 0);
+  const auto err = test::read_file(tmp / "err.txt");
+  CHECK(err.find("grpo-robot: refused a connection from 127.0.0.1: unknown client key " + cert("stranger.key").public_key) !=
+        std::string::npos);
+  CHECK(test::wait_for_records(tmp / "state" / "robot.jsonl", "robot_turn", 1, 0).size() == 1);
+  // A key without the peers' key is refused at start, naming the option.
+  auto bad = robot_args(tmp, "state2");
+  bad.insert(bad.end(), {"--input", "retico", "--retico-connect", asr_ep, "--curve-key", (tmp / "robot.key_secret").string()});
+  const auto rc = test::run_shell(shell_join(bad) + " < /dev/null > /dev/null 2> " + test::quote(tmp / "err2.txt"));
+  CHECK(rc.exit_code != 0);
+  CHECK(test::read_file(tmp / "err2.txt").find("--input retico connects to a peer: --curve-key needs --curve-server-key") !=
+        std::string::npos);
 }

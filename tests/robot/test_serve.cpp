@@ -245,7 +245,10 @@ TEST_CASE("grpo serve --max-users: the least recently used idle user is released
   CHECK(s["session"] == 2);
   CHECK(s["all_sessions"]["turns"] == 1);
   server.signal(SIGTERM);
-  CHECK(json::parse(server.read_line()) == json{{"type", "summary"}, {"stopped", true}});
+  const auto summary = json::parse(server.read_line());
+  CHECK(summary["type"] == "summary");
+  CHECK(summary["stopped"] == true);
+  CHECK(summary["refused_connections"] == 0);
   CHECK(server.wait() == 0);
 
   const auto err = grpo::test::read_file(tmp / "err.txt");
