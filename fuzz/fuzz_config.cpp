@@ -1,7 +1,9 @@
-// config.json and labels.json: refused in one line, or a configuration / label set that holds up.
+// config.json, labels.json and CURVE certificates: refused in one line, or a configuration / label
+// set / key pair that holds up.
 #include "fuzz_util.hpp"
 
 #include <grpo/data/labels.hpp>
+#include <grpo/io/curve_certificate.hpp>
 #include <grpo/model/config.hpp>
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
@@ -17,6 +19,13 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       grpo::fuzz::require(labels.index_of(labels.display(k)) == k, "a display name finds its class");
       grpo::fuzz::require(labels.index_of(labels.name(k)) == k, "a name finds its class");
     }
+  });
+  grpo::fuzz::refuse_cleanly([&] {
+    const auto c = grpo::io::parse_curve_certificate(s, "peer.key");
+    grpo::fuzz::require(grpo::io::is_z85_key(c.public_key), "the public key is Z85");
+    grpo::fuzz::require(c.secret_key.empty() || grpo::io::is_z85_key(c.secret_key), "the secret key is Z85");
+    const auto back = grpo::io::parse_curve_certificate(grpo::io::curve_certificate_text(c, !c.secret_key.empty()), "again");
+    grpo::fuzz::require(back.public_key == c.public_key && back.secret_key == c.secret_key, "a certificate round trips");
   });
   return 0;
 }
