@@ -49,6 +49,10 @@ extern "C" void on_interrupt(int) { g_interrupted = true; }
 constexpr std::size_t kMaxLineBytes = 256 * 1024;
 bool g_input_eof = false;
 
+std::string too_long_message() {
+  return "line longer than " + std::to_string(kMaxLineBytes) + " bytes (the most a request may have)";
+}
+
 std::string g_pending;  // read from stdin, not yet returned as lines
 
 // Whether a whole line is already read (read_line() returns it without waiting for input).
@@ -142,8 +146,7 @@ void run_jsonl(online::EmotionManager& manager) {
       if (!read_line(line, &too_long)) break;
       ++line_no;
       if (too_long) {
-        out.write(error_json("", line_no, "bad_request",
-                             "line longer than " + std::to_string(kMaxLineBytes) + " bytes (the most a request may have)"));
+        out.write(error_json("", line_no, "bad_request", too_long_message()));
         continue;
       }
       if (line.find_first_not_of(" \t\r") == std::string::npos) continue;  // blank lines are ignored
@@ -168,9 +171,7 @@ void run_jsonl(online::EmotionManager& manager) {
           while (!carried && line_ready() && read_line(line, &too_long)) {
             ++line_no;
             if (too_long || line.find_first_not_of(" \t\r") == std::string::npos) {
-              if (too_long)
-                refused.emplace_back(line_no, error_json("", line_no, "bad_request", "line longer than " +
-                                                                                       std::to_string(kMaxLineBytes) + " bytes"));
+              if (too_long) refused.emplace_back(line_no, error_json("", line_no, "bad_request", too_long_message()));
               continue;
             }
             try {
