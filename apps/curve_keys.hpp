@@ -66,6 +66,8 @@ inline std::map<std::string, std::string> read_curve_clients(const std::string& 
                                f.stem().string() + ".key here)");
     if (ext != ".key") continue;
     const auto cert = io::read_curve_certificate(f.string());
+    if (!cert.secret_key.empty())
+      throw std::runtime_error(f.string() + ": holds a secret key (a client's secret certificate; keep only its public one here)");
     auto [it, fresh] = clients.emplace(cert.public_key, f.stem().string());
     if (!fresh) throw std::runtime_error(f.string() + ": the same key as " + it->second + ".key");
   }

@@ -126,7 +126,8 @@ void run_jsonl(online::EmotionManager& manager) {
              {"labels", manager.labels()}, {"policy_step", manager.stats().updates}, {"checkpoint", report.checkpoint},
              {"rebuilt_turns", report.rebuilt_turns}, {"notes", report.notes}});
   // Each request is answered in order. Answers that arrived together (lines already read when
-  // one is taken) are given to the manager as one batch, so that one log sync makes them durable.
+  // one is taken) are given to the manager as one batch, so that one log sync makes them durable
+  // (not with --sync-updates, see below).
   std::int64_t line_no = 0;
   auto request_error = [&](const std::string& id, const std::exception& e) {
     if (const auto* p = dynamic_cast<const online::ProtocolError*>(&e))
@@ -168,7 +169,10 @@ void run_jsonl(online::EmotionManager& manager) {
           std::vector<online::Answer> answers{{req.id, req.approved}};
           std::vector<std::int64_t> lines{line_no};
           std::vector<std::pair<std::int64_t, json>> refused;  // lines that do not parse, answered after the batch
-          while (!carried && line_ready() && read_line(line, &too_long)) {
+          // Not with --sync-updates: there each answer's update runs before the next line is read,
+          // so that replies and update events come in the same order however stdin was chunked.
+          const bool gather = !manager.options().sync_updates;
+          while (gather && !carried && line_ready() && read_line(line, &too_long)) {
             ++line_no;
             if (too_long || line.find_first_not_of(" \t\r") == std::string::npos) {
               if (too_long) refused.emplace_back(line_no, error_json("", line_no, "bad_request", too_long_message()));

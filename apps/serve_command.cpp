@@ -29,6 +29,7 @@
 #include <memory>
 #include <mutex>
 #include <optional>
+#include <set>
 #include <thread>
 #include <variant>
 
@@ -122,9 +123,11 @@ class Server {
       make_curve_server(router_, server);
       make_curve_server(pub_, server);
       std::cerr << "grpo serve: CURVE on, " << client_users_.size() << " client key(s) from " << args_.clients_dir << "\n";
-    } else if (!is_loopback(args_.router) || !is_loopback(args_.pub)) {
-      std::cerr << "grpo serve: warning: " << args_.router << " is reachable from other hosts and requests are not "
-                   "authenticated; anyone who reaches it can act as any user (--curve-secret, --clients)\n";
+    } else {
+      for (const auto* endpoint : {&args_.router, &args_.pub})
+        if (!is_loopback(*endpoint))
+          std::cerr << "grpo serve: warning: " << *endpoint << " is reachable from other hosts and not authenticated; "
+                    << "anyone who reaches it can act as any user or read every update (--curve-secret, --clients)\n";
     }
     router_.bind(args_.router);
     pub_.bind(args_.pub);
@@ -391,12 +394,15 @@ class Server {
   }
 
   // ---- ZAP (RFC 27): a CURVE handshake asks whether a client key may connect, and as whom
+  // Each refused (address, reason) is logged once, then only counted: a peer that retries every
+  // 100 ms (libzmq's reconnect interval), or many of them, cannot flood stderr.
   void answer_zap() {
     while (const auto d = answer_zap_request(zap_, client_users_)) {
       if (d->admitted) continue;
       ++refused_;
-      std::cerr << "grpo serve: refused a connection from " << d->address << ": " << d->why << " (" << refused_
-                << " refused so far)\n";
+      if (refusals_logged_.size() < 1000 && refusals_logged_.insert(d->address + " " + d->why).second)
+        std::cerr << "grpo serve: refused a connection from " << d->address << ": " << d->why
+                  << " (further refusals of it are counted, not logged; " << refused_ << " so far)\n";
     }
   }
 
@@ -430,7 +436,11 @@ class Server {
       Pending p;
       const std::string body = frames.back().to_string();
       // With CURVE, the user the connection's key belongs to (ZAP named it): the only one it may act for.
-      const std::string authenticated = zap_ ? std::string(frames.back().gets("User-Id")) : std::string();
+      std::string authenticated;
+      if (zap_) {
+        const char* uid = zmq_msg_gets(frames.back().handle(), "User-Id");
+        if (uid != nullptr) authenticated = uid;
+      }
       frames.pop_back();
       p.envelope = std::move(frames);
       std::string id;
@@ -446,11 +456,12 @@ class Server {
         reply_error(p.envelope, e.id().empty() ? id : e.id(), user, "bad_request", e.what());
         continue;
       }
-      if (zap_ && p.user != authenticated) {
+      if (zap_ && (authenticated.empty() || p.user != authenticated)) {  // no User-Id: never admitted
         ++forbidden_;
         std::cerr << "grpo serve: refused a request of " << authenticated << " for user " << p.user << "\n";
         reply_error(p.envelope, id, p.user, "forbidden",
-                    "this connection's key is user " + authenticated + "'s; it cannot act for " + p.user);
+                    authenticated.empty() ? "this connection has no authenticated user"
+                                          : "this connection's key is user " + authenticated + "'s; it cannot act for " + p.user);
         continue;
       }
       auto it = users_.find(p.user);
@@ -607,6 +618,7 @@ class Server {
   zmq::socket_t zap_;                                // CURVE only
   std::map<std::string, std::string> client_users_;  // public key -> user
   std::int64_t refused_ = 0, forbidden_ = 0;
+  std::set<std::string> refusals_logged_;            // "ADDRESS reason", logged once
   std::shared_ptr<online::UpdateThread> learner_;
 
   std::mutex mutex_;  // guards what follows, up to the threads

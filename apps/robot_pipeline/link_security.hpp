@@ -10,6 +10,7 @@
 
 #include <atomic>
 #include <optional>
+#include <set>
 #include <thread>
 
 namespace grpo::robot_app {
@@ -60,18 +61,28 @@ class LinkSecurity {
   }
 
  private:
+  // Each refused (address, reason) is logged once: a peer retrying every 100 ms cannot flood stderr.
+  // Nothing escapes the thread: an error is said once and the handler stops (handshakes then fail).
   void answer_handshakes() {
-    while (!stop_) {
-      zmq::pollitem_t item{zap_.handle(), 0, ZMQ_POLLIN, 0};
-      try {
-        zmq::poll(&item, 1, std::chrono::milliseconds(100));
-      } catch (const zmq::error_t& e) {
-        if (e.num() == EINTR) continue;
-        if (e.num() == ETERM) return;
-        throw;
+    std::set<std::string> logged;
+    try {
+      while (!stop_) {
+        zmq::pollitem_t item{zap_.handle(), 0, ZMQ_POLLIN, 0};
+        try {
+          zmq::poll(&item, 1, std::chrono::milliseconds(100));
+        } catch (const zmq::error_t& e) {
+          if (e.num() == EINTR) continue;
+          throw;
+        }
+        while (const auto d = answer_zap_request(zap_, clients_))
+          if (!d->admitted && logged.size() < 1000 && logged.insert(d->address + " " + d->why).second)
+            console_.error("grpo-robot: refused a connection from " + d->address + ": " + d->why +
+                           " (further refusals of it are not logged)");
       }
-      while (const auto d = answer_zap_request(zap_, clients_))
-        if (!d->admitted) console_.error("grpo-robot: refused a connection from " + d->address + ": " + d->why);
+    } catch (const zmq::error_t& e) {
+      if (e.num() != ETERM) console_.error(std::string("grpo-robot: the CURVE handshake handler stopped: ") + e.what());
+    } catch (const std::exception& e) {
+      console_.error(std::string("grpo-robot: the CURVE handshake handler stopped: ") + e.what());
     }
   }
 

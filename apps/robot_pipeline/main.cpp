@@ -335,6 +335,7 @@ int run(Args& a) {
                 100.0 * s.this_session.approval(), static_cast<long long>(s.updates), a.log.empty() ? "" : "; log ",
                 a.log.c_str());
   console.error(buf);
+  if (retico) console.error("grpo-robot: " + std::to_string(retico->frames()) + " Retico frame(s) received");
   if (!s.checkpoint_error.empty()) {
     console.error("the final checkpoint failed: " + s.checkpoint_error);
     return 1;

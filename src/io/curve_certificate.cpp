@@ -43,8 +43,7 @@ bool is_z85_key(const std::string& key) {
 CurveCertificate parse_curve_certificate(const std::string& text, const std::string& where) {
   CurveCertificate c;
   const auto bare = trim(text);
-  if (bare.size() == 40 && bare.find_first_of(" \t\r\n=\"") == std::string::npos) {
-    if (!is_z85_key(bare)) throw std::runtime_error(where + ": not a Z85 CURVE key");
+  if (is_z85_key(bare)) {  // a file of just one key ('=' is a Z85 character: no "name = value" parse first)
     c.public_key = bare;
     return c;
   }

@@ -240,7 +240,8 @@ struct EmotionManager::Impl {
   at::Tensor frozen_hidden(const std::string& text);                  // one turn: [L, H]
   std::vector<Decision> decide(const std::vector<TurnInput>& turns);
   std::vector<FeedbackOutcome> feedback(const std::vector<Answer>& answers);
-  FeedbackResult record_answer_locked(const Answer& a, std::uint64_t& log_position);  // m held
+  FeedbackResult record_answer_locked(const Answer& a, std::uint64_t& log_position);  // m held: checked, logged
+  void apply_answer_locked(FeedbackResult& r, std::unique_lock<std::mutex>& lock);       // m held: takes effect
   void maybe_start_locked(std::unique_lock<std::mutex>& lock);
   void start_updates(std::unique_lock<std::mutex>& lock);  // m held
   void worker_loop();
@@ -533,7 +534,8 @@ void EmotionManager::Impl::open_log_and_rebuild(const detail::LearnerState* lear
   const std::unordered_set<std::string> applied_set(applied.begin(), applied.end());
   std::unordered_set<std::string> discarded;
   std::map<std::string, json> turns;       // key -> turn record
-  std::vector<std::pair<std::string, bool>> answers;  // key, approved (log order)
+  std::vector<std::pair<std::string, bool>> answers;  // key, approved (log order), of learning sessions
+  std::vector<std::pair<std::string, bool>> every_answer;  // and of evaluations too
   std::int64_t max_session = learner != nullptr ? learner->session : 0;
   std::int64_t max_seq = -1;
   for (const auto& r : log->existing_records()) {
@@ -547,6 +549,7 @@ void EmotionManager::Impl::open_log_and_rebuild(const detail::LearnerState* lear
     } else if (type == "feedback") {
       all_counts.answered++;
       if (r.value("approved", false)) all_counts.approved++;
+      every_answer.emplace_back(turn_key(s, r.value("id", "")), r.value("approved", false));
       // Answers of an evaluation (--no-update) session are never learned from.
       if (!r.value("no_update", false)) answers.emplace_back(turn_key(s, r.value("id", "")), r.value("approved", false));
     } else if (type == "update" && r.value("discarded", false)) {
@@ -555,6 +558,18 @@ void EmotionManager::Impl::open_log_and_rebuild(const detail::LearnerState* lear
   }
   session = std::max(session, max_session + 1);
   next_seq = std::max(next_seq, max_seq + 1);
+  // A power cut can keep an answer's record and lose its turn's (neither was synced, so the answer
+  // was never acknowledged): nothing to learn from, and not counted as answered.
+  std::int64_t orphans = 0;
+  for (const auto& [key, approved] : every_answer) {
+    if (turns.count(key) || applied_set.count(key) || discarded.count(key)) continue;
+    ++orphans;
+    all_counts.answered--;
+    if (approved) all_counts.approved--;
+  }
+  if (orphans > 0)
+    report.notes.push_back(std::to_string(orphans) + " answer(s) in the log without their turn's record (lost in a crash "
+                           "before either was synced, so never acknowledged): not counted");
   if (options.no_update) return;
 
   // An answered turn as the update needs it, from its log records; nullopt (and a note) when the
@@ -587,26 +602,15 @@ void EmotionManager::Impl::open_log_and_rebuild(const detail::LearnerState* lear
   // Answered turns that no loaded checkpoint applied go back into the buffer; the newest applied
   // ones into the replay memory.
   std::vector<std::pair<std::string, bool>> applied_answers;
-  std::int64_t orphans = 0;
   for (const auto& [key, approved] : answers) {
     if (discarded.count(key)) continue;
     if (applied_set.count(key)) {
       applied_answers.emplace_back(key, approved);
       continue;
     }
-    if (!turns.count(key)) {
-      // A power cut kept the answer's record but lost its turn's (neither was synced, so the
-      // answer was never acknowledged): nothing to learn from, and not counted as answered.
-      ++orphans;
-      all_counts.answered--;
-      if (approved) all_counts.approved--;
-      continue;
-    }
+    if (!turns.count(key)) continue;  // an orphan, counted out above
     if (auto t = rebuild(key, approved)) buffer.push_back(std::move(*t));
   }
-  if (orphans > 0)
-    report.notes.push_back(std::to_string(orphans) + " answer(s) in the log without their turn's record (lost in a crash "
-                           "before either was synced, so never acknowledged): not counted");
   report.rebuilt_turns = buffer.size();
   if (!buffer.empty())
     report.notes.push_back(std::to_string(buffer.size()) + " answered turn(s) not applied by the checkpoint were put back into the buffer");
@@ -728,30 +732,35 @@ std::vector<Decision> EmotionManager::Impl::decide(const std::vector<TurnInput>&
 }
 
 std::vector<FeedbackOutcome> EmotionManager::Impl::feedback(const std::vector<Answer>& answers) {
-  std::vector<FeedbackOutcome> out;
-  out.reserve(answers.size());
-  std::uint64_t log_position = 0;  // the end of the last answer's record
-  std::exception_ptr failed;       // a log write that failed: the answers before it stand, none is acknowledged
+  // 1. Every answer checked and its record appended, in order; nothing changes in memory yet.
+  std::vector<FeedbackOutcome> out(answers.size());
+  std::vector<std::size_t> recorded;  // indices of the answers whose records were appended
+  std::uint64_t log_position = 0;     // the end of the last record
+  std::exception_ptr failed;          // a log write that failed: the answers before it stand, none is acknowledged
   {
     std::lock_guard<std::mutex> lock(m);
-    for (const auto& a : answers) {
+    std::unordered_set<std::string> in_batch;
+    for (std::size_t i = 0; i < answers.size(); ++i) {
       try {
-        out.emplace_back(record_answer_locked(a, log_position));
+        if (in_batch.count(answers[i].id))
+          throw OnlineError("already_answered", "turn '" + answers[i].id + "' already has its answer");
+        out[i] = record_answer_locked(answers[i], log_position);
+        in_batch.insert(answers[i].id);
+        recorded.push_back(i);
       } catch (const OnlineError& e) {
-        out.emplace_back(e);
+        out[i] = e;
       } catch (...) {
         failed = std::current_exception();
         break;
       }
     }
   }
-  // Durable before acknowledged (and before an update may apply them): one sync for the batch.
+  // 2. Durable before acknowledged, and before an update may apply them: one sync for the batch.
   if (log && log_position > 0 && options.answer_durability == AnswerDurability::kDisk && !failed)
     log->sync_through(log_position);
+  // 3. Each answer takes effect in order, as if given alone (an update may start after any of them).
   std::unique_lock<std::mutex> lock(m);
-  if (!options.no_update) start_updates(lock);
-  for (auto& o : out)
-    if (auto* r = std::get_if<FeedbackResult>(&o)) r->buffered = buffer.size();
+  for (const std::size_t i : recorded) apply_answer_locked(std::get<FeedbackResult>(out[i]), lock);
   if (failed) std::rethrow_exception(failed);
   return out;
 }
@@ -767,7 +776,6 @@ FeedbackResult EmotionManager::Impl::record_answer_locked(const Answer& a, std::
                                        std::to_string(options.feedback_window) + " turns); its data was dropped");
     throw OnlineError("unknown_turn", "no turn '" + id + "' in this session");
   }
-  // Everything that can fail comes before the turn leaves `pending`.
   const auto& waiting = it->second;
   const auto G = static_cast<std::int64_t>(waiting.candidates.size());
   const auto shown = waiting.candidates[static_cast<std::size_t>(waiting.shown)];
@@ -782,21 +790,26 @@ FeedbackResult EmotionManager::Impl::record_answer_locked(const Answer& a, std::
                  {"emotion", label_names[static_cast<std::size_t>(shown)]}, {"rewards", r.rewards}};
   if (options.no_update) record["no_update"] = true;  // never rebuilt into a learning run's buffer
   if (log) log_position = log->append(record);  // the answer is on record before anything changes
+  return r;
+}
 
+void EmotionManager::Impl::apply_answer_locked(FeedbackResult& r, std::unique_lock<std::mutex>& lock) {
+  auto it = pending.find(r.id);  // still there: only the dialogue thread answers or expires turns
   Turn turn = std::move(it->second);
   pending.erase(it);
-  answered_ids.insert(id);
-  turn.approved = a.approved;
+  answered_ids.insert(r.id);
+  turn.approved = r.approved;
   session_counts.answered++;
   all_counts.answered++;
-  if (a.approved) {
+  if (r.approved) {
     session_counts.approved++;
     all_counts.approved++;
   }
-  if (options.no_update) return r;
+  if (options.no_update) return;
   buffer.push_back(std::move(turn));
   r.update_started = buffer.size() >= static_cast<std::size_t>(options.batch_turns);
-  return r;
+  start_updates(lock);
+  r.buffered = buffer.size();
 }
 
 void EmotionManager::Impl::start_updates(std::unique_lock<std::mutex>& lock) {

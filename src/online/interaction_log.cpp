@@ -189,17 +189,23 @@ void InteractionLog::sync_through(std::uint64_t position) {
   int rc;
   do rc = ::fdatasync(fd_);
   while (rc != 0 && errno == EINTR);
-  const std::string reason = rc != 0 ? errno_text() : "";
+  const int err = rc != 0 ? errno : 0;
   lock.lock();
-  syncing_ = false;
+  syncing_ = false;  // first: nothing below may leave the waiters waiting
   if (rc == 0) {
     synced_ = std::max(synced_, target);
     ++syncs_;
-  } else {
-    broken_ = "a sync failed (" + reason + "); records after the last good sync may be lost, so no more are accepted";
+    synced_cv_.notify_all();
+    return;
+  }
+  const char* reason = std::strerror(err);
+  try {  // before the waiters wake: none of them may sync again as if nothing had happened
+    broken_ = std::string("a sync failed (") + reason + "); records after the last good sync may be lost, so no more are accepted";
+  } catch (...) {
+    broken_ = "a sync failed";
   }
   synced_cv_.notify_all();
-  if (rc != 0) throw std::runtime_error("cannot sync the log " + path_ + ": " + reason);
+  throw std::runtime_error("cannot sync the log " + path_ + ": " + reason);
 }
 
 void InteractionLog::sync() {

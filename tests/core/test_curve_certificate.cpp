@@ -32,6 +32,9 @@ TEST_CASE("curve certificates: pyzmq's files read, grpo's round trip, a bare key
   CHECK(pub.secret_key.empty());
   CHECK(curve_certificate_text(c, false).find(kSecret) == std::string::npos);
   CHECK(parse_curve_certificate(kPublic + "\n", "bare.key").public_key == kPublic);
+  const std::string with_equals = "=" + kPublic.substr(1);  // '=' is a Z85 character too
+  REQUIRE(is_z85_key(with_equals));
+  CHECK(parse_curve_certificate(with_equals, "bare.key").public_key == with_equals);
   CHECK(is_z85_key(kPublic));
   CHECK_FALSE(is_z85_key(kPublic.substr(1)));
   CHECK_FALSE(is_z85_key("~" + kPublic.substr(1)));       // not in the alphabet

@@ -19,7 +19,7 @@
 //     mkdir PATH INO
 //     write INO OFFSET HEX
 //     truncate INO SIZE
-//     sync INO                          fsync or fdatasync of a file or a directory
+//     sync INO                          fsync or fdatasync of a file or a directory (before the call)
 //     rename FROM TO
 //     unlink PATH | rmdir PATH
 //     out HEX                           bytes written to stdout
@@ -328,11 +328,21 @@ static int do_sync(int fd, const char* name) {
   const auto raw = std::strcmp(name, "fsync") == 0 ? raw_fsync : raw_fdatasync;
   if (!active()) return raw(fd);
   Inside inside;
-  const int rc = raw(fd);
   auto& r = recorder();
-  std::lock_guard<std::mutex> lock(r.mutex);
-  auto it = r.fd_path.find(fd);
-  if (rc == 0 && it != r.fd_path.end() && !relative(it->second).empty()) emit("sync\t" + std::to_string(inode_of_fd(fd)));
+  bool mine = false;
+  {
+    // Recorded before the call: a write that another thread finishes while the sync runs comes
+    // after it in the trace, and is not taken as covered (it may not be).
+    std::lock_guard<std::mutex> lock(r.mutex);
+    auto it = r.fd_path.find(fd);
+    mine = it != r.fd_path.end() && !relative(it->second).empty();
+    if (mine) emit("sync\t" + std::to_string(inode_of_fd(fd)));
+  }
+  const int rc = raw(fd);
+  if (rc != 0 && mine) {  // a sync that failed covered nothing: the trace cannot be explored
+    std::lock_guard<std::mutex> lock(r.mutex);
+    emit("unsupported\tfailed sync\tinode " + std::to_string(inode_of_fd(fd)));
+  }
   return rc;
 }
 int fsync(int fd) { return do_sync(fd, "fsync"); }

@@ -124,8 +124,9 @@ std::string dialogue_input(int from, int to, bool save_in_the_middle) {
 
 TEST_CASE("crash states: every state a power cut can leave during two sessions opens and keeps every promise") {
   const char* recorder = std::getenv("GRPO_FS_RECORDER");
-  if (recorder == nullptr) {  // under a sanitizer: the recorder cannot be preloaded
-    MESSAGE("skipped: GRPO_FS_RECORDER is not set (not built under a sanitizer)");
+  if (recorder == nullptr) {  // under a sanitizer the recorder cannot be preloaded; anywhere else it must be there
+    REQUIRE_MESSAGE(std::getenv("GRPO_SANITIZED") != nullptr, "GRPO_FS_RECORDER is not set (run the online tests through ctest)");
+    MESSAGE("skipped under a sanitizer: its runtime must come first in the process, the recorder cannot be preloaded");
     return;
   }
   TempDir tmp;

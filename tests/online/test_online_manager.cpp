@@ -228,6 +228,24 @@ TEST_CASE("online: an answer is synced to disk before it is acknowledged; answer
   m.feedback(m.decide("Hello").id, true);  // completes a batch: the update's checkpoint syncs the log
   CHECK(m.stats().updates == 1);
   CHECK(m.stats().log_syncs == 1);
+  // Answers given together take effect one by one, as if given alone: the second completes a batch.
+  auto batched = grpo::test::model_options(tmp / "batched");
+  batched.batch_turns = 2;
+  batched.sync_updates = true;
+  EmotionManager b(batched);
+  for (const char* id : {"x", "y", "z"}) b.decide("Look at this!", std::nullopt, id);
+  const auto three = b.feedback_batch({{"x", true}, {"y", false}, {"z", true}});
+  const auto& rx = std::get<grpo::online::FeedbackResult>(three[0]);
+  const auto& ry = std::get<grpo::online::FeedbackResult>(three[1]);
+  const auto& rz = std::get<grpo::online::FeedbackResult>(three[2]);
+  CHECK_FALSE(rx.update_started);
+  CHECK(rx.buffered == 1);
+  CHECK(ry.update_started);
+  CHECK(ry.buffered == 0);  // its update ran (sync_updates) before the next answer took effect
+  CHECK_FALSE(rz.update_started);
+  CHECK(rz.buffered == 1);
+  CHECK(b.stats().updates == 1);
+  CHECK(std::get<OnlineError>(b.feedback_batch({{"z", true}})[0]).code() == "already_answered");
   CHECK(grpo::online::parse_answer_durability("disk") == grpo::online::AnswerDurability::kDisk);
   CHECK(std::string(grpo::online::answer_durability_name(grpo::online::AnswerDurability::kOs)) == "os");
   CHECK_THROWS_WITH_AS(grpo::online::parse_answer_durability("fsync"), "unknown answer durability 'fsync' (disk or os)",

@@ -416,9 +416,17 @@ TEST_CASE("grpo-robot with CURVE: encrypted Retico words in, commands out only t
       asr.send(zmq::buffer(std::string(R"(asr_!_{"originatingTime": "2026-12-13T00:14:51.697636", "message": ")") + word +
                            R"(", "update_type": "UpdateType.)" + type + R"("})"),
                zmq::send_flags::none);
-  bridge.set(zmq::sockopt::rcvtimeo, 60000);
+  // Generous: under a sanitizer beside other tests the model's load alone takes a while. On failure
+  // both of grpo-robot's outputs say how far the turn got.
+  bridge.set(zmq::sockopt::rcvtimeo, 120000);
   zmq::message_t topic, body;
-  REQUIRE_MESSAGE(bridge.recv(topic), test::read_file(tmp / "err.txt"));
+  if (!bridge.recv(topic)) {
+    robot.signal(SIGTERM);
+    const auto out = robot.read_rest();
+    robot.wait();
+    FAIL_CHECK("the bridge got no command; stderr: " << test::read_file(tmp / "err.txt") << "\nstdout: " << out);
+    return;
+  }
   CHECK(topic.to_string() == "cozmo");
   REQUIRE(bridge.recv(body));
   CHECK(json::parse(body.to_string()).contains("cmd"));
