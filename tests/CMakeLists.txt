@@ -118,9 +118,7 @@ if(TARGET grpo_cli)
   # The crash-state exploration records grpo online's file operations through an LD_PRELOAD
   # library (tests/crash/fs_recorder.cpp). A sanitizer's runtime must come first in a process, so
   # under a sanitizer it is not built and that test says it was skipped.
-  if(GRPO_SANITIZE)
-    list(APPEND grpo_online_env "GRPO_SANITIZED=1")  # the only reason the crash-state test may skip
-  else()
+  if(NOT GRPO_SANITIZE)
     add_library(grpo_fs_recorder SHARED crash/fs_recorder.cpp)
     target_link_libraries(grpo_fs_recorder PRIVATE ${CMAKE_DL_LIBS})
     grpo_set_warnings(grpo_fs_recorder)

@@ -24,6 +24,12 @@ namespace fs = std::filesystem;
 
 namespace {
 
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+constexpr bool kSanitized = true;  // the sanitizer's runtime must come first: no LD_PRELOAD recorder
+#else
+constexpr bool kSanitized = false;
+#endif
+
 // What the replies written before a crash promised: the answers acknowledged, the updates done.
 struct Promised {
   std::set<std::string> acked;
@@ -124,8 +130,8 @@ std::string dialogue_input(int from, int to, bool save_in_the_middle) {
 
 TEST_CASE("crash states: every state a power cut can leave during two sessions opens and keeps every promise") {
   const char* recorder = std::getenv("GRPO_FS_RECORDER");
-  if (recorder == nullptr) {  // under a sanitizer the recorder cannot be preloaded; anywhere else it must be there
-    REQUIRE_MESSAGE(std::getenv("GRPO_SANITIZED") != nullptr, "GRPO_FS_RECORDER is not set (run the online tests through ctest)");
+  if (recorder == nullptr || *recorder == '\0') {  // under a sanitizer the recorder cannot be preloaded; anywhere else it must be there
+    REQUIRE_MESSAGE(kSanitized, "GRPO_FS_RECORDER is not set (run the online tests through ctest)");
     MESSAGE("skipped under a sanitizer: its runtime must come first in the process, the recorder cannot be preloaded");
     return;
   }
