@@ -404,6 +404,12 @@ TEST_CASE("grpo-robot with CURVE: encrypted Retico words in, commands out only t
   };
   auto bridge = subscriber("bridge.key_secret");
   auto stranger = subscriber("stranger.key_secret");
+  // The bridge's handshake, watched: the words go out only once it is through, so that the
+  // behaviour is published to a bridge that is there (a PUB drops what nobody has subscribed to).
+  REQUIRE(zmq_socket_monitor(bridge.handle(), "inproc://bridge-monitor", ZMQ_EVENT_HANDSHAKE_SUCCEEDED) == 0);
+  zmq::socket_t monitor(ctx, zmq::socket_type::pair);
+  monitor.connect("inproc://bridge-monitor");
+  monitor.set(zmq::sockopt::rcvtimeo, 120000);
 
   auto args = robot_args(tmp, "state");
   args.insert(args.end(), {"--input", "retico", "--retico-connect", asr_ep, "--executor", "zmq", "--robot-bind", robot_ep,
@@ -411,6 +417,10 @@ TEST_CASE("grpo-robot with CURVE: encrypted Retico words in, commands out only t
                            "--curve-server-key", (tmp / "retico.key").string(), "--curve-clients", (tmp / "bridges").string()});
   test::Process robot(args, tmp / "err.txt");
   subscriptions(asr, 2, tmp / "err.txt");  // grpo-robot connected over CURVE and subscribed
+  zmq::message_t event, endpoint;
+  REQUIRE_MESSAGE(monitor.recv(event), "the bridge's CURVE handshake did not succeed: " << test::read_file(tmp / "err.txt"));
+  REQUIRE(monitor.recv(endpoint));
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));  // its subscription follows the handshake
   for (const char* type : {"ADD", "COMMIT"})
     for (const char* word : {"look", "a", "rainbow"})
       asr.send(zmq::buffer(std::string(R"(asr_!_{"originatingTime": "2026-12-13T00:14:51.697636", "message": ")") + word +
