@@ -75,6 +75,19 @@ inline std::map<std::string, std::string> read_curve_clients(const std::string& 
   return clients;
 }
 
+/// The frames of one message waiting on `socket` (empty when none is): never blocks.
+inline std::vector<zmq::message_t> receive_waiting_message(zmq::socket_t& socket) {
+  std::vector<zmq::message_t> frames;
+  for (;;) {
+    zmq::message_t m;
+    if (!socket.recv(m, zmq::recv_flags::dontwait)) break;
+    const bool more = m.more();
+    frames.push_back(std::move(m));
+    if (!more) break;
+  }
+  return frames;
+}
+
 /// What answer_zap_request() decided about one handshake.
 struct ZapDecision {
   bool admitted = false;
@@ -88,14 +101,7 @@ struct ZapDecision {
 /// its User-Id (what zmq_msg_gets(msg, "User-Id") gives on its messages); anything else is refused.
 /// Returns std::nullopt when no request was waiting.
 inline std::optional<ZapDecision> answer_zap_request(zmq::socket_t& zap, const std::map<std::string, std::string>& clients) {
-  std::vector<zmq::message_t> f;
-  for (;;) {
-    zmq::message_t m;
-    if (!zap.recv(m, zmq::recv_flags::dontwait)) break;
-    const bool more = m.more();
-    f.push_back(std::move(m));
-    if (!more) break;
-  }
+  auto f = receive_waiting_message(zap);
   if (f.empty()) return std::nullopt;
   // version, request id, domain, address, routing id, mechanism, credentials...
   ZapDecision d;

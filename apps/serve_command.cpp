@@ -423,14 +423,7 @@ class Server {
 
   void receive_all() {
     for (int n = 0; n < 1024; ++n) {
-      std::vector<zmq::message_t> frames;
-      for (;;) {
-        zmq::message_t m;
-        if (!router_.recv(m, zmq::recv_flags::dontwait)) break;
-        const bool more = m.more();
-        frames.push_back(std::move(m));
-        if (!more) break;
-      }
+      auto frames = receive_waiting_message(router_);
       if (frames.empty()) return;
       if (frames.size() < 2) continue;  // no envelope: nobody to answer
       Pending p;

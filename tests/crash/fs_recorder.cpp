@@ -227,46 +227,32 @@ bool under_root(int dirfd, const char* path) {
 
 }  // namespace
 
+// The optional mode argument of open(2) and openat(2): read only when the flags say it was passed.
+#define GRPO_OPEN_MODE(mode, flags)                                      \
+  mode_t mode = 0;                                                       \
+  if (((flags) & O_CREAT) != 0 || ((flags) & O_TMPFILE) == O_TMPFILE) { \
+    va_list ap;                                                          \
+    va_start(ap, flags);                                                 \
+    mode = static_cast<mode_t>(va_arg(ap, int));                         \
+    va_end(ap);                                                          \
+  }
+
 extern "C" {
 
 int open(const char* path, int flags, ...) {
-  mode_t mode = 0;
-  if ((flags & O_CREAT) != 0 || (flags & O_TMPFILE) == O_TMPFILE) {
-    va_list ap;
-    va_start(ap, flags);
-    mode = static_cast<mode_t>(va_arg(ap, int));
-    va_end(ap);
-  }
+  GRPO_OPEN_MODE(mode, flags);
   return do_openat(AT_FDCWD, path, flags, mode, "open");
 }
 int open64(const char* path, int flags, ...) {
-  mode_t mode = 0;
-  if ((flags & O_CREAT) != 0 || (flags & O_TMPFILE) == O_TMPFILE) {
-    va_list ap;
-    va_start(ap, flags);
-    mode = static_cast<mode_t>(va_arg(ap, int));
-    va_end(ap);
-  }
+  GRPO_OPEN_MODE(mode, flags);
   return do_openat(AT_FDCWD, path, flags, mode, "open");
 }
 int openat(int dirfd, const char* path, int flags, ...) {
-  mode_t mode = 0;
-  if ((flags & O_CREAT) != 0 || (flags & O_TMPFILE) == O_TMPFILE) {
-    va_list ap;
-    va_start(ap, flags);
-    mode = static_cast<mode_t>(va_arg(ap, int));
-    va_end(ap);
-  }
+  GRPO_OPEN_MODE(mode, flags);
   return do_openat(dirfd, path, flags, mode, "openat");
 }
 int openat64(int dirfd, const char* path, int flags, ...) {
-  mode_t mode = 0;
-  if ((flags & O_CREAT) != 0 || (flags & O_TMPFILE) == O_TMPFILE) {
-    va_list ap;
-    va_start(ap, flags);
-    mode = static_cast<mode_t>(va_arg(ap, int));
-    va_end(ap);
-  }
+  GRPO_OPEN_MODE(mode, flags);
   return do_openat(dirfd, path, flags, mode, "openat");
 }
 int creat(const char* path, mode_t mode) { return do_openat(AT_FDCWD, path, O_CREAT | O_WRONLY | O_TRUNC, mode, "open"); }
