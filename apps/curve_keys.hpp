@@ -8,6 +8,10 @@
 #include <zmq.hpp>
 
 #include <algorithm>
+#include <atomic>
+#include <cstdint>
+#include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <map>
 #include <optional>
@@ -87,6 +91,91 @@ inline std::vector<zmq::message_t> receive_waiting_message(zmq::socket_t& socket
   }
   return frames;
 }
+
+/// Why a CURVE handshake failed, from a socket monitor's event (ZMQ_EVENT_HANDSHAKE_FAILED_*): in
+/// words, and whether libzmq tries again. Measured on libzmq 4.3.4: a connecting socket whose
+/// peer does not speak CURVE (mechanism mismatch) or refused its key (ZAP status) never
+/// reconnects; one whose server key is wrong is dropped by the server and retries every
+/// reconnect interval. `connects`: the socket connects (else it binds and the peer connects).
+struct HandshakeFailure {
+  std::string why;
+  bool retried = true;           ///< libzmq reconnects by itself (only meaningful when `connects`)
+  bool only_if_repeated = false; ///< worth saying only when it goes on: alone it can be a side effect of another failure
+};
+inline std::optional<HandshakeFailure> handshake_failure(std::uint16_t event, std::uint32_t value, bool connects) {
+  switch (event) {
+    case ZMQ_EVENT_HANDSHAKE_FAILED_PROTOCOL:
+      if (value == ZMQ_PROTOCOL_ERROR_ZMTP_MECHANISM_MISMATCH)
+        return HandshakeFailure{connects ? "the peer does not use CURVE (mechanism mismatch)"
+                                         : "a peer that does not use CURVE tried to connect (mechanism mismatch)",
+                                false};
+      if (value == ZMQ_PROTOCOL_ERROR_ZMTP_CRYPTOGRAPHIC)
+        return HandshakeFailure{connects ? "the peer's reply does not decrypt (cryptographic error)"
+                                         : "a peer's hello does not decrypt: it holds another server key than this one's public key",
+                                !connects};
+      {
+        char hex[16];
+        std::snprintf(hex, sizeof hex, "0x%08x", value);
+        return HandshakeFailure{std::string("a ZMTP protocol error (libzmq code ") + hex + ")", false};
+      }
+    case ZMQ_EVENT_HANDSHAKE_FAILED_AUTH:
+      if (!connects) return std::nullopt;  // this side's own ZAP handler refused it and says so
+      return HandshakeFailure{"the peer refused this key (ZAP status " + std::to_string(value) +
+                                  "): the peer's allowed clients lack its public certificate",
+                              false};
+    case ZMQ_EVENT_HANDSHAKE_FAILED_NO_DETAIL:
+      if (!connects) return std::nullopt;  // a peer that went away mid-handshake
+      return HandshakeFailure{std::string("the peer closed the connection during the handshake (") + std::strerror(static_cast<int>(value)) +
+                                  "): is the server key given the peer's public key?",
+                              true, true};
+    default:
+      return std::nullopt;
+  }
+}
+
+/// The handshake failures of one socket, from a ZeroMQ socket monitor: construct it on the
+/// socket's thread before the socket connects or binds; afterwards `next()` and `events()` may be
+/// used on any one thread. It may outlive the socket: `stopped()` then says so.
+class HandshakeWatch {
+ public:
+  HandshakeWatch(zmq::context_t& ctx, zmq::socket_t& socket, bool connects) : connects_(connects) {
+    static std::atomic<unsigned> count{0};
+    const auto address = "inproc://grpo-handshakes-" + std::to_string(count++);
+    if (zmq_socket_monitor(socket.handle(), address.c_str(),
+                           ZMQ_EVENT_HANDSHAKE_FAILED_PROTOCOL | ZMQ_EVENT_HANDSHAKE_FAILED_AUTH |
+                               ZMQ_EVENT_HANDSHAKE_FAILED_NO_DETAIL | ZMQ_EVENT_MONITOR_STOPPED) != 0)
+      throw std::runtime_error(std::string("zmq_socket_monitor: ") + zmq_strerror(zmq_errno()));
+    events_ = zmq::socket_t(ctx, zmq::socket_type::pair);
+    events_.set(zmq::sockopt::linger, 0);
+    events_.connect(address);
+  }
+  /// The monitor's socket, to poll for ZMQ_POLLIN.
+  zmq::socket_t& events() { return events_; }
+  /// Whether the watched socket connects (else it binds).
+  bool connects() const { return connects_; }
+  /// Whether the watched socket has closed (seen by next()): nothing more will come.
+  bool stopped() const { return stopped_; }
+  /// The next failure reported (its endpoint and what it means), skipping events that say
+  /// nothing to act on; std::nullopt when none is waiting. Never blocks.
+  std::optional<std::pair<std::string, HandshakeFailure>> next() {
+    for (;;) {
+      auto frames = receive_waiting_message(events_);
+      if (frames.empty()) return std::nullopt;
+      if (frames.size() != 2 || frames[0].size() != 6) continue;
+      std::uint16_t event;
+      std::uint32_t value;
+      std::memcpy(&event, frames[0].data(), 2);
+      std::memcpy(&value, static_cast<const char*>(frames[0].data()) + 2, 4);
+      if (event == ZMQ_EVENT_MONITOR_STOPPED) stopped_ = true;  // the socket closed
+      if (auto f = handshake_failure(event, value, connects_)) return std::make_pair(frames[1].to_string(), *f);
+    }
+  }
+
+ private:
+  bool connects_;
+  bool stopped_ = false;
+  zmq::socket_t events_;
+};
 
 /// What answer_zap_request() decided about one handshake.
 struct ZapDecision {

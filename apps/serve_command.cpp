@@ -122,6 +122,8 @@ class Server {
       zap_.bind("inproc://zeromq.zap.01");
       make_curve_server(router_, server);
       make_curve_server(pub_, server);
+      watches_.push_back({"request", HandshakeWatch(ctx_, router_, false)});
+      watches_.push_back({"events", HandshakeWatch(ctx_, pub_, false)});
       std::cerr << "grpo serve: CURVE on, " << client_users_.size() << " client key(s) from " << args_.clients_dir << "\n";
     } else {
       for (const auto* endpoint : {&args_.router, &args_.pub})
@@ -153,14 +155,17 @@ class Server {
 
   void run() {
     while (!g_stop) {
-      zmq::pollitem_t items[] = {{router_.handle(), 0, ZMQ_POLLIN, 0}, {zap_.handle(), 0, ZMQ_POLLIN, 0}};
+      std::vector<zmq::pollitem_t> items{{router_.handle(), 0, ZMQ_POLLIN, 0}};
+      if (zap_) items.push_back({zap_.handle(), 0, ZMQ_POLLIN, 0});
+      for (auto& w : watches_) items.push_back({w.watch.events().handle(), 0, ZMQ_POLLIN, 0});
       try {
-        zmq::poll(items, zap_ ? 2 : 1, std::chrono::milliseconds(10));
+        zmq::poll(items.data(), items.size(), std::chrono::milliseconds(10));
       } catch (const zmq::error_t& e) {
         if (e.num() == EINTR) continue;  // SIGINT / SIGTERM: the loop condition sees it
         throw;
       }
       if (zap_ && (items[1].revents & ZMQ_POLLIN)) answer_zap();
+      say_failed_handshakes();
       publish_events();
       take_loaded();
       send_saved();
@@ -170,6 +175,7 @@ class Server {
   }
 
   std::int64_t refused_connections() const { return refused_; }
+  std::int64_t failed_handshakes() const { return failed_handshakes_; }
   std::int64_t forbidden_requests() const { return forbidden_; }
 
   // Finishes every user: running updates, last checkpoints, the logs' end records.
@@ -405,6 +411,19 @@ class Server {
                   << " (further refusals of it are counted, not logged; " << refused_ << " so far)\n";
     }
   }
+  // A handshake that failed before any ZAP request (a client without CURVE, or one holding another
+  // server key) is said once per socket and reason, then only counted.
+  void say_failed_handshakes() {
+    for (auto& w : watches_)
+      while (const auto f = w.watch.next()) {
+        ++failed_handshakes_;
+        const auto& [endpoint, failure] = *f;
+        if (failures_logged_.insert(w.socket + " " + failure.why).second)
+          std::cerr << "grpo serve: a CURVE handshake on the " << w.socket << " socket (" << endpoint << ") failed: " << failure.why
+                    << " (further ones are counted, not logged)\n";
+      }
+  }
+
 
   // ---- requests
   void reply(std::vector<zmq::message_t>& envelope, const json& j) {
@@ -612,6 +631,13 @@ class Server {
   std::map<std::string, std::string> client_users_;  // public key -> user
   std::int64_t refused_ = 0, forbidden_ = 0;
   std::set<std::string> refusals_logged_;            // "ADDRESS reason", logged once
+  struct Watched {
+    std::string socket;  // which: "request" or "events"
+    HandshakeWatch watch;
+  };
+  std::vector<Watched> watches_;                     // CURVE only: each socket's failed handshakes
+  std::int64_t failed_handshakes_ = 0;
+  std::set<std::string> failures_logged_;            // "SOCKET reason", logged once
   std::shared_ptr<online::UpdateThread> learner_;
 
   std::mutex mutex_;  // guards what follows, up to the threads
@@ -642,6 +668,7 @@ void run_serve(const ServeArgs& a) {
   std::cerr << "grpo serve: stopping, saving every user\n";
   const int status = server.finish();
   std::cout << json{{"type", "summary"}, {"stopped", true}, {"refused_connections", server.refused_connections()},
+                 {"failed_handshakes", server.failed_handshakes()},
                     {"forbidden_requests", server.forbidden_requests()}}
                    .dump()
             << std::endl;

@@ -167,7 +167,7 @@ void read_stdin(robot::Source<std::string>& words) {
   }
 }
 
-std::unique_ptr<robot::Responder> make_responder(const Args& a, zmq::context_t& ctx, const LinkSecurity& security) {
+std::unique_ptr<robot::Responder> make_responder(const Args& a, zmq::context_t& ctx, LinkSecurity& security) {
   if (a.responder == "none") return nullptr;
   if (a.responder == "toddler") return std::make_unique<robot::ToddlerResponder>(a.seed);
   if (a.responder == "command") {
@@ -178,7 +178,7 @@ std::unique_ptr<robot::Responder> make_responder(const Args& a, zmq::context_t& 
   return std::make_unique<ZmqResponder>(ctx, a.reply_connect, a.reply_timeout_ms, security);
 }
 
-std::unique_ptr<BehaviorMaker> make_behaviors(const Args& a, zmq::context_t& ctx, const LinkSecurity& security) {
+std::unique_ptr<BehaviorMaker> make_behaviors(const Args& a, zmq::context_t& ctx, LinkSecurity& security) {
   data::LabelSet labels = data::LabelSet::paper_default();
   const auto labels_path = fs::path(a.online.policy_dir) / "labels.json";
   if (fs::exists(labels_path)) labels = data::LabelSet::load(labels_path.string());
@@ -204,7 +204,7 @@ int run(Args& a) {
 
   Console console(std::cout, a.quiet);
   zmq::context_t ctx;
-  const LinkSecurity security(ctx, a.curve, console);  // its ZAP handler before any link binds
+  LinkSecurity security(ctx, a.curve, console);  // its ZAP handler before any link binds
   auto behaviors = make_behaviors(a, ctx, security);  // the library is checked before the model loads
   auto responder = make_responder(a, ctx, security);
   std::unique_ptr<robot::Executor> executor;

@@ -89,7 +89,7 @@ class ReticoInput {
  public:
   ReticoInput(zmq::context_t& ctx, const std::string& endpoint, std::string asr_topic, std::string feedback_topic,
               robot::Source<std::string>& words, std::function<void(TurnEvent)> on_feedback, Console& console,
-              int silence_ms, const LinkSecurity& security)
+              int silence_ms, LinkSecurity& security)
       : socket_(ctx, zmq::socket_type::sub), asr_(std::move(asr_topic)), feedback_(std::move(feedback_topic)),
         words_(words), on_feedback_(std::move(on_feedback)), console_(console), silence_(silence_ms) {
     security.client(socket_, "--input retico");
@@ -226,7 +226,7 @@ class ReticoInput {
 class ZmqExecutor : public robot::Executor {
  public:
   ZmqExecutor(zmq::context_t& ctx, const std::string& endpoint, std::string topic, robot::PycozmoOptions options,
-              robot::SpeechFunction speech, int wait_after_bind_ms, const LinkSecurity& security)
+              robot::SpeechFunction speech, int wait_after_bind_ms, LinkSecurity& security)
       : socket_(ctx, zmq::socket_type::pub), topic_(std::move(topic)), options_(options), speech_(std::move(speech)) {
     security.server(socket_, "--executor zmq");
     socket_.set(zmq::sockopt::linger, 0);
@@ -265,7 +265,7 @@ class ZmqExecutor : public robot::Executor {
 // lost its answer cannot send again).
 class ZmqResponder : public robot::Responder {
  public:
-  ZmqResponder(zmq::context_t& ctx, std::string endpoint, int timeout_ms, const LinkSecurity& security, std::size_t max_words = 10)
+  ZmqResponder(zmq::context_t& ctx, std::string endpoint, int timeout_ms, LinkSecurity& security, std::size_t max_words = 10)
       : ctx_(ctx), endpoint_(std::move(endpoint)), timeout_ms_(timeout_ms), max_words_(max_words), security_(security) {
     connect();
   }
@@ -297,7 +297,7 @@ class ZmqResponder : public robot::Responder {
   std::string endpoint_;
   int timeout_ms_;
   std::size_t max_words_;
-  const LinkSecurity& security_;
+  LinkSecurity& security_;
   std::unique_ptr<zmq::socket_t> socket_;
 };
 
@@ -310,7 +310,7 @@ class GredTopicBehaviors : public BehaviorMaker {
  public:
   GredTopicBehaviors(zmq::context_t& ctx, const std::string& request_bind, const std::string& answer_connect,
                      std::string answer_topic, int timeout_ms, robot::CozmoLimits limits,
-                     std::unique_ptr<BehaviorMaker> when_silent, const LinkSecurity& security)
+                     std::unique_ptr<BehaviorMaker> when_silent, LinkSecurity& security)
       : pub_(ctx, zmq::socket_type::xpub), sub_(ctx, zmq::socket_type::sub), topic_(std::move(answer_topic)),
         timeout_ms_(timeout_ms), limits_(limits), when_silent_(std::move(when_silent)) {
     security.server(pub_, "--gred-request-bind");

@@ -17,12 +17,18 @@ inline std::string robot_app() {
   return path;
 }
 
-/// A loopback TCP port that was free a moment ago.
-inline std::string free_endpoint(zmq::context_t& ctx) {
-  zmq::socket_t s(ctx, zmq::socket_type::pub);
+/// A loopback TCP port that was free a moment ago. Found with a socket of its own context, which is
+/// terminated before this returns: a socket's close is asynchronous, and a CURVE client connecting
+/// to the port while a plain listener still answered there would fail its handshake with a
+/// mechanism mismatch, after which libzmq never reconnects it.
+inline std::string free_endpoint() {
+  zmq::context_t own;
+  zmq::socket_t s(own, zmq::socket_type::pub);
+  s.set(zmq::sockopt::linger, 0);
   s.bind("tcp://127.0.0.1:*");
   const auto ep = s.get(zmq::sockopt::last_endpoint);
   s.close();
+  own.close();  // waits until the listener is gone
   return ep;
 }
 

@@ -186,7 +186,7 @@ TEST_CASE("grpo-robot: Retico ASR frames in, feedback over ZeroMQ, pycozmo comma
   zmq::socket_t asr(ctx, zmq::socket_type::xpub);
   asr.bind("tcp://127.0.0.1:*");
   const auto asr_ep = asr.get(zmq::sockopt::last_endpoint);
-  const auto robot_ep = test::free_endpoint(ctx);
+  const auto robot_ep = test::free_endpoint();
   zmq::socket_t bridge(ctx, zmq::socket_type::sub);  // the pycozmo bridge
   bridge.set(zmq::sockopt::subscribe, "cozmo");
   bridge.connect(robot_ep);
@@ -316,7 +316,7 @@ TEST_CASE("grpo-robot: replies from a ZeroMQ peer, behaviours from a Retico GRED
   childlm.bind("tcp://127.0.0.1:*");
   const auto reply_ep = childlm.get(zmq::sockopt::last_endpoint);
   // The GRED peer: it reads `emotion` frames from grpo-robot's PUB and answers with `gred` frames.
-  const auto request_ep = test::free_endpoint(ctx);
+  const auto request_ep = test::free_endpoint();
   zmq::socket_t requests(ctx, zmq::socket_type::sub);
   requests.set(zmq::sockopt::subscribe, "emotion_!_");
   requests.connect(request_ep);
@@ -377,13 +377,72 @@ TEST_CASE("grpo-robot: replies from a ZeroMQ peer, behaviours from a Retico GRED
   CHECK(r["behavior_notes"].dump().find("set_lift_height") != std::string::npos);
 }
 
-TEST_CASE("grpo-robot with CURVE: encrypted Retico words in; a missing peer key refused at start") {
-  // The links grpo-robot binds (--curve-clients) are not tested here: under ctest -j2 load their
-  // handshakes intermittently never completed (docs/robot.md "Encrypted links", issue 21's note).
+TEST_CASE("grpo-robot with CURVE: a peer without CURVE, a peer with another key and a bridge with a wrong server key are named on stderr") {
   TempDir tmp;
   zmq::context_t ctx;
-  for (const char* who : {"retico", "robot"})
+  for (const char* who : {"retico", "robot", "bridges/bridge", "other"})
     REQUIRE(test::run_shell(test::cli() + " keygen --out " + test::quote(tmp / who) + " > /dev/null").exit_code == 0);
+  std::filesystem::rename(tmp / "bridges" / "bridge.key_secret", tmp / "bridge.key_secret");
+  auto cert = [&](const std::string& f) { return io::read_curve_certificate((tmp / f).string()); };
+  zmq::socket_t asr(ctx, zmq::socket_type::xpub);  // Retico's writer, left without CURVE
+  asr.bind("tcp://127.0.0.1:*");
+  zmq::socket_t childlm(ctx, zmq::socket_type::rep);  // a reply peer with a key grpo-robot was not given
+  childlm.set(zmq::sockopt::curve_server, 1);
+  childlm.set(zmq::sockopt::curve_secretkey, cert("other.key_secret").secret_key);
+  childlm.bind("tcp://127.0.0.1:*");
+  const auto robot_ep = test::free_endpoint();
+  zmq::socket_t bridge(ctx, zmq::socket_type::sub);  // the bridge's key is allowed, its server key is not grpo-robot's
+  bridge.set(zmq::sockopt::curve_serverkey, cert("other.key").public_key);
+  bridge.set(zmq::sockopt::curve_publickey, cert("bridge.key_secret").public_key);
+  bridge.set(zmq::sockopt::curve_secretkey, cert("bridge.key_secret").secret_key);
+  bridge.connect(robot_ep);
+  auto args = robot_args(tmp, "state");
+  args.insert(args.end(), {"--input", "retico", "--retico-connect", asr.get(zmq::sockopt::last_endpoint), "--executor", "zmq",
+                           "--robot-bind", robot_ep, "--robot-wait-ms", "0", "--speech", "text", "--curve-key",
+                           (tmp / "robot.key_secret").string(), "--curve-server-key", (tmp / "retico.key").string(),
+                           "--curve-clients", (tmp / "bridges").string(), "--responder", "zmq", "--reply-connect",
+                           childlm.get(zmq::sockopt::last_endpoint)});
+  test::Process robot(args, tmp / "err.txt");
+  const std::string reply_line = "grpo-robot: a CURVE handshake on --responder zmq (" + childlm.get(zmq::sockopt::last_endpoint) +
+                                 ") failed: the peer closed the connection during the handshake";
+  const std::string retico_line = "grpo-robot: a CURVE handshake on --input retico (" + asr.get(zmq::sockopt::last_endpoint) +
+                                  ") failed: the peer does not use CURVE (mechanism mismatch); libzmq does not retry this link";
+  const std::string bridge_line =
+      "failed: a peer's hello does not decrypt: it holds another server key than this one's public key (further ones are not logged)";
+  std::string err;
+  for (int i = 0; i < 1200; ++i) {  // up to 2 minutes
+    err = std::filesystem::exists(tmp / "err.txt") ? test::read_file(tmp / "err.txt") : "";
+    if (err.find(retico_line) != std::string::npos && err.find(bridge_line) != std::string::npos &&
+        err.find(reply_line) != std::string::npos)
+      break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));  // the bridge keeps retrying: still said once
+  robot.signal(SIGTERM);
+  CHECK(robot.wait() == 0);
+  err = test::read_file(tmp / "err.txt");
+  INFO(err);
+  CHECK(err.find(retico_line) != std::string::npos);
+  // The plain peer also closes the connection: that is not said as a second, wrong reason. A peer
+  // that holds another key closes it on every attempt: said once, after a few seconds of it.
+  const auto reply_at = err.find(reply_line);
+  CHECK(reply_at != std::string::npos);
+  const auto closed = err.find("the peer closed the connection");
+  CHECK((closed > reply_at && closed < reply_at + reply_line.size()));
+  CHECK(err.find("the peer closed the connection", closed + 1) == std::string::npos);
+  CHECK(err.find("libzmq keeps retrying (said once)", reply_at) != std::string::npos);
+  CHECK(err.find("grpo-robot: a CURVE handshake on --executor zmq (") != std::string::npos);
+  const auto at = err.find(bridge_line);
+  CHECK(at != std::string::npos);
+  CHECK(err.find(bridge_line, at + 1) == std::string::npos);
+}
+
+TEST_CASE("grpo-robot with CURVE: encrypted Retico words and answer in, commands out only to an allowed bridge") {
+  TempDir tmp;
+  zmq::context_t ctx;
+  for (const char* who : {"retico", "robot", "bridges/bridge", "stranger"})
+    REQUIRE(test::run_shell(test::cli() + " keygen --out " + test::quote(tmp / who) + " > /dev/null").exit_code == 0);
+  std::filesystem::rename(tmp / "bridges" / "bridge.key_secret", tmp / "bridge.key_secret");
   auto cert = [&](const std::string& f) { return io::read_curve_certificate((tmp / f).string()); };
   // Retico's writer as a CURVE server; grpo-robot must know its public key to connect.
   zmq::socket_t asr(ctx, zmq::socket_type::xpub);
@@ -391,17 +450,58 @@ TEST_CASE("grpo-robot with CURVE: encrypted Retico words in; a missing peer key 
   asr.set(zmq::sockopt::curve_secretkey, cert("retico.key_secret").secret_key);
   asr.bind("tcp://127.0.0.1:*");
   const auto asr_ep = asr.get(zmq::sockopt::last_endpoint);
+  const auto robot_ep = test::free_endpoint();
+  auto subscriber = [&](const std::string& key_secret) {
+    zmq::socket_t s(ctx, zmq::socket_type::sub);
+    const auto me = cert(key_secret);
+    s.set(zmq::sockopt::curve_serverkey, cert("robot.key").public_key);
+    s.set(zmq::sockopt::curve_publickey, me.public_key);
+    s.set(zmq::sockopt::curve_secretkey, me.secret_key);
+    s.set(zmq::sockopt::subscribe, "cozmo");
+    s.connect(robot_ep);
+    return s;
+  };
+  auto bridge = subscriber("bridge.key_secret");
+  auto stranger = subscriber("stranger.key_secret");
+  // The bridge's handshake, watched: the words go out only once it is through, so that the
+  // behaviour is published to a bridge that is there (a PUB drops what nobody has subscribed to).
+  REQUIRE(zmq_socket_monitor(bridge.handle(), "inproc://bridge-monitor", ZMQ_EVENT_HANDSHAKE_SUCCEEDED) == 0);
+  zmq::socket_t monitor(ctx, zmq::socket_type::pair);
+  monitor.connect("inproc://bridge-monitor");
+  monitor.set(zmq::sockopt::rcvtimeo, 120000);
+
   auto args = robot_args(tmp, "state");
-  args.insert(args.end(), {"--input", "retico", "--retico-connect", asr_ep, "--curve-key", (tmp / "robot.key_secret").string(),
-                           "--curve-server-key", (tmp / "retico.key").string()});
+  args.insert(args.end(), {"--input", "retico", "--retico-connect", asr_ep, "--executor", "zmq", "--robot-bind", robot_ep,
+                           "--robot-wait-ms", "0", "--speech", "text", "--curve-key", (tmp / "robot.key_secret").string(),
+                           "--curve-server-key", (tmp / "retico.key").string(), "--curve-clients", (tmp / "bridges").string()});
   test::Process robot(args, tmp / "err.txt");
   subscriptions(asr, 2, tmp / "err.txt");  // grpo-robot connected over CURVE and subscribed
+  zmq::message_t event, endpoint;
+  REQUIRE_MESSAGE(monitor.recv(event), "the bridge's CURVE handshake did not succeed: " << test::read_file(tmp / "err.txt"));
+  REQUIRE(monitor.recv(endpoint));
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));  // its subscription follows the handshake
   for (const char* type : {"ADD", "COMMIT"})
     for (const char* word : {"look", "a", "rainbow"})
       asr.send(zmq::buffer(std::string(R"(asr_!_{"originatingTime": "2026-12-13T00:14:51.697636", "message": ")") + word +
                            R"(", "update_type": "UpdateType.)" + type + R"("})"),
                zmq::send_flags::none);
-  // The turn is written when it is answered or at the end: answer it over the same encrypted link.
+  // Generous: under a sanitizer beside other tests the model's load alone takes a while.
+  bridge.set(zmq::sockopt::rcvtimeo, 120000);
+  zmq::message_t topic, body;
+  if (!bridge.recv(topic)) {
+    robot.signal(SIGTERM);
+    const auto out = robot.read_rest();
+    robot.wait();
+    FAIL_CHECK("the bridge got no command; stderr: " << test::read_file(tmp / "err.txt") << "\nstdout: " << out);
+    return;
+  }
+  CHECK(topic.to_string() == "cozmo");
+  REQUIRE(bridge.recv(body));
+  CHECK(json::parse(body.to_string()).contains("cmd"));
+  stranger.set(zmq::sockopt::rcvtimeo, 1000);
+  zmq::message_t nothing;
+  CHECK_FALSE(stranger.recv(nothing));  // its handshake was refused: not a single command
+  // The turn is written when it is answered or at the end: answer it over the encrypted Retico link.
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(120);
   while (std::chrono::steady_clock::now() < deadline) {
     const auto out = robot.read_line(1000);
@@ -412,10 +512,14 @@ TEST_CASE("grpo-robot with CURVE: encrypted Retico words in; a missing peer key 
   const auto turns = test::wait_for_records(tmp / "state" / "robot.jsonl", "robot_turn", 1, 120000);
   robot.signal(SIGTERM);
   CHECK(robot.wait() == 0);
-  REQUIRE_MESSAGE(turns.size() == 1, test::read_file(tmp / "err.txt"));
+  const auto err = test::read_file(tmp / "err.txt");
+  REQUIRE_MESSAGE(turns.size() == 1, err);
   CHECK(turns[0]["words"] == json({"look", "a", "rainbow"}));
   CHECK(turns[0]["feedback"]["approved"] == true);
-  CHECK(test::read_file(tmp / "err.txt").find("7 Retico frame(s) received") != std::string::npos);
+  CHECK(err.find("7 Retico frame(s) received") != std::string::npos);
+  CHECK(err.find("grpo-robot: refused a connection from 127.0.0.1: unknown client key " + cert("stranger.key").public_key) !=
+        std::string::npos);
+  CHECK(err.find("CURVE handshake on") == std::string::npos);  // no link's handshake failed
   // A key without the peers' key is refused at start, naming the option.
   auto bad = robot_args(tmp, "state2");
   bad.insert(bad.end(), {"--input", "retico", "--retico-connect", asr_ep, "--curve-key", (tmp / "robot.key_secret").string()});
@@ -424,3 +528,4 @@ TEST_CASE("grpo-robot with CURVE: encrypted Retico words in; a missing peer key 
   CHECK(test::read_file(tmp / "err2.txt").find("--input retico connects to a peer: --curve-key needs --curve-server-key") !=
         std::string::npos);
 }
+

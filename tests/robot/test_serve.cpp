@@ -322,6 +322,15 @@ TEST_CASE("grpo serve with CURVE: an allowed key works, an unknown key gets noth
   plain.set(zmq::sockopt::linger, 0);
   plain.connect(ready["router"].get<std::string>());
   CHECK_FALSE(ask(plain, turn("ann", "p1", "Hi!"), 1500).has_value());
+  // ann's own key with another server's public key: its hello does not decrypt.
+  zmq::socket_t misled(ctx, zmq::socket_type::dealer);
+  const auto ann_key = io::read_curve_certificate((tmp / "ann.key_secret").string());
+  misled.set(zmq::sockopt::curve_serverkey, io::read_curve_certificate((tmp / "mallory.key").string()).public_key);
+  misled.set(zmq::sockopt::curve_publickey, ann_key.public_key);
+  misled.set(zmq::sockopt::curve_secretkey, ann_key.secret_key);
+  misled.set(zmq::sockopt::linger, 0);
+  misled.connect(ready["router"].get<std::string>());
+  CHECK_FALSE(ask(misled, turn("ann", "x1", "Hi!"), 1500).has_value());
 
   server.signal(SIGTERM);
   const auto rest = server.read_rest();
@@ -334,6 +343,16 @@ TEST_CASE("grpo serve with CURVE: an allowed key works, an unknown key gets noth
   CHECK(err.find("refused a connection from 127.0.0.1: unknown client key " + io::read_curve_certificate((tmp / "mallory.key").string()).public_key) !=
         std::string::npos);
   CHECK(err.find("refused a request of ann for user bob") != std::string::npos);
+  // A handshake that never reached the key check is said too, once (the client without CURVE
+  // is said only when the server sees its greeting: that client may see the mismatch first and
+  // close the connection, and then never retries).
+  const std::string router_ep = ready["router"];
+  const std::string misled_line = "grpo serve: a CURVE handshake on the request socket (" + router_ep +
+                                  ") failed: a peer's hello does not decrypt: it holds another server key than this one's public key";
+  const auto at = err.find(misled_line);
+  CHECK(at != std::string::npos);
+  CHECK(err.find(misled_line, at + 1) == std::string::npos);  // it retried, said once
+  CHECK(summary["failed_handshakes"].get<int>() >= 1);
 }
 
 TEST_CASE("grpo serve with CURVE: bad key files are refused at start with one line") {
