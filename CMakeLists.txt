@@ -131,6 +131,7 @@ add_library(grpo STATIC
   src/runtime.cpp
   src/encoder.cpp
   src/online/emotion_manager.cpp
+  src/online/shared_base.cpp
   src/online/trainable_state.cpp
   src/online/simulation.cpp
 )

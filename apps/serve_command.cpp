@@ -1,8 +1,9 @@
 // grpo serve: the emotion manager as a ZeroMQ service for several robots and users (docs/protocol.md,
 // "grpo serve"). A ROUTER socket takes the protocol's requests, each with a required "user", and
 // answers each with one reply; a PUB socket sends every user's update events. Each user has an
-// emotion manager of their own (adapters, state directory, log); their updates run one at a time
-// on one shared update thread; a user's first request loads their state on a loader thread, so
+// emotion manager of their own (adapters, state directory, log) on one shared copy of the base
+// policy's frozen weights (grpo/online/shared_base.hpp, loaded before the sockets bind); their
+// updates run one at a time on one shared update thread; a user's first request loads their state on a loader thread, so
 // that nobody else's decisions wait; pending turns of a user are decided in one batched pass. At
 // --max-users, a new user's first request releases the least recently used idle user (saved and
 // closed on the saver thread; their state reloads when they come back).
@@ -14,6 +15,7 @@
 
 #include <grpo/online/emotion_manager.hpp>
 #include <grpo/online/protocol.hpp>
+#include <grpo/online/shared_base.hpp>
 #include <grpo/online/update_thread.hpp>
 
 #include <zmq.hpp>
@@ -105,7 +107,7 @@ class Server {
  public:
   explicit Server(ServeArgs a)
       : args_(std::move(a)), router_(ctx_, zmq::socket_type::router), pub_(ctx_, zmq::socket_type::pub),
-        learner_(std::make_shared<online::UpdateThread>()) {
+        learner_(std::make_shared<online::UpdateThread>()), base_(online::SharedBase::load(args_.o)) {
     router_.set(zmq::sockopt::maxmsgsize, kMaxRequestBytes);
     router_.set(zmq::sockopt::linger, 0);  // a peer that stopped reading never holds up the exit
     pub_.set(zmq::sockopt::linger, 0);
@@ -233,6 +235,7 @@ class Server {
         o.state_dir = (fs::path(args_.state_root) / "users" / name).string();
         o.seed = online::user_seed(args_.o.seed, name);  // a new state's draws: the user's own
         o.update_thread = learner_;
+        o.shared_base = base_;
         result.manager = std::make_unique<online::EmotionManager>(o);
         result.manager->on_update([this, name](const online::UpdateReport& r) {
           auto j = update_json(r);
@@ -639,6 +642,7 @@ class Server {
   std::int64_t failed_handshakes_ = 0;
   std::set<std::string> failures_logged_;            // "SOCKET reason", logged once
   std::shared_ptr<online::UpdateThread> learner_;
+  std::shared_ptr<const online::SharedBase> base_;  // every user's frozen weights, one copy
 
   std::mutex mutex_;  // guards what follows, up to the threads
   std::condition_variable loader_cv_, saver_cv_;

@@ -14,6 +14,7 @@
 #include "detail/fnv1a.hpp"
 #include "io/file_util.hpp"
 #include "online/fault_points.hpp"
+#include "online/shared_base.hpp"
 #include "online/trainable_state.hpp"
 #include "train/batching.hpp"
 
@@ -134,22 +135,6 @@ json state_options(const OnlineOptions& o, const policy::AdapterOptions& a, std:
   return out;
 }
 
-// Makes every base parameter and buffer of `copy` share storage with `source`'s (same names), so a
-// second policy costs only its adapters.
-void share_base_weights(policy::EmotionPolicyImpl& copy, policy::EmotionPolicyImpl& source) {
-  auto src_params = source.named_parameters(/*recurse=*/true);
-  auto src_buffers = source.named_buffers(/*recurse=*/true);
-  at::NoGradGuard no_grad;
-  for (auto& item : copy.named_parameters(true)) {
-    const auto* s = src_params.find(item.key());
-    if (s == nullptr) throw std::logic_error("share_base_weights: no parameter '" + item.key() + "' in the source policy");
-    item.value().set_data(*s);
-  }
-  for (auto& item : copy.named_buffers(true)) {
-    const auto* s = src_buffers.find(item.key());
-    if (s != nullptr) item.value().set_data(*s);
-  }
-}
 
 // Everything a buffered turn needs for its update.
 // The frozen layers' output of a batch of turns, right-padded to the longest.
@@ -259,13 +244,7 @@ struct EmotionManager::Impl {
 
 namespace {
 policy::LoadedPolicy load_checked(const OnlineOptions& o) {  // after lock_state, which checked the options
-  set_num_threads(o.num_threads);
-  set_matmul_kernels(parse_matmul_kernels(o.kernels));
-  check_device(o.device);
-  policy::LoadOptions lo;
-  lo.device = o.device;
-  lo.float16_word_embeddings = o.embeddings == "float16";  // read as float16: never a float32 copy in memory
-  return policy::load_policy(o.policy_dir, lo);
+  return o.shared_base ? detail::share_base(*o.shared_base, o) : detail::load_online_policy(o);
 }
 
 // The state's lock, taken before anything is loaded so that a second writer is refused at once
@@ -431,7 +410,7 @@ void EmotionManager::Impl::open_state() {
     skeleton.pad_token_id = 0;  // valid for the one-row table (the config is checked)
     trainer = policy::EmotionPolicy(skeleton, serving.num_classes(), serving.head_dropout());
   }
-  share_base_weights(*trainer, serving);
+  detail::share_base_weights(*trainer, serving);
   policy::inject_adapters(*trainer, adapter_options);
   {
     at::NoGradGuard no_grad;
@@ -448,7 +427,9 @@ void EmotionManager::Impl::open_state() {
     for (auto& [name, lin] : trainer->lora_layers()) trainer_layers.emplace(name, lin);
     for (auto& [name, lin] : serving.lora_layers()) {  // one layer at a time: memory never holds both copies
       const auto layer = policy::encoder_layer_of(name);
-      if (layer < 0 || !lin->pack(precision)) continue;
+      if (layer < 0) continue;
+      // A shared base packed its layers once for every manager; else this manager packs its own.
+      if (!(options.shared_base ? detail::share_base_pack(*options.shared_base, name, *lin) : lin->pack(precision))) continue;
       auto& twin = trainer_layers.at(name);
       if (layer >= first) twin->share_pack(*lin);  // the same frozen weight: one packed copy for both
       // Decisions and updates multiply only through the packs (updates run the adapted layers,

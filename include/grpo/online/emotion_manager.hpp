@@ -41,6 +41,7 @@
 
 namespace grpo::online {
 
+class SharedBase;
 class UpdateThread;
 
 /// When feedback() acknowledges an answer (returns). A person's answers are the one thing the
@@ -129,6 +130,11 @@ struct OnlineOptions {
   /// Run this manager's updates on a thread shared with other managers (grpo/online/update_thread.hpp;
   /// grpo serve: one learner for every user) instead of a thread of its own; null = its own.
   std::shared_ptr<UpdateThread> update_thread;
+  /// Decide and learn with this process-wide copy of the policy's frozen weights
+  /// (grpo/online/shared_base.hpp; grpo serve: one for every user) instead of loading the policy
+  /// again; it must have been loaded with this policy_dir, device, kernels, embeddings and
+  /// precision. null = load its own.
+  std::shared_ptr<const SharedBase> shared_base;
 };
 
 /// What decide() returns.

@@ -1,0 +1,116 @@
+#include "online/shared_base.hpp"
+
+#include "grpo/runtime.hpp"
+
+#include <ATen/ATen.h>
+#include <torch/csrc/autograd/grad_mode.h>
+
+#include <stdexcept>
+
+namespace grpo::online {
+namespace detail {
+
+policy::LoadedPolicy load_online_policy(const OnlineOptions& o) {
+  set_num_threads(o.num_threads);
+  set_matmul_kernels(parse_matmul_kernels(o.kernels));
+  check_device(o.device);
+  policy::LoadOptions lo;
+  lo.device = o.device;
+  lo.float16_word_embeddings = o.embeddings == "float16";  // read as float16: never a float32 copy in memory
+  return policy::load_policy(o.policy_dir, lo);
+}
+
+void share_base_weights(policy::EmotionPolicyImpl& copy, policy::EmotionPolicyImpl& source) {
+  auto src_params = source.named_parameters(/*recurse=*/true);
+  auto src_buffers = source.named_buffers(/*recurse=*/true);
+  at::NoGradGuard no_grad;
+  for (auto& item : copy.named_parameters(true)) {
+    const auto* s = src_params.find(item.key());
+    if (s == nullptr) throw std::logic_error("share_base_weights: no parameter '" + item.key() + "' in the source policy");
+    item.value().set_data(*s);
+  }
+  for (auto& item : copy.named_buffers(true)) {
+    const auto* s = src_buffers.find(item.key());
+    if (s != nullptr) item.value().set_data(*s);
+  }
+}
+
+policy::LoadedPolicy share_base(const SharedBase& base, const OnlineOptions& o) {
+  const auto& b = base.impl();
+  auto differs = [&](const char* what, const std::string& mine, const std::string& its) {
+    if (mine != its)
+      throw std::invalid_argument(std::string("OnlineOptions::shared_base was loaded with ") + what + " " + its + ", not " +
+                                  mine + " (give each setting its own SharedBase)");
+  };
+  differs("policy_dir", o.policy_dir, b.loaded.dir);
+  differs("device", o.device, b.device);
+  differs("kernels", o.kernels, b.kernels);
+  differs("embeddings", o.embeddings, b.embeddings);
+  differs("precision", o.precision, b.precision);
+  set_num_threads(o.num_threads);
+  set_matmul_kernels(parse_matmul_kernels(o.kernels));
+
+  auto holder = b.loaded.policy;  // the module itself is never written through it
+  auto& source = *holder;
+  policy::EmotionPolicy copy{nullptr};
+  {
+    // Built uninitialised (its pages never written) and then pointed at the base's tensors.
+    nn::SkipInitGuard shared_next;
+    copy = policy::EmotionPolicy(source.config(), source.num_classes(), source.head_dropout());
+  }
+  share_base_weights(*copy, source);
+  copy->to(source.classifier->weight.device());
+  copy->eval();
+  return policy::LoadedPolicy{copy, b.loaded.tokenizer, b.loaded.labels, b.loaded.dir, b.loaded.fingerprint, b.loaded.max_length};
+}
+
+bool share_base_pack(const SharedBase& base, const std::string& name, nn::LoraLinearImpl& layer) {
+  auto holder = base.impl().loaded.policy;
+  for (auto& [n, lin] : holder->lora_layers())
+    if (n == name) {
+      if (!lin->packed()) return false;
+      layer.share_pack(*lin);
+      return true;
+    }
+  return false;
+}
+
+}  // namespace detail
+
+SharedBase::SharedBase(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+SharedBase::~SharedBase() = default;
+
+std::shared_ptr<const SharedBase> SharedBase::load(const OnlineOptions& options) {
+  auto impl = std::make_unique<Impl>(
+      Impl{detail::load_online_policy(options), options.device, options.kernels, options.embeddings, options.precision});
+  auto& p = *impl->loaded.policy;
+  p.eval();
+  for (auto& t : p.parameters(/*recurse=*/true)) t.requires_grad_(false);
+  // oneDNN's layout for every frozen product of the encoder (no-op with BLAS kernels or on a GPU);
+  // the dense copies go: every forward runs through the packs.
+  const auto precision = parse_precision(options.precision);
+  for (auto& [name, lin] : p.lora_layers())
+    if (policy::encoder_layer_of(name) >= 0 && lin->pack(precision)) lin->release_dense_weight();
+  return std::shared_ptr<const SharedBase>(new SharedBase(std::move(impl)));
+}
+
+const std::string& SharedBase::policy_dir() const { return impl_->loaded.dir; }
+const std::string& SharedBase::fingerprint() const { return impl_->loaded.fingerprint; }
+
+std::size_t SharedBase::bytes() const {
+  std::size_t n = 0;
+  auto holder = impl_->loaded.policy;
+  auto& p = *holder;
+  for (const auto& t : p.parameters(true)) n += t.numel() * t.element_size();
+  for (const auto& t : p.buffers(true)) n += t.numel() * t.element_size();
+  return n + packed_bytes();
+}
+
+std::size_t SharedBase::packed_bytes() const {
+  std::size_t n = 0;
+  auto holder = impl_->loaded.policy;
+  for (auto& [name, lin] : holder->lora_layers()) n += lin->packed_bytes();
+  return n;
+}
+
+}  // namespace grpo::online

@@ -1,0 +1,39 @@
+#pragma once
+// What a manager takes from a SharedBase (grpo/online/shared_base.hpp), and the policy loading
+// both share.
+
+#include "grpo/online/shared_base.hpp"
+#include "grpo/policy/policy_io.hpp"
+
+#include <string>
+
+namespace grpo::online {
+
+struct SharedBase::Impl {
+  /// The base policy: eval mode, every tensor frozen, no adapters ever; with oneDNN kernels each
+  /// encoder layer's linear weight is packed and its dense copy released.
+  policy::LoadedPolicy loaded;
+  std::string device, kernels, embeddings, precision;  // what shaped it (OnlineOptions' names)
+};
+
+namespace detail {
+
+/// The policy an online run decides with, loaded from `o.policy_dir` (threads, kernels and device
+/// set up first).
+policy::LoadedPolicy load_online_policy(const OnlineOptions& o);
+
+/// A policy whose every base parameter and buffer is `base`'s tensor (shared storage, so it costs
+/// only what is added to it later: adapters, a head copy), with base's tokenizer, labels and
+/// identity. Throws std::invalid_argument when `o` names another directory or setting than the
+/// one `base` was loaded with.
+policy::LoadedPolicy share_base(const SharedBase& base, const OnlineOptions& o);
+
+/// Makes every base parameter and buffer of `copy` share storage with `source`'s (same names).
+void share_base_weights(policy::EmotionPolicyImpl& copy, policy::EmotionPolicyImpl& source);
+
+/// Gives `layer` (named `name` in its policy) the base's packed copy of the same weight; false
+/// when the base holds none for it (BLAS kernels, a layer outside the encoder).
+bool share_base_pack(const SharedBase& base, const std::string& name, nn::LoraLinearImpl& layer);
+
+}  // namespace detail
+}  // namespace grpo::online
