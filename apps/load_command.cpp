@@ -19,6 +19,7 @@
 #include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <iostream>
 #include <sstream>
 #include <thread>
@@ -33,7 +34,7 @@ using Clock = std::chrono::steady_clock;
 
 struct LoadArgs {
   std::string policy, init_adapters, state, data, json_out;
-  int turns = 10000, batch = 8, max_update_batch = 0, threads = 0, users = 2;
+  int turns = 10000, batch = 8, max_update_batch = 0, threads = 0, users = 2, max_users = 0;
   double rate = 0;  // turns per second (all users together); 0 = each turn as soon as the last is answered
   bool serve = false;
 };
@@ -143,7 +144,9 @@ void run_load(const LoadArgs& a) {
   if (a.serve)
     argv = {self_path(), "serve", "--policy", a.policy, "--state-root", a.state, "--router", "tcp://127.0.0.1:*",
             "--pub", "tcp://127.0.0.1:*"};
-  else
+  if (a.serve && a.max_users > 0) argv.insert(argv.end(), {"--max-users", std::to_string(a.max_users)});
+  if (!a.serve && a.max_users > 0) throw std::invalid_argument("--max-users needs --serve");
+  if (!a.serve)
     argv = {self_path(), "online", "--policy", a.policy, "--state", a.state, "--mode", "jsonl"};
   argv.insert(argv.end(), {"--batch", std::to_string(a.batch), "--max-update-batch", std::to_string(a.max_update_batch), "--threads",
                            std::to_string(a.threads)});
@@ -172,6 +175,7 @@ void run_load(const LoadArgs& a) {
   std::vector<std::pair<int, long>> rss;                // (turns done, KB)
   rss.emplace_back(0, resident_kb(online->pid()));
   std::int64_t errors = 0, approved = 0;
+  std::map<std::string, std::pair<std::int64_t, std::string>> error_codes;  // code -> (count, first message)
   // Reads lines until the reply of the request just sent; update events on the way are kept.
   auto reply = [&]() {
     for (;;) {
@@ -186,7 +190,11 @@ void run_load(const LoadArgs& a) {
         }
         continue;
       }
-      if (type == "error") ++errors;
+      if (type == "error") {
+        ++errors;
+        auto& e = error_codes[j.value("code", "?")];
+        if (e.first++ == 0) e.second = j.value("message", "");
+      }
       return j;
     }
   };
@@ -241,7 +249,7 @@ void run_load(const LoadArgs& a) {
     for (int u = 0; u < users; ++u) count_turns(fs::path(a.state) / "users" / user_of(u) / "log.jsonl", 0);
   else
     count_turns(fs::path(a.state) / "log.jsonl", session);
-  json out = {{"process", a.serve ? "grpo serve" : "grpo online"}, {"users", users}, {"turns", a.turns}, {"rate", a.rate}, {"decided", decided.size()}, {"errors", errors}, {"approval", decided.empty() ? 0.0 : double(approved) / double(decided.size())},
+  json out = {{"process", a.serve ? "grpo serve" : "grpo online"}, {"users", users}, {"max_users", a.max_users}, {"turns", a.turns}, {"rate", a.rate}, {"decided", decided.size()}, {"errors", errors}, {"error_codes", json::object()}, {"approval", decided.empty() ? 0.0 : double(approved) / double(decided.size())},
               {"updates", update_spans.size()}, {"largest_update_batch", largest_batch}, {"applied_turns_during_run", applied},
               {"logged_turns", logged}, {"exit_status", status},
               {"seconds", now_ms() / 1000},
@@ -251,6 +259,7 @@ void run_load(const LoadArgs& a) {
               {"round_trip_ms", {{"with_update_running", {{"p50", percentile(rt_during, 0.5)}, {"p99", percentile(rt_during, 0.99)}}},
                                  {"without_update", {{"p50", percentile(rt_outside, 0.5)}, {"p99", percentile(rt_outside, 0.99)}}}}},
               {"summary", summary}};
+  for (const auto& [code, e] : error_codes) out["error_codes"][code] = {{"count", e.first}, {"first_message", e.second}};
   for (const auto& [n, kb] : rss) out["rss_mb"].push_back({{"turns", n}, {"mb", static_cast<double>(kb) / 1024}});
   char pace_text[64];
   std::snprintf(pace_text, sizeof pace_text, "%g turns/s", a.rate);
@@ -259,6 +268,8 @@ void run_load(const LoadArgs& a) {
               a.serve ? "grpo serve" : "grpo online", users,
               pace.c_str(), a.turns, now_ms() / 1000,
               update_spans.size(), static_cast<long long>(errors), logged == a.turns ? "yes" : "NO", static_cast<long long>(logged));
+  for (const auto& [code, e] : error_codes)
+    std::printf("errors %s: %lld (the first: %s)\n", code.c_str(), static_cast<long long>(e.first), e.second.c_str());
   std::printf("learner: %lld of %zu answered turns applied while the turns ran (largest update: %lld turns)\n",
               static_cast<long long>(applied), decided.size(), static_cast<long long>(largest_batch));
   std::printf("resident size: %.1f MB at the start, %.1f MB at the end", static_cast<double>(rss.front().second) / 1024,
@@ -305,6 +316,8 @@ void add_load_command(CLI::App& app) {
   cmd->add_option("--json", a->json_out, "Write the figures as JSON");
   cmd->add_flag("--serve", a->serve, "Load grpo serve (loopback ZeroMQ) instead of grpo online; --state is its state root");
   cmd->add_option("--users", a->users, "With --serve: users taking turns")->check(CLI::Range(1, 1000))->capture_default_str();
+  cmd->add_option("--max-users", a->max_users, "With --serve: users grpo serve holds in memory (--max-users; 0 = its default)")
+      ->check(CLI::Range(0, 100000))->capture_default_str();
   cmd->callback([a] { run_load(*a); });
 }
 

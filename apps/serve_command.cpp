@@ -20,6 +20,8 @@
 
 #include <zmq.hpp>
 
+#include <malloc.h>
+
 #include <algorithm>
 #include <atomic>
 #include <condition_variable>
@@ -302,6 +304,10 @@ class Server {
           job.release_error = e.what();
         }
         job.released.reset();  // the user's memory goes now, off the main thread
+        // glibc keeps the freed pages of a released user inside its heaps; without handing them
+        // back, the resident size ratchets up with every user that comes and goes. Every 4th
+        // release: a trim costs tens of ms on the allocator's locks (docs/performance.md).
+        if (++releases_done_ % 4 == 0) ::malloc_trim(0);
         lock.lock();
         saved_.push_back(std::move(job));
         saver_busy_ = false;
@@ -643,6 +649,7 @@ class Server {
   std::set<std::string> failures_logged_;            // "SOCKET reason", logged once
   std::shared_ptr<online::UpdateThread> learner_;
   std::shared_ptr<const online::SharedBase> base_;  // every user's frozen weights, one copy
+  std::uint64_t releases_done_ = 0;                  // saver thread only
 
   std::mutex mutex_;  // guards what follows, up to the threads
   std::condition_variable loader_cv_, saver_cv_;
@@ -673,7 +680,7 @@ void run_serve(const ServeArgs& a) {
   const int status = server.finish();
   std::cout << json{{"type", "summary"}, {"stopped", true}, {"refused_connections", server.refused_connections()},
                  {"failed_handshakes", server.failed_handshakes()},
-                    {"forbidden_requests", server.forbidden_requests()}}
+                 {"forbidden_requests", server.forbidden_requests()}}
                    .dump()
             << std::endl;
   if (status != 0) throw std::runtime_error("a final checkpoint failed (see above)");

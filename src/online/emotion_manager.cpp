@@ -442,7 +442,7 @@ void EmotionManager::Impl::open_state() {
   optimizer = std::make_unique<torch::optim::AdamW>(
       policy::adapter_parameters(*trainer),
       torch::optim::AdamWOptions(options.learning_rate).weight_decay(options.weight_decay));
-  projections = serving.deberta->encoder->relative_projections();
+  projections = detail::relative_projections(options.shared_base.get(), serving, first);
 
   if (state) {
     const auto& s = state->learner;

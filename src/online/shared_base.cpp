@@ -64,6 +64,15 @@ policy::LoadedPolicy share_base(const SharedBase& base, const OnlineOptions& o) 
   return policy::LoadedPolicy{copy, b.loaded.tokenizer, b.loaded.labels, b.loaded.dir, b.loaded.fingerprint, b.loaded.max_length};
 }
 
+std::vector<model::RelativeProjections> relative_projections(const SharedBase* base, policy::EmotionPolicyImpl& policy,
+                                                             std::int64_t first) {
+  if (base == nullptr) return policy.deberta->encoder->relative_projections();
+  auto out = policy.deberta->encoder->relative_projections(first);
+  const auto& frozen = base->impl().projections;
+  for (std::size_t i = 0; i < out.size() && i < frozen.size() && static_cast<std::int64_t>(i) < first; ++i) out[i] = frozen[i];
+  return out;
+}
+
 bool share_base_pack(const SharedBase& base, const std::string& name, nn::LoraLinearImpl& layer) {
   auto holder = base.impl().loaded.policy;
   for (auto& [n, lin] : holder->lora_layers())
@@ -82,7 +91,7 @@ SharedBase::~SharedBase() = default;
 
 std::shared_ptr<const SharedBase> SharedBase::load(const OnlineOptions& options) {
   auto impl = std::make_unique<Impl>(
-      Impl{detail::load_online_policy(options), options.device, options.kernels, options.embeddings, options.precision});
+      Impl{detail::load_online_policy(options), options.device, options.kernels, options.embeddings, options.precision, {}});
   auto& p = *impl->loaded.policy;
   p.eval();
   for (auto& t : p.parameters(/*recurse=*/true)) t.requires_grad_(false);
@@ -91,6 +100,7 @@ std::shared_ptr<const SharedBase> SharedBase::load(const OnlineOptions& options)
   const auto precision = parse_precision(options.precision);
   for (auto& [name, lin] : p.lora_layers())
     if (policy::encoder_layer_of(name) >= 0 && lin->pack(precision)) lin->release_dense_weight();
+  impl->projections = p.deberta->encoder->relative_projections();
   return std::shared_ptr<const SharedBase>(new SharedBase(std::move(impl)));
 }
 

@@ -6,6 +6,7 @@
 #include "grpo/policy/policy_io.hpp"
 
 #include <string>
+#include <vector>
 
 namespace grpo::online {
 
@@ -14,6 +15,9 @@ struct SharedBase::Impl {
   /// encoder layer's linear weight is packed and its dense copy released.
   policy::LoadedPolicy loaded;
   std::string device, kernels, embeddings, precision;  // what shaped it (OnlineOptions' names)
+  /// Every layer's relative-position projections: a manager's frozen layers use these (about 3 MB
+  /// a layer at the base shape, computed once instead of per manager).
+  std::vector<model::RelativeProjections> projections;
 };
 
 namespace detail {
@@ -30,6 +34,11 @@ policy::LoadedPolicy share_base(const SharedBase& base, const OnlineOptions& o);
 
 /// Makes every base parameter and buffer of `copy` share storage with `source`'s (same names).
 void share_base_weights(policy::EmotionPolicyImpl& copy, policy::EmotionPolicyImpl& source);
+
+/// The relative-position projections of every layer of `policy`: those of the layers from `first`
+/// on (adapted) computed from it; with a shared base, the frozen layers' are the base's.
+std::vector<model::RelativeProjections> relative_projections(const SharedBase* base, policy::EmotionPolicyImpl& policy,
+                                                             std::int64_t first);
 
 /// Gives `layer` (named `name` in its policy) the base's packed copy of the same weight; false
 /// when the base holds none for it (BLAS kernels, a layer outside the encoder).

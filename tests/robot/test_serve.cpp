@@ -381,3 +381,30 @@ TEST_CASE("grpo serve with CURVE: bad key files are refused at start with one li
   CHECK(rc != 0);
   CHECK(err.find("eve.key:3: public-key is not a 40-character Z85 CURVE key") != std::string::npos);
 }
+
+TEST_CASE("grpo load --serve: more users than --max-users, each released and loaded again, every turn logged") {
+  // No update runs (batch 100): a user is released only when idle, and with updates running on
+  // both held users a third is refused (too_many_users), which grpo load reports per code.
+  TempDir tmp;
+  const auto m = test::test_model_dir();
+  const auto cmd = test::cli() + " load --serve --users 3 --max-users 2 --turns 12 --batch 100 --threads 1 --policy " +
+                   test::quote(m / "policy") + " --init-adapters " + test::quote(m / "grpo") + " --data " +
+                   test::quote(m / "data" / "grpo.jsonl") + " --state " + test::quote(tmp / "root") + " --json " +
+                   test::quote(tmp / "load.json") + " > " + test::quote(tmp / "out.txt") + " 2> " + test::quote(tmp / "err.txt");
+  const auto rc = test::run_shell(cmd);
+  const auto err = test::read_file(tmp / "err.txt");
+  REQUIRE_MESSAGE(rc.exit_code == 0, err);
+  const auto j = json::parse(test::read_file(tmp / "load.json"));
+  CHECK(j["users"] == 3);
+  CHECK(j["max_users"] == 2);
+  CHECK(j["decided"] == 12);
+  CHECK(j["errors"] == 0);
+  CHECK(j["error_codes"].empty());
+  CHECK(j["logged_turns"] == 12);
+  CHECK(j["exit_status"] == 0);
+  CHECK(j["rss_mb"].size() >= 2);
+  // Three users taking turns in two places: every turn of a third user released one.
+  CHECK(err.find("releasing user user0 (least recently used idle user, --max-users 2)") != std::string::npos);
+  for (const char* u : {"user0", "user1", "user2"}) CHECK(std::filesystem::exists(tmp / "root" / "users" / u / "log.jsonl"));
+  CHECK(test::read_file(tmp / "out.txt").find("every turn logged: yes (12)") != std::string::npos);
+}
