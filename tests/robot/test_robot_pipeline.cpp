@@ -377,12 +377,20 @@ TEST_CASE("grpo-robot: replies from a ZeroMQ peer, behaviours from a Retico GRED
   CHECK(r["behavior_notes"].dump().find("set_lift_height") != std::string::npos);
 }
 
+// Key pairs as a user makes them (grpo keygen): Retico's, grpo-robot's, an allowed bridge's (its
+// public certificate alone in bridges/, for --curve-clients) and one more, `other`.
+namespace {
+void curve_keys(const TempDir& tmp, const std::string& other) {
+  for (const std::string who : {"retico", "robot", "bridges/bridge", other.c_str()})
+    REQUIRE(test::run_shell(test::cli() + " keygen --out " + test::quote(tmp / who) + " > /dev/null").exit_code == 0);
+  std::filesystem::rename(tmp / "bridges" / "bridge.key_secret", tmp / "bridge.key_secret");
+}
+}  // namespace
+
 TEST_CASE("grpo-robot with CURVE: a peer without CURVE, a peer with another key and a bridge with a wrong server key are named on stderr") {
   TempDir tmp;
   zmq::context_t ctx;
-  for (const char* who : {"retico", "robot", "bridges/bridge", "other"})
-    REQUIRE(test::run_shell(test::cli() + " keygen --out " + test::quote(tmp / who) + " > /dev/null").exit_code == 0);
-  std::filesystem::rename(tmp / "bridges" / "bridge.key_secret", tmp / "bridge.key_secret");
+  curve_keys(tmp, "other");
   auto cert = [&](const std::string& f) { return io::read_curve_certificate((tmp / f).string()); };
   zmq::socket_t asr(ctx, zmq::socket_type::xpub);  // Retico's writer, left without CURVE
   asr.bind("tcp://127.0.0.1:*");
@@ -440,9 +448,7 @@ TEST_CASE("grpo-robot with CURVE: a peer without CURVE, a peer with another key 
 TEST_CASE("grpo-robot with CURVE: encrypted Retico words and answer in, commands out only to an allowed bridge") {
   TempDir tmp;
   zmq::context_t ctx;
-  for (const char* who : {"retico", "robot", "bridges/bridge", "stranger"})
-    REQUIRE(test::run_shell(test::cli() + " keygen --out " + test::quote(tmp / who) + " > /dev/null").exit_code == 0);
-  std::filesystem::rename(tmp / "bridges" / "bridge.key_secret", tmp / "bridge.key_secret");
+  curve_keys(tmp, "stranger");
   auto cert = [&](const std::string& f) { return io::read_curve_certificate((tmp / f).string()); };
   // Retico's writer as a CURVE server; grpo-robot must know its public key to connect.
   zmq::socket_t asr(ctx, zmq::socket_type::xpub);
