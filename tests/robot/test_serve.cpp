@@ -382,6 +382,18 @@ TEST_CASE("grpo serve with CURVE: bad key files are refused at start with one li
   CHECK(err.find("eve.key:3: public-key is not a 40-character Z85 CURVE key") != std::string::npos);
 }
 
+TEST_CASE("grpo serve: a policy it cannot load stops it at start with one line, before any socket binds") {
+  TempDir tmp;
+  std::filesystem::create_directories(tmp / "not-a-policy");
+  const auto rc = test::run_shell(test::cli() + " serve --policy " + test::quote(tmp / "not-a-policy") + " --state-root " +
+                                  test::quote(tmp / "root") + " --router tcp://127.0.0.1:* --pub tcp://127.0.0.1:* < /dev/null > " +
+                                  test::quote(tmp / "out.txt") + " 2> " + test::quote(tmp / "err.txt"));
+  CHECK(rc.exit_code != 0);
+  CHECK(test::read_file(tmp / "out.txt").empty());  // no ready line: nothing was bound
+  const auto err = test::read_file(tmp / "err.txt");
+  CHECK(err == "grpo: error: policy directory " + (tmp / "not-a-policy").string() + " has no config.json\n");
+}
+
 TEST_CASE("grpo load --serve: more users than --max-users, each released and loaded again, every turn logged") {
   // No update runs (batch 100): a user is released only when idle, and with updates running on
   // both held users a third is refused (too_many_users), which grpo load reports per code.
