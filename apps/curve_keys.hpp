@@ -15,6 +15,7 @@
 #include <filesystem>
 #include <map>
 #include <optional>
+#include <set>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -91,6 +92,17 @@ inline std::vector<zmq::message_t> receive_waiting_message(zmq::socket_t& socket
   }
   return frames;
 }
+
+/// Keys of what was already said on stderr: a peer retrying every 100 ms (libzmq's reconnect
+/// interval), or many of them, cannot flood it. Bounded: after 1000 distinct keys nothing new is said.
+class SaidOnce {
+ public:
+  /// Whether `key` is new (and now remembered).
+  bool first(const std::string& key) { return seen_.size() < 1000 && seen_.insert(key).second; }
+
+ private:
+  std::set<std::string> seen_;
+};
 
 /// Why a CURVE handshake failed, from a socket monitor's event (ZMQ_EVENT_HANDSHAKE_FAILED_*): in
 /// words, and whether libzmq tries again. Measured on libzmq 4.3.4: a connecting socket whose

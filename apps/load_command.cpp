@@ -140,14 +140,15 @@ void run_load(const LoadArgs& a) {
   const auto records = data::read_dialogues(a.data, labels);
   if (records.empty()) throw std::runtime_error(a.data + ": no dialogue records");
 
+  if (!a.serve && a.max_users > 0) throw std::invalid_argument("--max-users needs --serve");
   std::vector<std::string> argv;
-  if (a.serve)
+  if (a.serve) {
     argv = {self_path(), "serve", "--policy", a.policy, "--state-root", a.state, "--router", "tcp://127.0.0.1:*",
             "--pub", "tcp://127.0.0.1:*"};
-  if (a.serve && a.max_users > 0) argv.insert(argv.end(), {"--max-users", std::to_string(a.max_users)});
-  if (!a.serve && a.max_users > 0) throw std::invalid_argument("--max-users needs --serve");
-  if (!a.serve)
+    if (a.max_users > 0) argv.insert(argv.end(), {"--max-users", std::to_string(a.max_users)});
+  } else {
     argv = {self_path(), "online", "--policy", a.policy, "--state", a.state, "--mode", "jsonl"};
+  }
   argv.insert(argv.end(), {"--batch", std::to_string(a.batch), "--max-update-batch", std::to_string(a.max_update_batch), "--threads",
                            std::to_string(a.threads)});
   if (!a.init_adapters.empty()) argv.insert(argv.end(), {"--init-adapters", a.init_adapters});

@@ -33,7 +33,6 @@
 #include <memory>
 #include <mutex>
 #include <optional>
-#include <set>
 #include <thread>
 #include <variant>
 
@@ -306,7 +305,7 @@ class Server {
         job.released.reset();  // the user's memory goes now, off the main thread
         // glibc keeps the freed pages of a released user inside its heaps; without handing them
         // back, the resident size ratchets up with every user that comes and goes. Every 4th
-        // release: a trim costs tens of ms on the allocator's locks (docs/performance.md).
+        // release: trimming after each one slowed the main thread's round trips (docs/performance.md).
         if (++releases_done_ % 4 == 0) ::malloc_trim(0);
         lock.lock();
         saved_.push_back(std::move(job));
@@ -415,7 +414,7 @@ class Server {
     while (const auto d = answer_zap_request(zap_, client_users_)) {
       if (d->admitted) continue;
       ++refused_;
-      if (refusals_logged_.size() < 1000 && refusals_logged_.insert(d->address + " " + d->why).second)
+      if (said_.first("refused " + d->address + " " + d->why))
         std::cerr << "grpo serve: refused a connection from " << d->address << ": " << d->why
                   << " (further refusals of it are counted, not logged; " << refused_ << " so far)\n";
     }
@@ -427,12 +426,11 @@ class Server {
       while (const auto f = w.watch.next()) {
         ++failed_handshakes_;
         const auto& [endpoint, failure] = *f;
-        if (failures_logged_.insert(w.socket + " " + failure.why).second)
+        if (said_.first("handshake " + w.socket + " " + failure.why))
           std::cerr << "grpo serve: a CURVE handshake on the " << w.socket << " socket (" << endpoint << ") failed: " << failure.why
                     << " (further ones are counted, not logged)\n";
       }
   }
-
 
   // ---- requests
   void reply(std::vector<zmq::message_t>& envelope, const json& j) {
@@ -639,14 +637,13 @@ class Server {
   zmq::socket_t zap_;                                // CURVE only
   std::map<std::string, std::string> client_users_;  // public key -> user
   std::int64_t refused_ = 0, forbidden_ = 0;
-  std::set<std::string> refusals_logged_;            // "ADDRESS reason", logged once
+  SaidOnce said_;                                    // refusals and failed handshakes already logged
   struct Watched {
     std::string socket;  // which: "request" or "events"
     HandshakeWatch watch;
   };
   std::vector<Watched> watches_;                     // CURVE only: each socket's failed handshakes
   std::int64_t failed_handshakes_ = 0;
-  std::set<std::string> failures_logged_;            // "SOCKET reason", logged once
   std::shared_ptr<online::UpdateThread> learner_;
   std::shared_ptr<const online::SharedBase> base_;  // every user's frozen weights, one copy
   std::uint64_t releases_done_ = 0;                  // saver thread only

@@ -14,7 +14,6 @@
 #include <memory>
 #include <mutex>
 #include <optional>
-#include <set>
 #include <thread>
 
 namespace grpo::robot_app {
@@ -88,9 +87,9 @@ class LinkSecurity {
   // cannot flood stderr. Nothing escapes the thread: an error is said once and the thread stops
   // (handshakes of the bound links then fail).
   void watch_handshakes() {
-    std::set<std::string> logged;
+    SaidOnce said;
     auto say_once = [&](const std::string& key, const std::string& line) {
-      if (logged.size() < 1000 && logged.insert(key).second) console_.error(line);
+      if (said.first(key)) console_.error(line);
     };
     std::vector<std::unique_ptr<Watched>> watches;
     try {

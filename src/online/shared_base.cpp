@@ -10,9 +10,13 @@
 namespace grpo::online {
 namespace detail {
 
-policy::LoadedPolicy load_online_policy(const OnlineOptions& o) {
+void configure_runtime(const OnlineOptions& o) {
   set_num_threads(o.num_threads);
   set_matmul_kernels(parse_matmul_kernels(o.kernels));
+}
+
+policy::LoadedPolicy load_online_policy(const OnlineOptions& o) {
+  configure_runtime(o);
   check_device(o.device);
   policy::LoadOptions lo;
   lo.device = o.device;
@@ -47,8 +51,7 @@ policy::LoadedPolicy share_base(const SharedBase& base, const OnlineOptions& o) 
   differs("kernels", o.kernels, b.kernels);
   differs("embeddings", o.embeddings, b.embeddings);
   differs("precision", o.precision, b.precision);
-  set_num_threads(o.num_threads);
-  set_matmul_kernels(parse_matmul_kernels(o.kernels));
+  configure_runtime(o);
 
   auto holder = b.loaded.policy;  // the module itself is never written through it
   auto& source = *holder;
@@ -74,14 +77,11 @@ std::vector<model::RelativeProjections> relative_projections(const SharedBase* b
 }
 
 bool share_base_pack(const SharedBase& base, const std::string& name, nn::LoraLinearImpl& layer) {
-  auto holder = base.impl().loaded.policy;
-  for (auto& [n, lin] : holder->lora_layers())
-    if (n == name) {
-      if (!lin->packed()) return false;
-      layer.share_pack(*lin);
-      return true;
-    }
-  return false;
+  const auto& packed = base.impl().packed;
+  const auto it = packed.find(name);
+  if (it == packed.end()) return false;
+  layer.share_pack(*it->second);
+  return true;
 }
 
 }  // namespace detail
@@ -91,7 +91,7 @@ SharedBase::~SharedBase() = default;
 
 std::shared_ptr<const SharedBase> SharedBase::load(const OnlineOptions& options) {
   auto impl = std::make_unique<Impl>(
-      Impl{detail::load_online_policy(options), options.device, options.kernels, options.embeddings, options.precision, {}});
+      Impl{detail::load_online_policy(options), options.device, options.kernels, options.embeddings, options.precision, {}, {}});
   auto& p = *impl->loaded.policy;
   p.eval();
   for (auto& t : p.parameters(/*recurse=*/true)) t.requires_grad_(false);
@@ -99,7 +99,10 @@ std::shared_ptr<const SharedBase> SharedBase::load(const OnlineOptions& options)
   // the dense copies go: every forward runs through the packs.
   const auto precision = parse_precision(options.precision);
   for (auto& [name, lin] : p.lora_layers())
-    if (policy::encoder_layer_of(name) >= 0 && lin->pack(precision)) lin->release_dense_weight();
+    if (policy::encoder_layer_of(name) >= 0 && lin->pack(precision)) {
+      lin->release_dense_weight();
+      impl->packed.emplace(name, lin);
+    }
   impl->projections = p.deberta->encoder->relative_projections();
   return std::shared_ptr<const SharedBase>(new SharedBase(std::move(impl)));
 }
@@ -109,8 +112,7 @@ const std::string& SharedBase::fingerprint() const { return impl_->loaded.finger
 
 std::size_t SharedBase::bytes() const {
   std::size_t n = 0;
-  auto holder = impl_->loaded.policy;
-  auto& p = *holder;
+  const auto& p = *impl_->loaded.policy;
   for (const auto& t : p.parameters(true)) n += t.numel() * t.element_size();
   for (const auto& t : p.buffers(true)) n += t.numel() * t.element_size();
   return n + packed_bytes();
@@ -118,8 +120,7 @@ std::size_t SharedBase::bytes() const {
 
 std::size_t SharedBase::packed_bytes() const {
   std::size_t n = 0;
-  auto holder = impl_->loaded.policy;
-  for (auto& [name, lin] : holder->lora_layers()) n += lin->packed_bytes();
+  for (const auto& [name, lin] : impl_->packed) n += lin->packed_bytes();
   return n;
 }
 

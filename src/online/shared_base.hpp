@@ -5,6 +5,7 @@
 #include "grpo/online/shared_base.hpp"
 #include "grpo/policy/policy_io.hpp"
 
+#include <map>
 #include <string>
 #include <vector>
 
@@ -18,12 +19,18 @@ struct SharedBase::Impl {
   /// Every layer's relative-position projections: a manager's frozen layers use these (about 3 MB
   /// a layer at the base shape, computed once instead of per manager).
   std::vector<model::RelativeProjections> projections;
+  /// The encoder's packed layers by their lora_layers() name (none with BLAS kernels): what a
+  /// manager's layers share.
+  std::map<std::string, nn::LoraLinear> packed;
 };
 
 namespace detail {
 
-/// The policy an online run decides with, loaded from `o.policy_dir` (threads, kernels and device
-/// set up first).
+/// libtorch's threads and matmul kernels as `o` asks (process-wide settings).
+void configure_runtime(const OnlineOptions& o);
+
+/// The policy an online run decides with, loaded from `o.policy_dir` (the runtime configured and
+/// the device checked first).
 policy::LoadedPolicy load_online_policy(const OnlineOptions& o);
 
 /// A policy whose every base parameter and buffer is `base`'s tensor (shared storage, so it costs
