@@ -153,6 +153,15 @@ if(NOT GRPO_DNNL_INCLUDE_DIR OR NOT GRPO_DNNL_LIBRARY)
 endif()
 target_include_directories(grpo SYSTEM PRIVATE ${GRPO_DNNL_INCLUDE_DIR})
 target_link_libraries(grpo PRIVATE ${GRPO_DNNL_LIBRARY})
+# Gloo's headers (libgloo-dev): libtorch's distributed engine (c10d's ProcessGroupGloo, which the
+# library's data-parallel training joins) includes them; its library comes with libtorch.
+find_path(GRPO_GLOO_INCLUDE_DIR gloo/algorithm.h)
+find_library(GRPO_GLOO_LIBRARY gloo)
+if(NOT GRPO_GLOO_INCLUDE_DIR OR NOT GRPO_GLOO_LIBRARY)
+  message(FATAL_ERROR "Gloo not found (Debian: apt-get install libgloo-dev; scripts/install-deps does it)")
+endif()
+target_include_directories(grpo SYSTEM PRIVATE ${GRPO_GLOO_INCLUDE_DIR})
+target_link_libraries(grpo PRIVATE ${GRPO_GLOO_LIBRARY})
 target_link_libraries(grpo PUBLIC grpo_core ${TORCH_LIBRARIES} Threads::Threads
                            PRIVATE nlohmann_json::nlohmann_json)
 set_target_properties(grpo PROPERTIES POSITION_INDEPENDENT_CODE ON EXPORT_NAME grpo)

@@ -18,6 +18,7 @@ add_executable(grpo_cli
   serve_command.cpp
   load_command.cpp
   keygen_command.cpp
+  launch_command.cpp
 )
 set_target_properties(grpo_cli PROPERTIES OUTPUT_NAME grpo)
 target_link_libraries(grpo_cli PRIVATE grpo grpo_perf CLI11::CLI11 nlohmann_json::nlohmann_json cppzmq)

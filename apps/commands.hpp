@@ -38,6 +38,7 @@ void add_bench_command(CLI::App& app);
 void add_serve_command(CLI::App& app);
 void add_load_command(CLI::App& app);
 void add_keygen_command(CLI::App& app);
+void add_launch_command(CLI::App& app);
 
 /// How the online loop learns (group, candidates, objective, replay, batch, learning rate, KL,
 /// fresh adapters): shared by grpo online, grpo serve and grpo simulate.

@@ -25,6 +25,7 @@ int main(int argc, char** argv) {
   grpo::apps::add_serve_command(app);
   grpo::apps::add_load_command(app);
   grpo::apps::add_keygen_command(app);
+  grpo::apps::add_launch_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

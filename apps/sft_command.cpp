@@ -1,12 +1,14 @@
 // grpo sft: supervised fine-tuning of the emotion policy.
 
 #include "commands.hpp"
+#include "distributed_options.hpp"
 #include "progress.hpp"
 
 #include <grpo/runtime.hpp>
 #include <grpo/train/presets.hpp>
 #include <grpo/train/sft_run.hpp>
 
+#include <cstdio>
 #include <iostream>
 #include <memory>
 #include <optional>
@@ -23,6 +25,7 @@ struct SftArgs {
   std::optional<std::uint64_t> seed;
   std::string train_splits;
   int threads = 0;
+  DistributedArgs dist;
 };
 
 void run_sft_command(SftArgs& a) {
@@ -42,6 +45,14 @@ void run_sft_command(SftArgs& a) {
     std::stringstream ss(a.train_splits);
     for (std::string s; std::getline(ss, s, ',');) a.run.train_splits.push_back(s);
   }
+  const auto group = join_process_group(a.dist);
+  a.run.process_group = group.get();
+  if (group != nullptr && !group->is_main()) {  // rank 0 speaks for the run
+    const auto result = train::run_sft(a.run);
+    std::fprintf(stderr, "rank %d of %d: %zu epochs in %.1f s (%.1f s in collectives); rank 0 wrote the policy\n",
+                 group->rank(), group->world_size(), result.epochs.size(), result.seconds, group->communication().seconds);
+    return;
+  }
   SftProgressPrinter progress;
   const auto result = train::run_sft(a.run, std::ref(progress));
   for (const auto& e : result.epochs)
@@ -52,6 +63,8 @@ void run_sft_command(SftArgs& a) {
             << "trained on " << result.train_examples << " examples, tested on " << result.test_examples << " ("
             << result.parameters << " parameters, " << result.seconds << " s)\n"
             << "wrote " << result.policy_dir << " (fingerprint " << result.fingerprint << ")\n";
+  if (group != nullptr)
+    std::cout << "ranks: " << group->world_size() << ", " << group->communication().seconds << " s in collectives on rank 0\n";
 }
 
 }  // namespace
@@ -82,6 +95,7 @@ void add_sft_command(CLI::App& app) {
   t->add_option("--head-dropout", a->run.head_dropout, "Dropout before the linear head")->capture_default_str();
   cmd->add_option("--labels", a->run.labels_path, "labels.json (default: DATA/labels.json or the paper's six)");
   cmd->add_option("--threads", a->threads, "libtorch threads (0 = OMP_NUM_THREADS, else one per core)")->check(non_negative_integer())->capture_default_str();
+  add_distributed_options(cmd, a->dist);
   cmd->callback([a] { run_sft_command(*a); });
 }
 

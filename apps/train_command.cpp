@@ -1,6 +1,7 @@
 // grpo train: offline GRPO on the synthetic data set with the proxy reward.
 
 #include "commands.hpp"
+#include "distributed_options.hpp"
 
 #include <grpo/runtime.hpp>
 #include <grpo/train/grpo_run.hpp>
@@ -21,6 +22,7 @@ struct TrainArgs {
   bool rslora = false;
   int threads = 0;
   bool no_cache = false;
+  DistributedArgs dist;
 };
 
 void run_train(TrainArgs& a) {
@@ -44,9 +46,13 @@ void run_train(TrainArgs& a) {
     std::stringstream ss(a.targets);
     for (std::string t; std::getline(ss, t, ',');) o.adapters.targets.push_back(t);
   }
+  const auto group = join_process_group(a.dist);
+  o.process_group = group.get();
+  const bool main_rank = group == nullptr || group->is_main();
   const bool tty = ::isatty(STDERR_FILENO) != 0;
   std::int64_t last_printed = 0;
   auto progress = [&](const train::GrpoProgress& p) {
+    if (!main_rank) return;  // rank 0 speaks for the run
     const bool report = tty || p.step == p.steps || p.step - last_printed >= std::max<std::int64_t>(1, p.steps / 10);
     if (!report) return;
     last_printed = p.step;
@@ -58,6 +64,12 @@ void run_train(TrainArgs& a) {
     std::fflush(stderr);
   };
   const auto r = train::run_grpo_offline(a.run, progress);
+  if (!main_rank) {
+    const auto c = group->communication();
+    std::fprintf(stderr, "rank %d of %d: %zu steps in %.1f s (%.1f s in collectives); rank 0 wrote the adapters\n",
+                 group->rank(), group->world_size(), r.training.history.size(), r.training.seconds, c.seconds);
+    return;
+  }
   const auto& first = r.training.evals.front();
   const auto& last = r.training.evals.back();
   std::cout << r.training.final_report.to_table() << "\n"
@@ -65,6 +77,8 @@ void run_train(TrainArgs& a) {
             << " -> " << last.macro_f1 << ", mean KL to the reference " << last.kl_mean << " ("
             << r.training.history.size() << " steps, " << r.training.seconds << " s)\n"
             << "wrote " << r.adapters_dir << "\n";
+  if (group != nullptr)
+    std::cout << "ranks: " << group->world_size() << ", " << group->communication().seconds << " s in collectives on rank 0\n";
 }
 
 }  // namespace
@@ -115,6 +129,7 @@ void add_train_command(CLI::App& app) {
   cmd->add_option("--seed", o.seed, "Seed of sampling and batch order")->capture_default_str();
   cmd->add_flag("--no-cache", a->no_cache, "Recompute the frozen layers every step instead of caching them");
   cmd->add_option("--threads", a->threads, "libtorch threads (0 = OMP_NUM_THREADS, else one per core)")->check(non_negative_integer())->capture_default_str();
+  add_distributed_options(cmd, a->dist);
   cmd->callback([a] { run_train(*a); });
 }
 

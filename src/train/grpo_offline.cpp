@@ -34,6 +34,8 @@ class FrozenCache {
   // Padded hidden states [B, L, H], mask [B, L] and reference log-probabilities [B, K] of `idx`.
   // The reference's log-probabilities are computed once per input and kept; the frozen layers'
   // output is kept too with keep_hidden, else recomputed for every batch.
+  const std::vector<std::vector<std::int64_t>>& rows() const { return rows_; }
+
   void batch(const std::vector<std::size_t>& idx, at::Tensor& hidden, at::Tensor& mask, at::Tensor& logp_ref) {
     const auto device = policy_.classifier->weight.device();
     std::vector<std::size_t> missing;
@@ -141,10 +143,21 @@ GrpoOfflineResult train_grpo_offline(policy::EmotionPolicyImpl& policy, const te
   policy.eval();  // dropout off: cached values are exact, ratios are not noise
   policy.set_adapters_enabled(true);
   const auto params = policy::adapter_parameters(policy);
+  ProcessGroup* group = o.process_group;
+  const int rank = group != nullptr ? group->rank() : 0;
+  const int world = group != nullptr ? group->world_size() : 1;
+  const auto device = policy.classifier->weight.device();
   torch::optim::AdamW optimizer(params, torch::optim::AdamWOptions(o.learning_rate).weight_decay(o.weight_decay));
 
   FrozenCache train_cache(policy, tokenizer, train, first, o.sampler.temperature, o.cache_frozen);
   FrozenCache test_cache(policy, tokenizer, test, first, o.sampler.temperature, o.cache_frozen);
+  if (group != nullptr) {
+    // Every rank must train the same records from the same policy and adapters.
+    std::vector<std::int64_t> all_labels;
+    for (const auto& r : train) all_labels.push_back(r.emotion);
+    group->require_same("the training records (token ids and labels)", detail::rows_fingerprint(train_cache.rows(), all_labels));
+    detail::broadcast_module(*group, policy);
+  }
   auto gen = at::make_generator<at::CPUGeneratorImpl>(o.seed);
   detail::SplitMix64 order_rng{o.seed};
   std::vector<std::size_t> order(train.size());
@@ -152,7 +165,8 @@ GrpoOfflineResult train_grpo_offline(policy::EmotionPolicyImpl& policy, const te
   std::size_t cursor = order.size();
 
   GrpoOfflineResult result;
-  result.evals.push_back(evaluate_step(policy, test_cache, test.size(), first, o.sampler.temperature, test, labels, 0, nullptr));
+  if (rank == 0)  // only rank 0 evaluates
+    result.evals.push_back(evaluate_step(policy, test_cache, test.size(), first, o.sampler.temperature, test, labels, 0, nullptr));
   const auto B = static_cast<std::size_t>(o.batch_size);
   for (std::int64_t step = 1; step <= o.steps; ++step) {
     const auto step_start = Clock::now();
@@ -164,55 +178,92 @@ GrpoOfflineResult train_grpo_offline(policy::EmotionPolicyImpl& policy, const te
       }
       idx.push_back(order[cursor++]);
     }
+    // This rank's rows of the global batch; alone, all of them.
+    const auto mine = shard_of(idx.size(), rank, world);
+    const std::vector<std::size_t> local(idx.begin() + static_cast<std::ptrdiff_t>(mine.begin),
+                                         idx.begin() + static_cast<std::ptrdiff_t>(mine.end));
+    const double weight = static_cast<double>(mine.size()) / static_cast<double>(idx.size());
+    const auto rows_of = [&mine](const at::Tensor& global) {
+      return global.narrow(0, static_cast<std::int64_t>(mine.begin), static_cast<std::int64_t>(mine.size()));
+    };
     at::Tensor hidden, mask, logp_ref;
-    train_cache.batch(idx, hidden, mask, logp_ref);
+    if (!local.empty()) train_cache.batch(local, hidden, mask, logp_ref);
     std::vector<std::int64_t> y;
     for (auto i : idx) y.push_back(train[i].emotion);
     const auto label = at::tensor(y, at::kLong);
 
     GrpoStepStats stats;
     stats.step = step;
-    rl::GroupSample sample;
-    at::Tensor advantages, rewards_all, logp_old_all;
+    at::Tensor candidates, logp_old, advantages, rewards_all, logp_old_all;  // this rank's rows
     for (int epoch = 0; epoch < o.update_epochs; ++epoch) {
-      auto logits = policy.logits_from(hidden, mask, first);
-      auto logp = at::log_softmax(logits / o.sampler.temperature, -1);  // [B, K]
-      if (epoch == 0) {  // the sampling policy is the policy before this update
-        sample = rl::sample_groups(logits.detach(), o.sampler, gen);
-        logp_old_all = sample.log_probs;
-        const auto probs = logp_old_all.exp();
+      const auto logits = local.empty() ? at::Tensor() : policy.logits_from(hidden, mask, first);
+      if (epoch == 0) {
+        // The sampling policy is the policy before this update. The groups are drawn over the
+        // whole global batch on every rank (its logits gathered: B x K numbers), so the draws,
+        // the rewards and batch-scaled advantages are those of one process, whatever the ranks.
+        auto batch_logits = local.empty() ? at::zeros({0, policy.num_classes()}, at::kFloat) : logits.detach();
+        if (group != nullptr) batch_logits = group->all_gather_rows(batch_logits.to(at::kCPU)).to(device);
+        const auto sample = rl::sample_groups(batch_logits, o.sampler, gen);
+        const auto probs = sample.log_probs.exp();
         if (o.objective == GrpoObjective::kAllClasses) {
-          rewards_all = rl::proxy_rewards_all(label, probs, similar, o.reward);
-          stats.reward_mean = (probs * rewards_all).sum(1).mean().item<double>();
+          const auto rewards = rl::proxy_rewards_all(label, probs, similar, o.reward);
+          stats.reward_mean = (probs * rewards).sum(1).mean().item<double>();
+          rewards_all = rows_of(rewards);
+          logp_old_all = rows_of(sample.log_probs);
         } else {
           auto rewards = rl::proxy_rewards(sample.candidates, label, probs, similar, o.reward);
           auto adv = rl::group_advantages(rewards, o.scaling);
-          advantages = adv.values;
           stats.zero_std_fraction = static_cast<double>(adv.zero_std_groups) / static_cast<double>(idx.size());
           stats.reward_mean = rewards.mean().item<double>();
+          advantages = rows_of(adv.values);
+          candidates = rows_of(sample.candidates);
+          logp_old = rows_of(sample.logp);
         }
       }
-      auto terms = o.objective == GrpoObjective::kAllClasses
-                       ? rl::grpo_loss_all_classes(logp, logp_old_all, rewards_all, logp_ref, o.loss)
-                       : rl::grpo_loss(logp, sample.logp, sample.candidates, advantages, logp_ref, o.loss);
       optimizer.zero_grad();
-      terms.loss.backward();
+      rl::LossTerms terms;
+      if (!local.empty()) {
+        const auto logp = at::log_softmax(logits / o.sampler.temperature, -1);  // [B_local, K]
+        terms = o.objective == GrpoObjective::kAllClasses
+                    ? rl::grpo_loss_all_classes(logp, logp_old_all, rewards_all, logp_ref, o.loss)
+                    : rl::grpo_loss(logp, logp_old, candidates, advantages, logp_ref, o.loss);
+        // Every term is a mean over inputs: a rank's share of the global mean is its mean times
+        // its share of the rows, and the gradients add up.
+        (group == nullptr ? terms.loss : terms.loss * weight).backward();
+      }
+      if (group != nullptr) group->sum_gradients(params);
       stats.grad_norm = o.max_grad_norm > 0 ? torch::nn::utils::clip_grad_norm_(params, o.max_grad_norm)
                                             : torch::nn::utils::clip_grad_norm_(params, 1e30);
       optimizer.step();
       // Every figure of the report comes from the same (last) pass; with several passes the later
       // ones see ratios away from 1, which is where clipping shows.
-      stats.loss = terms.loss.item<double>();
-      stats.surrogate = terms.surrogate.item<double>();
-      stats.kl_mean = terms.kl.item<double>();
-      stats.kl_max = terms.kl_max;
-      stats.clip_fraction = terms.clip_fraction;
-      stats.entropy = terms.entropy;
+      if (epoch + 1 < o.update_epochs) continue;
+      if (group == nullptr) {
+        stats.loss = terms.loss.item<double>();
+        stats.surrogate = terms.surrogate.item<double>();
+        stats.kl_mean = terms.kl.item<double>();
+        stats.kl_max = terms.kl_max;
+        stats.clip_fraction = terms.clip_fraction;
+        stats.entropy = terms.entropy;
+        continue;
+      }
+      auto figures = at::zeros({5}, at::kDouble);
+      if (!local.empty())
+        figures = at::tensor(std::vector<double>{terms.loss.item<double>(), terms.surrogate.item<double>(),
+                                                 terms.kl.item<double>(), terms.clip_fraction, terms.entropy},
+                             at::kDouble) * weight;
+      group->allreduce_sum({figures});
+      stats.loss = figures[0].item<double>();
+      stats.surrogate = figures[1].item<double>();
+      stats.kl_mean = figures[2].item<double>();
+      stats.clip_fraction = figures[3].item<double>();
+      stats.entropy = figures[4].item<double>();
+      stats.kl_max = group->allreduce_max(local.empty() ? 0.0 : terms.kl_max);
     }
     stats.seconds = std::chrono::duration<double>(Clock::now() - step_start).count();
     result.history.push_back(stats);
     const bool last = step == o.steps;
-    if (last || (o.eval_every > 0 && step % o.eval_every == 0))
+    if (rank == 0 && (last || (o.eval_every > 0 && step % o.eval_every == 0)))
       result.evals.push_back(evaluate_step(policy, test_cache, test.size(), first, o.sampler.temperature, test, labels,
                                            step, last ? &result.final_report : nullptr));
     if (on_progress) {
@@ -220,7 +271,7 @@ GrpoOfflineResult train_grpo_offline(policy::EmotionPolicyImpl& policy, const te
       p.step = step;
       p.steps = o.steps;
       p.last = stats;
-      p.eval = &result.evals.back();
+      p.eval = result.evals.empty() ? nullptr : &result.evals.back();
       const double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
       p.eta_seconds = elapsed / static_cast<double>(step) * static_cast<double>(o.steps - step);
       on_progress(p);

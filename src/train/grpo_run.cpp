@@ -26,11 +26,15 @@ GrpoRunResult run_grpo_offline(const GrpoRunOptions& run, const std::function<vo
   const auto similar = run.reward_config.empty() ? rl::SimilarityRewardConfig::paper_default(loaded.labels)
                                                 : rl::SimilarityRewardConfig::load(run.reward_config, loaded.labels);
 
+  ProcessGroup* group = run.options.process_group;
+  if (group != nullptr) group->require_same("the SFT policy (its fingerprint)", loaded.fingerprint);
+
   GrpoRunResult result;
   result.training = train_grpo_offline(*loaded.policy, loaded.tokenizer, train, test, loaded.labels, run.options,
                                        similar, on_progress);
-  result.adapters_dir = run.out_dir;
   result.fingerprint = loaded.fingerprint;
+  if (group != nullptr && !group->is_main()) return result;  // only rank 0 writes
+  result.adapters_dir = run.out_dir;
   policy::save_adapters(*loaded.policy, run.options.adapters, run.out_dir, run.policy_dir, loaded.fingerprint);
 
   const auto& o = run.options;
@@ -68,6 +72,11 @@ GrpoRunResult run_grpo_offline(const GrpoRunOptions& run, const std::function<vo
   metrics["evals"] = evals;
   metrics["test"] = json::parse(result.training.final_report.to_json());
   metrics["seconds"] = result.training.seconds;
+  metrics["ranks"] = group != nullptr ? group->world_size() : 1;
+  if (group != nullptr) {
+    const auto c = group->communication();
+    metrics["communication"] = {{"collectives", c.collectives}, {"bytes", c.bytes}, {"seconds", c.seconds}};
+  }
   io::write_file_atomic((std::filesystem::path(run.out_dir) / "metrics.json").string(), metrics.dump(2) + "\n");
   return result;
 }

@@ -72,8 +72,16 @@ std::vector<EpochStats> train_sft(policy::EmotionPolicyImpl& policy, const text:
   torch::optim::AdamW optimizer(params, torch::optim::AdamWOptions(options.learning_rate)
                                             .weight_decay(options.weight_decay));
 
-  detail::SplitMix64 rng{options.seed};
-  torch::manual_seed(options.seed);
+  ProcessGroup* group = options.process_group;
+  const int rank = group != nullptr ? group->rank() : 0;
+  const int world = group != nullptr ? group->world_size() : 1;
+  if (group != nullptr) {
+    // Every rank must train the same records in the same order from the same weights.
+    group->require_same("the training records (token ids and labels)", detail::rows_fingerprint(rows, targets));
+    detail::broadcast_module(*group, policy);
+  }
+  detail::SplitMix64 rng{options.seed};  // the batch order: the same on every rank
+  torch::manual_seed(detail::rank_seed(options.seed, rank));  // dropout: masks of its own per rank
   const auto device = device_of(policy);
   const auto B = static_cast<std::size_t>(options.batch_size);
   const std::int64_t steps_per_epoch = static_cast<std::int64_t>((rows.size() + B - 1) / B);
@@ -93,20 +101,35 @@ std::vector<EpochStats> train_sft(policy::EmotionPolicyImpl& policy, const text:
     std::size_t seen = 0;
     for (std::int64_t step = 0; step < steps_per_epoch; ++step) {
       const auto start = static_cast<std::size_t>(step) * B;
-      const auto n = std::min(B, rows.size() - start);
-      auto [ids, mask] = detail::pad_rows(rows, order.data() + start, n, tokenizer.pad_id(), device);
-      std::vector<std::int64_t> y(n);
-      for (std::size_t i = 0; i < n; ++i) y[i] = targets[order[start + i]];
-      auto target = at::tensor(y, at::kLong).to(device);
+      const auto n = std::min(B, rows.size() - start);  // the global batch
+      const auto mine = shard_of(n, rank, world);       // this rank's rows of it
 
       if (warmup > 0) {
         const double scale = std::min(1.0, static_cast<double>(global_step + 1) / static_cast<double>(warmup));
-        for (auto& group : optimizer.param_groups())
-          static_cast<torch::optim::AdamWOptions&>(group.options()).lr(options.learning_rate * scale);
+        for (auto& param_group : optimizer.param_groups())
+          static_cast<torch::optim::AdamWOptions&>(param_group.options()).lr(options.learning_rate * scale);
       }
       optimizer.zero_grad();
-      auto loss = at::cross_entropy_loss(policy.forward(ids, mask), target);
-      loss.backward();
+      // The mean loss of the global batch: alone, the mean of its rows; on ranks, each rank's sum
+      // over its rows divided by the global count, gradients summed.
+      auto loss = at::zeros({1});
+      if (mine.size() > 0) {
+        const auto* idx = order.data() + start + mine.begin;
+        auto [ids, mask] = detail::pad_rows(rows, idx, mine.size(), tokenizer.pad_id(), device);
+        std::vector<std::int64_t> y(mine.size());
+        for (std::size_t i = 0; i < mine.size(); ++i) y[i] = targets[idx[i]];
+        auto target = at::tensor(y, at::kLong).to(device);
+        auto logits = policy.forward(ids, mask);
+        auto local = group == nullptr ? at::cross_entropy_loss(logits, target)
+                                      : at::cross_entropy_loss(logits, target, {}, at::Reduction::Sum) /
+                                            static_cast<double>(n);
+        local.backward();
+        loss = local.detach().reshape({1}).to(at::kCPU);
+      }
+      if (group != nullptr) {
+        group->sum_gradients(params);
+        group->allreduce_sum({loss});
+      }
       if (options.max_grad_norm > 0) torch::nn::utils::clip_grad_norm_(params, options.max_grad_norm);
       optimizer.step();
       ++global_step;
@@ -133,7 +156,7 @@ std::vector<EpochStats> train_sft(policy::EmotionPolicyImpl& policy, const text:
     stats.train_loss = loss_sum / static_cast<double>(seen);
     stats.seconds = std::chrono::duration<double>(Clock::now() - epoch_start).count();
     stats.examples_per_second = static_cast<double>(seen) / std::max(1e-9, stats.seconds);
-    if (eval != nullptr && !eval->empty()) stats.eval = evaluate(policy, tokenizer, *eval, labels);
+    if (eval != nullptr && !eval->empty() && rank == 0) stats.eval = evaluate(policy, tokenizer, *eval, labels);
     history.push_back(std::move(stats));
   }
   policy.eval();

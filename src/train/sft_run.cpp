@@ -15,6 +15,7 @@
 #include <filesystem>
 #include <fstream>
 #include <optional>
+#include <unistd.h>
 
 namespace grpo::train {
 namespace {
@@ -28,6 +29,28 @@ json epoch_json(const EpochStats& e) {
   if (e.eval) j["eval"] = json::parse(e.eval->to_json());
   return j;
 }
+
+// A rank's copy of rank 0's tokenizer, in a temporary file of its own (removed with the object):
+// ranks on one host must not share a path, and only rank 0 writes the output directory.
+class ReceivedTokenizer {
+ public:
+  ReceivedTokenizer(const std::string& bytes, int rank)
+      : path_((fs::temp_directory_path() /
+               ("grpo-rank" + std::to_string(rank) + "-" + std::to_string(::getpid()) + "-spm.model"))
+                  .string()) {
+    io::write_file_atomic(path_, bytes);
+  }
+  ~ReceivedTokenizer() {
+    std::error_code ec;
+    fs::remove(path_, ec);
+  }
+  ReceivedTokenizer(const ReceivedTokenizer&) = delete;
+  ReceivedTokenizer& operator=(const ReceivedTokenizer&) = delete;
+  const std::string& path() const { return path_; }
+
+ private:
+  std::string path_;
+};
 
 }  // namespace
 
@@ -71,12 +94,15 @@ SftRunResult run_sft(const SftRunOptions& options, const std::function<void(cons
   if (train.empty()) throw std::runtime_error("data directory " + options.data_dir + ": the training splits are empty");
   if (test.empty())
     throw std::runtime_error("data directory " + options.data_dir + ": the test split is empty (generate more records)");
-  fs::create_directories(options.out_dir);
+  ProcessGroup* group = options.process_group;
+  const bool writer = group == nullptr || group->is_main();  // only rank 0 touches out_dir
+  if (writer) fs::create_directories(options.out_dir);
   const fs::path out(options.out_dir);
 
   // Tokenizer and encoder: the base model's, or a tokenizer trained on the training texts (its
   // files are temporary: the policy directory gets spm.model).
   std::optional<detail::ScratchTokenizer> scratch;
+  std::optional<ReceivedTokenizer> received;
   std::string spm_path;
   policy::EmotionPolicy policy{nullptr};
   if (pretrained) {
@@ -91,7 +117,12 @@ SftRunResult run_sft(const SftRunOptions& options, const std::function<void(cons
     std::vector<std::string> texts;
     texts.reserve(train.size());
     for (const auto& r : train) texts.push_back(data::format_text(r));
-    spm_path = scratch.emplace(texts, out, static_cast<int>(p.tokenizer_vocab)).model_path();
+    if (writer) spm_path = scratch.emplace(texts, out, static_cast<int>(p.tokenizer_vocab)).model_path();
+    if (group != nullptr) {
+      // One tokenizer for every rank: rank 0's, its bytes through the rendezvous store.
+      const auto bytes = group->broadcast_bytes(writer ? io::read_text_file(spm_path) : std::string());
+      if (!writer) spm_path = received.emplace(bytes, group->rank()).path();
+    }
     auto config = p.encoder;
     config.vocab_size = text::DebertaTokenizer::load(spm_path).vocab_size();
     policy = policy::EmotionPolicy(config, static_cast<std::int64_t>(labels.size()), options.head_dropout);
@@ -105,7 +136,11 @@ SftRunResult run_sft(const SftRunOptions& options, const std::function<void(cons
   result.train_examples = train.size();
   result.test_examples = test.size();
   for (const auto& t : policy->parameters()) result.parameters += t.numel();
-  result.epochs = train_sft(*policy, tokenizer, train, &test, labels, sft, on_progress);
+  auto sft_ranked = sft;
+  sft_ranked.process_group = group;
+  result.epochs = train_sft(*policy, tokenizer, train, &test, labels, sft_ranked, on_progress);
+  result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  if (!writer) return result;
   result.final_report = result.epochs.back().eval ? *result.epochs.back().eval
                                                   : evaluate(*policy, tokenizer, test, labels);
 
@@ -120,6 +155,11 @@ SftRunResult run_sft(const SftRunOptions& options, const std::function<void(cons
   metrics["train_examples"] = result.train_examples;
   metrics["test_examples"] = result.test_examples;
   metrics["parameters"] = result.parameters;
+  metrics["ranks"] = group != nullptr ? group->world_size() : 1;
+  if (group != nullptr) {
+    const auto c = group->communication();
+    metrics["communication"] = {{"collectives", c.collectives}, {"bytes", c.bytes}, {"seconds", c.seconds}};
+  }
   metrics["options"] = {{"learning_rate", sft.learning_rate}, {"epochs", sft.epochs}, {"batch_size", sft.batch_size},
                         {"weight_decay", sft.weight_decay},     {"warmup_fraction", sft.warmup_fraction},
                         {"max_grad_norm", sft.max_grad_norm},   {"seed", sft.seed},

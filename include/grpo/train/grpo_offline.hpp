@@ -25,6 +25,7 @@
 #include "grpo/rl/rewards.hpp"
 #include "grpo/rl/sampler.hpp"
 #include "grpo/text/tokenizer.hpp"
+#include "grpo/train/distributed.hpp"
 
 #include <functional>
 #include <vector>
@@ -53,6 +54,11 @@ struct GrpoOfflineOptions {
   int eval_every = 250;                ///< steps between evaluations on the test records (0: only at the end)
   bool cache_frozen = true;            ///< keep the frozen layers' output per input (memory: inputs x L x H floats)
   std::uint64_t seed = 1;
+  /// Data-parallel ranks (not owned; null: this process alone). Every rank takes its shard of each
+  /// global batch of `batch_size`; the groups are drawn over the global batch on every rank with
+  /// the same generator, so the rank count changes neither the samples nor the rewards. Gradients
+  /// are summed, rank 0's weights are everyone's at the start, and only rank 0 evaluates.
+  ProcessGroup* process_group = nullptr;
 };
 
 /// One update's report.

@@ -16,6 +16,7 @@
 #include "grpo/data/metrics.hpp"
 #include "grpo/policy/emotion_policy.hpp"
 #include "grpo/text/tokenizer.hpp"
+#include "grpo/train/distributed.hpp"
 
 #include <functional>
 #include <optional>
@@ -31,6 +32,10 @@ struct SftOptions {
   double warmup_fraction = 0.0;  ///< linear warm-up over this fraction of the steps, then constant
   double max_grad_norm = 1.0;    ///< gradient clipping (<= 0: none)
   std::uint64_t seed = 1;        ///< batch order and dropout
+  /// Data-parallel ranks (not owned; null: this process alone). Every rank takes its shard of each
+  /// global batch of `batch_size`, the gradients are summed, rank 0's weights are everyone's at the
+  /// start, and only rank 0 evaluates. Dropout draws its own masks per rank.
+  ProcessGroup* process_group = nullptr;
 };
 
 /// Where training stands, for progress displays.

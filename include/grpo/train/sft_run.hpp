@@ -36,6 +36,9 @@ struct SftRunOptions {
   double head_dropout = 0.3;               ///< the paper's classification-head dropout
   std::uint64_t seed = 1;                  ///< weights initialisation (from scratch) and the head
   std::string labels_path;                 ///< labels.json; default: DATA/labels.json if present, else the paper's six
+  /// Data-parallel ranks (not owned; null: this process alone): every rank reads the same data
+  /// directory, rank 0 trains the tokenizer (the others get its bytes) and alone writes `out_dir`.
+  ProcessGroup* process_group = nullptr;
 };
 
 struct SftRunResult {
@@ -49,7 +52,8 @@ struct SftRunResult {
 };
 
 /// Runs the job; writes OUT/{config.json, spm.model, model.safetensors, labels.json, fingerprint.json,
-/// metrics.json}. Throws std::runtime_error naming the file for bad data.
+/// metrics.json} (on rank 0 only: the other ranks' results have no report, directory or fingerprint).
+/// Throws std::runtime_error naming the file for bad data.
 SftRunResult run_sft(const SftRunOptions& options, const std::function<void(const SftProgress&)>& on_progress = {});
 
 /// Records of the named splits of a data directory ("sft", "grpo", "test"), concatenated.

@@ -1,0 +1,113 @@
+#pragma once
+/// \file
+/// Data-parallel training over PyTorch's distributed engine (c10d with Gloo, torch-level).
+///
+/// Every rank holds the whole model and reads its shard of every global batch; the gradients are
+/// summed with c10d's allreduce, so every rank takes the same optimizer step and the weights stay
+/// equal. Ranks meet through c10d's TCPStore at the master's address (rank 0 serves it), the same
+/// rendezvous `torchrun` uses; nothing else is needed than the installed libtorch and Gloo.
+///
+/// A rank that dies ends every other rank's next collective with an error at once (its connection
+/// closes); one that stops answering ends them after `timeout_seconds`. Errors name the rank, the
+/// operation and the master.
+///
+/// Example (the same program on every rank, `rank` 0 and 1):
+///
+///     grpo::train::ProcessGroupOptions o;
+///     o.world_size = 2;
+///     o.rank = rank;
+///     o.master_addr = "10.0.0.1";
+///     grpo::train::ProcessGroup group(o);          // waits for every rank
+///     grpo::train::SftOptions sft;
+///     sft.process_group = &group;                   // train_sft now shards and sums gradients
+
+#include <ATen/core/Tensor.h>
+
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace grpo::train {
+
+struct ProcessGroupOptions {
+  int world_size = 1;
+  int rank = 0;
+  std::string master_addr = "127.0.0.1";  ///< where rank 0 serves the rendezvous store
+  int master_port = 29500;                ///< torchrun's default
+  double timeout_seconds = 300;           ///< rendezvous and each collective; a rank silent this long ends the run
+  std::string interface;                  ///< network interface for Gloo's connections (GLOO_SOCKET_IFNAME);
+                                          ///< default: the local address that routes to the master
+  std::int64_t bucket_bytes = 25 << 20;   ///< gradients are summed in buckets of this size (DDP's 25 MiB)
+};
+
+/// `defaults` overridden by torchrun's environment variables WORLD_SIZE, RANK, MASTER_ADDR,
+/// MASTER_PORT and GLOO_SOCKET_IFNAME; std::nullopt when WORLD_SIZE is not set. Throws
+/// std::invalid_argument naming the variable for a value that is not a number or out of range.
+std::optional<ProcessGroupOptions> process_group_from_environment(const ProcessGroupOptions& defaults = {});
+
+/// Throws std::invalid_argument naming the field for a world size < 1, a rank outside it, a port
+/// outside 1..65535, an empty master address or a timeout <= 0.
+void validate(const ProcessGroupOptions& options);
+
+/// Rows [begin, end) of a batch of n that `rank` of `world_size` takes: contiguous, in rank order,
+/// sizes differing by at most one (a rank can get none when n < world_size).
+struct Shard {
+  std::size_t begin = 0, end = 0;
+  std::size_t size() const { return end - begin; }
+};
+Shard shard_of(std::size_t n, int rank, int world_size);
+
+/// What the collectives cost so far.
+struct CommunicationStats {
+  std::int64_t collectives = 0;  ///< calls (a bucketed allreduce counts once)
+  std::int64_t bytes = 0;        ///< payload this rank contributed
+  double seconds = 0;            ///< wall time inside collectives, waiting for slower ranks included
+};
+
+/// A joined group of ranks. Every rank must call the same collectives in the same order.
+class ProcessGroup {
+ public:
+  /// Validates the options, then joins: rank 0 serves the store at master_port, every rank
+  /// connects and waits for all the others (at most timeout_seconds). Throws std::runtime_error
+  /// naming the master and the rank.
+  explicit ProcessGroup(const ProcessGroupOptions& options);
+  ~ProcessGroup();
+  ProcessGroup(ProcessGroup&&) noexcept;
+  ProcessGroup& operator=(ProcessGroup&&) noexcept;
+
+  int rank() const;
+  int world_size() const;
+  bool is_main() const { return rank() == 0; }
+  const ProcessGroupOptions& options() const;
+
+  /// Every rank's float tensors summed in place (any shapes, packed into buckets of bucket_bytes
+  /// whose allreduces run together).
+  void allreduce_sum(const std::vector<at::Tensor>& tensors);
+  /// The largest of every rank's `value`.
+  double allreduce_max(double value);
+  /// The gradients of `parameters` summed over ranks, in place (an undefined gradient counts as zeros).
+  void sum_gradients(const std::vector<at::Tensor>& parameters);
+  /// Rank `root`'s values copied into every rank's `tensors`, in place.
+  void broadcast(const std::vector<at::Tensor>& tensors, int root = 0);
+  /// Every rank's rows [n_r, ...] concatenated in rank order (n_r may differ between ranks; the
+  /// other dimensions and the dtype may not).
+  at::Tensor all_gather_rows(const at::Tensor& rows);
+  /// Rank 0's `bytes` on every rank (the argument is ignored elsewhere), through the store.
+  std::string broadcast_bytes(const std::string& bytes);
+  /// Throws std::runtime_error on every rank when some rank's `value` differs from rank 0's,
+  /// naming `what` and the ranks (for example a data fingerprint).
+  void require_same(const std::string& what, const std::string& value);
+  /// Returns once every rank has called it.
+  void barrier();
+
+  CommunicationStats communication() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace grpo::train

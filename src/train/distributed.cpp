@@ -1,0 +1,320 @@
+#include "grpo/train/distributed.hpp"
+
+#ifndef USE_C10D_GLOO
+#define USE_C10D_GLOO 1  // ProcessGroupGloo.hpp is empty without it; libtorch as Debian ships it is built with Gloo
+#endif
+#include <torch/csrc/distributed/c10d/ProcessGroupGloo.hpp>
+#include <torch/csrc/distributed/c10d/TCPStore.hpp>
+
+#include <ATen/ATen.h>
+#include <c10/util/Exception.h>
+#include <torch/csrc/autograd/grad_mode.h>
+
+#include <arpa/inet.h>
+#include <netdb.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cerrno>
+#include <cstdlib>
+#include <stdexcept>
+
+namespace grpo::train {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+std::string first_line(const std::string& s) {
+  const auto end = s.find('\n');
+  return end == std::string::npos ? s : s.substr(0, end);
+}
+
+// What an exception from c10d or Gloo says, without libtorch's backtrace.
+std::string reason(const std::exception& e) {
+  if (const auto* c = dynamic_cast<const c10::Error*>(&e)) return first_line(c->what_without_backtrace());
+  return first_line(e.what());
+}
+
+// The local address a connection to `host` leaves from (a UDP connect sends nothing): the
+// interface the other ranks can reach this one on. Debian maps the host name to 127.0.1.1, so the
+// host name itself is no good for more than one host.
+std::string local_address_toward(const std::string& host) {
+  addrinfo hints{};
+  hints.ai_family = AF_UNSPEC;
+  hints.ai_socktype = SOCK_DGRAM;
+  addrinfo* found = nullptr;
+  if (const int rc = ::getaddrinfo(host.c_str(), "9", &hints, &found); rc != 0)
+    throw std::runtime_error("cannot resolve the master address '" + host + "': " + ::gai_strerror(rc));
+  std::unique_ptr<addrinfo, decltype(&::freeaddrinfo)> guard(found, &::freeaddrinfo);
+  const int fd = ::socket(found->ai_family, SOCK_DGRAM, 0);
+  if (fd < 0) throw std::runtime_error("cannot open a socket to find the route to " + host);
+  sockaddr_storage local{};
+  socklen_t length = sizeof(local);
+  const bool ok = ::connect(fd, found->ai_addr, found->ai_addrlen) == 0 &&
+                  ::getsockname(fd, reinterpret_cast<sockaddr*>(&local), &length) == 0;
+  ::close(fd);
+  if (!ok) throw std::runtime_error("no route from this host to the master address " + host);
+  char text[INET6_ADDRSTRLEN] = {};
+  const void* where = local.ss_family == AF_INET6
+                          ? static_cast<const void*>(&reinterpret_cast<const sockaddr_in6*>(&local)->sin6_addr)
+                          : static_cast<const void*>(&reinterpret_cast<const sockaddr_in*>(&local)->sin_addr);
+  ::inet_ntop(local.ss_family, where, text, sizeof(text));
+  return text;
+}
+
+long parse_env_integer(const char* name, const char* value, long lo, long hi) {
+  char* end = nullptr;
+  errno = 0;
+  const long v = std::strtol(value, &end, 10);
+  if (end == value || *end != '\0' || errno != 0 || v < lo || v > hi)
+    throw std::invalid_argument(std::string("environment variable ") + name + "='" + value + "' is not an integer in [" +
+                                std::to_string(lo) + ", " + std::to_string(hi) + "]");
+  return v;
+}
+
+}  // namespace
+
+void validate(const ProcessGroupOptions& o) {
+  if (o.world_size < 1) throw std::invalid_argument("world size must be at least 1, not " + std::to_string(o.world_size));
+  if (o.rank < 0 || o.rank >= o.world_size)
+    throw std::invalid_argument("rank " + std::to_string(o.rank) + " is outside a world of " +
+                                std::to_string(o.world_size) + " (0.." + std::to_string(o.world_size - 1) + ")");
+  if (o.master_port < 1 || o.master_port > 65535)
+    throw std::invalid_argument("master port " + std::to_string(o.master_port) + " is outside 1..65535");
+  if (o.master_addr.empty()) throw std::invalid_argument("the master address is empty");
+  if (!(o.timeout_seconds > 0)) throw std::invalid_argument("the timeout must be positive");
+  if (o.bucket_bytes < 1) throw std::invalid_argument("the bucket size must be positive");
+}
+
+std::optional<ProcessGroupOptions> process_group_from_environment(const ProcessGroupOptions& defaults) {
+  const char* world = std::getenv("WORLD_SIZE");
+  if (world == nullptr) return std::nullopt;
+  auto o = defaults;
+  o.world_size = static_cast<int>(parse_env_integer("WORLD_SIZE", world, 1, 1 << 20));
+  if (const char* v = std::getenv("RANK")) o.rank = static_cast<int>(parse_env_integer("RANK", v, 0, o.world_size - 1));
+  if (const char* v = std::getenv("MASTER_ADDR"); v != nullptr && *v != '\0') o.master_addr = v;
+  if (const char* v = std::getenv("MASTER_PORT")) o.master_port = static_cast<int>(parse_env_integer("MASTER_PORT", v, 1, 65535));
+  if (const char* v = std::getenv("GLOO_SOCKET_IFNAME"); v != nullptr && *v != '\0') o.interface = v;
+  return o;
+}
+
+Shard shard_of(std::size_t n, int rank, int world_size) {
+  const auto w = static_cast<std::size_t>(world_size), r = static_cast<std::size_t>(rank);
+  const auto base = n / w, extra = n % w;  // the first `extra` ranks take one more
+  Shard s;
+  s.begin = r * base + std::min(r, extra);
+  s.end = s.begin + base + (r < extra ? 1 : 0);
+  return s;
+}
+
+struct ProcessGroup::Impl {
+  ProcessGroupOptions options;
+  c10::intrusive_ptr<c10d::TCPStore> store;
+  c10::intrusive_ptr<c10d::ProcessGroupGloo> group;
+  std::chrono::milliseconds timeout{0};
+  std::int64_t sequence = 0;  // store keys of broadcast_bytes and require_same (same order on every rank)
+  CommunicationStats stats;
+
+  std::string where() const {
+    return "rank " + std::to_string(options.rank) + " of " + std::to_string(options.world_size) + " (master " +
+           options.master_addr + ":" + std::to_string(options.master_port) + ")";
+  }
+
+  // Runs one collective (`body` launches and waits), counting its time; an error says which.
+  template <typename Body>
+  void collective(const char* what, std::int64_t bytes, Body&& body) {
+    const auto start = Clock::now();
+    try {
+      body();
+    } catch (const std::exception& e) {
+      throw std::runtime_error(where() + ": " + what + " failed: " + reason(e) +
+                               " (another rank died, stopped answering within " +
+                               std::to_string(static_cast<long>(options.timeout_seconds)) + " s, or called another collective)");
+    }
+    stats.collectives += 1;
+    stats.bytes += bytes;
+    stats.seconds += std::chrono::duration<double>(Clock::now() - start).count();
+  }
+};
+
+ProcessGroup::ProcessGroup(const ProcessGroupOptions& options) : impl_(std::make_unique<Impl>()) {
+  validate(options);
+  auto& m = *impl_;
+  m.options = options;
+  m.timeout = std::chrono::milliseconds(static_cast<std::int64_t>(options.timeout_seconds * 1000));
+  try {
+    c10d::TCPStoreOptions so;
+    so.port = static_cast<std::uint16_t>(options.master_port);
+    so.isServer = options.rank == 0;
+    so.numWorkers = static_cast<std::size_t>(options.world_size);
+    so.waitWorkers = true;
+    so.timeout = m.timeout;
+    m.store = c10::make_intrusive<c10d::TCPStore>(options.master_addr, so);
+  } catch (const std::exception& e) {
+    throw std::runtime_error(m.where() + ": the rendezvous failed: " + reason(e) +
+                             (options.rank == 0 ? " (is the port free?)" : " (is rank 0 running at that address?)"));
+  }
+  try {
+    auto go = c10d::ProcessGroupGloo::Options::create();
+    go->timeout = m.timeout;
+    go->devices.push_back(options.interface.empty()
+                              ? c10d::ProcessGroupGloo::createDeviceForHostname(local_address_toward(options.master_addr))
+                              : c10d::ProcessGroupGloo::createDeviceForInterface(options.interface));
+    m.group = c10::make_intrusive<c10d::ProcessGroupGloo>(m.store, options.rank, options.world_size, go);
+  } catch (const std::exception& e) {
+    throw std::runtime_error(m.where() + ": cannot connect to every other rank: " + reason(e));
+  }
+}
+
+ProcessGroup::~ProcessGroup() = default;
+ProcessGroup::ProcessGroup(ProcessGroup&&) noexcept = default;
+ProcessGroup& ProcessGroup::operator=(ProcessGroup&&) noexcept = default;
+
+int ProcessGroup::rank() const { return impl_->options.rank; }
+int ProcessGroup::world_size() const { return impl_->options.world_size; }
+const ProcessGroupOptions& ProcessGroup::options() const { return impl_->options; }
+CommunicationStats ProcessGroup::communication() const { return impl_->stats; }
+
+void ProcessGroup::allreduce_sum(const std::vector<at::Tensor>& tensors) {
+  at::NoGradGuard no_grad;
+  // Consecutive tensors of one dtype up to bucket_bytes share a flat buffer; every bucket's
+  // allreduce is started before the first is waited for.
+  struct Bucket {
+    std::vector<at::Tensor> members;
+    at::Tensor flat;
+    c10::intrusive_ptr<c10d::Work> work;
+  };
+  std::vector<Bucket> buckets;
+  std::int64_t bucket_bytes = 0, total = 0;
+  for (const auto& t : tensors) {
+    const auto bytes = static_cast<std::int64_t>(t.numel() * t.element_size());
+    if (buckets.empty() || buckets.back().members.front().scalar_type() != t.scalar_type() ||
+        bucket_bytes + bytes > impl_->options.bucket_bytes) {
+      buckets.emplace_back();
+      bucket_bytes = 0;
+    }
+    buckets.back().members.push_back(t);
+    bucket_bytes += bytes;
+    total += bytes;
+  }
+  impl_->collective("allreduce", total, [&] {
+    for (auto& b : buckets) {
+      std::vector<at::Tensor> flat_views;
+      for (const auto& t : b.members) flat_views.push_back(t.reshape(-1));
+      b.flat = at::cat(flat_views);
+      std::vector<at::Tensor> one{b.flat};
+      b.work = impl_->group->allreduce(one);
+    }
+    for (auto& b : buckets) {
+      b.work->wait(impl_->timeout);
+      std::int64_t offset = 0;
+      for (auto& t : b.members) {
+        t.copy_(b.flat.narrow(0, offset, t.numel()).view_as(t));
+        offset += t.numel();
+      }
+    }
+  });
+}
+
+double ProcessGroup::allreduce_max(double value) {
+  auto t = at::full({1}, value, at::kDouble);
+  impl_->collective("allreduce (max)", 8, [&] {
+    std::vector<at::Tensor> one{t};
+    c10d::AllreduceOptions o;
+    o.reduceOp = c10d::ReduceOp::MAX;
+    impl_->group->allreduce(one, o)->wait(impl_->timeout);
+  });
+  return t.item<double>();
+}
+
+void ProcessGroup::sum_gradients(const std::vector<at::Tensor>& parameters) {
+  std::vector<at::Tensor> grads;
+  grads.reserve(parameters.size());
+  for (const auto& p : parameters) {
+    auto& g = const_cast<at::Tensor&>(p).mutable_grad();
+    if (!g.defined()) g = at::zeros_like(p);
+    grads.push_back(g);
+  }
+  allreduce_sum(grads);
+}
+
+void ProcessGroup::broadcast(const std::vector<at::Tensor>& tensors, int root) {
+  at::NoGradGuard no_grad;
+  std::int64_t total = 0;
+  for (const auto& t : tensors) total += static_cast<std::int64_t>(t.numel() * t.element_size());
+  impl_->collective("broadcast", total, [&] {
+    for (const auto& t : tensors) {
+      std::vector<at::Tensor> one{t.is_contiguous() ? t : t.contiguous()};
+      c10d::BroadcastOptions o;
+      o.rootRank = root;
+      impl_->group->broadcast(one, o)->wait(impl_->timeout);
+      if (!one[0].is_same(t)) const_cast<at::Tensor&>(t).copy_(one[0]);
+    }
+  });
+}
+
+at::Tensor ProcessGroup::all_gather_rows(const at::Tensor& rows) {
+  const auto world = static_cast<std::size_t>(world_size());
+  at::Tensor result;
+  impl_->collective("all_gather", static_cast<std::int64_t>(rows.numel() * rows.element_size()), [&] {
+    std::vector<at::Tensor> count{at::full({1}, rows.size(0), at::kLong)};
+    std::vector<std::vector<at::Tensor>> counts(1);
+    for (std::size_t r = 0; r < world; ++r) counts[0].push_back(at::empty({1}, at::kLong));
+    impl_->group->allgather(counts, count)->wait(impl_->timeout);
+    std::int64_t most = 0;
+    for (const auto& c : counts[0]) most = std::max(most, c.item<std::int64_t>());
+    auto shape = rows.sizes().vec();
+    shape[0] = most;
+    std::vector<at::Tensor> padded{at::zeros(shape, rows.options())};
+    padded[0].narrow(0, 0, rows.size(0)).copy_(rows);
+    std::vector<std::vector<at::Tensor>> gathered(1);
+    for (std::size_t r = 0; r < world; ++r) gathered[0].push_back(at::empty(shape, rows.options()));
+    if (most > 0) impl_->group->allgather(gathered, padded)->wait(impl_->timeout);
+    std::vector<at::Tensor> parts;
+    for (std::size_t r = 0; r < world; ++r) parts.push_back(gathered[0][r].narrow(0, 0, counts[0][r].item<std::int64_t>()));
+    result = at::cat(parts);
+  });
+  return result;
+}
+
+std::string ProcessGroup::broadcast_bytes(const std::string& bytes) {
+  const auto key = "grpo/bytes/" + std::to_string(impl_->sequence++);
+  std::string out;
+  impl_->collective("broadcast through the store", static_cast<std::int64_t>(bytes.size()), [&] {
+    if (is_main()) {
+      impl_->store->set(key, std::vector<std::uint8_t>(bytes.begin(), bytes.end()));
+      out = bytes;
+    } else {
+      const auto got = impl_->store->get(key);
+      out.assign(got.begin(), got.end());
+    }
+  });
+  return out;
+}
+
+void ProcessGroup::require_same(const std::string& what, const std::string& value) {
+  const auto prefix = "grpo/same/" + std::to_string(impl_->sequence++) + "/";
+  std::vector<std::string> values(static_cast<std::size_t>(world_size()));
+  impl_->collective("comparison through the store", static_cast<std::int64_t>(value.size()), [&] {
+    impl_->store->set(prefix + std::to_string(rank()), std::vector<std::uint8_t>(value.begin(), value.end()));
+    for (int r = 0; r < world_size(); ++r) {
+      const auto got = impl_->store->get(prefix + std::to_string(r));
+      values[static_cast<std::size_t>(r)].assign(got.begin(), got.end());
+    }
+  });
+  std::string differing;
+  for (int r = 1; r < world_size(); ++r)
+    if (values[static_cast<std::size_t>(r)] != values[0])
+      differing += (differing.empty() ? "" : ", ") + std::to_string(r) + " (" + values[static_cast<std::size_t>(r)] + ")";
+  if (!differing.empty())
+    throw std::runtime_error(impl_->where() + ": the ranks do not agree on " + what + ": rank 0 has " + values[0] +
+                             ", rank " + differing);
+}
+
+void ProcessGroup::barrier() {
+  impl_->collective("barrier", 0, [&] { impl_->group->barrier()->wait(impl_->timeout); });
+}
+
+}  // namespace grpo::train
