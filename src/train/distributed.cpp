@@ -17,6 +17,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstdio>
 #include <cerrno>
 #include <cstdlib>
 #include <stdexcept>
@@ -31,10 +32,16 @@ std::string first_line(const std::string& s) {
   return end == std::string::npos ? s : s.substr(0, end);
 }
 
-// What an exception from c10d or Gloo says, without libtorch's backtrace.
+// What an exception from c10d or Gloo says: its first line, without libtorch's backtrace or Gloo's
+// "[file.cc:line] " prefix.
 std::string reason(const std::exception& e) {
-  if (const auto* c = dynamic_cast<const c10::Error*>(&e)) return first_line(c->what_without_backtrace());
-  return first_line(e.what());
+  const auto* c = dynamic_cast<const c10::Error*>(&e);
+  auto line = first_line(c != nullptr ? c->what_without_backtrace() : e.what());
+  if (!line.empty() && line.front() == '[') {
+    const auto close = line.find("] ");
+    if (close != std::string::npos && line.find(':') < close) line = line.substr(close + 2);
+  }
+  return line;
 }
 
 // The local address a connection to `host` leaves from (a UDP connect sends nothing): the
@@ -61,6 +68,12 @@ std::string local_address_toward(const std::string& host) {
                           ? static_cast<const void*>(&reinterpret_cast<const sockaddr_in6*>(&local)->sin6_addr)
                           : static_cast<const void*>(&reinterpret_cast<const sockaddr_in*>(&local)->sin_addr);
   ::inet_ntop(local.ss_family, where, text, sizeof(text));
+  return text;
+}
+
+std::string seconds_text(double s) {
+  char text[32];
+  std::snprintf(text, sizeof(text), "%g", s);
   return text;
 }
 
@@ -130,8 +143,8 @@ struct ProcessGroup::Impl {
       body();
     } catch (const std::exception& e) {
       throw std::runtime_error(where() + ": " + what + " failed: " + reason(e) +
-                               " (another rank died, stopped answering within " +
-                               std::to_string(static_cast<long>(options.timeout_seconds)) + " s, or called another collective)");
+                               " (a rank died, was silent for " + seconds_text(options.timeout_seconds) +
+                               " s, or called another collective)");
     }
     stats.collectives += 1;
     stats.bytes += bytes;

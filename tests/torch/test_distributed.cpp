@@ -11,14 +11,18 @@
 #include <grpo/train/grpo_offline.hpp>
 #include <grpo/train/sft.hpp>
 
+#include <nlohmann/json.hpp>
+
 #include <netinet/in.h>
 #include <sys/socket.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <atomic>
 #include <chrono>
 #include <cstdlib>
 #include <exception>
+#include <filesystem>
 #include <fstream>
 #include <functional>
 #include <thread>
@@ -236,7 +240,7 @@ TEST_CASE("a rank that leaves ends the other's collective at once; one that stop
     }, 2.0);
     INFO(errors[0]);
     CHECK(errors[0].find("allreduce failed") != std::string::npos);
-    CHECK(errors[0].find("within 2 s") != std::string::npos);
+    CHECK(errors[0].find("was silent for 2 s") != std::string::npos);
     CHECK(waited >= 1.5);
     CHECK(waited < 15);
     CHECK(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() < 30);
@@ -348,4 +352,94 @@ TEST_CASE("offline GRPO on 2 ranks: the samples, rewards and weights of 1 proces
     CHECK(results[1].evals.empty());  // only rank 0 evaluates
     CHECK(results[0].final_report.accuracy == doctest::Approx(single.final_report.accuracy));
   }
+}
+
+namespace {
+
+std::string grpo_cli() {
+  const char* path = std::getenv("GRPO_CLI");
+  REQUIRE_MESSAGE(path != nullptr, "GRPO_CLI is not set (ctest sets it to the built grpo binary)");
+  return path;
+}
+
+// Runs a shell command with stdout and stderr into `log`; its exit status.
+int shell(const std::string& command, const std::filesystem::path& log) {
+  const int rc = std::system(("(" + command + ") > '" + log.string() + "' 2>&1").c_str());
+  return WIFEXITED(rc) ? WEXITSTATUS(rc) : 128;
+}
+
+}  // namespace
+
+TEST_CASE("grpo launch: 2 local ranks train the policy and adapters rank 0 writes; failing and disagreeing ranks end the run") {
+  TempDir dir;
+  const auto g = grpo_cli();
+  const auto data = (dir / "data").string(), other = (dir / "other").string();
+  REQUIRE(shell(g + " synth --count 400 --out " + data + " && " + g + " synth --count 400 --seed 2 --out " + other,
+                dir / "synth.log") == 0);
+  const auto policy = (dir / "policy").string(), adapters = (dir / "adapters").string();
+  const int sft = shell(g + " launch -n 2 -- grpo sft --data " + data + " --out " + policy + " --preset tiny --epochs 1",
+                        dir / "sft.log");
+  INFO(grpo::test::read_file(dir / "sft.log"));
+  REQUIRE(sft == 0);
+  const auto sft_metrics = nlohmann::json::parse(grpo::test::read_file(dir / "policy" / "metrics.json"));
+  CHECK(sft_metrics["ranks"] == 2);
+  CHECK(sft_metrics["communication"]["collectives"].get<int>() > 0);
+  CHECK(std::filesystem::is_regular_file(dir / "policy" / "model.safetensors"));
+  CHECK(grpo::test::read_file(dir / "sft.log").find("rank 1 of 2: 1 epochs in") != std::string::npos);
+
+  const int grpo = shell(g + " launch -n 2 -- grpo train --policy " + policy + " --data " + data + " --out " + adapters +
+                             " --steps 4 --batch-size 16 --group-size 4",
+                         dir / "train.log");
+  INFO(grpo::test::read_file(dir / "train.log"));
+  REQUIRE(grpo == 0);
+  CHECK(nlohmann::json::parse(grpo::test::read_file(dir / "adapters" / "metrics.json"))["ranks"] == 2);
+  CHECK(std::filesystem::is_regular_file(dir / "adapters" / "adapter_model.safetensors"));
+
+  // Ranks started by hand with --rank, one reading other data: both refuse, naming it.
+  const auto master = " --world-size 2 --master 127.0.0.1:" + std::to_string(free_port()) + " --dist-timeout 60";
+  const auto train_on = [&](const std::string& d, int rank) {
+    return g + " train --policy " + policy + " --data " + d + " --out " + (dir / ("a" + std::to_string(rank))).string() +
+           " --steps 2" + master + " --rank " + std::to_string(rank);
+  };
+  shell("(" + train_on(data, 0) + " 2> " + (dir / "r0.err").string() + "; echo $? > " + (dir / "r0.rc").string() +
+            ") & " + train_on(other, 1) + " 2> " + (dir / "r1.err").string() + "; echo $? > " +
+            (dir / "r1.rc").string() + "; wait",
+        dir / "disagree.log");
+  for (const char* r : {"r0", "r1"}) {
+    const auto err = grpo::test::read_file(dir / (std::string(r) + ".err"));
+    INFO(err);
+    CHECK(grpo::test::read_file(dir / (std::string(r) + ".rc")) == "1\n");
+    CHECK(err.find("the ranks do not agree on the training records") != std::string::npos);
+    CHECK(err.find("adapters") == std::string::npos);
+  }
+  CHECK_FALSE(std::filesystem::exists(dir / "a0"));
+
+  // A rank that fails: grpo launch stops the others and exits with its status.
+  const auto failing = shell(g + " launch -n 2 -- sh -c 'if [ \"$RANK\" = 1 ]; then exit 3; fi; exec " + g + " sft --data " +
+                                 data + " --out " + (dir / "never").string() + " --preset tiny --epochs 50'",
+                             dir / "failing.log");
+  const auto failing_log = grpo::test::read_file(dir / "failing.log");
+  INFO(failing_log);
+  CHECK(failing == 3);
+  CHECK(failing_log.find("grpo launch: rank 1 exited with status 3; stopping the other 1 rank") != std::string::npos);
+  CHECK_FALSE(std::filesystem::exists(dir / "never" / "model.safetensors"));
+
+  // A rank killed while training: rank 0 ends at its next collective with an error naming itself.
+  const auto sft_rank = [&](int rank) {
+    return g + " sft --data " + data + " --out " + (dir / ("k" + std::to_string(rank))).string() +
+           " --preset tiny --epochs 500 --threads 1" + master + " --rank " + std::to_string(rank);
+  };
+  const auto t0 = std::chrono::steady_clock::now();
+  shell("(" + sft_rank(0) + " 2> " + (dir / "k0.err").string() + "; echo $? > " + (dir / "k0.rc").string() + ") & " +
+            sft_rank(1) + " 2>/dev/null & p=$!; sleep 5; kill -9 $p; wait",
+        dir / "killed.log");
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const auto k0 = grpo::test::read_file(dir / "k0.err");
+  INFO(k0);
+  CHECK(grpo::test::read_file(dir / "k0.rc") == "1\n");
+  CHECK(k0.find("grpo: error: rank 0 of 2 (master 127.0.0.1:") != std::string::npos);
+  CHECK(k0.find(" failed: ") != std::string::npos);
+  // At once on a closed connection (about 5 s in all here); a rank killed before the rendezvous
+  // completed is noticed at the 60 s timeout instead.
+  CHECK(seconds < 90);
 }
