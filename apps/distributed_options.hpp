@@ -18,6 +18,8 @@ struct DistributedArgs {
   std::string master;  // ADDR:PORT ([ADDR]:PORT for IPv6)
   double timeout_seconds = 300;
   std::string interface;
+  bool overlap_backward = false;
+  double bucket_mb = 25;
 };
 
 inline void add_distributed_options(CLI::App* cmd, DistributedArgs& a) {
@@ -32,6 +34,11 @@ inline void add_distributed_options(CLI::App* cmd, DistributedArgs& a) {
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
   g->add_option("--interface", a.interface, "Network interface for the ranks' connections (default: the one that routes to the master)");
+  g->add_flag("--overlap-backward", a.overlap_backward,
+              "Start summing a bucket of gradients during the backward pass, as soon as it is complete");
+  g->add_option("--bucket-mb", a.bucket_mb, "Gradients are summed in buckets of this many MB")
+      ->check(CLI::Range(0.001, 4096.0))
+      ->capture_default_str();
 }
 
 // "host:port" or "[v6]:port" into the options; an error names the value.
@@ -52,6 +59,8 @@ inline void parse_master(const std::string& text, train::ProcessGroupOptions& o)
 inline std::unique_ptr<train::ProcessGroup> join_process_group(const DistributedArgs& a) {
   train::ProcessGroupOptions defaults;
   defaults.timeout_seconds = a.timeout_seconds;
+  defaults.overlap_backward = a.overlap_backward;
+  defaults.bucket_bytes = static_cast<std::int64_t>(a.bucket_mb * 1024 * 1024);
   auto o = train::process_group_from_environment(defaults).value_or(defaults);
   if (a.world_size) o.world_size = *a.world_size;
   if (a.rank) o.rank = *a.rank;

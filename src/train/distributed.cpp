@@ -9,6 +9,9 @@
 #include <ATen/ATen.h>
 #include <c10/util/Exception.h>
 #include <torch/csrc/autograd/grad_mode.h>
+#include <torch/csrc/autograd/function.h>
+#include <torch/csrc/autograd/utils/lambda_post_hook.h>
+#include <torch/csrc/autograd/variable.h>
 
 #include <arpa/inet.h>
 #include <netdb.h>
@@ -242,17 +245,6 @@ double ProcessGroup::allreduce_max(double value) {
   return t.item<double>();
 }
 
-void ProcessGroup::sum_gradients(const std::vector<at::Tensor>& parameters) {
-  std::vector<at::Tensor> grads;
-  grads.reserve(parameters.size());
-  for (const auto& p : parameters) {
-    auto& g = const_cast<at::Tensor&>(p).mutable_grad();
-    if (!g.defined()) g = at::zeros_like(p);
-    grads.push_back(g);
-  }
-  allreduce_sum(grads);
-}
-
 void ProcessGroup::broadcast(const std::vector<at::Tensor>& tensors, int root) {
   at::NoGradGuard no_grad;
   std::int64_t total = 0;
@@ -328,6 +320,143 @@ void ProcessGroup::require_same(const std::string& what, const std::string& valu
 
 void ProcessGroup::barrier() {
   impl_->collective("barrier", 0, [&] { impl_->group->barrier()->wait(impl_->timeout); });
+}
+
+// ---------------------------------------------------------------------------------------------
+
+struct GradientSum::State {
+  struct Bucket {
+    std::vector<std::size_t> members;  // parameter indices
+    std::vector<std::int64_t> offsets;
+    at::Tensor flat;
+    int pending = 0;                   // members whose gradient has not arrived this pass
+    std::vector<bool> arrived;
+    c10::intrusive_ptr<c10d::Work> work;
+  };
+  ProcessGroup::Impl* group = nullptr;
+  std::vector<at::Tensor> parameters;
+  std::vector<Bucket> buckets;
+  std::vector<std::pair<std::size_t, std::size_t>> place;  // parameter -> (bucket, member)
+  std::vector<std::shared_ptr<torch::autograd::Node>> accumulators;  // kept alive, as DDP does
+  std::vector<std::uintptr_t> hooks;
+  bool overlap = false;
+  std::size_t next = 0;  // buckets start in index order on every rank (Gloo pairs collectives by order)
+  double launch_seconds = 0;
+
+  void copy_in(Bucket& b, std::size_t m) {
+    const auto& p = parameters[b.members[m]];
+    auto slot = b.flat.narrow(0, b.offsets[m], p.numel());
+    if (p.grad().defined())
+      slot.copy_(p.grad().reshape(-1));
+    else
+      slot.zero_();
+  }
+
+  void launch(Bucket& b) {
+    const auto start = Clock::now();
+    std::vector<at::Tensor> one{b.flat};
+    b.work = group->group->allreduce(one);
+    launch_seconds += std::chrono::duration<double>(Clock::now() - start).count();
+  }
+
+  // A gradient was accumulated (the backward pass's thread, inside the pass).
+  void arrived(std::size_t parameter) {
+    const auto [bi, m] = place[parameter];
+    auto& b = buckets[bi];
+    if (b.arrived[m] || b.work) return;
+    at::NoGradGuard no_grad;
+    copy_in(b, m);
+    b.arrived[m] = true;
+    --b.pending;
+    // Start every complete bucket whose predecessors have started: the order is the same on every
+    // rank even where two ranks' passes complete buckets in another order.
+    while (next < buckets.size() && buckets[next].pending == 0) {
+      launch(buckets[next++]);
+      group->stats.overlapped_buckets += 1;
+    }
+  }
+};
+
+GradientSum::GradientSum(ProcessGroup& group, std::vector<at::Tensor> parameters) : state_(std::make_shared<State>()) {
+  auto& st = *state_;
+  st.group = group.impl_.get();
+  st.parameters = std::move(parameters);
+  st.overlap = group.options().overlap_backward;
+  st.place.resize(st.parameters.size());
+  std::int64_t bytes = 0;
+  // Reverse order: the last layers' gradients are ready first.
+  for (std::size_t k = st.parameters.size(); k-- > 0;) {
+    const auto& p = st.parameters[k];
+    const auto size = static_cast<std::int64_t>(p.numel() * p.element_size());
+    if (st.buckets.empty() || st.buckets.back().flat.scalar_type() != p.scalar_type() ||
+        bytes + size > group.options().bucket_bytes) {
+      st.buckets.emplace_back();
+      st.buckets.back().flat = at::empty({0}, p.options().requires_grad(false));
+      bytes = 0;
+    }
+    auto& b = st.buckets.back();
+    b.offsets.push_back(b.members.empty() ? 0 : b.offsets.back() + st.parameters[b.members.back()].numel());
+    b.members.push_back(k);
+    st.place[k] = {st.buckets.size() - 1, b.members.size() - 1};
+    bytes += size;
+  }
+  for (auto& b : st.buckets) {
+    const auto total = b.offsets.back() + st.parameters[b.members.back()].numel();
+    b.flat = at::zeros({total}, b.flat.options());
+    b.arrived.assign(b.members.size(), false);
+    b.pending = static_cast<int>(b.members.size());
+  }
+  if (!st.overlap) return;
+  std::weak_ptr<State> weak = state_;
+  for (std::size_t k = 0; k < st.parameters.size(); ++k) {
+    auto accumulator = torch::autograd::impl::grad_accumulator(st.parameters[k]);
+    if (!accumulator) throw std::invalid_argument("GradientSum: parameter " + std::to_string(k) + " is not a leaf that requires a gradient");
+    st.hooks.push_back(accumulator->add_post_hook(std::make_unique<torch::autograd::utils::LambdaPostHook>(
+        [weak, k](const torch::autograd::variable_list& outputs, const torch::autograd::variable_list&) {
+          if (auto s = weak.lock()) s->arrived(k);
+          return outputs;
+        })));
+    st.accumulators.push_back(std::move(accumulator));
+  }
+}
+
+GradientSum::~GradientSum() {
+  for (std::size_t k = 0; k < state_->accumulators.size(); ++k) state_->accumulators[k]->del_post_hook(state_->hooks[k]);
+}
+
+void GradientSum::finish() {
+  auto& st = *state_;
+  std::int64_t total = 0;
+  for (const auto& b : st.buckets) total += b.flat.numel() * b.flat.element_size();
+  st.group->collective(st.overlap ? "allreduce (overlapped with the backward pass)" : "allreduce", total, [&] {
+    at::NoGradGuard no_grad;
+    // Buckets the pass did not complete (a parameter without a gradient, a rank without rows, or
+    // no overlap at all) start now.
+    for (; st.next < st.buckets.size(); ++st.next) {
+      auto& b = st.buckets[st.next];
+      for (std::size_t m = 0; m < b.members.size(); ++m)
+        if (!b.arrived[m]) st.copy_in(b, m);
+      st.launch(b);
+    }
+    for (auto& b : st.buckets) {
+      b.work->wait(st.group->timeout);
+      for (std::size_t m = 0; m < b.members.size(); ++m) {
+        auto& p = st.parameters[b.members[m]];
+        auto& g = p.mutable_grad();
+        const auto summed = b.flat.narrow(0, b.offsets[m], p.numel()).view_as(p);
+        if (g.defined())
+          g.copy_(summed);
+        else
+          g = summed.clone();
+      }
+    }
+  });
+  for (auto& b : st.buckets) {
+    b.work.reset();
+    b.arrived.assign(b.members.size(), false);
+    b.pending = static_cast<int>(b.members.size());
+  }
+  st.next = 0;
 }
 
 }  // namespace grpo::train

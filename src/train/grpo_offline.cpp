@@ -158,6 +158,8 @@ GrpoOfflineResult train_grpo_offline(policy::EmotionPolicyImpl& policy, const te
     group->require_same("the training records (token ids and labels)", detail::rows_fingerprint(train_cache.rows(), all_labels));
     detail::broadcast_module(*group, policy);
   }
+  std::optional<GradientSum> gradient_sum;
+  if (group != nullptr) gradient_sum.emplace(*group, params);
   auto gen = at::make_generator<at::CPUGeneratorImpl>(o.seed);
   detail::SplitMix64 order_rng{o.seed};
   std::vector<std::size_t> order(train.size());
@@ -231,7 +233,7 @@ GrpoOfflineResult train_grpo_offline(policy::EmotionPolicyImpl& policy, const te
         // its share of the rows, and the gradients add up.
         (group == nullptr ? terms.loss : terms.loss * weight).backward();
       }
-      if (group != nullptr) group->sum_gradients(params);
+      if (gradient_sum) gradient_sum->finish();
       stats.grad_norm = o.max_grad_norm > 0 ? torch::nn::utils::clip_grad_norm_(params, o.max_grad_norm)
                                             : torch::nn::utils::clip_grad_norm_(params, 1e30);
       optimizer.step();

@@ -75,7 +75,10 @@ GrpoRunResult run_grpo_offline(const GrpoRunOptions& run, const std::function<vo
   metrics["ranks"] = group != nullptr ? group->world_size() : 1;
   if (group != nullptr) {
     const auto c = group->communication();
-    metrics["communication"] = {{"collectives", c.collectives}, {"bytes", c.bytes}, {"seconds", c.seconds}};
+    metrics["communication"] = {{"collectives", c.collectives}, {"bytes", c.bytes}, {"seconds", c.seconds},
+                                {"overlapped_buckets", c.overlapped_buckets},
+                                {"overlap_backward", group->options().overlap_backward},
+                                {"bucket_bytes", group->options().bucket_bytes}};
   }
   io::write_file_atomic((std::filesystem::path(run.out_dir) / "metrics.json").string(), metrics.dump(2) + "\n");
   return result;

@@ -10,6 +10,7 @@
 #include <chrono>
 #include <cmath>
 #include <numeric>
+#include <optional>
 
 namespace grpo::train {
 namespace {
@@ -80,6 +81,8 @@ std::vector<EpochStats> train_sft(policy::EmotionPolicyImpl& policy, const text:
     group->require_same("the training records (token ids and labels)", detail::rows_fingerprint(rows, targets));
     detail::broadcast_module(*group, policy);
   }
+  std::optional<GradientSum> gradient_sum;
+  if (group != nullptr) gradient_sum.emplace(*group, params);
   detail::SplitMix64 rng{options.seed};  // the batch order: the same on every rank
   torch::manual_seed(detail::rank_seed(options.seed, rank));  // dropout: masks of its own per rank
   const auto device = device_of(policy);
@@ -127,7 +130,7 @@ std::vector<EpochStats> train_sft(policy::EmotionPolicyImpl& policy, const text:
         loss = local.detach().reshape({1}).to(at::kCPU);
       }
       if (group != nullptr) {
-        group->sum_gradients(params);
+        gradient_sum->finish();
         group->allreduce_sum({loss});
       }
       if (options.max_grad_norm > 0) torch::nn::utils::clip_grad_norm_(params, options.max_grad_norm);

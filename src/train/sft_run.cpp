@@ -158,7 +158,10 @@ SftRunResult run_sft(const SftRunOptions& options, const std::function<void(cons
   metrics["ranks"] = group != nullptr ? group->world_size() : 1;
   if (group != nullptr) {
     const auto c = group->communication();
-    metrics["communication"] = {{"collectives", c.collectives}, {"bytes", c.bytes}, {"seconds", c.seconds}};
+    metrics["communication"] = {{"collectives", c.collectives}, {"bytes", c.bytes}, {"seconds", c.seconds},
+                                {"overlapped_buckets", c.overlapped_buckets},
+                                {"overlap_backward", group->options().overlap_backward},
+                                {"bucket_bytes", group->options().bucket_bytes}};
   }
   metrics["options"] = {{"learning_rate", sft.learning_rate}, {"epochs", sft.epochs}, {"batch_size", sft.batch_size},
                         {"weight_decay", sft.weight_decay},     {"warmup_fraction", sft.warmup_fraction},

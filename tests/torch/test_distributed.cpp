@@ -56,14 +56,24 @@ train::ProcessGroupOptions rank_options(int rank, int world, int port, double ti
 
 // Runs body(rank) on `world` threads, each with its own joined group; returns each rank's error
 // message ("" when it returned normally).
-std::vector<std::string> on_ranks(int world, const std::function<void(train::ProcessGroup&)>& body, double timeout = 30) {
+// How gradients are summed: after the backward pass in one bucket, or during it in small buckets.
+struct Summing {
+  bool overlap = false;
+  std::int64_t bucket_bytes = 25 << 20;
+};
+
+std::vector<std::string> on_ranks(int world, const std::function<void(train::ProcessGroup&)>& body, double timeout = 30,
+                                  Summing summing = {}) {
   const int port = free_port();
   std::vector<std::string> errors(static_cast<std::size_t>(world));
   std::vector<std::thread> threads;
   for (int r = 0; r < world; ++r)
     threads.emplace_back([&, r] {
       try {
-        train::ProcessGroup group(rank_options(r, world, port, timeout));
+        auto o = rank_options(r, world, port, timeout);
+        o.overlap_backward = summing.overlap;
+        o.bucket_bytes = summing.bucket_bytes;
+        train::ProcessGroup group(o);
         body(group);
       } catch (const std::exception& e) {
         errors[static_cast<std::size_t>(r)] = e.what();
@@ -112,6 +122,18 @@ struct SmallSet {
           return text::DebertaTokenizer::load(grpo::test::train_test_tokenizer(corpus, (dir / "spm").string(), 280));
         }()) {}
 };
+
+// Each test that calls it runs twice: summing after the pass, and during it in 16 KB buckets.
+#define GENERATE_SUMMING()                                        \
+  [] {                                                            \
+    Summing chosen;                                               \
+    SUBCASE("gradients summed after the backward pass") {}        \
+    SUBCASE("gradients summed during the backward pass") {        \
+      chosen.overlap = true;                                      \
+      chosen.bucket_bytes = 16 << 10;                             \
+    }                                                             \
+    return chosen;                                                \
+  }()
 
 }  // namespace
 
@@ -258,6 +280,10 @@ TEST_CASE("SFT on 2 ranks gives the weights of 1 process with the same global ba
   auto alone = fresh_policy(2, 5);
   const auto single = train::train_sft(*alone, set.tokenizer, set.train, &set.test, labels, o);
 
+  // After the backward pass in one bucket, and during it in buckets of 16 KB (the tiny model's
+  // gradients are about 1 MB: dozens of buckets, started in the same order on both ranks).
+  const auto summing = GENERATE_SUMMING();
+  CAPTURE(summing.overlap);
   // Rank 1 starts from other weights: rank 0's must reach it before the first step.
   std::vector<policy::EmotionPolicy> ranked{fresh_policy(2, 5), fresh_policy(2, 99)};
   std::vector<std::vector<train::EpochStats>> histories(2);
@@ -266,7 +292,12 @@ TEST_CASE("SFT on 2 ranks gives the weights of 1 process with the same global ba
     ro.process_group = &g;
     histories[static_cast<std::size_t>(g.rank())] =
         train::train_sft(*ranked[static_cast<std::size_t>(g.rank())], set.tokenizer, set.train, &set.test, labels, ro);
-  });
+    // With overlap, buckets started while the pass ran (7 steps, dozens of buckets each).
+    if (summing.overlap)
+      CHECK(g.communication().overlapped_buckets > 7);
+    else
+      CHECK(g.communication().overlapped_buckets == 0);
+  }, 30, summing);
   for (const auto& e : errors) REQUIRE(e == "");
   const double between_ranks = max_weight_diff(*ranked[0], *ranked[1]);
   const double to_single = max_weight_diff(*ranked[0], *alone);
@@ -301,6 +332,8 @@ TEST_CASE("offline GRPO on 2 ranks: the samples, rewards and weights of 1 proces
     for (const auto& item : trained->named_parameters()) to[item.key()].copy_(item.value());
     return p;
   };
+  const auto summing = GENERATE_SUMMING();
+  CAPTURE(summing.overlap);
   for (const auto objective : {train::GrpoObjective::kSampledGroups, train::GrpoObjective::kAllClasses}) {
     CAPTURE(static_cast<int>(objective));
     train::GrpoOfflineOptions o;
@@ -321,7 +354,7 @@ TEST_CASE("offline GRPO on 2 ranks: the samples, rewards and weights of 1 proces
       ro.process_group = &g;
       results[static_cast<std::size_t>(g.rank())] = train::train_grpo_offline(
           *ranked[static_cast<std::size_t>(g.rank())], set.tokenizer, set.train, set.test, labels, ro);
-    });
+    }, 30, summing);
     for (const auto& e : errors) REQUIRE(e == "");
     const auto adapters = [](policy::EmotionPolicyImpl& p) {
       std::vector<at::Tensor> out;

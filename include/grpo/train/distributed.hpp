@@ -41,6 +41,7 @@ struct ProcessGroupOptions {
   std::string interface;                  ///< network interface for Gloo's connections (GLOO_SOCKET_IFNAME);
                                           ///< default: the local address that routes to the master
   std::int64_t bucket_bytes = 25 << 20;   ///< gradients are summed in buckets of this size (DDP's 25 MiB)
+  bool overlap_backward = false;          ///< GradientSum starts a bucket's sum during the backward pass
 };
 
 /// `defaults` overridden by torchrun's environment variables WORLD_SIZE, RANK, MASTER_ADDR,
@@ -65,6 +66,8 @@ struct CommunicationStats {
   std::int64_t collectives = 0;  ///< calls (a bucketed allreduce counts once)
   std::int64_t bytes = 0;        ///< payload this rank contributed
   double seconds = 0;            ///< wall time inside collectives, waiting for slower ranks included
+                                 ///< (with overlap: only what the backward pass did not hide)
+  std::int64_t overlapped_buckets = 0;  ///< gradient buckets whose sum started during a backward pass
 };
 
 /// A joined group of ranks. Every rank must call the same collectives in the same order.
@@ -88,8 +91,6 @@ class ProcessGroup {
   void allreduce_sum(const std::vector<at::Tensor>& tensors);
   /// The largest of every rank's `value`.
   double allreduce_max(double value);
-  /// The gradients of `parameters` summed over ranks, in place (an undefined gradient counts as zeros).
-  void sum_gradients(const std::vector<at::Tensor>& parameters);
   /// Rank `root`'s values copied into every rank's `tensors`, in place.
   void broadcast(const std::vector<at::Tensor>& tensors, int root = 0);
   /// Every rank's rows [n_r, ...] concatenated in rank order (n_r may differ between ranks; the
@@ -106,8 +107,34 @@ class ProcessGroup {
   CommunicationStats communication() const;
 
  private:
+  friend class GradientSum;
   struct Impl;
   std::unique_ptr<Impl> impl_;
+};
+
+/// The gradients of a fixed set of parameters summed over the ranks after every backward pass.
+/// With `overlap_backward`, as PyTorch's DistributedDataParallel does: the parameters are bucketed
+/// in reverse order (about the order their gradients become ready), and a bucket's allreduce
+/// starts the moment its last gradient has been accumulated, while the backward pass goes on;
+/// finish() waits for the rest. Without it, finish() sums every bucket after the pass.
+///
+///     GradientSum sum(group, params);
+///     loss.backward();
+///     sum.finish();              // every rank: the same summed gradients
+class GradientSum {
+ public:
+  GradientSum(ProcessGroup& group, std::vector<at::Tensor> parameters);
+  ~GradientSum();  ///< removes its hooks
+  GradientSum(const GradientSum&) = delete;
+  GradientSum& operator=(const GradientSum&) = delete;
+
+  /// After a backward pass, or instead of one on a rank with no rows this step: every
+  /// parameter's gradient becomes the sum over ranks (one that got none counts as zeros).
+  void finish();
+
+ private:
+  struct State;
+  std::shared_ptr<State> state_;
 };
 
 }  // namespace grpo::train
