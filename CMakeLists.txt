@@ -144,24 +144,23 @@ target_compile_features(grpo PUBLIC cxx_std_17)
 target_include_directories(grpo
   PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
-# oneDNN, the library libtorch itself runs on (libdnnl-dev): grpo calls it directly to keep frozen
-# weights in its blocked layout (src/nn/packed_linear.cpp).
-find_path(GRPO_DNNL_INCLUDE_DIR oneapi/dnnl/dnnl.hpp)
-find_library(GRPO_DNNL_LIBRARY dnnl)
-if(NOT GRPO_DNNL_INCLUDE_DIR OR NOT GRPO_DNNL_LIBRARY)
-  message(FATAL_ERROR "oneDNN not found (Debian: apt-get install libdnnl-dev; scripts/install-deps does it)")
-endif()
-target_include_directories(grpo SYSTEM PRIVATE ${GRPO_DNNL_INCLUDE_DIR})
-target_link_libraries(grpo PRIVATE ${GRPO_DNNL_LIBRARY})
-# Gloo's headers (libgloo-dev): libtorch's distributed engine (c10d's ProcessGroupGloo, which the
-# library's data-parallel training joins) includes them; its library comes with libtorch.
-find_path(GRPO_GLOO_INCLUDE_DIR gloo/algorithm.h)
-find_library(GRPO_GLOO_LIBRARY gloo)
-if(NOT GRPO_GLOO_INCLUDE_DIR OR NOT GRPO_GLOO_LIBRARY)
-  message(FATAL_ERROR "Gloo not found (Debian: apt-get install libgloo-dev; scripts/install-deps does it)")
-endif()
-target_include_directories(grpo SYSTEM PRIVATE ${GRPO_GLOO_INCLUDE_DIR})
-target_link_libraries(grpo PRIVATE ${GRPO_GLOO_LIBRARY})
+# A system library grpo links privately: its header and library found, or configuration stops
+# naming the Debian package.
+function(grpo_link_system_library target name header library package)
+  find_path(GRPO_${name}_INCLUDE_DIR ${header})
+  find_library(GRPO_${name}_LIBRARY ${library})
+  if(NOT GRPO_${name}_INCLUDE_DIR OR NOT GRPO_${name}_LIBRARY)
+    message(FATAL_ERROR "${name} not found (Debian: apt-get install ${package}; scripts/install-deps does it)")
+  endif()
+  target_include_directories(${target} SYSTEM PRIVATE ${GRPO_${name}_INCLUDE_DIR})
+  target_link_libraries(${target} PRIVATE ${GRPO_${name}_LIBRARY})
+endfunction()
+# oneDNN, the library libtorch itself runs on: grpo calls it directly to keep frozen weights in its
+# blocked layout (src/nn/packed_linear.cpp).
+grpo_link_system_library(grpo DNNL oneapi/dnnl/dnnl.hpp dnnl libdnnl-dev)
+# Gloo's headers: libtorch's distributed engine (c10d's ProcessGroupGloo, which the data-parallel
+# trainers join, src/train/distributed.cpp) includes them; the library comes with libtorch.
+grpo_link_system_library(grpo GLOO gloo/algorithm.h gloo libgloo-dev)
 target_link_libraries(grpo PUBLIC grpo_core ${TORCH_LIBRARIES} Threads::Threads
                            PRIVATE nlohmann_json::nlohmann_json)
 set_target_properties(grpo PROPERTIES POSITION_INDEPENDENT_CODE ON EXPORT_NAME grpo)

@@ -7,6 +7,7 @@
 
 #include <arpa/inet.h>
 #include <netinet/in.h>
+#include <sys/prctl.h>
 #include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -65,9 +66,13 @@ int exit_code(int status) {
 }
 
 pid_t start_rank(const std::vector<std::string>& command, int rank, int ranks, int port) {
+  const pid_t parent = ::getpid();
   const pid_t pid = ::fork();
-  if (pid < 0) throw std::runtime_error("cannot fork rank " + std::to_string(rank));
+  if (pid < 0) throw std::runtime_error("cannot fork rank " + std::to_string(rank) + ": " + std::strerror(errno));
   if (pid > 0) return pid;
+  // A launcher killed outright (SIGKILL) takes its ranks with it.
+  ::prctl(PR_SET_PDEATHSIG, SIGTERM);
+  if (::getppid() != parent) ::_exit(128 + SIGTERM);
   const auto world = std::to_string(ranks), r = std::to_string(rank), p = std::to_string(port);
   ::setenv("WORLD_SIZE", world.c_str(), 1);
   ::setenv("LOCAL_WORLD_SIZE", world.c_str(), 1);
@@ -97,7 +102,13 @@ int run_launch(const LaunchArgs& a) {
   }
   on_stop_signals(remember_signal);
   std::vector<pid_t> pids;
-  for (int r = 0; r < a.ranks; ++r) pids.push_back(start_rank(a.command, r, a.ranks, port));
+  try {
+    for (int r = 0; r < a.ranks; ++r) pids.push_back(start_rank(a.command, r, a.ranks, port));
+  } catch (...) {
+    for (const pid_t pid : pids) ::kill(pid, SIGTERM);  // those started would wait for the rest
+    for (const pid_t pid : pids) ::waitpid(pid, nullptr, 0);
+    throw;
+  }
 
   const auto rank_of = [&pids](pid_t pid) {
     for (std::size_t r = 0; r < pids.size(); ++r)
@@ -124,8 +135,10 @@ int run_launch(const LaunchArgs& a) {
       stop_all(SIGKILL);
       stop_deadline = std::chrono::steady_clock::time_point::max();
     }
+    // Polled, never blocking: a signal that arrives between the check above and a blocking wait
+    // would otherwise wait for a rank to end.
     int status = 0;
-    const pid_t pid = ::waitpid(-1, &status, stopping ? WNOHANG : 0);
+    const pid_t pid = ::waitpid(-1, &status, WNOHANG);
     if (pid == 0) {
       std::this_thread::sleep_for(std::chrono::milliseconds(50));
       continue;

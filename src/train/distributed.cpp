@@ -23,6 +23,7 @@
 #include <cstdio>
 #include <cerrno>
 #include <cstdlib>
+#include <cstring>
 #include <stdexcept>
 
 namespace grpo::train {
@@ -130,8 +131,9 @@ struct ProcessGroup::Impl {
   c10::intrusive_ptr<c10d::TCPStore> store;
   c10::intrusive_ptr<c10d::ProcessGroupGloo> group;
   std::chrono::milliseconds timeout{0};
-  std::int64_t sequence = 0;  // store keys of broadcast_bytes and require_same (same order on every rank)
   CommunicationStats stats;
+
+  std::vector<at::Tensor> gather_parts(const at::Tensor& rows);
 
   std::string where() const {
     return "rank " + std::to_string(options.rank) + " of " + std::to_string(options.world_size) + " (master " +
@@ -172,6 +174,11 @@ ProcessGroup::ProcessGroup(const ProcessGroupOptions& options) : impl_(std::make
     throw std::runtime_error(m.where() + ": the rendezvous failed: " + reason(e) +
                              (options.rank == 0 ? " (is the port free?)" : " (is rank 0 running at that address?)"));
   }
+  // Two processes started with one rank would wait for the missing one until the timeout: the
+  // second of them is told at once.
+  if (m.store->add("grpo/joined/rank" + std::to_string(options.rank), 1) > 1)
+    throw std::runtime_error(m.where() + ": another process has already joined as rank " + std::to_string(options.rank) +
+                             " (every process needs its own --rank)");
   try {
     auto go = c10d::ProcessGroupGloo::Options::create();
     go->timeout = m.timeout;
@@ -260,54 +267,65 @@ void ProcessGroup::broadcast(const std::vector<at::Tensor>& tensors, int root) {
   });
 }
 
+// Every rank's rows [n_r, ...] (n_r may differ), in rank order: the counts first, then the rows
+// padded to the largest count. Gloo's allgather, so a rank that has gone fails it at once.
+std::vector<at::Tensor> ProcessGroup::Impl::gather_parts(const at::Tensor& rows) {
+  const auto world = static_cast<std::size_t>(options.world_size);
+  std::vector<at::Tensor> count{at::full({1}, rows.size(0), at::kLong)};
+  std::vector<std::vector<at::Tensor>> counts(1);
+  for (std::size_t r = 0; r < world; ++r) counts[0].push_back(at::empty({1}, at::kLong));
+  group->allgather(counts, count)->wait(timeout);
+  std::int64_t most = 0;
+  for (const auto& c : counts[0]) most = std::max(most, c.item<std::int64_t>());
+  auto shape = rows.sizes().vec();
+  shape[0] = most;
+  std::vector<at::Tensor> padded{at::zeros(shape, rows.options())};
+  padded[0].narrow(0, 0, rows.size(0)).copy_(rows);
+  std::vector<std::vector<at::Tensor>> gathered(1);
+  for (std::size_t r = 0; r < world; ++r) gathered[0].push_back(at::empty(shape, rows.options()));
+  if (most > 0) group->allgather(gathered, padded)->wait(timeout);
+  std::vector<at::Tensor> parts;
+  for (std::size_t r = 0; r < world; ++r) parts.push_back(gathered[0][r].narrow(0, 0, counts[0][r].item<std::int64_t>()));
+  return parts;
+}
+
 at::Tensor ProcessGroup::all_gather_rows(const at::Tensor& rows) {
-  const auto world = static_cast<std::size_t>(world_size());
   at::Tensor result;
-  impl_->collective("all_gather", static_cast<std::int64_t>(rows.numel() * rows.element_size()), [&] {
-    std::vector<at::Tensor> count{at::full({1}, rows.size(0), at::kLong)};
-    std::vector<std::vector<at::Tensor>> counts(1);
-    for (std::size_t r = 0; r < world; ++r) counts[0].push_back(at::empty({1}, at::kLong));
-    impl_->group->allgather(counts, count)->wait(impl_->timeout);
-    std::int64_t most = 0;
-    for (const auto& c : counts[0]) most = std::max(most, c.item<std::int64_t>());
-    auto shape = rows.sizes().vec();
-    shape[0] = most;
-    std::vector<at::Tensor> padded{at::zeros(shape, rows.options())};
-    padded[0].narrow(0, 0, rows.size(0)).copy_(rows);
-    std::vector<std::vector<at::Tensor>> gathered(1);
-    for (std::size_t r = 0; r < world; ++r) gathered[0].push_back(at::empty(shape, rows.options()));
-    if (most > 0) impl_->group->allgather(gathered, padded)->wait(impl_->timeout);
-    std::vector<at::Tensor> parts;
-    for (std::size_t r = 0; r < world; ++r) parts.push_back(gathered[0][r].narrow(0, 0, counts[0][r].item<std::int64_t>()));
-    result = at::cat(parts);
-  });
+  impl_->collective("all_gather", static_cast<std::int64_t>(rows.numel() * rows.element_size()),
+                    [&] { result = at::cat(impl_->gather_parts(rows)); });
   return result;
 }
 
+namespace {
+
+at::Tensor bytes_tensor(const std::string& bytes) {
+  auto t = at::empty({static_cast<std::int64_t>(bytes.size())}, at::kByte);
+  if (!bytes.empty()) std::memcpy(t.data_ptr<std::uint8_t>(), bytes.data(), bytes.size());
+  return t;
+}
+
+std::string tensor_bytes(const at::Tensor& t) {
+  return std::string(reinterpret_cast<const char*>(t.contiguous().data_ptr<std::uint8_t>()), static_cast<std::size_t>(t.numel()));
+}
+
+}  // namespace
+
 std::string ProcessGroup::broadcast_bytes(const std::string& bytes) {
-  const auto key = "grpo/bytes/" + std::to_string(impl_->sequence++);
   std::string out;
-  impl_->collective("broadcast through the store", static_cast<std::int64_t>(bytes.size()), [&] {
-    if (is_main()) {
-      impl_->store->set(key, std::vector<std::uint8_t>(bytes.begin(), bytes.end()));
-      out = bytes;
-    } else {
-      const auto got = impl_->store->get(key);
-      out.assign(got.begin(), got.end());
-    }
+  impl_->collective("broadcast", static_cast<std::int64_t>(bytes.size()), [&] {
+    std::vector<at::Tensor> size{at::full({1}, static_cast<std::int64_t>(is_main() ? bytes.size() : 0), at::kLong)};
+    impl_->group->broadcast(size)->wait(impl_->timeout);
+    std::vector<at::Tensor> data{is_main() ? bytes_tensor(bytes) : at::empty({size[0].item<std::int64_t>()}, at::kByte)};
+    if (data[0].numel() > 0) impl_->group->broadcast(data)->wait(impl_->timeout);
+    out = tensor_bytes(data[0]);
   });
   return out;
 }
 
 void ProcessGroup::require_same(const std::string& what, const std::string& value) {
-  const auto prefix = "grpo/same/" + std::to_string(impl_->sequence++) + "/";
-  std::vector<std::string> values(static_cast<std::size_t>(world_size()));
-  impl_->collective("comparison through the store", static_cast<std::int64_t>(value.size()), [&] {
-    impl_->store->set(prefix + std::to_string(rank()), std::vector<std::uint8_t>(value.begin(), value.end()));
-    for (int r = 0; r < world_size(); ++r) {
-      const auto got = impl_->store->get(prefix + std::to_string(r));
-      values[static_cast<std::size_t>(r)].assign(got.begin(), got.end());
-    }
+  std::vector<std::string> values;
+  impl_->collective("comparison", static_cast<std::int64_t>(value.size()), [&] {
+    for (const auto& part : impl_->gather_parts(bytes_tensor(value))) values.push_back(tensor_bytes(part));
   });
   std::string differing;
   for (int r = 1; r < world_size(); ++r)
@@ -341,7 +359,6 @@ struct GradientSum::State {
   std::vector<std::uintptr_t> hooks;
   bool overlap = false;
   std::size_t next = 0;  // buckets start in index order on every rank (Gloo pairs collectives by order)
-  double launch_seconds = 0;
 
   void copy_in(Bucket& b, std::size_t m) {
     const auto& p = parameters[b.members[m]];
@@ -353,10 +370,8 @@ struct GradientSum::State {
   }
 
   void launch(Bucket& b) {
-    const auto start = Clock::now();
     std::vector<at::Tensor> one{b.flat};
     b.work = group->group->allreduce(one);
-    launch_seconds += std::chrono::duration<double>(Clock::now() - start).count();
   }
 
   // A gradient was accumulated (the backward pass's thread, inside the pass).
@@ -406,6 +421,11 @@ GradientSum::GradientSum(ProcessGroup& group, std::vector<at::Tensor> parameters
     b.arrived.assign(b.members.size(), false);
     b.pending = static_cast<int>(b.members.size());
   }
+  // Ranks whose buckets differ (another --bucket-mb, other trainable parameters) would sum
+  // mismatched buffers: they are told now.
+  std::string layout = std::string(st.overlap ? "overlapped" : "after the pass") + ", " + std::to_string(st.buckets.size()) + " buckets of";
+  for (const auto& b : st.buckets) layout += " " + std::to_string(b.flat.numel());
+  group.require_same("how gradients are summed (--overlap-backward, --bucket-mb, the trainable parameters)", layout);
   if (!st.overlap) return;
   std::weak_ptr<State> weak = state_;
   for (std::size_t k = 0; k < st.parameters.size(); ++k) {

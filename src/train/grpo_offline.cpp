@@ -11,6 +11,7 @@
 #include <chrono>
 #include <numeric>
 #include <optional>
+#include <sstream>
 
 namespace grpo::train {
 namespace {
@@ -88,29 +89,70 @@ class FrozenCache {
   std::vector<CachedInput> entries_;
 };
 
-GrpoEvalStats evaluate_step(policy::EmotionPolicyImpl& policy, FrozenCache& cache, std::size_t n, std::int64_t first,
+// What every rank of a data-parallel run must share (they would draw or step differently otherwise).
+std::string describe(const GrpoOfflineOptions& o, const rl::SimilarityRewardConfig& similar, const data::LabelSet& labels) {
+  std::ostringstream s;
+  s.precision(17);
+  s << "steps " << o.steps << ", batch " << o.batch_size << ", lr " << o.learning_rate << ", weight decay "
+    << o.weight_decay << ", clipping " << o.max_grad_norm << ", passes " << o.update_epochs << ", G "
+    << o.sampler.group_size << ", T " << o.sampler.temperature << (o.sampler.with_replacement ? " with" : " without")
+    << " replacement, beta " << o.loss.kl_coef << ", eps " << o.loss.clip_epsilon << ", kl "
+    << static_cast<int>(o.loss.kl) << "/" << o.loss.k3_clamp << ", scaling " << static_cast<int>(o.scaling)
+    << ", objective " << static_cast<int>(o.objective) << ", reward " << o.reward.agreement_weight << "/"
+    << o.reward.margin_weight << "/" << o.reward.consistency_weight << "/" << o.reward.entropy_weight << ", LoRA r "
+    << o.adapters.lora.r() << " alpha " << o.adapters.lora.alpha() << " dropout " << o.adapters.lora.dropout()
+    << (o.adapters.lora.use_rslora() ? " rs" : "") << ", top " << o.adapters.top_layers << ", head "
+    << static_cast<int>(o.adapters.head) << (o.adapters.all_layers ? ", all layers" : "") << ", layers";
+  for (auto l : o.adapters.layers) s << " " << l;
+  s << ", targets";
+  for (const auto& t : o.adapters.targets) s << " " << t;
+  s << ", eval every " << o.eval_every << ", cache " << o.cache_frozen << ", seed " << o.seed << ", similarity "
+    << similar.to_json(labels);
+  return s.str();
+}
+
+// Accuracy, macro-F1 and mean exact KL to the reference on the test records. On ranks, each rank
+// takes its shard of them (its cache holds only those) and the predictions and KL sums are
+// gathered: every rank gets the report of the whole set.
+GrpoEvalStats evaluate_step(policy::EmotionPolicyImpl& policy, FrozenCache& cache, std::int64_t first,
                             double temperature, const std::vector<data::DialogueRecord>& records,
-                            const data::LabelSet& labels, std::int64_t step, data::ClassificationReport* report) {
+                            const data::LabelSet& labels, std::int64_t step, ProcessGroup* group,
+                            data::ClassificationReport* report) {
   torch::NoGradGuard no_grad;
-  std::vector<int> truth, pred;
+  const auto mine = group != nullptr ? shard_of(records.size(), group->rank(), group->world_size())
+                                     : Shard{0, records.size()};
+  std::vector<std::int64_t> pairs;  // (truth, prediction) of this rank's records, in order
   double kl_sum = 0;
-  for (std::size_t start = 0; start < n; start += 128) {
-    std::vector<std::size_t> idx(std::min<std::size_t>(128, n - start));
+  for (std::size_t start = mine.begin; start < mine.end; start += 128) {
+    std::vector<std::size_t> idx(std::min<std::size_t>(128, mine.end - start));
     std::iota(idx.begin(), idx.end(), start);
     at::Tensor hidden, mask, logp_ref;
     cache.batch(idx, hidden, mask, logp_ref);
     auto logits = policy.logits_from(hidden, mask, first);
     auto logp = at::log_softmax(logits / temperature, -1);
     kl_sum += rl::categorical_kl(logp, logp_ref).sum().item<double>();
-    auto am = logits.argmax(-1);
+    auto am = logits.argmax(-1).to(at::kCPU);
     for (std::size_t k = 0; k < idx.size(); ++k) {
-      truth.push_back(records[idx[k]].emotion);
-      pred.push_back(static_cast<int>(am[static_cast<std::int64_t>(k)].item<std::int64_t>()));
+      pairs.push_back(records[idx[k]].emotion);
+      pairs.push_back(am[static_cast<std::int64_t>(k)].item<std::int64_t>());
     }
+  }
+  auto rows = at::tensor(pairs, at::kLong).view({-1, 2});
+  if (group != nullptr) {
+    rows = group->all_gather_rows(rows);
+    auto kl = at::full({1}, kl_sum, at::kDouble);
+    group->allreduce_sum({kl});
+    kl_sum = kl.item<double>();
+  }
+  std::vector<int> truth, pred;
+  const auto* p = rows.data_ptr<std::int64_t>();
+  for (std::int64_t k = 0; k < rows.size(0); ++k) {
+    truth.push_back(static_cast<int>(p[2 * k]));
+    pred.push_back(static_cast<int>(p[2 * k + 1]));
   }
   auto r = data::compute_report(truth, pred, labels);
   if (report != nullptr) *report = r;
-  return {step, r.accuracy, r.macro_f1, kl_sum / static_cast<double>(n)};
+  return {step, r.accuracy, r.macro_f1, kl_sum / static_cast<double>(records.size())};
 }
 
 }  // namespace
@@ -156,6 +198,7 @@ GrpoOfflineResult train_grpo_offline(policy::EmotionPolicyImpl& policy, const te
     std::vector<std::int64_t> all_labels;
     for (const auto& r : train) all_labels.push_back(r.emotion);
     group->require_same("the training records (token ids and labels)", detail::rows_fingerprint(train_cache.rows(), all_labels));
+    group->require_same("the GRPO options and the similarity relation", describe(o, similar, labels));
     detail::broadcast_module(*group, policy);
   }
   std::optional<GradientSum> gradient_sum;
@@ -167,8 +210,7 @@ GrpoOfflineResult train_grpo_offline(policy::EmotionPolicyImpl& policy, const te
   std::size_t cursor = order.size();
 
   GrpoOfflineResult result;
-  if (rank == 0)  // only rank 0 evaluates
-    result.evals.push_back(evaluate_step(policy, test_cache, test.size(), first, o.sampler.temperature, test, labels, 0, nullptr));
+  result.evals.push_back(evaluate_step(policy, test_cache, first, o.sampler.temperature, test, labels, 0, group, nullptr));
   const auto B = static_cast<std::size_t>(o.batch_size);
   for (std::int64_t step = 1; step <= o.steps; ++step) {
     const auto step_start = Clock::now();
@@ -203,7 +245,8 @@ GrpoOfflineResult train_grpo_offline(policy::EmotionPolicyImpl& policy, const te
         // The sampling policy is the policy before this update. The groups are drawn over the
         // whole global batch on every rank (its logits gathered: B x K numbers), so the draws,
         // the rewards and batch-scaled advantages are those of one process, whatever the ranks.
-        auto batch_logits = local.empty() ? at::zeros({0, policy.num_classes()}, at::kFloat) : logits.detach();
+        auto batch_logits = local.empty() ? at::zeros({0, policy.num_classes()}, policy.classifier->weight.options())
+                                          : logits.detach();
         if (group != nullptr) batch_logits = group->all_gather_rows(batch_logits.to(at::kCPU)).to(device);
         const auto sample = rl::sample_groups(batch_logits, o.sampler, gen);
         const auto probs = sample.log_probs.exp();
@@ -265,15 +308,15 @@ GrpoOfflineResult train_grpo_offline(policy::EmotionPolicyImpl& policy, const te
     stats.seconds = std::chrono::duration<double>(Clock::now() - step_start).count();
     result.history.push_back(stats);
     const bool last = step == o.steps;
-    if (rank == 0 && (last || (o.eval_every > 0 && step % o.eval_every == 0)))
-      result.evals.push_back(evaluate_step(policy, test_cache, test.size(), first, o.sampler.temperature, test, labels,
-                                           step, last ? &result.final_report : nullptr));
+    if (last || (o.eval_every > 0 && step % o.eval_every == 0))
+      result.evals.push_back(evaluate_step(policy, test_cache, first, o.sampler.temperature, test, labels, step, group,
+                                           last ? &result.final_report : nullptr));
     if (on_progress) {
       GrpoProgress p;
       p.step = step;
       p.steps = o.steps;
       p.last = stats;
-      p.eval = result.evals.empty() ? nullptr : &result.evals.back();
+      p.eval = &result.evals.back();
       const double elapsed = std::chrono::duration<double>(Clock::now() - start).count();
       p.eta_seconds = elapsed / static_cast<double>(step) * static_cast<double>(o.steps - step);
       on_progress(p);

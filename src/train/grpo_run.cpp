@@ -3,6 +3,7 @@
 #include "grpo/policy/policy_io.hpp"
 #include "grpo/train/sft_run.hpp"
 #include "io/file_util.hpp"
+#include "train/run_metrics.hpp"
 
 #include <nlohmann/json.hpp>
 
@@ -72,14 +73,7 @@ GrpoRunResult run_grpo_offline(const GrpoRunOptions& run, const std::function<vo
   metrics["evals"] = evals;
   metrics["test"] = json::parse(result.training.final_report.to_json());
   metrics["seconds"] = result.training.seconds;
-  metrics["ranks"] = group != nullptr ? group->world_size() : 1;
-  if (group != nullptr) {
-    const auto c = group->communication();
-    metrics["communication"] = {{"collectives", c.collectives}, {"bytes", c.bytes}, {"seconds", c.seconds},
-                                {"overlapped_buckets", c.overlapped_buckets},
-                                {"overlap_backward", group->options().overlap_backward},
-                                {"bucket_bytes", group->options().bucket_bytes}};
-  }
+  detail::add_ranks(metrics, group);
   io::write_file_atomic((std::filesystem::path(run.out_dir) / "metrics.json").string(), metrics.dump(2) + "\n");
   return result;
 }

@@ -11,6 +11,7 @@
 #include <cmath>
 #include <numeric>
 #include <optional>
+#include <sstream>
 
 namespace grpo::train {
 namespace {
@@ -18,6 +19,15 @@ namespace {
 using Clock = std::chrono::steady_clock;
 
 c10::Device device_of(policy::EmotionPolicyImpl& policy) { return policy.classifier->weight.device(); }
+
+// What every rank of a data-parallel run must share (they would make different steps otherwise).
+std::string describe(const SftOptions& o) {
+  std::ostringstream s;
+  s.precision(17);
+  s << "lr " << o.learning_rate << ", epochs " << o.epochs << ", batch " << o.batch_size << ", weight decay "
+    << o.weight_decay << ", warm-up " << o.warmup_fraction << ", clipping " << o.max_grad_norm << ", seed " << o.seed;
+  return s.str();
+}
 
 }  // namespace
 
@@ -50,6 +60,28 @@ data::ClassificationReport evaluate(policy::EmotionPolicyImpl& policy, const tex
   return data::compute_report(truth, predict(policy, tokenizer, records, batch_size), labels);
 }
 
+namespace {
+
+// evaluate(), each rank predicting its shard of the records and every rank getting the report.
+data::ClassificationReport evaluate_on_ranks(policy::EmotionPolicyImpl& policy, const text::DebertaTokenizer& tokenizer,
+                                             const std::vector<data::DialogueRecord>& records,
+                                             const data::LabelSet& labels, ProcessGroup* group) {
+  if (group == nullptr) return evaluate(policy, tokenizer, records, labels);
+  const auto mine = shard_of(records.size(), group->rank(), group->world_size());
+  const std::vector<data::DialogueRecord> local(records.begin() + static_cast<std::ptrdiff_t>(mine.begin),
+                                                records.begin() + static_cast<std::ptrdiff_t>(mine.end));
+  const auto predicted = local.empty() ? std::vector<int>{} : predict(policy, tokenizer, local);
+  const auto all = group->all_gather_rows(at::tensor(std::vector<std::int64_t>(predicted.begin(), predicted.end()), at::kLong));
+  std::vector<int> truth, pred;
+  for (std::size_t i = 0; i < records.size(); ++i) {
+    truth.push_back(records[i].emotion);
+    pred.push_back(static_cast<int>(all[static_cast<std::int64_t>(i)].item<std::int64_t>()));
+  }
+  return data::compute_report(truth, pred, labels);
+}
+
+}  // namespace
+
 std::vector<EpochStats> train_sft(policy::EmotionPolicyImpl& policy, const text::DebertaTokenizer& tokenizer,
                                   const std::vector<data::DialogueRecord>& train,
                                   const std::vector<data::DialogueRecord>* eval, const data::LabelSet& labels,
@@ -79,6 +111,7 @@ std::vector<EpochStats> train_sft(policy::EmotionPolicyImpl& policy, const text:
   if (group != nullptr) {
     // Every rank must train the same records in the same order from the same weights.
     group->require_same("the training records (token ids and labels)", detail::rows_fingerprint(rows, targets));
+    group->require_same("the SFT options", describe(options));
     detail::broadcast_module(*group, policy);
   }
   std::optional<GradientSum> gradient_sum;
@@ -159,7 +192,7 @@ std::vector<EpochStats> train_sft(policy::EmotionPolicyImpl& policy, const text:
     stats.train_loss = loss_sum / static_cast<double>(seen);
     stats.seconds = std::chrono::duration<double>(Clock::now() - epoch_start).count();
     stats.examples_per_second = static_cast<double>(seen) / std::max(1e-9, stats.seconds);
-    if (eval != nullptr && !eval->empty() && rank == 0) stats.eval = evaluate(policy, tokenizer, *eval, labels);
+    if (eval != nullptr && !eval->empty()) stats.eval = evaluate_on_ranks(policy, tokenizer, *eval, labels, group);
     history.push_back(std::move(stats));
   }
   policy.eval();

@@ -5,6 +5,7 @@
 #include "grpo/policy/policy_io.hpp"
 #include "grpo/train/presets.hpp"
 #include "io/file_util.hpp"
+#include "train/run_metrics.hpp"
 #include "train/scratch_tokenizer.hpp"
 
 #include <ATen/ATen.h>
@@ -139,10 +140,9 @@ SftRunResult run_sft(const SftRunOptions& options, const std::function<void(cons
   auto sft_ranked = sft;
   sft_ranked.process_group = group;
   result.epochs = train_sft(*policy, tokenizer, train, &test, labels, sft_ranked, on_progress);
+  result.final_report = *result.epochs.back().eval;  // the test split is never empty here
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   if (!writer) return result;
-  result.final_report = result.epochs.back().eval ? *result.epochs.back().eval
-                                                  : evaluate(*policy, tokenizer, test, labels);
 
   result.fingerprint = policy::save_policy(*policy, spm_path, labels, max_length, options.out_dir);
   result.policy_dir = options.out_dir;
@@ -155,14 +155,7 @@ SftRunResult run_sft(const SftRunOptions& options, const std::function<void(cons
   metrics["train_examples"] = result.train_examples;
   metrics["test_examples"] = result.test_examples;
   metrics["parameters"] = result.parameters;
-  metrics["ranks"] = group != nullptr ? group->world_size() : 1;
-  if (group != nullptr) {
-    const auto c = group->communication();
-    metrics["communication"] = {{"collectives", c.collectives}, {"bytes", c.bytes}, {"seconds", c.seconds},
-                                {"overlapped_buckets", c.overlapped_buckets},
-                                {"overlap_backward", group->options().overlap_backward},
-                                {"bucket_bytes", group->options().bucket_bytes}};
-  }
+  detail::add_ranks(metrics, group);
   metrics["options"] = {{"learning_rate", sft.learning_rate}, {"epochs", sft.epochs}, {"batch_size", sft.batch_size},
                         {"weight_decay", sft.weight_decay},     {"warmup_fraction", sft.warmup_fraction},
                         {"max_grad_norm", sft.max_grad_norm},   {"seed", sft.seed},

@@ -222,6 +222,52 @@ TEST_CASE("ranks that disagree are told so on every rank, naming what differs") 
   }
 }
 
+TEST_CASE("ranks with other options are refused on every rank; a second process with one rank is told at once") {
+  SmallSet set(13);
+  auto p0 = fresh_policy(2, 5), p1 = fresh_policy(2, 5);
+  const auto errors = on_ranks(2, [&](train::ProcessGroup& g) {
+    train::SftOptions o;
+    o.epochs = 1;
+    o.batch_size = g.rank() == 0 ? 16 : 32;
+    o.process_group = &g;
+    train::train_sft(g.rank() == 0 ? *p0 : *p1, set.tokenizer, set.train, nullptr, data::LabelSet::paper_default(), o);
+  });
+  for (const auto& e : errors) {
+    INFO(e);
+    CHECK(e.find("the ranks do not agree on the SFT options: rank 0 has lr ") != std::string::npos);
+    CHECK(e.find("batch 16") != std::string::npos);
+    CHECK(e.find("rank 1 (lr") != std::string::npos);
+  }
+
+  // Ranks 0 and 1, and a second process that also says rank 1: whichever of the two comes second is
+  // refused at once; the other two meet.
+  const int port = free_port();
+  std::vector<std::string> outcome(3);
+  std::atomic<int> refusals{0};
+  std::vector<std::thread> threads;
+  for (int k = 0; k < 3; ++k)
+    threads.emplace_back([&, k] {
+      try {
+        train::ProcessGroup g(rank_options(k == 0 ? 0 : 1, 2, port, 20));
+        g.barrier();
+        outcome[static_cast<std::size_t>(k)] = "met";
+        // Rank 0 serves the store: it stays until the duplicate has been told.
+        const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+        while (refusals == 0 && std::chrono::steady_clock::now() < until)
+          std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      } catch (const std::exception& e) {
+        outcome[static_cast<std::size_t>(k)] = e.what();
+        ++refusals;
+      }
+    });
+  for (auto& t : threads) t.join();
+  CHECK(outcome[0] == "met");
+  INFO(outcome[1] << " | " << outcome[2]);
+  CHECK(((outcome[1] == "met") != (outcome[2] == "met")));
+  const auto& refused = outcome[1] == "met" ? outcome[2] : outcome[1];
+  CHECK(refused.find("another process has already joined as rank 1 (every process needs its own --rank)") != std::string::npos);
+}
+
 TEST_CASE("a rank that leaves ends the other's collective at once; one that stops answering, after the timeout") {
   SUBCASE("leaves") {
     const auto start = std::chrono::steady_clock::now();
@@ -310,8 +356,10 @@ TEST_CASE("SFT on 2 ranks gives the weights of 1 process with the same global ba
   CHECK(to_single < 1e-5);
   CHECK(moved > 1e-3);
   CHECK(histories[0].back().train_loss == doctest::Approx(single.back().train_loss).epsilon(1e-5));
+  // The evaluation is split over the ranks; both get the report of the whole test set.
   REQUIRE(histories[0].back().eval.has_value());
-  CHECK_FALSE(histories[1].back().eval.has_value());  // only rank 0 evaluates
+  REQUIRE(histories[1].back().eval.has_value());
+  CHECK(histories[1].back().eval->accuracy == histories[0].back().eval->accuracy);
   CHECK(histories[0].back().eval->accuracy == doctest::Approx(single.back().eval->accuracy));
 }
 
@@ -381,8 +429,14 @@ TEST_CASE("offline GRPO on 2 ranks: the samples, rewards and weights of 1 proces
       CHECK(results[0].history[s].kl_max == doctest::Approx(single.history[s].kl_max).epsilon(1e-3).scale(1e-6));
       CHECK(results[1].history[s].loss == results[0].history[s].loss);
     }
+    // The evaluations are split over the ranks; both get the whole test set's figures.
     REQUIRE(results[0].evals.size() == 2);
-    CHECK(results[1].evals.empty());  // only rank 0 evaluates
+    REQUIRE(results[1].evals.size() == 2);
+    for (std::size_t e = 0; e < 2; ++e) {
+      CHECK(results[0].evals[e].accuracy == doctest::Approx(single.evals[e].accuracy));
+      CHECK(results[0].evals[e].kl_mean == doctest::Approx(single.evals[e].kl_mean).epsilon(1e-4).scale(1e-9));
+      CHECK(results[1].evals[e].accuracy == results[0].evals[e].accuracy);
+    }
     CHECK(results[0].final_report.accuracy == doctest::Approx(single.final_report.accuracy));
   }
 }

@@ -96,7 +96,7 @@ class ProcessGroup {
   /// Every rank's rows [n_r, ...] concatenated in rank order (n_r may differ between ranks; the
   /// other dimensions and the dtype may not).
   at::Tensor all_gather_rows(const at::Tensor& rows);
-  /// Rank 0's `bytes` on every rank (the argument is ignored elsewhere), through the store.
+  /// Rank 0's `bytes` on every rank (the argument is ignored elsewhere).
   std::string broadcast_bytes(const std::string& bytes);
   /// Throws std::runtime_error on every rank when some rank's `value` differs from rank 0's,
   /// naming `what` and the ranks (for example a data fingerprint).
@@ -117,6 +117,10 @@ class ProcessGroup {
 /// in reverse order (about the order their gradients become ready), and a bucket's allreduce
 /// starts the moment its last gradient has been accumulated, while the backward pass goes on;
 /// finish() waits for the rest. Without it, finish() sums every bucket after the pass.
+///
+/// Constructing one is a collective (the ranks' bucket layouts are compared). The group must
+/// outlive it and stay where it is; while it exists with overlap, every backward pass through its
+/// parameters starts collectives, so each must be followed by finish() on every rank.
 ///
 ///     GradientSum sum(group, params);
 ///     loss.backward();

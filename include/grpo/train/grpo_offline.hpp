@@ -57,7 +57,9 @@ struct GrpoOfflineOptions {
   /// Data-parallel ranks (not owned; null: this process alone). Every rank takes its shard of each
   /// global batch of `batch_size`; the groups are drawn over the global batch on every rank with
   /// the same generator, so the rank count changes neither the samples nor the rewards. Gradients
-  /// are summed, rank 0's weights are everyone's at the start, and only rank 0 evaluates.
+  /// are summed, rank 0's weights are everyone's at the start, and the evaluations are split over
+  /// the ranks (every rank gets the whole report). Every rank must pass the same options and data
+  /// (checked: an error on every rank names what differs).
   ProcessGroup* process_group = nullptr;
 };
 

@@ -39,7 +39,7 @@ struct GrpoRunResult {
 
 /// With `options.process_group`, every rank loads the same policy and data (checked: an error on
 /// every rank names what differs) and only rank 0 writes `out_dir`; the other ranks' results have
-/// no report and no adapters directory.
+/// no adapters directory.
 GrpoRunResult run_grpo_offline(const GrpoRunOptions& run, const std::function<void(const GrpoProgress&)>& on_progress = {});
 
 }  // namespace grpo::train

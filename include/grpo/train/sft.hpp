@@ -34,7 +34,8 @@ struct SftOptions {
   std::uint64_t seed = 1;        ///< batch order and dropout
   /// Data-parallel ranks (not owned; null: this process alone). Every rank takes its shard of each
   /// global batch of `batch_size`, the gradients are summed, rank 0's weights are everyone's at the
-  /// start, and only rank 0 evaluates. Dropout draws its own masks per rank.
+  /// start, and the evaluations are split over the ranks (every rank gets the whole report). Every
+  /// rank must pass the same options and records (checked). Dropout draws its own masks per rank.
   ProcessGroup* process_group = nullptr;
 };
 

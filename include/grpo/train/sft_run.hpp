@@ -52,7 +52,7 @@ struct SftRunResult {
 };
 
 /// Runs the job; writes OUT/{config.json, spm.model, model.safetensors, labels.json, fingerprint.json,
-/// metrics.json} (on rank 0 only: the other ranks' results have no report, directory or fingerprint).
+/// metrics.json} (on rank 0 only: the other ranks' results have no directory or fingerprint).
 /// Throws std::runtime_error naming the file for bad data.
 SftRunResult run_sft(const SftRunOptions& options, const std::function<void(const SftProgress&)>& on_progress = {});
 
