@@ -463,8 +463,14 @@ TEST_CASE("grpo launch: 2 local ranks train the policy and adapters rank 0 write
   const auto data = (dir / "data").string(), other = (dir / "other").string();
   REQUIRE(shell(g + " synth --count 400 --out " + data + " && " + g + " synth --count 400 --seed 2 --out " + other,
                 dir / "synth.log") == 0);
+  // From scratch, rank 0 trains the tokenizer and broadcasts it; under a sanitizer no tokenizer can
+  // be trained in process (grpo_spm needs RTLD_DEEPBIND): there the committed pretrained encoder.
+  const std::string encoder =
+      grpo::test::sanitizer_build()
+          ? " --base-model " + (grpo::test::source_dir() / "datasets" / "pretrained" / "tiny-wordnet").string()
+          : " --preset tiny";
   const auto policy = (dir / "policy").string(), adapters = (dir / "adapters").string();
-  const int sft = shell(g + " launch -n 2 -- grpo sft --data " + data + " --out " + policy + " --preset tiny --epochs 1",
+  const int sft = shell(g + " launch -n 2 -- grpo sft --data " + data + " --out " + policy + encoder + " --epochs 1",
                         dir / "sft.log");
   INFO(grpo::test::read_file(dir / "sft.log"));
   REQUIRE(sft == 0);
@@ -503,7 +509,7 @@ TEST_CASE("grpo launch: 2 local ranks train the policy and adapters rank 0 write
 
   // A rank that fails: grpo launch stops the others and exits with its status.
   const auto failing = shell(g + " launch -n 2 -- sh -c 'if [ \"$RANK\" = 1 ]; then exit 3; fi; exec " + g + " sft --data " +
-                                 data + " --out " + (dir / "never").string() + " --preset tiny --epochs 50'",
+                                 data + " --out " + (dir / "never").string() + encoder + " --epochs 50'",
                              dir / "failing.log");
   const auto failing_log = grpo::test::read_file(dir / "failing.log");
   INFO(failing_log);
@@ -514,7 +520,7 @@ TEST_CASE("grpo launch: 2 local ranks train the policy and adapters rank 0 write
   // A rank killed while training: rank 0 ends at its next collective with an error naming itself.
   const auto sft_rank = [&](int rank) {
     return g + " sft --data " + data + " --out " + (dir / ("k" + std::to_string(rank))).string() +
-           " --preset tiny --epochs 500 --threads 1" + master + " --rank " + std::to_string(rank);
+           encoder + " --epochs 500 --threads 1" + master + " --rank " + std::to_string(rank);
   };
   const auto t0 = std::chrono::steady_clock::now();
   shell("(" + sft_rank(0) + " 2> " + (dir / "k0.err").string() + "; echo $? > " + (dir / "k0.rc").string() + ") & " +
