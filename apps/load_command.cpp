@@ -10,6 +10,7 @@
 
 #include <grpo/data/dialogue.hpp>
 #include <grpo/data/labels.hpp>
+#include <grpo/data/percentiles.hpp>
 
 #include <zmq.hpp>
 
@@ -127,12 +128,8 @@ long resident_kb(pid_t pid) {
   return -1;
 }
 
-double percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  const auto i = static_cast<std::size_t>(q * static_cast<double>(v.size() - 1) + 0.5);
-  return v[std::min(i, v.size() - 1)];
-}
+// The q-quantile by nearest rank (grpo/data/percentiles.hpp); 0 for no sample.
+double percentile(std::vector<double> v, double q) { return data::percentile(std::move(v), 100 * q).value_or(0.0); }
 
 void run_load(const LoadArgs& a) {
   const auto labels_path = fs::path(a.policy) / "labels.json";

@@ -3,6 +3,7 @@
 #include "child_process.hpp"
 
 #include <grpo/data/labels.hpp>
+#include <grpo/data/percentiles.hpp>
 #include <grpo/online/emotion_manager.hpp>
 #include <grpo/model/deberta.hpp>
 #include <grpo/policy/adapters.hpp>
@@ -45,18 +46,13 @@ using Clock = std::chrono::steady_clock;
 
 double ms_since(Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); }
 
-// Median, p95, p99 (nearest rank) and mean of a sample, in ms.
+// Median (p50), p95, p99 by nearest rank (grpo/data/percentiles.hpp) and mean of a sample, in ms.
 json summary(std::vector<double> v) {
   if (v.empty()) return json(nullptr);
-  std::sort(v.begin(), v.end());
-  const auto at = [&](double q) {
-    const auto i = static_cast<std::size_t>(std::ceil(q * static_cast<double>(v.size()))) - 1;
-    return v[std::min(v.size() - 1, std::max<std::size_t>(i, 0))];
-  };
   double mean = 0;
   for (double x : v) mean += x;
-  const double median = v.size() % 2 == 1 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
-  return {{"median", median}, {"p95", at(0.95)}, {"p99", at(0.99)}, {"mean", mean / static_cast<double>(v.size())},
+  const auto at = data::percentiles(v, {50, 95, 99});
+  return {{"median", *at[0]}, {"p95", *at[1]}, {"p99", *at[2]}, {"mean", mean / static_cast<double>(v.size())},
           {"runs", v.size()}};
 }
 

@@ -1,5 +1,7 @@
 #include "grpo/online/report.hpp"
 
+#include "grpo/data/percentiles.hpp"
+
 #include "detail/report_css.hpp"
 #include "io/file_util.hpp"
 
@@ -125,21 +127,15 @@ std::optional<double> ratio(std::size_t num, std::size_t den) {
   return static_cast<double>(num) / static_cast<double>(den);
 }
 
-// Nearest rank: the smallest value with at least p% of the values at or below it.
 LatencyStats latency_stats(std::vector<double> v) {
   LatencyStats s;
   s.count = v.size();
   if (v.empty()) return s;
-  std::sort(v.begin(), v.end());
-  const auto at = [&](std::size_t p) {
-    std::size_t rank = (p * v.size() + 99) / 100;
-    rank = std::max<std::size_t>(rank, 1);
-    return v[rank - 1];
-  };
-  s.p50 = at(50);
-  s.p90 = at(90);
-  s.p99 = at(99);
-  s.max = v.back();
+  const auto at = data::percentiles(v, {50, 90, 99, 100});
+  s.p50 = at[0];
+  s.p90 = at[1];
+  s.p99 = at[2];
+  s.max = at[3];
   return s;
 }
 
