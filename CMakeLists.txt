@@ -12,6 +12,13 @@ option(GRPO_BUILD_APPS "Build the grpo command-line tool" ${GRPO_STANDALONE})
 option(GRPO_BUILD_BENCHMARKS "Build the grpo benchmarks" OFF)
 option(GRPO_WARNINGS_AS_ERRORS "Treat compiler warnings as errors" OFF)
 option(GRPO_BUILD_FUZZERS "Build the libFuzzer targets of fuzz/ (clang; see scripts/fuzz-check)" OFF)
+# The online loop's test hooks (GRPO_TEST_KILL_AT, GRPO_TEST_SLOW_UPDATE_MS, GRPO_TEST_POISON_UPDATE;
+# src/online/fault_points.hpp): in the library only when asked for, which the test suite does.
+option(GRPO_FAULT_POINTS "Compile the online loop's test hooks (GRPO_TEST_* variables) into the library" ${GRPO_BUILD_TESTS})
+if(GRPO_BUILD_TESTS AND NOT GRPO_FAULT_POINTS)
+  message(FATAL_ERROR "the tests kill, slow and poison the online loop through its test hooks: "
+                      "-DGRPO_FAULT_POINTS=ON, or -DGRPO_BUILD_TESTS=OFF")
+endif()
 set(GRPO_SANITIZE "" CACHE STRING "Build everything with -fsanitize=VALUE (thread, or address,undefined); see scripts/tsan-check")
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
@@ -164,6 +171,9 @@ grpo_link_system_library(grpo GLOO gloo/algorithm.h gloo libgloo-dev)
 target_link_libraries(grpo PUBLIC grpo_core ${TORCH_LIBRARIES} Threads::Threads
                            PRIVATE nlohmann_json::nlohmann_json)
 set_target_properties(grpo PROPERTIES POSITION_INDEPENDENT_CODE ON EXPORT_NAME grpo)
+# Only the file that includes the hooks sees the switch (the other objects stay the same, cached).
+set_source_files_properties(src/online/emotion_manager.cpp PROPERTIES
+  COMPILE_DEFINITIONS "GRPO_FAULT_POINTS=$<BOOL:${GRPO_FAULT_POINTS}>")
 grpo_set_warnings(grpo)
 grpo_precompile_headers(grpo TORCH)
 

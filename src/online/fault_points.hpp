@@ -5,6 +5,9 @@
 //     GRPO_TEST_KILL_AT=update|checkpoint-files|before-current|after-current   SIGKILL at that point
 //     GRPO_TEST_SLOW_UPDATE_MS=N                                               every update sleeps N ms
 //     GRPO_TEST_POISON_UPDATE=1                                                every update's loss is NaN
+//
+// Only in a library configured with GRPO_FAULT_POINTS=ON (the default when the tests are built);
+// otherwise every hook is an empty inline function and the variables are never read.
 
 #include <chrono>
 #include <csignal>
@@ -14,7 +17,13 @@
 #include <string>
 #include <thread>
 
+#ifndef GRPO_FAULT_POINTS
+#error "GRPO_FAULT_POINTS must be 0 or 1 (CMakeLists.txt sets it on src/online/emotion_manager.cpp)"
+#endif
+
 namespace grpo::online::detail {
+
+#if GRPO_FAULT_POINTS
 
 /// Kills the process (SIGKILL: no handler, no flush, no destructor) when GRPO_TEST_KILL_AT names
 /// `point`, after saying so on stderr ("grpo: fault point NAME reached: SIGKILL"), so that a test
@@ -40,5 +49,13 @@ inline bool poison_update_hook() {
   const char* v = std::getenv("GRPO_TEST_POISON_UPDATE");
   return v != nullptr && std::strcmp(v, "1") == 0;
 }
+
+#else
+
+inline void fault_point(const char*) {}
+inline void slow_update_hook() {}
+inline bool poison_update_hook() { return false; }
+
+#endif
 
 }  // namespace grpo::online::detail
