@@ -6,6 +6,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include <cstdio>
 #include <memory>
 #include <optional>
 #include <stdexcept>
@@ -68,6 +69,18 @@ inline std::unique_ptr<train::ProcessGroup> join_process_group(const Distributed
   if (!a.interface.empty()) o.interface = a.interface;
   if (o.world_size == 1 && o.rank == 0) return nullptr;
   return std::make_unique<train::ProcessGroup>(o);
+}
+
+// What a data-parallel run prints beside its report: on rank 0 one line after the report, on the
+// others (which print no report) one line on stderr instead.
+inline void say_ranks(const train::ProcessGroup& group, std::size_t done, const char* unit, double seconds,
+                      const char* written) {
+  const auto c = group.communication();
+  if (group.is_main())
+    std::printf("ranks: %d, %.3f s in collectives on rank 0\n", group.world_size(), c.seconds);
+  else
+    std::fprintf(stderr, "rank %d of %d: %zu %s in %.1f s (%.1f s in collectives); rank 0 wrote the %s\n", group.rank(),
+                 group.world_size(), done, unit, seconds, c.seconds, written);
 }
 
 }  // namespace grpo::apps

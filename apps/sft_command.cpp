@@ -8,7 +8,6 @@
 #include <grpo/train/presets.hpp>
 #include <grpo/train/sft_run.hpp>
 
-#include <cstdio>
 #include <iostream>
 #include <memory>
 #include <optional>
@@ -49,8 +48,7 @@ void run_sft_command(SftArgs& a) {
   a.run.process_group = group.get();
   if (group != nullptr && !group->is_main()) {  // rank 0 speaks for the run
     const auto result = train::run_sft(a.run);
-    std::fprintf(stderr, "rank %d of %d: %zu epochs in %.1f s (%.1f s in collectives); rank 0 wrote the policy\n",
-                 group->rank(), group->world_size(), result.epochs.size(), result.seconds, group->communication().seconds);
+    say_ranks(*group, result.epochs.size(), "epochs", result.seconds, "policy");
     return;
   }
   SftProgressPrinter progress;
@@ -63,8 +61,10 @@ void run_sft_command(SftArgs& a) {
             << "trained on " << result.train_examples << " examples, tested on " << result.test_examples << " ("
             << result.parameters << " parameters, " << result.seconds << " s)\n"
             << "wrote " << result.policy_dir << " (fingerprint " << result.fingerprint << ")\n";
-  if (group != nullptr)
-    std::cout << "ranks: " << group->world_size() << ", " << group->communication().seconds << " s in collectives on rank 0\n";
+  if (group != nullptr) {
+    std::cout.flush();
+    say_ranks(*group, result.epochs.size(), "epochs", result.seconds, "policy");
+  }
 }
 
 }  // namespace

@@ -65,9 +65,7 @@ void run_train(TrainArgs& a) {
   };
   const auto r = train::run_grpo_offline(a.run, progress);
   if (!main_rank) {
-    const auto c = group->communication();
-    std::fprintf(stderr, "rank %d of %d: %zu steps in %.1f s (%.1f s in collectives); rank 0 wrote the adapters\n",
-                 group->rank(), group->world_size(), r.training.history.size(), r.training.seconds, c.seconds);
+    say_ranks(*group, r.training.history.size(), "steps", r.training.seconds, "adapters");
     return;
   }
   const auto& first = r.training.evals.front();
@@ -77,8 +75,10 @@ void run_train(TrainArgs& a) {
             << " -> " << last.macro_f1 << ", mean KL to the reference " << last.kl_mean << " ("
             << r.training.history.size() << " steps, " << r.training.seconds << " s)\n"
             << "wrote " << r.adapters_dir << "\n";
-  if (group != nullptr)
-    std::cout << "ranks: " << group->world_size() << ", " << group->communication().seconds << " s in collectives on rank 0\n";
+  if (group != nullptr) {
+    std::cout.flush();
+    say_ranks(*group, r.training.history.size(), "steps", r.training.seconds, "adapters");
+  }
 }
 
 }  // namespace

@@ -5,14 +5,15 @@
 #include "grpo/data/dialogue.hpp"
 #include "grpo/text/tokenizer.hpp"
 #include "grpo/train/distributed.hpp"
+#include "detail/fnv1a.hpp"
 
 #include <ATen/ATen.h>
 
-#include <cstdint>
-#include <cstdio>
-#include <string>
 #include <torch/nn/module.h>
+
+#include <cstdint>
 #include <stdexcept>
+#include <string>
 #include <vector>
 
 namespace grpo::train::detail {
@@ -23,25 +24,17 @@ inline std::uint64_t rank_seed(std::uint64_t seed, int rank) {
   return seed + 0x9e3779b97f4a7c15ULL * static_cast<std::uint64_t>(rank);
 }
 
-// FNV-1a over token rows and labels, in hex: what every rank of a data-parallel run must share.
+// The project's FNV-1a over token rows and labels: what every rank of a data-parallel run must share.
 inline std::string rows_fingerprint(const std::vector<std::vector<std::int64_t>>& rows,
                                     const std::vector<std::int64_t>& labels) {
-  std::uint64_t h = 0xcbf29ce484222325ULL;
-  const auto mix = [&h](std::int64_t v) {
-    for (int b = 0; b < 8; ++b) {
-      h ^= static_cast<std::uint64_t>(v >> (8 * b)) & 0xffU;
-      h *= 0x100000001b3ULL;
-    }
-  };
-  mix(static_cast<std::int64_t>(rows.size()));
+  grpo::detail::Fnv1a hash;
   for (const auto& r : rows) {
-    mix(static_cast<std::int64_t>(r.size()));
-    for (auto t : r) mix(t);
+    const auto length = static_cast<std::int64_t>(r.size());
+    hash.add(&length, sizeof length);
+    hash.add(r.data(), r.size() * sizeof(std::int64_t));
   }
-  for (auto l : labels) mix(l);
-  char text[17];
-  std::snprintf(text, sizeof(text), "%016llx", static_cast<unsigned long long>(h));
-  return std::string(rows.size() ? std::to_string(rows.size()) + " records, " : "no records, ") + text;
+  hash.add(labels.data(), labels.size() * sizeof(std::int64_t));
+  return std::to_string(rows.size()) + " records, " + hash.hex();
 }
 
 // Rank 0's parameters and buffers into every rank's module (in place).

@@ -201,43 +201,15 @@ const ProcessGroupOptions& ProcessGroup::options() const { return impl_->options
 CommunicationStats ProcessGroup::communication() const { return impl_->stats; }
 
 void ProcessGroup::allreduce_sum(const std::vector<at::Tensor>& tensors) {
-  at::NoGradGuard no_grad;
-  // Consecutive tensors of one dtype up to bucket_bytes share a flat buffer; every bucket's
-  // allreduce is started before the first is waited for.
-  struct Bucket {
-    std::vector<at::Tensor> members;
-    at::Tensor flat;
-    c10::intrusive_ptr<c10d::Work> work;
-  };
-  std::vector<Bucket> buckets;
-  std::int64_t bucket_bytes = 0, total = 0;
-  for (const auto& t : tensors) {
-    const auto bytes = static_cast<std::int64_t>(t.numel() * t.element_size());
-    if (buckets.empty() || buckets.back().members.front().scalar_type() != t.scalar_type() ||
-        bucket_bytes + bytes > impl_->options.bucket_bytes) {
-      buckets.emplace_back();
-      bucket_bytes = 0;
-    }
-    buckets.back().members.push_back(t);
-    bucket_bytes += bytes;
-    total += bytes;
-  }
+  std::int64_t total = 0;
+  for (const auto& t : tensors) total += static_cast<std::int64_t>(t.numel() * t.element_size());
   impl_->collective("allreduce", total, [&] {
-    for (auto& b : buckets) {
-      std::vector<at::Tensor> flat_views;
-      for (const auto& t : b.members) flat_views.push_back(t.reshape(-1));
-      b.flat = at::cat(flat_views);
-      std::vector<at::Tensor> one{b.flat};
-      b.work = impl_->group->allreduce(one);
+    std::vector<c10::intrusive_ptr<c10d::Work>> works;
+    for (const auto& t : tensors) {
+      std::vector<at::Tensor> one{t};
+      works.push_back(impl_->group->allreduce(one));
     }
-    for (auto& b : buckets) {
-      b.work->wait(impl_->timeout);
-      std::int64_t offset = 0;
-      for (auto& t : b.members) {
-        t.copy_(b.flat.narrow(0, offset, t.numel()).view_as(t));
-        offset += t.numel();
-      }
-    }
+    for (auto& w : works) w->wait(impl_->timeout);
   });
 }
 

@@ -274,7 +274,7 @@ GrpoOfflineResult train_grpo_offline(policy::EmotionPolicyImpl& policy, const te
                     : rl::grpo_loss(logp, logp_old, candidates, advantages, logp_ref, o.loss);
         // Every term is a mean over inputs: a rank's share of the global mean is its mean times
         // its share of the rows, and the gradients add up.
-        (group == nullptr ? terms.loss : terms.loss * weight).backward();
+        (terms.loss * weight).backward();  // alone, weight 1
       }
       if (gradient_sum) gradient_sum->finish();
       stats.grad_norm = o.max_grad_norm > 0 ? torch::nn::utils::clip_grad_norm_(params, o.max_grad_norm)
@@ -283,27 +283,19 @@ GrpoOfflineResult train_grpo_offline(policy::EmotionPolicyImpl& policy, const te
       // Every figure of the report comes from the same (last) pass; with several passes the later
       // ones see ratios away from 1, which is where clipping shows.
       if (epoch + 1 < o.update_epochs) continue;
-      if (group == nullptr) {
-        stats.loss = terms.loss.item<double>();
-        stats.surrogate = terms.surrogate.item<double>();
-        stats.kl_mean = terms.kl.item<double>();
-        stats.kl_max = terms.kl_max;
-        stats.clip_fraction = terms.clip_fraction;
-        stats.entropy = terms.entropy;
-        continue;
-      }
+      // The report's figures: this rank's share of the global means (alone, all of it), summed.
       auto figures = at::zeros({5}, at::kDouble);
       if (!local.empty())
         figures = at::tensor(std::vector<double>{terms.loss.item<double>(), terms.surrogate.item<double>(),
                                                  terms.kl.item<double>(), terms.clip_fraction, terms.entropy},
                              at::kDouble) * weight;
-      group->allreduce_sum({figures});
+      if (group != nullptr) group->allreduce_sum({figures});
       stats.loss = figures[0].item<double>();
       stats.surrogate = figures[1].item<double>();
       stats.kl_mean = figures[2].item<double>();
       stats.clip_fraction = figures[3].item<double>();
       stats.entropy = figures[4].item<double>();
-      stats.kl_max = group->allreduce_max(local.empty() ? 0.0 : terms.kl_max);
+      stats.kl_max = group != nullptr ? group->allreduce_max(local.empty() ? 0.0 : terms.kl_max) : terms.kl_max;
     }
     stats.seconds = std::chrono::duration<double>(Clock::now() - step_start).count();
     result.history.push_back(stats);

@@ -72,11 +72,9 @@ data::ClassificationReport evaluate_on_ranks(policy::EmotionPolicyImpl& policy, 
                                                 records.begin() + static_cast<std::ptrdiff_t>(mine.end));
   const auto predicted = local.empty() ? std::vector<int>{} : predict(policy, tokenizer, local);
   const auto all = group->all_gather_rows(at::tensor(std::vector<std::int64_t>(predicted.begin(), predicted.end()), at::kLong));
-  std::vector<int> truth, pred;
-  for (std::size_t i = 0; i < records.size(); ++i) {
-    truth.push_back(records[i].emotion);
-    pred.push_back(static_cast<int>(all[static_cast<std::int64_t>(i)].item<std::int64_t>()));
-  }
+  const auto* p = all.data_ptr<std::int64_t>();
+  std::vector<int> truth, pred(p, p + records.size());
+  for (const auto& r : records) truth.push_back(r.emotion);
   return data::compute_report(truth, pred, labels);
 }
 

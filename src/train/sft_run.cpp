@@ -120,7 +120,7 @@ SftRunResult run_sft(const SftRunOptions& options, const std::function<void(cons
     for (const auto& r : train) texts.push_back(data::format_text(r));
     if (writer) spm_path = scratch.emplace(texts, out, static_cast<int>(p.tokenizer_vocab)).model_path();
     if (group != nullptr) {
-      // One tokenizer for every rank: rank 0's, its bytes through the rendezvous store.
+      // One tokenizer for every rank: rank 0's, its bytes broadcast.
       const auto bytes = group->broadcast_bytes(writer ? io::read_text_file(spm_path) : std::string());
       if (!writer) spm_path = received.emplace(bytes, group->rank()).path();
     }

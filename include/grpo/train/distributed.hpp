@@ -40,7 +40,7 @@ struct ProcessGroupOptions {
   double timeout_seconds = 300;           ///< rendezvous and each collective; a rank silent this long ends the run
   std::string interface;                  ///< network interface for Gloo's connections (GLOO_SOCKET_IFNAME);
                                           ///< default: the local address that routes to the master
-  std::int64_t bucket_bytes = 25 << 20;   ///< gradients are summed in buckets of this size (DDP's 25 MiB)
+  std::int64_t bucket_bytes = 25 << 20;   ///< GradientSum sums gradients in buckets of this size (DDP's 25 MiB)
   bool overlap_backward = false;          ///< GradientSum starts a bucket's sum during the backward pass
 };
 
@@ -86,8 +86,8 @@ class ProcessGroup {
   bool is_main() const { return rank() == 0; }
   const ProcessGroupOptions& options() const;
 
-  /// Every rank's float tensors summed in place (any shapes, packed into buckets of bucket_bytes
-  /// whose allreduces run together).
+  /// Every rank's contiguous tensors summed in place, one allreduce each, all started before the
+  /// first is waited for (gradients go through GradientSum, which buckets them).
   void allreduce_sum(const std::vector<at::Tensor>& tensors);
   /// The largest of every rank's `value`.
   double allreduce_max(double value);
