@@ -187,7 +187,9 @@ ProcessGroup::ProcessGroup(const ProcessGroupOptions& options) : impl_(std::make
                               : c10d::ProcessGroupGloo::createDeviceForInterface(options.interface));
     m.group = c10::make_intrusive<c10d::ProcessGroupGloo>(m.store, options.rank, options.world_size, go);
   } catch (const std::exception& e) {
-    throw std::runtime_error(m.where() + ": cannot connect to every other rank: " + reason(e));
+    throw std::runtime_error(m.where() + ": cannot connect to every other rank within " +
+                             seconds_text(options.timeout_seconds) + " s: " + reason(e) +
+                             " (did a rank stop after joining the rendezvous?)");
   }
 }
 

@@ -518,21 +518,27 @@ TEST_CASE("grpo launch: 2 local ranks train the policy and adapters rank 0 write
   CHECK_FALSE(std::filesystem::exists(dir / "never" / "model.safetensors"));
 
   // A rank killed while training: rank 0 ends at its next collective with an error naming itself.
+  // Rank 1 is killed only once rank 0 (which speaks for the run) has printed a training step, so
+  // after the rendezvous however slow the machine; the time counted is from the kill to rank 0's exit.
   const auto sft_rank = [&](int rank) {
-    return g + " sft --data " + data + " --out " + (dir / ("k" + std::to_string(rank))).string() +
-           encoder + " --epochs 500 --threads 1" + master + " --rank " + std::to_string(rank);
+    return g + " sft --data " + data + " --out " + (dir / ("k" + std::to_string(rank))).string() + encoder +
+           " --epochs 500 --threads 1" + master + " --rank " + std::to_string(rank);
   };
-  const auto t0 = std::chrono::steady_clock::now();
-  shell("(" + sft_rank(0) + " 2> " + (dir / "k0.err").string() + "; echo $? > " + (dir / "k0.rc").string() + ") & " +
-            sft_rank(1) + " 2>/dev/null & p=$!; sleep 5; kill -9 $p; wait",
+  const auto at = [&](const char* name) { return "'" + (dir / name).string() + "'"; };
+  shell("(" + sft_rank(0) + " 2> " + at("k0.err") + "; echo $? > " + at("k0.rc") + ") & " + sft_rank(1) + " 2> " +
+            at("k1.err") + " & p=$!; i=0; until grep -q 'epoch 1/500' " + at("k0.err") +
+            " || [ $i -ge 1500 ]; do sleep 0.2; i=$((i+1)); done; date +%s.%N > " + at("killed_at") +
+            "; kill -9 $p; wait; date +%s.%N > " + at("ended_at"),
         dir / "killed.log");
-  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   const auto k0 = grpo::test::read_file(dir / "k0.err");
   INFO(k0);
+  REQUIRE(k0.find("epoch 1/500") != std::string::npos);
+  const double seconds = std::stod(grpo::test::read_file(dir / "ended_at")) -
+                         std::stod(grpo::test::read_file(dir / "killed_at"));
   CHECK(grpo::test::read_file(dir / "k0.rc") == "1\n");
   CHECK(k0.find("grpo: error: rank 0 of 2 (master 127.0.0.1:") != std::string::npos);
   CHECK(k0.find(" failed: ") != std::string::npos);
-  // At once on a closed connection (about 5 s in all here); a rank killed before the rendezvous
-  // completed is noticed at the 60 s timeout instead.
-  CHECK(seconds < 90);
+  // At once on a closed connection (well under a second here), not at the 60 s timeout.
+  MESSAGE("rank 0 ended " << seconds << " s after rank 1 was killed");
+  CHECK(seconds < 30);
 }
