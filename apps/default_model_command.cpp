@@ -59,6 +59,10 @@ void add_default_model_command(CLI::App& app) {
   cmd->add_option("--count", a->options.synth.count, "Synthetic interactions")->capture_default_str();
   cmd->add_option("--seed", a->options.synth.seed, "Synthetic data seed")->check(non_negative_integer())->capture_default_str();
   cmd->add_option("--label-noise", a->options.synth.label_noise, "Fraction of relabelled records")->capture_default_str();
+  cmd->add_option("--situation-rate", a->options.synth.situation_rate,
+                  "Share of synthetic interactions from the situation grammar (grpo synth --situation-rate)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1.0));
   cmd->add_option("--preset", a->options.preset, "Encoder preset")->capture_default_str();
   a->options.base_model = GRPO_DEFAULT_ENCODER;
   auto* base = cmd->add_option("--base-model", a->options.base_model,

@@ -51,6 +51,10 @@ void add_synth_command(CLI::App& app) {
                   "Share of human utterances given one or two surface paraphrases (contractions, fillers, punctuation, lower case, a typo)")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 1.0));
+  cmd->add_option("--situation-rate", args->options.situation_rate,
+                  "Share of interactions from the situation grammar (a school-age child's everyday situations, a companion robot's replies)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1.0));
   cmd->callback([args] { run_synth(*args); });
 }
 

@@ -3,6 +3,7 @@
 #include "grpo/data/paraphrase.hpp"
 
 #include "data/random.hpp"
+#include "data/situation_grammar.hpp"
 #include "data/synth_grammar.hpp"
 #include "io/file_util.hpp"
 
@@ -29,12 +30,17 @@ constexpr int kFormatVersion = 1;
 constexpr std::uint64_t kNoiseStream = 0x6E6F697365ull;  // "noise"
 constexpr std::uint64_t kParaphraseStream = 0x7061726121ull;
 constexpr std::uint64_t kSplitStream = 0x73706C6974ull;  // "split"
+constexpr std::uint64_t kSituationStream = 0x7369747561ull;  // "situa"
 
 constexpr double kTriggerRate = 0.35;   // human utterance is an emotional trigger, not a neutral one
 constexpr double kOpenerRate = 0.7;     // robot reply starts with an interjection
 constexpr double kSecondCoreRate = 0.2;
 constexpr double kCloserRate = 0.3;
 constexpr std::size_t kMaxWords = 10;
+// The situation grammar: a child's sentence runs longer than the first grammar's ten words.
+constexpr double kCompanionOpenerRate = 0.5;
+constexpr double kCompanionSecondCoreRate = 0.15;
+constexpr std::size_t kMaxSituationWords = 16;
 constexpr int kMaxAttempts = 2000;
 
 int popcount(std::uint8_t m) {
@@ -108,9 +114,10 @@ std::string fill(const std::string& tmpl, const Slots& slots, int emotion, detai
 
 // A phrase for `emotion`: from the class-specific ones with probability `specific_rate` (when the
 // list has any), otherwise from those shared with similar classes (or neutral, when none is).
-const Phrase& pick_phrase(const std::vector<Phrase>& phrases, int emotion, double specific_rate, detail::Rng& rng) {
+template <typename P>
+const P& pick_phrase(const std::vector<P>& phrases, int emotion, double specific_rate, detail::Rng& rng) {
   const auto bit = static_cast<std::uint8_t>(1u << emotion);
-  std::vector<const Phrase*> specific, shared, neutral;
+  std::vector<const P*> specific, shared, neutral;
   for (const auto& p : phrases) {
     if (!(p.emotions & bit)) continue;
     if (p.emotions == kAll) neutral.push_back(&p);
@@ -153,6 +160,52 @@ std::string make_robot(const Topic& topic, int emotion, double specific_rate, de
     if (&second != &core) append(second);
   }
   if (rng.chance(kCloserRate)) append(pick_phrase(g.closers, emotion, specific_rate, rng));
+  return out;
+}
+
+// A situation template filled from the lexicon: each slot drawn once per utterance, in the order
+// the template names them ("{person}" and "{Person}" are one slot).
+std::string fill_situation(const std::string& tmpl, int emotion, detail::Rng& rng) {
+  std::map<std::string, std::string> drawn;
+  const auto word = [&](std::string slot) -> const std::string& {
+    slot[0] = static_cast<char>(std::tolower(static_cast<unsigned char>(slot[0])));
+    auto it = drawn.find(slot);
+    if (it != drawn.end()) return it->second;
+    for (const auto& entry : situation_lexicon())
+      if (slot == entry.slot) return drawn.emplace(slot, pick(entry.words, rng)).first->second;
+    throw std::logic_error("situation grammar: unknown slot {" + slot + "} in '" + tmpl + "'");
+  };
+  std::string out;
+  for (std::size_t i = 0; i < tmpl.size();) {
+    if (tmpl[i] != '{') {
+      out += tmpl[i++];
+      continue;
+    }
+    const std::size_t close = tmpl.find('}', i);
+    if (close == std::string::npos) throw std::logic_error("situation grammar: unclosed slot in '" + tmpl + "'");
+    const std::string slot = tmpl.substr(i + 1, close - i - 1);
+    if (slot == "!") out += pick_mark(emotion, rng);
+    else out += std::isupper(static_cast<unsigned char>(slot[0])) ? capitalized(word(slot)) : word(slot);
+    i = close + 1;
+  }
+  return out;
+}
+
+std::string make_companion_reply(int emotion, double specific_rate, detail::Rng& rng) {
+  const auto& g = companion_grammar();
+  const Slots none;
+  std::string out;
+  auto append = [&](const Phrase& p) {
+    if (!out.empty()) out += ' ';
+    out += fill(p.text, none, emotion, rng);
+  };
+  if (rng.chance(kCompanionOpenerRate)) append(pick_phrase(g.openers, emotion, specific_rate, rng));
+  const Phrase& core = pick_phrase(g.cores, emotion, specific_rate, rng);
+  append(core);
+  if (rng.chance(kCompanionSecondCoreRate)) {
+    const Phrase& second = pick_phrase(g.cores, emotion, specific_rate, rng);
+    if (&second != &core) append(second);
+  }
   return out;
 }
 
@@ -204,6 +257,8 @@ SyntheticSet generate_synthetic(const SynthOptions& options) {
     throw std::invalid_argument("synthetic set: label_noise must be in [0, 1), got " + std::to_string(options.label_noise));
   if (!(options.paraphrase_rate >= 0.0 && options.paraphrase_rate <= 1.0))
     throw std::invalid_argument("synthetic set: paraphrase_rate must be in [0, 1], got " + std::to_string(options.paraphrase_rate));
+  if (!(options.situation_rate >= 0.0 && options.situation_rate <= 1.0))
+    throw std::invalid_argument("synthetic set: situation_rate must be in [0, 1], got " + std::to_string(options.situation_rate));
   if (!(options.specific_cue_rate >= 0.0 && options.specific_cue_rate <= 1.0))
     throw std::invalid_argument("synthetic set: specific_cue_rate must be in [0, 1], got " +
                                 std::to_string(options.specific_cue_rate));
@@ -224,8 +279,11 @@ SyntheticSet generate_synthetic(const SynthOptions& options) {
   set.records.reserve(options.count);
   set.intended.reserve(options.count);
   std::unordered_set<std::string> seen;
+  const auto situation_count =
+      static_cast<std::size_t>(std::llround(options.situation_rate * static_cast<double>(options.count)));
+  const std::size_t grammar_count = options.count - situation_count;
   std::size_t next_cell = cells.size();
-  while (set.records.size() < options.count) {
+  while (set.records.size() < grammar_count) {
     if (next_cell == cells.size()) {
       rng.shuffle(cells);
       next_cell = 0;
@@ -256,6 +314,43 @@ SyntheticSet generate_synthetic(const SynthOptions& options) {
                                std::to_string(cell.emotion) + " after " + std::to_string(kMaxAttempts) +
                                " tries, with " + std::to_string(set.records.size()) + " of " +
                                std::to_string(options.count) + " generated (count too large for the grammar)");
+  }
+
+  if (situation_count > 0) {  // a stream of its own: the first grammar's records stay the same
+    detail::Rng sit_rng(options.seed ^ kSituationStream);
+    std::vector<int> emotions(kNumEmotions);
+    for (int e = 0; e < kNumEmotions; ++e) emotions[static_cast<std::size_t>(e)] = e;
+    std::size_t next_emotion = emotions.size();
+    while (set.records.size() < options.count) {
+      if (next_emotion == emotions.size()) {
+        sit_rng.shuffle(emotions);
+        next_emotion = 0;
+      }
+      const int emotion = emotions[next_emotion++];
+      bool placed = false;
+      for (int attempt = 0; attempt < kMaxAttempts && !placed; ++attempt) {
+        const Situation& situation = pick_phrase(situations(), emotion, options.specific_cue_rate, sit_rng);
+        std::string human = fill_situation(situation.text, emotion, sit_rng);
+        std::string robot = make_companion_reply(emotion, options.specific_cue_rate, sit_rng);
+        if (word_count(human) > kMaxSituationWords || word_count(robot) > kMaxSituationWords) continue;
+        if (!seen.insert(human + '\n' + robot).second) continue;
+        DialogueRecord r;
+        r.id = make_id(set.records.size(), options.count);
+        r.human = std::move(human);
+        r.robot = std::move(robot);
+        r.emotion = emotion;
+        r.topic = situation.topic;
+        r.style = "situation";
+        set.records.push_back(std::move(r));
+        set.intended.push_back(emotion);
+        placed = true;
+      }
+      if (!placed)
+        throw std::runtime_error("synthetic set: could not find a new unique situation for emotion " +
+                                 std::to_string(emotion) + " after " + std::to_string(kMaxAttempts) + " tries, with " +
+                                 std::to_string(set.records.size()) + " of " + std::to_string(options.count) +
+                                 " generated (situation_rate too large for the situation grammar)");
+    }
   }
 
   if (options.paraphrase_rate > 0) {  // after the grammar's draws, so that they stay the same
@@ -391,6 +486,7 @@ WrittenDataset write_synthetic_dataset(const std::string& dir, const SynthOption
                   {"label_noise", options.label_noise},
                   {"specific_cue_rate", options.specific_cue_rate}};
   if (options.paraphrase_rate > 0) m["options"]["paraphrase_rate"] = options.paraphrase_rate;  // absent: 0
+  if (options.situation_rate > 0) m["options"]["situation_rate"] = options.situation_rate;  // absent: 0
   m["labels"] = labels.names();
   m["topics"] = synth_topics();
   m["styles"] = synth_styles();

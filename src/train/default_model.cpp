@@ -30,7 +30,7 @@ std::string base_model_hash(const std::string& dir) {
 }
 
 json build_key(const DefaultModelOptions& o, const SftOptions& sft) {
-  return {{"version", 2},
+  json key = {{"version", 2},
           {"base_model", base_model_hash(o.base_model)},
           {"synth", {{"count", o.synth.count}, {"seed", o.synth.seed}, {"label_noise", o.synth.label_noise},
                      {"specific_cue_rate", o.synth.specific_cue_rate}}},
@@ -39,6 +39,10 @@ json build_key(const DefaultModelOptions& o, const SftOptions& sft) {
           {"sft", {{"learning_rate", sft.learning_rate}, {"epochs", sft.epochs}, {"batch_size", sft.batch_size},
                    {"weight_decay", sft.weight_decay}, {"warmup_fraction", sft.warmup_fraction},
                    {"max_grad_norm", sft.max_grad_norm}, {"seed", sft.seed}}}};
+  // Named only when used, so that the key of a model built without them is unchanged.
+  if (o.synth.paraphrase_rate > 0) key["synth"]["paraphrase_rate"] = o.synth.paraphrase_rate;
+  if (o.synth.situation_rate > 0) key["synth"]["situation_rate"] = o.synth.situation_rate;
+  return key;
 }
 
 }  // namespace

@@ -12,6 +12,7 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <cstdio>
 #include <map>
 #include <set>
 #include <sstream>
@@ -195,6 +196,57 @@ TEST_CASE("data synth: label noise relabels the requested fraction to other clas
   CHECK_THROWS_AS(generate_synthetic(SynthOptions{100, 1, 0.0, 1.5}), std::invalid_argument);
 }
 
+TEST_CASE("data synth: situation_rate draws that share from the situation grammar, the first grammar's records unchanged") {
+  SynthOptions mixed;
+  mixed.count = 1200;
+  mixed.seed = 5;
+  mixed.situation_rate = 0.3;
+  const auto set = generate_synthetic(mixed);
+  REQUIRE(set.records.size() == 1200);
+  const auto labels = LabelSet::paper_default();
+  CHECK(to_jsonl(generate_synthetic(mixed).records, labels) == to_jsonl(set.records, labels));
+
+  // The first 840 are what the first grammar alone gives for 840.
+  SynthOptions plain;
+  plain.count = 840;
+  plain.seed = 5;
+  const auto first = generate_synthetic(plain);
+  for (std::size_t i = 0; i < 840; ++i) {
+    INFO(i);
+    CHECK(set.records[i] == first.records[i]);
+  }
+  // The other 360: situations, balanced, unique, at most 16 words, a dozen topics or more.
+  std::vector<int> per_class(6, 0);
+  std::set<std::string> seen, topics;
+  std::size_t long_ones = 0;
+  for (std::size_t i = 840; i < 1200; ++i) {
+    const auto& r = set.records[i];
+    CHECK(r.style == "situation");
+    char id[16];
+    std::snprintf(id, sizeof(id), "synth-%05zu", i);
+    CHECK(r.id == id);
+    CHECK(words(r.human) <= 16);
+    CHECK(words(r.robot) <= 16);
+    CHECK(r.human.find('{') == std::string::npos);
+    CHECK(r.robot.find('{') == std::string::npos);
+    CHECK(seen.insert(r.human + "\n" + r.robot).second);
+    long_ones += words(r.human) > 10;
+    topics.insert(r.topic);
+    per_class.at(static_cast<std::size_t>(r.emotion))++;
+    CHECK(set.intended[i] == r.emotion);
+  }
+  for (int n : per_class) CHECK(n == 60);
+  CHECK(long_ones > 20);
+  CHECK(topics.size() >= 12);
+
+  // All from situations; out-of-range rates refused.
+  mixed.situation_rate = 1.0;
+  for (const auto& r : generate_synthetic(mixed).records) CHECK(r.style == "situation");
+  mixed.situation_rate = 1.5;
+  CHECK_THROWS_WITH_AS(generate_synthetic(mixed), doctest::Contains("situation_rate must be in [0, 1]"),
+                       std::invalid_argument);
+}
+
 TEST_CASE("data synth: splits are 10% SFT, 81% GRPO, 9% test, stratified and deterministic") {
   const auto& records = default_set().records;
   const auto s = split_dataset(records, 1);
@@ -271,6 +323,10 @@ TEST_CASE("data synth: the written directory holds the splits and a consistent m
   CHECK(m["label_noise"]["relabeled_ids"].size() == 100);
   CHECK(m["topics"].size() == synth_topics().size());
   CHECK(m["labels"][2] == "disgust_surprise_alarm_fear");
+  CHECK_FALSE(m["options"].contains("situation_rate"));  // absent when 0
+  o.situation_rate = 0.25;
+  const auto with = nlohmann::json::parse(write_synthetic_dataset((two / "situations").string(), o).manifest);
+  CHECK(with["options"]["situation_rate"] == doctest::Approx(0.25));
 }
 
 }  // TEST_SUITE

@@ -56,12 +56,15 @@ TEST_CASE("natural kit: at least 300 turns, at least 40 per class, ids and utter
 }
 
 TEST_CASE("natural kit: no turn is the synthetic generator's") {
-  const auto synthetic = grpo::data::generate_synthetic();  // the default set: 10,000 interactions, seed 1
+  // The default set (10,000 interactions, seed 1), and as many from the situation grammar alone.
   std::set<std::string> humans, robots;
-  for (const auto& r : synthetic.records) {
-    humans.insert(lower(r.human));
-    robots.insert(lower(r.robot));
-  }
+  grpo::data::SynthOptions situations;
+  situations.situation_rate = 1.0;
+  for (const auto& options : {grpo::data::SynthOptions{}, situations})
+    for (const auto& r : grpo::data::generate_synthetic(options).records) {
+      humans.insert(lower(r.human));
+      robots.insert(lower(r.robot));
+    }
   for (const auto& split : {"dev", "test"})
     for (const auto& r : read(split)) {
       CHECK_MESSAGE(humans.count(lower(r.human)) == 0, r.id);

@@ -53,6 +53,13 @@ struct SynthOptions {
   /// punctuation, lower case, a typo: grpo/data/paraphrase.hpp), drawn from a stream of their own
   /// (0, the default, gives the set byte for byte as without it).
   double paraphrase_rate = 0.0;
+  /// Share of the interactions drawn from the situation grammar instead: everyday things that
+  /// happen to a school-age child (friends, school, family, play, food, pets, body, weather) told
+  /// in its words, up to 16 of them, and answered by the robot as a companion ("That's so
+  /// unfair!") rather than in toddler talk; style "situation", topics of their own. Drawn from a
+  /// stream of their own after the first grammar's records (0, the default, gives the set byte for
+  /// byte as without it). docs/data.md describes both grammars.
+  double situation_rate = 0.0;
 };
 
 /// A generated set: the records and, for each, the emotion its text was written for.

@@ -22,9 +22,18 @@
 
 namespace grpo::train {
 
+/// The default model's synthetic set: 15,000 interactions, 40% of them from the situation grammar
+/// (chosen on the natural kit's dev split, docs/training.md), seed 1, no label noise.
+inline data::SynthOptions default_model_synth_options() {
+  data::SynthOptions o;
+  o.count = 15000;
+  o.situation_rate = 0.4;
+  return o;
+}
+
 struct DefaultModelOptions {
   std::string out_dir = "models/default";
-  data::SynthOptions synth;          ///< 10,000 interactions, seed 1, no label noise
+  data::SynthOptions synth = default_model_synth_options();
   std::string preset = "tiny";
   /// The pretrained encoder SFT starts from (a `grpo pretrain` snapshot of the preset's shape, with
   /// its tokenizer); empty: an encoder of `preset` from random weights, with a tokenizer trained on
