@@ -15,6 +15,9 @@ inline std::string_view trim(std::string_view s) {
   return s;
 }
 
+/// trim() as a string of its own.
+inline std::string copy_trimmed(std::string_view s) { return std::string(trim(s)); }
+
 inline std::string lower(std::string_view s) {
   std::string out(s);
   std::transform(out.begin(), out.end(), out.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });

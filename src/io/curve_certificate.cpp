@@ -1,5 +1,6 @@
 #include "grpo/io/curve_certificate.hpp"
 
+#include "detail/text_util.hpp"
 #include "io/file_util.hpp"
 
 #include <cstdint>
@@ -9,19 +10,14 @@
 namespace grpo::io {
 namespace {
 
+using grpo::detail::copy_trimmed;
+
 constexpr const char* kZ85 = "0123456789abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ.-:+=^!/*?&<>()[]{}@%$#";
 
 int z85_value(char c) {
   for (int i = 0; i < 85; ++i)
     if (kZ85[i] == c) return i;
   return -1;
-}
-
-std::string trim(const std::string& s) {
-  const auto a = s.find_first_not_of(" \t\r\n");
-  if (a == std::string::npos) return "";
-  const auto b = s.find_last_not_of(" \t\r\n");
-  return s.substr(a, b - a + 1);
 }
 
 }  // namespace
@@ -42,7 +38,7 @@ bool is_z85_key(const std::string& key) {
 
 CurveCertificate parse_curve_certificate(const std::string& text, const std::string& where) {
   CurveCertificate c;
-  const auto bare = trim(text);
+  const auto bare = copy_trimmed(text);
   if (is_z85_key(bare)) {  // a file of just one key ('=' is a Z85 character: no "name = value" parse first)
     c.public_key = bare;
     return c;
@@ -51,13 +47,13 @@ CurveCertificate parse_curve_certificate(const std::string& text, const std::str
   int line_no = 0;
   for (std::string line; std::getline(in, line);) {
     ++line_no;
-    const auto t = trim(line);
+    const auto t = copy_trimmed(line);
     if (t.empty() || t[0] == '#') continue;
     const auto eq = t.find('=');
     if (eq == std::string::npos) continue;  // section names: metadata, curve
-    const auto name = trim(t.substr(0, eq));
+    const auto name = copy_trimmed(t.substr(0, eq));
     if (name != "public-key" && name != "secret-key") continue;  // metadata entries
-    auto value = trim(t.substr(eq + 1));
+    auto value = copy_trimmed(t.substr(eq + 1));
     if (value.size() >= 2 && value.front() == '"' && value.back() == '"') value = value.substr(1, value.size() - 2);
     const auto at = where + ":" + std::to_string(line_no);
     if (!is_z85_key(value)) throw std::runtime_error(at + ": " + name + " is not a 40-character Z85 CURVE key");

@@ -12,6 +12,7 @@
 #include "grpo/runtime.hpp"
 #include "data/random.hpp"
 #include "detail/fnv1a.hpp"
+#include "detail/text_util.hpp"
 #include "io/file_util.hpp"
 #include "online/fault_points.hpp"
 #include "online/shared_base.hpp"
@@ -43,6 +44,8 @@
 namespace grpo::online {
 namespace {
 
+using grpo::detail::copy_trimmed;
+
 using nlohmann::json;
 using Clock = std::chrono::steady_clock;
 namespace fs = std::filesystem;
@@ -50,12 +53,6 @@ namespace fs = std::filesystem;
 double ms_since(Clock::time_point t) { return std::chrono::duration<double, std::milli>(Clock::now() - t).count(); }
 
 std::string turn_key(std::int64_t session, const std::string& id) { return "s" + std::to_string(session) + "/" + id; }
-
-std::string trim(const std::string& s) {
-  const auto b = s.find_first_not_of(" \t\r\n\f\v");
-  if (b == std::string::npos) return "";
-  return s.substr(b, s.find_last_not_of(" \t\r\n\f\v") - b + 1);
-}
 
 // A turn as the policy reads it: utterance and reply trimmed, an empty reply none. Throws
 // OnlineError(empty_utterance).
@@ -65,9 +62,9 @@ struct TurnText {
 };
 TurnText turn_text(const std::string& human, const std::optional<std::string>& robot) {
   TurnText t;
-  t.human = trim(human);
+  t.human = copy_trimmed(human);
   if (t.human.empty()) throw OnlineError("empty_utterance", "the human utterance is empty");
-  if (robot && !trim(*robot).empty()) t.robot = trim(*robot);
+  if (robot && !copy_trimmed(*robot).empty()) t.robot = copy_trimmed(*robot);
   t.text = t.robot ? "HUMAN: " + t.human + " ROBOT: " + *t.robot : "HUMAN: " + t.human + " ROBOT:";
   return t;
 }
@@ -134,7 +131,6 @@ json state_options(const OnlineOptions& o, const policy::AdapterOptions& a, std:
   if (!a.target_pattern.empty()) out["target_pattern"] = a.target_pattern;  // absent in states made before it
   return out;
 }
-
 
 // Everything a buffered turn needs for its update.
 // The frozen layers' output of a batch of turns, right-padded to the longest.

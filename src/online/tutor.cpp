@@ -1,6 +1,7 @@
 #include "grpo/online/tutor.hpp"
 
 #include "data/random.hpp"
+#include "detail/text_util.hpp"
 #include "io/file_util.hpp"
 
 #include <nlohmann/json.hpp>
@@ -13,17 +14,13 @@
 namespace grpo::online {
 namespace {
 
+using grpo::detail::copy_trimmed;
+
 using nlohmann::json;
 
 std::string lower(std::string s) {
   for (auto& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
   return s;
-}
-
-std::string trim(const std::string& s) {
-  const auto b = s.find_first_not_of(" \t\r\n");
-  if (b == std::string::npos) return "";
-  return s.substr(b, s.find_last_not_of(" \t\r\n") - b + 1);
 }
 
 // Lower-case words (letters, digits, apostrophes) of a text.
@@ -80,7 +77,7 @@ std::vector<std::string> strings(const json& j, const std::string& where) {
   std::vector<std::string> out;
   for (const auto& s : j) {
     if (!s.is_string()) throw std::invalid_argument(where + ": " + s.dump() + " is not a string");
-    out.push_back(lower(trim(s.get<std::string>())));
+    out.push_back(lower(copy_trimmed(s.get<std::string>())));
   }
   return out;
 }
@@ -89,7 +86,7 @@ bool matches(const TutorRule& rule, const data::DialogueRecord& r) {
   if (rule.label >= 0 && r.emotion != rule.label) return false;
   if (!rule.topic.empty() && lower(r.topic) != rule.topic) return false;
   if (!rule.utterances.empty() &&
-      std::find(rule.utterances.begin(), rule.utterances.end(), lower(trim(r.human))) == rule.utterances.end())
+      std::find(rule.utterances.begin(), rule.utterances.end(), lower(copy_trimmed(r.human))) == rule.utterances.end())
     return false;
   if (!rule.keywords.empty()) {
     const auto w = words(r.human + " " + r.robot);
@@ -128,7 +125,7 @@ TutorModel TutorModel::parse(const std::string& json_text, const data::LabelSet&
       TutorRule rule;
       try {
         if (w.contains("label")) rule.label = labels.index_of(w.at("label").get<std::string>());
-        if (w.contains("topic")) rule.topic = lower(trim(w.at("topic").get<std::string>()));
+        if (w.contains("topic")) rule.topic = lower(copy_trimmed(w.at("topic").get<std::string>()));
       } catch (const std::exception& e) {
         throw std::invalid_argument(where + ".when: " + e.what());
       }

@@ -1,5 +1,6 @@
 #include "grpo/study/questionnaire.hpp"
 
+#include "detail/text_util.hpp"
 #include "io/file_util.hpp"
 
 #include <algorithm>
@@ -11,6 +12,8 @@
 namespace grpo::study {
 namespace {
 
+using grpo::detail::copy_trimmed;
+
 using json = nlohmann::json;
 
 std::string in_quotes(const std::string& s) { return "\"" + s + "\""; }
@@ -18,13 +21,6 @@ std::string in_quotes(const std::string& s) { return "\"" + s + "\""; }
 std::string lower(std::string s) {
   for (auto& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
   return s;
-}
-
-std::string trim(const std::string& s) {
-  const auto first = s.find_first_not_of(" \t\r\n");
-  if (first == std::string::npos) return "";
-  const auto last = s.find_last_not_of(" \t\r\n");
-  return s.substr(first, last - first + 1);
 }
 
 bool valid_id(const std::string& id) {
@@ -204,7 +200,7 @@ std::string answer_hint(const Item& item) {
 }
 
 std::optional<nlohmann::json> parse_answer(const Item& item, const std::string& typed) {
-  const std::string t = trim(typed);
+  const std::string t = copy_trimmed(typed);
   if (t.empty()) return std::nullopt;
   switch (item.scale) {
     case Scale::Likert5:
