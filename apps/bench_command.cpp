@@ -1,10 +1,10 @@
 // grpo bench: how fast a decision and an update are, against the straightforward way and against
 // the hardware's floor, at the DeBERTa-v3-base shape and the tiny default shape (benchmarks/).
 
-#include "child_process.hpp"
 #include "commands.hpp"
-
 #include "performance.hpp"
+
+#include <grpo/online/protocol_child.hpp>
 
 #include <cstdlib>
 #include <filesystem>
@@ -25,7 +25,7 @@ struct BenchArgs {
 void run_bench(BenchArgs& a) {
   auto& o = a.o;
   o.session = !a.no_session;
-  o.grpo_binary = self_path();
+  o.grpo_binary = online::current_executable_path();
   if (o.spm_model.empty()) {  // the loop's update and the sessions tokenize text
     if (!fs::exists("models/default/policy/spm.model"))
       throw std::invalid_argument("grpo bench needs a tokenizer: give --spm or run `grpo default-model` first");

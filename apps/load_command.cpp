@@ -5,12 +5,12 @@
 // (decision latency, median and p99, for decisions made while an update ran and for the others),
 // and whether every turn reached the log. docs/reliability.md.
 
-#include "child_process.hpp"
 #include "commands.hpp"
 
 #include <grpo/data/dialogue.hpp>
 #include <grpo/data/labels.hpp>
 #include <grpo/data/percentiles.hpp>
+#include <grpo/online/protocol_child.hpp>
 
 #include <zmq.hpp>
 
@@ -70,7 +70,7 @@ class OnlineDriver : public Driver {
   }
 
  private:
-  Child child_;
+  online::ProtocolChild child_;
 };
 
 // grpo serve on loopback: a DEALER for requests, a SUB for update events.
@@ -115,7 +115,7 @@ class ServeDriver : public Driver {
   }
 
  private:
-  Child child_;
+  online::ProtocolChild child_;
   zmq::context_t ctx_;
   zmq::socket_t dealer_, events_;
   json ready_;
@@ -140,11 +140,11 @@ void run_load(const LoadArgs& a) {
   if (!a.serve && a.max_users > 0) throw std::invalid_argument("--max-users needs --serve");
   std::vector<std::string> argv;
   if (a.serve) {
-    argv = {self_path(), "serve", "--policy", a.policy, "--state-root", a.state, "--router", "tcp://127.0.0.1:*",
+    argv = {online::current_executable_path(), "serve", "--policy", a.policy, "--state-root", a.state, "--router", "tcp://127.0.0.1:*",
             "--pub", "tcp://127.0.0.1:*"};
     if (a.max_users > 0) argv.insert(argv.end(), {"--max-users", std::to_string(a.max_users)});
   } else {
-    argv = {self_path(), "online", "--policy", a.policy, "--state", a.state, "--mode", "jsonl"};
+    argv = {online::current_executable_path(), "online", "--policy", a.policy, "--state", a.state, "--mode", "jsonl"};
   }
   argv.insert(argv.end(), {"--batch", std::to_string(a.batch), "--max-update-batch", std::to_string(a.max_update_batch), "--threads",
                            std::to_string(a.threads)});

@@ -4,10 +4,10 @@
 // record's label, or the label its --prefer rules put in its place. It prints the approval per
 // block of turns, so a short run shows the policy adapting to a taste unlike the synthetic labels.
 
-#include "child_process.hpp"
 #include "commands.hpp"
 
 #include <grpo/data/labels.hpp>
+#include <grpo/online/protocol_child.hpp>
 
 #include <nlohmann/json.hpp>
 
@@ -79,18 +79,18 @@ void run_tutor(const TutorArgs& a) {
       throw std::runtime_error("--fresh: " + a.state + " does not look like an online state; not removing it");
     std::filesystem::remove_all(a.state);
   }
-  std::vector<std::string> argv = {self_path(), "online", "--mode", "jsonl", "--policy", a.policy, "--state", a.state};
+  std::vector<std::string> argv = {online::current_executable_path(), "online", "--mode", "jsonl", "--policy", a.policy, "--state", a.state};
   if (!a.init_adapters.empty()) argv.insert(argv.end(), {"--init-adapters", a.init_adapters});
   // A script answers in microseconds; a person takes seconds, long enough for each update to finish
   // before the next turn. --sync-updates gives that timing, reproducibly.
   if (!a.async) argv.push_back("--sync-updates");
   argv.insert(argv.end(), a.online_flags.begin(), a.online_flags.end());
-  Child online(argv);
+  online::ProtocolChild child(argv);
   int updates = 0;
   double kl = 0;
   auto reply = [&](const char* type) {
     for (;;) {
-      auto j = online.receive();
+      auto j = child.receive();
       const auto t = j.value("type", "");
       if (t == "update") {
         if (!j.value("discarded", false)) ++updates;
@@ -111,13 +111,13 @@ void run_tutor(const TutorArgs& a) {
     const auto& r = records[static_cast<std::size_t>(t) % records.size()];
     json turn = {{"type", "turn"}, {"human", r.at("human")}};
     if (r.contains("robot")) turn["robot"] = r.at("robot");
-    online.send(turn);
+    child.send(turn);
     const auto d = reply("decision");
     const int label = labels.index_of(r.at("emotion").get<std::string>());
     const auto it = prefer.find(label);
     const int accepted = it == prefer.end() ? label : it->second;
     const bool yes = labels.index_of(d.at("emotion").get<std::string>()) == accepted;
-    online.send({{"type", "feedback"}, {"id", d.at("id")}, {"approved", yes}});
+    child.send({{"type", "feedback"}, {"id", d.at("id")}, {"approved", yes}});
     reply("ack");
     block_yes += yes;
     total_yes += yes;
@@ -129,9 +129,9 @@ void run_tutor(const TutorArgs& a) {
       block_yes = block_n = 0;
     }
   }
-  online.close_input();
+  child.close_input();
   const auto summary = reply("summary");
-  const int rc = online.wait();
+  const int rc = child.wait();
   std::printf("tutor: approval %.0f%% over %d turns; %lld updates in all sessions; state in %s\n",
               100.0 * total_yes / a.turns, a.turns, static_cast<long long>(summary.value("updates", 0)), a.state.c_str());
   if (rc != 0) throw std::runtime_error("grpo online exited with status " + std::to_string(rc));

@@ -1,11 +1,10 @@
 #include "performance.hpp"
 
-#include "child_process.hpp"
-
 #include <grpo/data/labels.hpp>
 #include <grpo/data/percentiles.hpp>
-#include <grpo/online/emotion_manager.hpp>
 #include <grpo/model/deberta.hpp>
+#include <grpo/online/emotion_manager.hpp>
+#include <grpo/online/protocol_child.hpp>
 #include <grpo/policy/adapters.hpp>
 #include <grpo/policy/emotion_policy.hpp>
 #include <grpo/policy/policy_io.hpp>
@@ -539,7 +538,7 @@ json run_session(const std::string& shape, const std::string& policy_dir, const 
                 {"robot", turn_text(rng, 9)}};
   };
   const auto t0 = Clock::now();
-  apps::Child child(argv);
+  online::ProtocolChild child(argv);
   child.send(turn(0));
   double ready_ms = 0, first_ms = 0;
   std::vector<double> decision_ms, update_ms, update_turns, round_trip_ms;
