@@ -6,7 +6,8 @@
 // updates run one at a time on one shared update thread; a user's first request loads their state on a loader thread, so
 // that nobody else's decisions wait; pending turns of a user are decided in one batched pass. At
 // --max-users, a new user's first request releases the least recently used idle user (saved and
-// closed on the saver thread; their state reloads when they come back).
+// closed on the saver thread; their state reloads when they come back); when none is idle, the new
+// user's requests wait (--admission-wait) until one is, while everybody else is served.
 
 #include "commands.hpp"
 #include "curve_keys.hpp"
@@ -24,8 +25,10 @@
 
 #include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <condition_variable>
 #include <csignal>
+#include <cstdio>
 #include <deque>
 #include <filesystem>
 #include <iostream>
@@ -49,6 +52,7 @@ struct ServeArgs {
   std::string state_root;
   std::string router = "tcp://127.0.0.1:5570", pub = "tcp://127.0.0.1:5571";
   int max_users = 16;
+  double admission_wait = 30;  // seconds a new user's requests wait for room when every held user is busy
   int max_batch = 32;
   int max_queue = 1024;  // requests waiting for one user
   std::string curve_secret;  // the server's secret certificate: CURVE on both sockets
@@ -97,6 +101,8 @@ struct Pending {
 
 struct User {
   std::unique_ptr<online::EmotionManager> manager;
+  bool admitted = true;        // false: waiting for room (--max-users held, none idle), not held
+  std::chrono::steady_clock::time_point waiting_since;
   bool loading = true;
   bool releasing = false;      // being saved and closed on the saver thread (manager moved there)
   int saves_in_flight = 0;     // save requests on the saver thread (they hold the manager)
@@ -173,6 +179,7 @@ class Server {
       take_loaded();
       send_saved();
       if (items[0].revents & ZMQ_POLLIN) receive_all();
+      admit_waiting();
       serve_queues();
     }
   }
@@ -184,6 +191,13 @@ class Server {
   // Finishes every user: running updates, last checkpoints, the logs' end records.
   int finish() {
     stopping_ = true;
+    for (const auto& name : waiting_) {
+      const auto it = users_.find(name);
+      if (it == users_.end()) continue;
+      for (auto& p : it->second.queue) reply_error(p.envelope, p.request.id, name, "internal", "grpo serve is stopping");
+      users_.erase(it);
+    }
+    waiting_.clear();
     {
       std::unique_lock<std::mutex> lock(mutex_);
       loader_cv_.wait(lock, [&] { return to_load_.empty() && !loader_busy_; });
@@ -384,16 +398,31 @@ class Server {
       users_.erase(it);
       return;
     }
-    // They came back while being released: load them again, within --max-users (they count now).
+    // They came back while being released: load them again, within --max-users (they count now),
+    // or wait for room like a new user.
     if (held_users() > args_.max_users && !release_idle_user()) {
-      for (auto& p : u.queue)
-        reply_error(p.envelope, p.request.id, it->first, "too_many_users",
-                    "this server holds " + std::to_string(args_.max_users) +
-                        " users (--max-users) and none is idle (each has requests, turns waiting for answers, or an update)");
-      users_.erase(it);
+      if (args_.admission_wait <= 0) {
+        refuse_all(it, 0);
+        return;
+      }
+      wait_for_room(it);
       return;
     }
-    u.loading = true;
+    start_loading(it);
+  }
+
+  // Users in memory or being loaded: those --max-users bounds (not the ones being released, not
+  // the ones waiting for room).
+  int held_users() const {
+    int n = 0;
+    for (const auto& [name, u] : users_) n += u.releasing || !u.admitted ? 0 : 1;
+    return n;
+  }
+  bool room_for_one() { return held_users() < args_.max_users || release_idle_user(); }
+
+  void start_loading(std::map<std::string, User>::iterator it) {
+    it->second.admitted = true;
+    it->second.loading = true;
     {
       std::lock_guard<std::mutex> lock(mutex_);
       to_load_.push_back(it->first);
@@ -401,10 +430,47 @@ class Server {
     loader_cv_.notify_all();
   }
 
-  int held_users() const {
-    int n = 0;
-    for (const auto& [name, u] : users_) n += u.releasing ? 0 : 1;
-    return n;
+  // ---- --admission-wait: a user who finds no room waits, in arrival order, for a held user to
+  // become idle (an answered turn, an update done); only their own requests wait.
+  void wait_for_room(std::map<std::string, User>::iterator it) {
+    it->second.admitted = false;
+    it->second.loading = false;
+    it->second.waiting_since = std::chrono::steady_clock::now();
+    waiting_.push_back(it->first);
+  }
+
+  void refuse_all(std::map<std::string, User>::iterator it, double waited_s) {
+    char waited[64] = "";
+    if (waited_s > 0) std::snprintf(waited, sizeof(waited), " for %.1f s (--admission-wait)", waited_s);
+    for (auto& p : it->second.queue)
+      reply_error(p.envelope, p.request.id, it->first, "too_many_users",
+                  "this server holds " + std::to_string(args_.max_users) + " users (--max-users) and none was idle" +
+                      waited + " (each has requests, turns waiting for answers, or an update)");
+    users_.erase(it);
+  }
+
+  void admit_waiting() {
+    while (!waiting_.empty()) {
+      const auto it = users_.find(waiting_.front());
+      if (it == users_.end() || it->second.admitted) {
+        waiting_.pop_front();
+        continue;
+      }
+      if (!room_for_one()) break;
+      waiting_.pop_front();
+      start_loading(it);
+    }
+    const auto now = std::chrono::steady_clock::now();
+    for (auto w = waiting_.begin(); w != waiting_.end();) {
+      const auto it = users_.find(*w);
+      const double waited = std::chrono::duration<double>(now - it->second.waiting_since).count();
+      if (waited < args_.admission_wait) {
+        ++w;
+        continue;
+      }
+      refuse_all(it, waited);
+      w = waiting_.erase(w);
+    }
   }
 
   // ---- ZAP (RFC 27): a CURVE handshake asks whether a client key may connect, and as whom
@@ -485,18 +551,16 @@ class Server {
       }
       auto it = users_.find(p.user);
       if (it == users_.end()) {
-        if (held_users() >= args_.max_users && !release_idle_user()) {
+        const bool room = room_for_one();
+        if (!room && args_.admission_wait <= 0) {
           reply_error(p.envelope, id, p.user, "too_many_users",
                       "this server holds " + std::to_string(args_.max_users) +
                           " users (--max-users) and none is idle (each has requests, turns waiting for answers, or an update)");
           continue;
         }
         it = users_.emplace(p.user, User{}).first;
-        {
-          std::lock_guard<std::mutex> lock(mutex_);
-          to_load_.push_back(p.user);
-        }
-        loader_cv_.notify_all();
+        if (room) start_loading(it);
+        else wait_for_room(it);
       }
       if (static_cast<int>(it->second.queue.size()) >= args_.max_queue) {
         reply_error(p.envelope, id, p.user, "overloaded",
@@ -659,6 +723,7 @@ class Server {
 
   // Main thread only; declared last so that the managers go first (their callbacks use the above).
   std::uint64_t requests_ = 0;  // requests received (the users' recency)
+  std::deque<std::string> waiting_;  // users waiting for room, in arrival order (main thread only)
   bool stopping_ = false;       // finish(): users released now are not loaded again
   std::map<std::string, User> users_;
 };
@@ -697,6 +762,10 @@ void add_serve_command(CLI::App& app) {
   cmd->add_option("--router", a->router, "ROUTER endpoint for requests (tcp://*:5570 for other hosts; a port * picks a free one)")->capture_default_str();
   cmd->add_option("--pub", a->pub, "PUB endpoint for update events (topic update/USER/)")->capture_default_str();
   cmd->add_option("--max-users", a->max_users, "Users held at once (each holds a model)")->check(CLI::Range(1, 100000))->capture_default_str();
+  cmd->add_option("--admission-wait", a->admission_wait,
+                  "Seconds a new user's requests wait for a held user to become idle when --max-users are held and all busy (0: too_many_users at once)")
+      ->check(CLI::Range(0.0, 3600.0))
+      ->capture_default_str();
   cmd->add_option("--max-batch", a->max_batch, "Pending turns of a user decided in one pass")->check(CLI::Range(1, 4096))->capture_default_str();
   cmd->add_option("--max-queue", a->max_queue, "Requests that may wait for one user (more: overloaded)")->check(CLI::Range(1, 1000000))->capture_default_str();
   cmd->add_option("--curve-secret", a->curve_secret,

@@ -7,6 +7,7 @@
 
 #include <doctest/doctest.h>
 
+#include <chrono>
 #include <csignal>
 #include <optional>
 #include <set>
@@ -196,7 +197,7 @@ TEST_CASE("grpo serve --max-users: the least recently used idle user is released
   TempDir tmp;
   zmq::context_t ctx;
   auto args = serve_args(tmp);
-  args.insert(args.end(), {"--max-users", "2"});
+  args.insert(args.end(), {"--max-users", "2", "--admission-wait", "0"});  // refused at once (waiting: below)
   test::Process server(args, tmp / "err.txt");
   const auto ready = json::parse(server.read_line());
   std::set<std::string> keys;
@@ -394,9 +395,63 @@ TEST_CASE("grpo serve: a policy it cannot load stops it at start with one line, 
   CHECK(err == "grpo: error: policy directory " + (tmp / "not-a-policy").string() + " has no config.json\n");
 }
 
+TEST_CASE("grpo serve --admission-wait: a new user waits for a held user to become idle, others are served; past the wait, refused") {
+  TempDir tmp;
+  zmq::context_t ctx;
+  auto args = serve_args(tmp);
+  args.insert(args.end(), {"--max-users", "1", "--admission-wait", "3"});
+  test::Process server(args, tmp / "err.txt");
+  const auto ready = json::parse(server.read_line());
+  Client c(ctx, ready["router"], ready["pub"]);
+  Client other(ctx, ready["router"], ready["pub"]);
+  const auto answer_within = [](Client& client, int ms) -> std::optional<json> {
+    client.dealer.set(zmq::sockopt::rcvtimeo, ms);
+    zmq::message_t m;
+    const bool got = client.dealer.recv(m).has_value();
+    client.dealer.set(zmq::sockopt::rcvtimeo, 60000);
+    if (!got) return std::nullopt;
+    return json::parse(m.to_string());
+  };
+
+  // ann holds the one place and has a turn waiting for its answer: not idle.
+  c.send(turn("ann", "t1", "Look, a rainbow!"));
+  REQUIRE(c.receive()["type"] == "decision");
+  // ben's turn waits (no reply), and ann is served meanwhile.
+  other.send(turn("ben", "t1", "Can we play with the ball?"));
+  CHECK_FALSE(answer_within(other, 700).has_value());
+  c.send(json{{"type", "stats"}, {"user", "ann"}, {"id", "q"}});
+  CHECK(c.receive()["type"] == "stats");
+  // ann answers (one answer, no update): idle, released; ben is loaded and decided.
+  c.send(feedback("ann", "t1", true));
+  CHECK(c.receive()["type"] == "ack");
+  const auto d = other.receive();
+  INFO(d.dump());
+  CHECK(d["type"] == "decision");
+  CHECK(d["user"] == "ben");
+  CHECK(d["id"] == "t1");
+
+  // Now ben holds it with a turn waiting: cal waits 3 s, then is refused, naming the wait.
+  const auto t0 = std::chrono::steady_clock::now();
+  c.send(turn("cal", "t1", "Hello!"));
+  const auto e = c.receive();
+  const double waited = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  INFO(e.dump());
+  CHECK(e["code"] == "too_many_users");
+  CHECK(e["user"] == "cal");
+  CHECK(e["message"].get<std::string>().find("none was idle for 3.") != std::string::npos);
+  CHECK(waited >= 2.9);
+  CHECK(waited < 20);
+  // ben is still served, and ann's answered turn is in her log.
+  other.send(feedback("ben", "t1", true));
+  CHECK(other.receive()["type"] == "ack");
+  server.signal(SIGTERM);
+  CHECK(server.wait() == 0);
+  CHECK(test::read_file(tmp / "root" / "users" / "ann" / "log.jsonl").find("\"feedback\"") != std::string::npos);
+}
+
 TEST_CASE("grpo load --serve: more users than --max-users, each released and loaded again, every turn logged") {
-  // No update runs (batch 100): a user is released only when idle, and with updates running on
-  // both held users a third is refused (too_many_users), which grpo load reports per code.
+  // No update runs (batch 100): a user is released only when idle; a third user whose turn finds
+  // both held users busy waits for one of them (--admission-wait), so no request is refused.
   TempDir tmp;
   const auto m = test::test_model_dir();
   const auto cmd = test::cli() + " load --serve --users 3 --max-users 2 --turns 12 --batch 100 --threads 1 --policy " +
