@@ -89,7 +89,10 @@ Slots draw_slots(const Topic& topic, detail::Rng& rng) {
   return {pick(topic.activities, rng), pick(topic.things, rng), pick(topic.nouns, rng), pick(topic.verbs, rng)};
 }
 
-std::string fill(const std::string& tmpl, const Slots& slots, int emotion, detail::Rng& rng) {
+// A template with its slots replaced: "{!}" by the emotion's punctuation, every other slot by
+// `value(slot)`; `grammar` names the grammar in errors.
+template <typename Value>
+std::string expand(const std::string& tmpl, int emotion, detail::Rng& rng, const char* grammar, Value&& value) {
   std::string out;
   for (std::size_t i = 0; i < tmpl.size();) {
     if (tmpl[i] != '{') {
@@ -97,19 +100,24 @@ std::string fill(const std::string& tmpl, const Slots& slots, int emotion, detai
       continue;
     }
     const std::size_t close = tmpl.find('}', i);
-    if (close == std::string::npos) throw std::logic_error("synthetic grammar: unclosed slot in '" + tmpl + "'");
+    if (close == std::string::npos) throw std::logic_error(std::string(grammar) + ": unclosed slot in '" + tmpl + "'");
     const std::string slot = tmpl.substr(i + 1, close - i - 1);
-    if (slot == "activity") out += slots.activity;
-    else if (slot == "thing") out += slots.thing;
-    else if (slot == "Thing") out += capitalized(slots.thing);
-    else if (slot == "noun") out += slots.noun;
-    else if (slot == "Noun") out += capitalized(slots.noun);
-    else if (slot == "verb") out += slots.verb;
-    else if (slot == "!") out += pick_mark(emotion, rng);
-    else throw std::logic_error("synthetic grammar: unknown slot {" + slot + "} in '" + tmpl + "'");
+    out += slot == "!" ? std::string(pick_mark(emotion, rng)) : value(slot);
     i = close + 1;
   }
-  return capitalized(out);
+  return out;
+}
+
+std::string fill(const std::string& tmpl, const Slots& slots, int emotion, detail::Rng& rng) {
+  return capitalized(expand(tmpl, emotion, rng, "synthetic grammar", [&](const std::string& slot) -> std::string {
+    if (slot == "activity") return slots.activity;
+    if (slot == "thing") return slots.thing;
+    if (slot == "Thing") return capitalized(slots.thing);
+    if (slot == "noun") return slots.noun;
+    if (slot == "Noun") return capitalized(slots.noun);
+    if (slot == "verb") return slots.verb;
+    throw std::logic_error("synthetic grammar: unknown slot {" + slot + "} in '" + tmpl + "'");
+  }));
 }
 
 // A phrase for `emotion`: from the class-specific ones with probability `specific_rate` (when the
@@ -144,69 +152,57 @@ std::string make_human(const Topic& topic, const Style& style, int emotion, deta
   return fill(p.text, draw_slots(topic, rng), emotion, rng);
 }
 
-std::string make_robot(const Topic& topic, int emotion, double specific_rate, detail::Rng& rng) {
-  const auto& g = robot_grammar();
-  const Slots slots = draw_slots(topic, rng);
+// How a reply is put together: an optional interjection, a core phrase, an optional second core
+// (not the same one) and an optional tail, each drawn with `specific_rate` (pick_phrase).
+struct ReplyShape {
+  double opener_rate, second_core_rate, closer_rate;
+};
+
+std::string compose_reply(const RobotGrammar& g, const ReplyShape& shape, const Slots& slots, int emotion,
+                          double specific_rate, detail::Rng& rng) {
   std::string out;
   auto append = [&](const Phrase& p) {
     if (!out.empty()) out += ' ';
     out += fill(p.text, slots, emotion, rng);
   };
-  if (rng.chance(kOpenerRate)) append(pick_phrase(g.openers, emotion, specific_rate, rng));
+  if (rng.chance(shape.opener_rate)) append(pick_phrase(g.openers, emotion, specific_rate, rng));
   const Phrase& core = pick_phrase(g.cores, emotion, specific_rate, rng);
   append(core);
-  if (rng.chance(kSecondCoreRate)) {
+  if (rng.chance(shape.second_core_rate)) {
     const Phrase& second = pick_phrase(g.cores, emotion, specific_rate, rng);
     if (&second != &core) append(second);
   }
-  if (rng.chance(kCloserRate)) append(pick_phrase(g.closers, emotion, specific_rate, rng));
+  if (!g.closers.empty() && rng.chance(shape.closer_rate)) append(pick_phrase(g.closers, emotion, specific_rate, rng));
   return out;
+}
+
+std::string make_robot(const Topic& topic, int emotion, double specific_rate, detail::Rng& rng) {
+  const Slots slots = draw_slots(topic, rng);
+  return compose_reply(robot_grammar(), {kOpenerRate, kSecondCoreRate, kCloserRate}, slots, emotion, specific_rate, rng);
 }
 
 // A situation template filled from the lexicon: each slot drawn once per utterance, in the order
 // the template names them ("{person}" and "{Person}" are one slot).
 std::string fill_situation(const std::string& tmpl, int emotion, detail::Rng& rng) {
   std::map<std::string, std::string> drawn;
-  const auto word = [&](std::string slot) -> const std::string& {
-    slot[0] = static_cast<char>(std::tolower(static_cast<unsigned char>(slot[0])));
-    auto it = drawn.find(slot);
-    if (it != drawn.end()) return it->second;
-    for (const auto& entry : situation_lexicon())
-      if (slot == entry.slot) return drawn.emplace(slot, pick(entry.words, rng)).first->second;
-    throw std::logic_error("situation grammar: unknown slot {" + slot + "} in '" + tmpl + "'");
-  };
-  std::string out;
-  for (std::size_t i = 0; i < tmpl.size();) {
-    if (tmpl[i] != '{') {
-      out += tmpl[i++];
-      continue;
+  return expand(tmpl, emotion, rng, "situation grammar", [&](const std::string& slot) -> std::string {
+    std::string key = slot;
+    key[0] = static_cast<char>(std::tolower(static_cast<unsigned char>(key[0])));
+    auto it = drawn.find(key);
+    if (it == drawn.end()) {
+      const auto& lexicon = situation_lexicon();
+      const auto entry = std::find_if(lexicon.begin(), lexicon.end(), [&](const LexiconEntry& e) { return key == e.slot; });
+      if (entry == lexicon.end()) throw std::logic_error("situation grammar: unknown slot {" + slot + "} in '" + tmpl + "'");
+      it = drawn.emplace(key, pick(entry->words, rng)).first;
     }
-    const std::size_t close = tmpl.find('}', i);
-    if (close == std::string::npos) throw std::logic_error("situation grammar: unclosed slot in '" + tmpl + "'");
-    const std::string slot = tmpl.substr(i + 1, close - i - 1);
-    if (slot == "!") out += pick_mark(emotion, rng);
-    else out += std::isupper(static_cast<unsigned char>(slot[0])) ? capitalized(word(slot)) : word(slot);
-    i = close + 1;
-  }
-  return out;
+    return std::isupper(static_cast<unsigned char>(slot[0])) ? capitalized(it->second) : it->second;
+  });
 }
 
+// The companion's replies have no slots but {!}.
 std::string make_companion_reply(int emotion, double specific_rate, detail::Rng& rng) {
-  const auto& g = companion_grammar();
-  const Slots none;
-  std::string out;
-  auto append = [&](const Phrase& p) {
-    if (!out.empty()) out += ' ';
-    out += fill(p.text, none, emotion, rng);
-  };
-  if (rng.chance(kCompanionOpenerRate)) append(pick_phrase(g.openers, emotion, specific_rate, rng));
-  const Phrase& core = pick_phrase(g.cores, emotion, specific_rate, rng);
-  append(core);
-  if (rng.chance(kCompanionSecondCoreRate)) {
-    const Phrase& second = pick_phrase(g.cores, emotion, specific_rate, rng);
-    if (&second != &core) append(second);
-  }
-  return out;
+  return compose_reply(companion_grammar(), {kCompanionOpenerRate, kCompanionSecondCoreRate, 0.0}, Slots{}, emotion,
+                       specific_rate, rng);
 }
 
 std::string make_id(std::size_t index, std::size_t count) {
