@@ -463,6 +463,10 @@ class Server {
     const auto now = std::chrono::steady_clock::now();
     for (auto w = waiting_.begin(); w != waiting_.end();) {
       const auto it = users_.find(*w);
+      if (it == users_.end()) {
+        w = waiting_.erase(w);
+        continue;
+      }
       const double waited = std::chrono::duration<double>(now - it->second.waiting_since).count();
       if (waited < args_.admission_wait) {
         ++w;
@@ -551,7 +555,8 @@ class Server {
       }
       auto it = users_.find(p.user);
       if (it == users_.end()) {
-        const bool room = room_for_one();
+        // Behind anyone already waiting for room: admitted in arrival order.
+        const bool room = waiting_.empty() && room_for_one();
         if (!room && args_.admission_wait <= 0) {
           reply_error(p.envelope, id, p.user, "too_many_users",
                       "this server holds " + std::to_string(args_.max_users) +

@@ -5,6 +5,7 @@
 #include "data/random.hpp"
 #include "data/situation_grammar.hpp"
 #include "data/synth_grammar.hpp"
+#include "data/synth_options_json.hpp"
 #include "io/file_util.hpp"
 
 #include <algorithm>
@@ -275,6 +276,22 @@ SyntheticSet generate_synthetic(const SynthOptions& options) {
   set.records.reserve(options.count);
   set.intended.reserve(options.count);
   std::unordered_set<std::string> seen;
+  // Appends the interaction when both utterances are within `max_words` and the pair is new.
+  const auto place = [&](std::string human, std::string robot, int emotion, const char* topic, const char* style,
+                         std::size_t max_words) {
+    if (word_count(human) > max_words || word_count(robot) > max_words) return false;
+    if (!seen.insert(human + '\n' + robot).second) return false;
+    DialogueRecord r;
+    r.id = make_id(set.records.size(), options.count);
+    r.human = std::move(human);
+    r.robot = std::move(robot);
+    r.emotion = emotion;
+    r.topic = topic;
+    r.style = style;
+    set.records.push_back(std::move(r));
+    set.intended.push_back(emotion);
+    return true;
+  };
   const auto situation_count =
       static_cast<std::size_t>(std::llround(options.situation_rate * static_cast<double>(options.count)));
   const std::size_t grammar_count = options.count - situation_count;
@@ -289,20 +306,9 @@ SyntheticSet generate_synthetic(const SynthOptions& options) {
     const Style& style = all_styles[cell.style];
     bool placed = false;
     for (int attempt = 0; attempt < kMaxAttempts && !placed; ++attempt) {
-      std::string human = make_human(topic, style, cell.emotion, rng);
-      std::string robot = make_robot(topic, cell.emotion, options.specific_cue_rate, rng);
-      if (word_count(human) > kMaxWords || word_count(robot) > kMaxWords) continue;
-      if (!seen.insert(human + '\n' + robot).second) continue;
-      DialogueRecord r;
-      r.id = make_id(set.records.size(), options.count);
-      r.human = std::move(human);
-      r.robot = std::move(robot);
-      r.emotion = cell.emotion;
-      r.topic = topic.name;
-      r.style = style.name;
-      set.records.push_back(std::move(r));
-      set.intended.push_back(cell.emotion);
-      placed = true;
+      auto human = make_human(topic, style, cell.emotion, rng);
+      auto robot = make_robot(topic, cell.emotion, options.specific_cue_rate, rng);
+      placed = place(std::move(human), std::move(robot), cell.emotion, topic.name, style.name, kMaxWords);
     }
     if (!placed)
       throw std::runtime_error("synthetic set: could not find a new unique interaction for topic '" +
@@ -326,20 +332,9 @@ SyntheticSet generate_synthetic(const SynthOptions& options) {
       bool placed = false;
       for (int attempt = 0; attempt < kMaxAttempts && !placed; ++attempt) {
         const Situation& situation = pick_phrase(situations(), emotion, options.specific_cue_rate, sit_rng);
-        std::string human = fill_situation(situation.text, emotion, sit_rng);
-        std::string robot = make_companion_reply(emotion, options.specific_cue_rate, sit_rng);
-        if (word_count(human) > kMaxSituationWords || word_count(robot) > kMaxSituationWords) continue;
-        if (!seen.insert(human + '\n' + robot).second) continue;
-        DialogueRecord r;
-        r.id = make_id(set.records.size(), options.count);
-        r.human = std::move(human);
-        r.robot = std::move(robot);
-        r.emotion = emotion;
-        r.topic = situation.topic;
-        r.style = "situation";
-        set.records.push_back(std::move(r));
-        set.intended.push_back(emotion);
-        placed = true;
+        auto human = fill_situation(situation.text, emotion, sit_rng);
+        auto robot = make_companion_reply(emotion, options.specific_cue_rate, sit_rng);
+        placed = place(std::move(human), std::move(robot), emotion, situation.topic, "situation", kMaxSituationWords);
       }
       if (!placed)
         throw std::runtime_error("synthetic set: could not find a new unique situation for emotion " +
@@ -459,6 +454,20 @@ std::string describe_splits(const DatasetSplits& splits, const LabelSet& labels)
   return o.str();
 }
 
+namespace detail {
+
+ordered_json synth_options_json(const SynthOptions& options) {
+  ordered_json j = {{"count", options.count},
+                    {"seed", options.seed},
+                    {"label_noise", options.label_noise},
+                    {"specific_cue_rate", options.specific_cue_rate}};
+  if (options.paraphrase_rate > 0) j["paraphrase_rate"] = options.paraphrase_rate;
+  if (options.situation_rate > 0) j["situation_rate"] = options.situation_rate;
+  return j;
+}
+
+}  // namespace detail
+
 WrittenDataset write_synthetic_dataset(const std::string& dir, const SynthOptions& options) {
   namespace fs = std::filesystem;
   WrittenDataset out;
@@ -477,12 +486,7 @@ WrittenDataset write_synthetic_dataset(const std::string& dir, const SynthOption
   ordered_json m;
   m["format"] = "grpo-synthetic-dialogues";
   m["version"] = kFormatVersion;
-  m["options"] = {{"count", options.count},
-                  {"seed", options.seed},
-                  {"label_noise", options.label_noise},
-                  {"specific_cue_rate", options.specific_cue_rate}};
-  if (options.paraphrase_rate > 0) m["options"]["paraphrase_rate"] = options.paraphrase_rate;  // absent: 0
-  if (options.situation_rate > 0) m["options"]["situation_rate"] = options.situation_rate;  // absent: 0
+  m["options"] = detail::synth_options_json(options);
   m["labels"] = labels.names();
   m["topics"] = synth_topics();
   m["styles"] = synth_styles();

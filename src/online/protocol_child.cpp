@@ -57,19 +57,19 @@ ProtocolChild::ProtocolChild(const std::vector<std::string>& argv) {
   program_ = argv[0];
   // Every descriptor close-on-exec: a child started at the same time by another thread inherits
   // none of them. The third pipe carries exec's errno back when the start fails.
-  int to_child[2], from_child[2], exec_error[2];
-  if (::pipe2(to_child, O_CLOEXEC) != 0) throw std::runtime_error("cannot start " + program_ + ": pipe: " + std::strerror(errno));
-  if (::pipe2(from_child, O_CLOEXEC) != 0) {
-    const int e = errno;
-    ::close(to_child[0]);
-    ::close(to_child[1]);
-    throw std::runtime_error("cannot start " + program_ + ": pipe: " + std::strerror(e));
-  }
-  if (::pipe2(exec_error, O_CLOEXEC) != 0) {
-    const int e = errno;
-    for (int fd : {to_child[0], to_child[1], from_child[0], from_child[1]}) ::close(fd);
-    throw std::runtime_error("cannot start " + program_ + ": pipe: " + std::strerror(e));
-  }
+  int pipes[3][2];  // the child's stdin, its stdout, exec's errno
+  for (int k = 0; k < 3; ++k)
+    if (::pipe2(pipes[k], O_CLOEXEC) != 0) {
+      const int e = errno;
+      for (int done = 0; done < k; ++done) {
+        ::close(pipes[done][0]);
+        ::close(pipes[done][1]);
+      }
+      throw std::runtime_error("cannot start " + program_ + ": pipe: " + std::strerror(e));
+    }
+  int* to_child = pipes[0];
+  int* from_child = pipes[1];
+  int* exec_error = pipes[2];
   std::vector<char*> args;
   for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
   args.push_back(nullptr);

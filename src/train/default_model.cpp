@@ -5,6 +5,7 @@
 #include "grpo/model/config.hpp"
 #include "grpo/model/model_dir.hpp"
 #include "grpo/train/presets.hpp"
+#include "data/synth_options_json.hpp"
 #include "detail/fnv1a.hpp"
 #include "io/file_util.hpp"
 
@@ -30,19 +31,14 @@ std::string base_model_hash(const std::string& dir) {
 }
 
 json build_key(const DefaultModelOptions& o, const SftOptions& sft) {
-  json key = {{"version", 2},
+  return {{"version", 2},
           {"base_model", base_model_hash(o.base_model)},
-          {"synth", {{"count", o.synth.count}, {"seed", o.synth.seed}, {"label_noise", o.synth.label_noise},
-                     {"specific_cue_rate", o.synth.specific_cue_rate}}},
+          {"synth", data::detail::synth_options_json(o.synth)},
           {"preset", o.preset},
           {"grpo_steps", o.grpo_steps},
           {"sft", {{"learning_rate", sft.learning_rate}, {"epochs", sft.epochs}, {"batch_size", sft.batch_size},
                    {"weight_decay", sft.weight_decay}, {"warmup_fraction", sft.warmup_fraction},
                    {"max_grad_norm", sft.max_grad_norm}, {"seed", sft.seed}}}};
-  // Named only when used, so that the key of a model built without them is unchanged.
-  if (o.synth.paraphrase_rate > 0) key["synth"]["paraphrase_rate"] = o.synth.paraphrase_rate;
-  if (o.synth.situation_rate > 0) key["synth"]["situation_rate"] = o.synth.situation_rate;
-  return key;
 }
 
 }  // namespace
