@@ -439,13 +439,17 @@ class Server {
     waiting_.push_back(it->first);
   }
 
-  void refuse_all(std::map<std::string, User>::iterator it, double waited_s) {
+  // too_many_users' message; waited_s > 0: how long the user waited for room.
+  std::string no_room_message(double waited_s) const {
     char waited[64] = "";
     if (waited_s > 0) std::snprintf(waited, sizeof(waited), " for %.1f s (--admission-wait)", waited_s);
+    return "this server holds " + std::to_string(args_.max_users) + " users (--max-users) and none was idle" + waited +
+           " (each has requests, turns waiting for answers, or an update)";
+  }
+
+  void refuse_all(std::map<std::string, User>::iterator it, double waited_s) {
     for (auto& p : it->second.queue)
-      reply_error(p.envelope, p.request.id, it->first, "too_many_users",
-                  "this server holds " + std::to_string(args_.max_users) + " users (--max-users) and none was idle" +
-                      waited + " (each has requests, turns waiting for answers, or an update)");
+      reply_error(p.envelope, p.request.id, it->first, "too_many_users", no_room_message(waited_s));
     users_.erase(it);
   }
 
@@ -558,9 +562,7 @@ class Server {
         // Behind anyone already waiting for room: admitted in arrival order.
         const bool room = waiting_.empty() && room_for_one();
         if (!room && args_.admission_wait <= 0) {
-          reply_error(p.envelope, id, p.user, "too_many_users",
-                      "this server holds " + std::to_string(args_.max_users) +
-                          " users (--max-users) and none is idle (each has requests, turns waiting for answers, or an update)");
+          reply_error(p.envelope, id, p.user, "too_many_users", no_room_message(0));
           continue;
         }
         it = users_.emplace(p.user, User{}).first;
