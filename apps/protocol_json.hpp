@@ -16,9 +16,11 @@ using nlohmann::json;
 inline json decision_json(const online::Decision& d) {
   json probs = json::object();
   for (std::size_t k = 0; k < d.labels.size(); ++k) probs[d.labels[k]] = d.probs[k];
-  return {{"type", "decision"}, {"id", d.id}, {"emotion", d.emotion}, {"candidates", d.candidates},
-          {"shown", d.shown}, {"probs", probs}, {"policy_step", d.policy_step}, {"truncated", d.truncated},
-          {"latency_ms", d.latency_ms}};
+  json j = {{"type", "decision"}, {"id", d.id}, {"emotion", d.emotion}, {"candidates", d.candidates},
+            {"shown", d.shown}, {"probs", probs}, {"policy_step", d.policy_step}, {"truncated", d.truncated},
+            {"latency_ms", d.latency_ms}};
+  if (d.pass_turns > 1) j["batch"] = d.pass_turns;  // turns that shared its pass through the frozen layers
+  return j;
 }
 
 inline json update_json(const online::UpdateReport& r) {

@@ -4,7 +4,8 @@
 // emotion manager of their own (adapters, state directory, log) on one shared copy of the base
 // policy's frozen weights (grpo/online/shared_base.hpp, loaded before the sockets bind); their
 // updates run one at a time on one shared update thread; a user's first request loads their state on a loader thread, so
-// that nobody else's decisions wait; pending turns of a user are decided in one batched pass. At
+// that nobody else's decisions wait; the turns pending for all users are decided together, in one
+// pass through the shared frozen layers (online::decide_across). At
 // --max-users, a new user's first request releases the least recently used idle user (saved and
 // closed on the saver thread; their state reloads when they come back); when none is idle, the new
 // user's requests wait (--admission-wait) until one is, while everybody else is served.
@@ -579,53 +580,80 @@ class Server {
     }
   }
 
+  // Every held user's queue, in order: answers, saves and stats as they come; the turns at the
+  // heads of the queues decided together, in one pass through the shared frozen layers
+  // (online::decide_across), until every queue is empty.
   void serve_queues() {
-    for (auto& [name, u] : users_) {
-      if (u.loading || u.queue.empty()) continue;
-      if (!u.manager) continue;
-      while (!u.queue.empty()) {
-        if (u.queue.front().request.type == online::RequestType::kTurn) {
-          decide_turns(name, u);
-        } else if (u.queue.front().request.type == online::RequestType::kFeedback) {
-          answer_all(name, u);
-        } else {
-          serve_one(name, *u.manager, u.queue.front());
-          u.queue.pop_front();
+    for (;;) {
+      std::vector<std::string> deciding;  // users whose next request is a turn
+      for (auto& [name, u] : users_) {
+        if (u.loading || !u.manager) continue;
+        while (!u.queue.empty() && u.queue.front().request.type != online::RequestType::kTurn) {
+          if (u.queue.front().request.type == online::RequestType::kFeedback) {
+            answer_all(name, u);
+          } else {
+            serve_one(name, *u.manager, u.queue.front());
+            u.queue.pop_front();
+          }
         }
+        if (!u.queue.empty()) deciding.push_back(name);
       }
+      if (deciding.empty()) return;
+      decide_turns(deciding);
     }
   }
 
-  // The turns at the head of a user's queue, decided in one pass (a batch that fails, because one
-  // of its turns is refused, is decided turn by turn so that each gets its own reply).
-  void decide_turns(const std::string& name, User& u) {
-    std::vector<Pending> turns;
-    while (!u.queue.empty() && u.queue.front().request.type == online::RequestType::kTurn &&
-           static_cast<int>(turns.size()) < args_.max_batch) {
-      turns.push_back(std::move(u.queue.front()));
-      u.queue.pop_front();
-    }
-    std::vector<online::TurnInput> inputs;
-    for (const auto& p : turns)
-      inputs.push_back({p.request.human, p.request.has_robot ? std::optional<std::string>(p.request.robot) : std::nullopt,
-                        p.request.id});
-    if (turns.size() > 1) {
-      try {
-        const auto decisions = u.manager->decide_batch(inputs);
-        for (std::size_t i = 0; i < turns.size(); ++i) {
-          auto j = decision_json(decisions[i]);
-          j["user"] = name;
-          j["batch"] = turns.size();
-          reply(turns[i].envelope, j);
-        }
-        return;
-      } catch (const online::OnlineError&) {  // nothing was decided: one by one below
-      } catch (const std::exception& e) {
-        for (auto& p : turns) reply_error(p.envelope, p.request.id, name, "internal", first_line(e.what()));
-        return;
+  // One pass: up to --max-batch turns from the heads of these users' queues, taken one per user in
+  // turn (starting with a different user each pass, so that nobody's turns always wait for the
+  // next one). A user whose turns are refused together (one of them is) gets them decided one by
+  // one, so that each gets its own reply.
+  void decide_turns(const std::vector<std::string>& deciding) {
+    std::map<std::string, std::vector<Pending>> taken;
+    std::size_t count = 0;
+    const auto n = deciding.size();
+    const auto start = static_cast<std::size_t>(passes_++ % n);
+    for (bool more = true; more && static_cast<int>(count) < args_.max_batch;) {
+      more = false;
+      for (std::size_t k = 0; k < n && static_cast<int>(count) < args_.max_batch; ++k) {
+        const auto& name = deciding[(start + k) % n];
+        auto& q = users_.at(name).queue;
+        if (q.empty() || q.front().request.type != online::RequestType::kTurn) continue;
+        taken[name].push_back(std::move(q.front()));
+        q.pop_front();
+        ++count;
+        more = true;
       }
     }
-    for (auto& p : turns) serve_one(name, *u.manager, p);
+    std::vector<online::ManagerTurns> work;
+    for (const auto& [name, turns] : taken) {
+      online::ManagerTurns m{users_.at(name).manager.get(), {}};
+      for (const auto& p : turns)
+        m.turns.push_back({p.request.human, p.request.has_robot ? std::optional<std::string>(p.request.robot) : std::nullopt,
+                           p.request.id});
+      work.push_back(std::move(m));
+    }
+    const auto outcomes = online::decide_across(work);
+    std::size_t i = 0;
+    for (auto& [name, turns] : taken) {
+      const auto& outcome = outcomes[i++];
+      if (!outcome.error) {
+        for (std::size_t t = 0; t < turns.size(); ++t) {
+          auto j = decision_json(outcome.decisions[t]);
+          j["user"] = name;
+          reply(turns[t].envelope, j);
+        }
+        continue;
+      }
+      try {
+        std::rethrow_exception(outcome.error);
+      } catch (const online::OnlineError& e) {  // nothing of theirs was decided
+        if (turns.size() == 1) reply_error(turns[0].envelope, turns[0].request.id, name, e.code(), e.what());
+        else
+          for (auto& p : turns) serve_one(name, *users_.at(name).manager, p);
+      } catch (const std::exception& e) {
+        for (auto& p : turns) reply_error(p.envelope, p.request.id, name, "internal", first_line(e.what()));
+      }
+    }
   }
 
   // The answers at the head of a user's queue, taken together: one log sync makes them durable.
@@ -730,6 +758,7 @@ class Server {
 
   // Main thread only; declared last so that the managers go first (their callbacks use the above).
   std::uint64_t requests_ = 0;  // requests received (the users' recency)
+  std::uint64_t passes_ = 0;    // decision passes so far (whose turns are taken first)
   std::deque<std::string> waiting_;  // users waiting for room, in arrival order (main thread only)
   bool stopping_ = false;       // finish(): users released now are not loaded again
   std::map<std::string, User> users_;
@@ -773,7 +802,7 @@ void add_serve_command(CLI::App& app) {
                   "Seconds a new user's requests wait for a held user to become idle when --max-users are held and all busy (0: too_many_users at once)")
       ->check(CLI::Range(0.0, 3600.0))
       ->capture_default_str();
-  cmd->add_option("--max-batch", a->max_batch, "Pending turns of a user decided in one pass")->check(CLI::Range(1, 4096))->capture_default_str();
+  cmd->add_option("--max-batch", a->max_batch, "Pending turns decided in one pass, across users")->check(CLI::Range(1, 4096))->capture_default_str();
   cmd->add_option("--max-queue", a->max_queue, "Requests that may wait for one user (more: overloaded)")->check(CLI::Range(1, 1000000))->capture_default_str();
   cmd->add_option("--curve-secret", a->curve_secret,
                   "The server's CURVE secret certificate (grpo keygen): requests and events encrypted, clients authenticated")

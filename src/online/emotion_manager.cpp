@@ -69,6 +69,17 @@ TurnText turn_text(const std::string& human, const std::optional<std::string>& r
   return t;
 }
 
+// A turn checked and given its id, waiting for its pass.
+struct PreparedTurn : TurnText {
+  std::string id;
+};
+
+std::vector<std::string> texts_of(const std::vector<PreparedTurn>& turns) {
+  std::vector<std::string> texts;
+  for (const auto& t : turns) texts.push_back(t.text);
+  return texts;
+}
+
 rl::DisplayRule parse_display(const std::string& s) {
   if (s == "uniform") return rl::DisplayRule::kUniform;
   if (s == "most-probable") return rl::DisplayRule::kMostProbable;
@@ -140,6 +151,19 @@ struct FrozenBatch {
   std::vector<std::int64_t> lengths;  // tokens of each turn
   std::vector<bool> truncated;        // longer than the policy's max_length
 };
+
+// The rows [begin, begin + count) of a batch, cut to their own longest turn (a copy: a kept turn
+// must not hold the whole batch alive).
+FrozenBatch rows_of(const FrozenBatch& all, std::int64_t begin, std::int64_t count) {
+  if (begin == 0 && count == all.hidden.size(0)) return all;
+  FrozenBatch out;
+  out.lengths.assign(all.lengths.begin() + begin, all.lengths.begin() + begin + count);
+  out.truncated.assign(all.truncated.begin() + begin, all.truncated.begin() + begin + count);
+  const auto longest = *std::max_element(out.lengths.begin(), out.lengths.end());
+  out.hidden = all.hidden.slice(0, begin, begin + count).slice(1, 0, longest).clone();
+  out.mask = all.mask.slice(0, begin, begin + count).slice(1, 0, longest).clone();
+  return out;
+}
 
 struct Turn {
   std::string id, key;
@@ -220,6 +244,12 @@ struct EmotionManager::Impl {
   FrozenBatch frozen_hidden(const std::vector<std::string>& texts);  // the frozen layers, batched
   at::Tensor frozen_hidden(const std::string& text);                  // one turn: [L, H]
   std::vector<Decision> decide(const std::vector<TurnInput>& turns);
+  // decide() in its two halves, so that decide_across() can run several managers' turns through
+  // the shared frozen layers in one pass between them: the checks and ids (m), then the adapted
+  // layers, the sampling and the log records of the turns' rows of a frozen pass of pass_turns.
+  std::vector<PreparedTurn> prepare_turns(const std::vector<TurnInput>& inputs);
+  std::vector<Decision> decide_prepared(const std::vector<PreparedTurn>& turns, const FrozenBatch& frozen,
+                                        Clock::time_point t0, std::int64_t pass_turns);
   std::vector<FeedbackOutcome> feedback(const std::vector<Answer>& answers);
   FeedbackResult record_answer_locked(const Answer& a, std::uint64_t& log_position);  // m held: checked, logged
   void apply_answer_locked(FeedbackResult& r, std::unique_lock<std::mutex>& lock);       // m held: takes effect
@@ -600,36 +630,37 @@ void EmotionManager::Impl::open_log_and_rebuild(const detail::LearnerState* lear
   }
 }
 
+std::vector<PreparedTurn> EmotionManager::Impl::prepare_turns(const std::vector<TurnInput>& inputs) {
+  std::vector<PreparedTurn> turns;
+  for (const auto& in : inputs) turns.push_back({turn_text(in.human, in.robot), in.id});
+  std::unique_lock<std::mutex> lock(m);
+  if (finished) throw OnlineError("bad_request", "the session is finished");
+  start_updates(lock);  // e.g. a full batch rebuilt from the log at start
+  std::unordered_set<std::string> given;
+  for (const auto& p : turns) {
+    if (p.id.empty()) continue;
+    if (seen_ids.count(p.id) || !given.insert(p.id).second)
+      throw OnlineError("duplicate_id", "turn id '" + p.id + "' was already used in this session");
+  }
+  for (auto& p : turns) {
+    if (!p.id.empty()) continue;
+    do p.id = "s" + std::to_string(session) + "-t" + std::to_string(++assigned);
+    while (seen_ids.count(p.id) || given.count(p.id));
+  }
+  return turns;
+}
+
 std::vector<Decision> EmotionManager::Impl::decide(const std::vector<TurnInput>& inputs) {
   const auto t0 = Clock::now();
   if (inputs.empty()) return {};
-  // Every turn is checked before any is decided: a batch is decided whole or not at all.
-  struct Prepared : TurnText {
-    std::string id;
-  };
-  std::vector<Prepared> turns;
-  for (const auto& in : inputs) turns.push_back({turn_text(in.human, in.robot), in.id});
-  {
-    std::unique_lock<std::mutex> lock(m);
-    if (finished) throw OnlineError("bad_request", "the session is finished");
-    start_updates(lock);  // e.g. a full batch rebuilt from the log at start
-    std::unordered_set<std::string> given;
-    for (const auto& p : turns) {
-      if (p.id.empty()) continue;
-      if (seen_ids.count(p.id) || !given.insert(p.id).second)
-        throw OnlineError("duplicate_id", "turn id '" + p.id + "' was already used in this session");
-    }
-    for (auto& p : turns) {
-      if (!p.id.empty()) continue;
-      do p.id = "s" + std::to_string(session) + "-t" + std::to_string(++assigned);
-      while (seen_ids.count(p.id) || given.count(p.id));
-    }
-  }
-  std::vector<std::string> texts;
-  for (const auto& p : turns) texts.push_back(p.text);
+  const auto turns = prepare_turns(inputs);  // a batch is decided whole or not at all
+  return decide_prepared(turns, frozen_hidden(texts_of(turns)), t0, static_cast<std::int64_t>(turns.size()));
+}
+
+std::vector<Decision> EmotionManager::Impl::decide_prepared(const std::vector<PreparedTurn>& turns, const FrozenBatch& frozen,
+                                                            Clock::time_point t0, std::int64_t pass_turns) {
   std::int64_t step = 0;
   rl::GroupSample sample;
-  auto frozen = frozen_hidden(texts);
   {
     at::NoGradGuard no_grad;
     std::lock_guard<std::mutex> lock(serving_mutex);
@@ -669,6 +700,7 @@ std::vector<Decision> EmotionManager::Impl::decide(const std::vector<TurnInput>&
     for (std::int64_t k = 0; k < probs.size(0); ++k) d.probs.push_back(probs[k].item<double>());
     d.policy_step = step;
     d.truncated = frozen.truncated[b];
+    d.pass_turns = pass_turns;
     decisions.push_back(std::move(d));
     decided.push_back(std::move(turn));
   }
@@ -689,7 +721,7 @@ std::vector<Decision> EmotionManager::Impl::decide(const std::vector<TurnInput>&
                    {"robot", p.robot ? json(*p.robot) : json(nullptr)}, {"text", p.text}, {"candidates", d.candidates},
                    {"candidate_ids", d.candidate_ids}, {"shown", d.shown}, {"emotion", d.emotion}, {"logp", logp},
                    {"policy_step", step}, {"truncated", d.truncated}, {"latency_ms", d.latency_ms}};
-    if (decided.size() > 1) record["batch"] = decided.size();
+    if (pass_turns > 1) record["batch"] = pass_turns;
     if (options.no_update) record["no_update"] = true;
     log_record(record);  // on record first: a failed write changes nothing for this turn
     ++next_seq;
@@ -1174,6 +1206,60 @@ Decision EmotionManager::decide(const std::string& human, const std::optional<st
 }
 
 std::vector<Decision> EmotionManager::decide_batch(const std::vector<TurnInput>& turns) { return impl_->decide(turns); }
+
+std::vector<ManagerDecisions> decide_across(const std::vector<ManagerTurns>& managers) {
+  const auto t0 = Clock::now();
+  std::set<const EmotionManager*> named;
+  for (std::size_t i = 0; i < managers.size(); ++i) {
+    if (managers[i].manager == nullptr) throw std::invalid_argument("decide_across: entry " + std::to_string(i) + " has no manager");
+    if (!named.insert(managers[i].manager).second)
+      throw std::invalid_argument("decide_across: entry " + std::to_string(i) + " names a manager of an earlier entry again");
+  }
+  std::vector<ManagerDecisions> out(managers.size());
+  // Each manager's turns checked and given their ids: a refused turn is its manager's error alone.
+  std::vector<std::vector<PreparedTurn>> prepared(managers.size());
+  for (std::size_t i = 0; i < managers.size(); ++i) {
+    if (managers[i].turns.empty()) continue;
+    try {
+      prepared[i] = managers[i].manager->impl_->prepare_turns(managers[i].turns);
+    } catch (...) {
+      out[i].error = std::current_exception();
+    }
+  }
+  // Who can share a pass: the same frozen tensors (one SharedBase) below the same adapted layer.
+  // A manager with a base of its own is a group of its own.
+  std::map<std::pair<const void*, std::int64_t>, std::vector<std::size_t>> groups;
+  for (std::size_t i = 0; i < managers.size(); ++i) {
+    if (prepared[i].empty()) continue;
+    const auto& impl = *managers[i].manager->impl_;
+    const void* base = impl.options.shared_base ? static_cast<const void*>(impl.options.shared_base.get()) : &impl;
+    groups[{base, impl.first}].push_back(i);
+  }
+  for (const auto& [key, members] : groups) {
+    std::vector<std::string> texts;
+    for (const auto i : members)
+      for (const auto& t : prepared[i]) texts.push_back(t.text);
+    FrozenBatch frozen;
+    try {
+      frozen = managers[members.front()].manager->impl_->frozen_hidden(texts);
+    } catch (...) {
+      for (const auto i : members) out[i].error = std::current_exception();
+      continue;
+    }
+    std::int64_t begin = 0;
+    for (const auto i : members) {
+      const auto count = static_cast<std::int64_t>(prepared[i].size());
+      try {
+        out[i].decisions = managers[i].manager->impl_->decide_prepared(prepared[i], rows_of(frozen, begin, count), t0,
+                                                                      static_cast<std::int64_t>(texts.size()));
+      } catch (...) {
+        out[i].error = std::current_exception();
+      }
+      begin += count;
+    }
+  }
+  return out;
+}
 
 FeedbackResult EmotionManager::feedback(const std::string& id, bool approved) {
   auto outcome = std::move(impl_->feedback({Answer{id, approved}}).front());

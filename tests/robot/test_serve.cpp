@@ -9,6 +9,7 @@
 
 #include <chrono>
 #include <csignal>
+#include <map>
 #include <optional>
 #include <set>
 #include <tuple>
@@ -86,7 +87,8 @@ TEST_CASE("grpo serve: two users, their own states and updates, batched turns, e
     CHECK_FALSE(std::filesystem::exists(tmp / "root" / "evil"));
     CHECK_FALSE(std::filesystem::exists(tmp / "evil"));
 
-    // Two turns per user sent at once: each user's are decided in one pass.
+    // Two turns per user sent at once: each user's are decided in one pass (with the other
+    // user's too, when both are loaded by then: below).
     for (const auto& user : {"ann", "ben"}) {
       c.send(turn(user, "t1", "Look, a rainbow!"));
       c.send(turn(user, "t2", "My dog died yesterday."));
@@ -103,8 +105,8 @@ TEST_CASE("grpo serve: two users, their own states and updates, batched turns, e
       CHECK(decisions[user][0]["id"] == "t1");  // in order
       CHECK(decisions[user][1]["id"] == "t2");
       CHECK(decisions[user][0]["candidates"].size() == 4);
-      CHECK(decisions[user][0]["batch"] == 2);  // both pending turns in one pass
-      CHECK(decisions[user][1]["batch"] == 2);
+      CHECK(decisions[user][0]["batch"].get<int>() >= 2);  // both pending turns in one pass
+      CHECK(decisions[user][1]["batch"] == decisions[user][0]["batch"]);
       CHECK(decisions[user][0]["policy_step"] == 0);
     }
     // The same turn id is another user's own.
@@ -192,6 +194,60 @@ std::string newest_rng(const std::filesystem::path& state) {
 }
 
 }  // namespace
+
+TEST_CASE("grpo serve: turns of different users pending together share one pass; a refused turn stays its user's") {
+  TempDir tmp;
+  zmq::context_t ctx;
+  test::Process server(serve_args(tmp), tmp / "err.txt");
+  const auto ready = json::parse(server.read_line());
+  Client c(ctx, ready["router"], ready["pub"]);
+  const std::vector<std::string> users = {"ann", "ben", "cat"};
+  for (const auto& user : users) {  // loaded first, so that their turns can meet
+    c.send(json{{"type", "stats"}, {"user", user}});
+    CHECK(c.receive()["type"] == "stats");
+  }
+  // Sent back to back, the three users' turns are nearly always read in one go and decided in
+  // one pass; a few tries make room for a poll that took only some of them.
+  int shared_pass = 0;
+  for (int attempt = 1; attempt <= 5 && shared_pass == 0; ++attempt) {
+    const auto id = "t" + std::to_string(attempt);
+    for (const auto& user : users) c.send(turn(user, id, "Look, a rainbow!"));
+    std::map<std::string, json> got;
+    for (std::size_t i = 0; i < users.size(); ++i) {
+      const auto d = c.receive();
+      REQUIRE(d["type"] == "decision");
+      CHECK(d["id"] == id);
+      got[d["user"]] = d;
+    }
+    REQUIRE(got.size() == 3);
+    if (got["ann"].value("batch", 1) == 3 && got["ben"].value("batch", 1) == 3 && got["cat"].value("batch", 1) == 3)
+      shared_pass = attempt;
+  }
+  REQUIRE(shared_pass > 0);
+  const auto shared_id = "t" + std::to_string(shared_pass);
+  for (const auto& user : users) {
+    bool logged = false;
+    for (const auto& r : test::of_type(test::read_jsonl(tmp / "root" / "users" / user / "log.jsonl"), "turn"))
+      if (r["id"] == shared_id) logged = r.value("batch", 1) == 3;
+    CHECK(logged);
+  }
+  // ben reuses an id: ben's turn is refused, ann's and cat's are decided (together, when read together).
+  c.send(turn("ann", "u1", "My dog died yesterday."));
+  c.send(turn("ben", shared_id, "again"));
+  c.send(turn("cat", "u1", "My dog died yesterday."));
+  std::map<std::string, json> got;
+  for (int i = 0; i < 3; ++i) {
+    const auto r = c.receive();
+    got[r["user"]] = r;
+  }
+  CHECK(got["ben"]["type"] == "error");
+  CHECK(got["ben"]["code"] == "duplicate_id");
+  CHECK(got["ann"]["type"] == "decision");
+  CHECK(got["cat"]["type"] == "decision");
+  CHECK(got["ann"].value("batch", 1) <= 2);
+  server.signal(SIGTERM);
+  CHECK(server.wait() == 0);
+}
 
 TEST_CASE("grpo serve --max-users: the least recently used idle user is released and comes back; seeds per user") {
   TempDir tmp;

@@ -31,6 +31,7 @@
 #include <nlohmann/json_fwd.hpp>
 
 #include <cstdint>
+#include <exception>
 #include <functional>
 #include <memory>
 #include <optional>
@@ -41,6 +42,7 @@
 
 namespace grpo::online {
 
+class EmotionManager;
 class SharedBase;
 class UpdateThread;
 
@@ -150,6 +152,9 @@ struct Decision {
   std::int64_t policy_step = 0;         ///< updates published when the decision was made
   bool truncated = false;               ///< the turn was longer than the policy's max_length
   double latency_ms = 0;
+  /// Turns that went through the frozen layers in the same pass as this one: this manager's
+  /// (decide_batch) and other managers' (decide_across); 1 for a turn decided alone.
+  std::int64_t pass_turns = 1;
 };
 
 /// One turn of decide_batch().
@@ -157,6 +162,21 @@ struct TurnInput {
   std::string human;
   std::optional<std::string> robot;
   std::string id;  ///< "" = assigned
+};
+
+/// One manager's pending turns for decide_across().
+struct ManagerTurns {
+  EmotionManager* manager = nullptr;
+  std::vector<TurnInput> turns;
+};
+
+/// What decide_across() made of one manager's turns.
+struct ManagerDecisions {
+  std::vector<Decision> decisions;  ///< in the turns' order; empty when `error` is set
+  /// Why none (or not all) of them was decided, exactly as decide_batch() would have thrown it: an
+  /// OnlineError when a turn was refused (none of this manager's turns was decided), another
+  /// exception for a log write that failed part-way (the turns logged before it are pending).
+  std::exception_ptr error;
 };
 
 /// What feedback() returns.
@@ -317,8 +337,24 @@ class EmotionManager {
   /// SIGKILL itself at that point (see docs/online.md).
 
  private:
+  friend std::vector<ManagerDecisions> decide_across(const std::vector<ManagerTurns>& managers);
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
+
+/// Decides the pending turns of several managers (several users of grpo serve) together: the
+/// managers that share one SharedBase (and adapt the same top layers) run all their turns through
+/// the frozen layers in one pass, right-padded to the longest, so those layers' weights are
+/// streamed once for everybody; each manager's rows then go through its own adapted layers and
+/// head, are sampled with its own generator and logged in its own log. Each decision equals what
+/// decide_batch() of its manager's turns would give (probabilities to float32 rounding, 1e-5; the
+/// candidates are drawn from the manager's generator exactly as decide_batch() draws them), and its
+/// pass_turns (and its log record's "batch") counts every turn of the pass. A manager with its own
+/// copy of the base makes a pass of its own. One manager's refused turn or failed log write is its
+/// own ManagerDecisions::error and never stops the others. Results are in the entries' order; an
+/// entry without turns gets no decisions. Each manager's thread rule holds: call it from the thread
+/// that drives all of them. Throws std::invalid_argument for an entry without a manager or a
+/// manager named twice (nothing decided).
+std::vector<ManagerDecisions> decide_across(const std::vector<ManagerTurns>& managers);
 
 }  // namespace grpo::online
