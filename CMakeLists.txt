@@ -95,6 +95,7 @@ add_library(grpo_core STATIC
   src/online/update_thread.cpp
   src/online/learner_state.cpp
   src/online/protocol_child.cpp
+  src/online/shard.cpp
   src/robot/behavior.cpp
   src/robot/behavior_library.cpp
   src/robot/executor.cpp

@@ -16,6 +16,7 @@ add_executable(grpo_cli
   study_command.cpp
   bench_command.cpp
   serve_command.cpp
+  route_command.cpp
   load_command.cpp
   keygen_command.cpp
   launch_command.cpp

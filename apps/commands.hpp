@@ -36,6 +36,7 @@ void add_report_command(CLI::App& app);
 void add_study_command(CLI::App& app);
 void add_bench_command(CLI::App& app);
 void add_serve_command(CLI::App& app);
+void add_route_command(CLI::App& app);
 void add_load_command(CLI::App& app);
 void add_keygen_command(CLI::App& app);
 void add_launch_command(CLI::App& app);

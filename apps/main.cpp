@@ -23,6 +23,7 @@ int main(int argc, char** argv) {
   grpo::apps::add_study_command(app);
   grpo::apps::add_bench_command(app);
   grpo::apps::add_serve_command(app);
+  grpo::apps::add_route_command(app);
   grpo::apps::add_load_command(app);
   grpo::apps::add_keygen_command(app);
   grpo::apps::add_launch_command(app);

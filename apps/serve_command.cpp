@@ -14,6 +14,7 @@
 #include "curve_keys.hpp"
 #include "protocol_json.hpp"
 #include "stop_signals.hpp"
+#include "user_name.hpp"
 
 #include <grpo/online/emotion_manager.hpp>
 #include <grpo/online/protocol.hpp>
@@ -62,22 +63,6 @@ struct ServeArgs {
 
 // The largest request the ROUTER takes (ZeroMQ drops a longer message and the peer's connection).
 constexpr std::int64_t kMaxRequestBytes = 1 << 20;
-
-// A user name is a directory name under STATE_ROOT/users: 1..64 of [A-Za-z0-9._-], not starting
-// with '.', so that no request can reach outside the state root.
-bool is_user_name(const std::string& u) {
-  return !u.empty() && u.size() <= 64 && u.front() != '.' &&
-         u.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789._-") == std::string::npos;
-}
-
-std::string check_user(const json& j) {
-  if (!j.contains("user") || j["user"].is_null()) throw online::ProtocolError("missing \"user\" (grpo serve needs it in every request)");
-  if (!j["user"].is_string()) throw online::ProtocolError("\"user\" must be a string, got " + j["user"].dump());
-  const auto u = j["user"].get<std::string>();
-  if (!is_user_name(u))
-    throw online::ProtocolError("bad user name \"" + u + "\" (1..64 letters, digits, '.', '_', '-'; not starting with '.')");
-  return u;
-}
 
 // --clients DIR: every NAME.key in it is the public certificate of user NAME (curve_keys.hpp).
 std::map<std::string, std::string> read_client_keys(const std::string& dir) {

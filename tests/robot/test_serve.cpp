@@ -4,9 +4,11 @@
 #include "robot/robot_test_util.hpp"
 
 #include <grpo/io/curve_certificate.hpp>
+#include <grpo/online/shard.hpp>
 
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <chrono>
 #include <csignal>
 #include <map>
@@ -530,4 +532,133 @@ TEST_CASE("grpo load --serve: more users than --max-users, each released and loa
   CHECK(err.find("releasing user user0 (least recently used idle user, --max-users 2)") != std::string::npos);
   for (const char* u : {"user0", "user1", "user2"}) CHECK(std::filesystem::exists(tmp / "root" / "users" / u / "log.jsonl"));
   CHECK(test::read_file(tmp / "out.txt").find("every turn logged: yes (12)") != std::string::npos);
+}
+
+TEST_CASE("grpo load --serve --concurrent: every user a client of their own, every turn logged, the figures written") {
+  TempDir tmp;
+  const auto m = test::test_model_dir();
+  const auto cmd = test::cli() + " load --serve --concurrent --users 3 --turns 20 --batch 4 --answer-delay 10 --threads 1 --policy " +
+                   test::quote(m / "policy") + " --init-adapters " + test::quote(m / "grpo") + " --data " +
+                   test::quote(m / "data" / "grpo.jsonl") + " --state " + test::quote(tmp / "root") + " --json " +
+                   test::quote(tmp / "load.json") + " > " + test::quote(tmp / "out.txt") + " 2> " + test::quote(tmp / "err.txt");
+  const auto rc = test::run_shell(cmd);
+  REQUIRE_MESSAGE(rc.exit_code == 0, test::read_file(tmp / "err.txt"));
+  const auto j = json::parse(test::read_file(tmp / "load.json"));
+  CHECK(j["concurrent"] == true);
+  CHECK(j["users"] == 3);
+  CHECK(j["decided"] == 20);
+  CHECK(j["errors"] == 0);
+  CHECK(j["logged_turns"] == 20);
+  CHECK(j["exit_status"] == 0);
+  CHECK(j["decisions_per_s"].get<double>() > 0);
+  CHECK(j["timed_seconds"].get<double>() >= 20 / 3 * 0.010);  // each user waited 10 ms before each answer
+  CHECK(j["pass_turns"]["max"].get<int>() >= 1);
+  CHECK(j["pass_turns"]["max"].get<int>() <= 3);  // one turn pending per user at a time
+  CHECK(j["round_trip_p99_ms_per_user"]["worst"].get<double>() >= j["round_trip_p99_ms_per_user"]["median"].get<double>());
+  // 20 turns over 3 users: 7, 7 and 6, each user's in their own log.
+  const std::vector<std::size_t> expected = {7, 7, 6};
+  for (int u = 0; u < 3; ++u) {
+    const auto log = tmp / "root" / "users" / ("user" + std::to_string(u)) / "log.jsonl";
+    CHECK(test::of_type(test::read_jsonl(log), "turn").size() == expected[static_cast<std::size_t>(u)]);
+    CHECK(test::of_type(test::read_jsonl(log), "feedback").size() == expected[static_cast<std::size_t>(u)]);
+  }
+  CHECK(test::read_file(tmp / "out.txt").find("3 user(s), a client each") != std::string::npos);
+  CHECK(test::run_shell(test::cli() + " load --concurrent --policy " + test::quote(m / "policy") + " --data " +
+                        test::quote(m / "data" / "grpo.jsonl") + " --state " + test::quote(tmp / "x") + " 2>/dev/null")
+            .exit_code != 0);  // --concurrent needs --serve
+}
+
+TEST_CASE("grpo route: two grpo serve instances behind one endpoint, each user at user_shard's; a state moves with its directory") {
+  TempDir tmp;
+  zmq::context_t ctx;
+  auto serve_at = [&](const std::string& root) {
+    auto args = serve_args(tmp);
+    *(std::find(args.begin(), args.end(), "--state-root") + 1) = (tmp / root).string();
+    return args;
+  };
+  const std::vector<std::string> users = {"user0", "user1", "ann", "ben"};
+  REQUIRE(online::user_shard("user0", 2) == 0);  // two users on each instance
+  REQUIRE(online::user_shard("user1", 2) == 0);
+  REQUIRE(online::user_shard("ann", 2) == 1);
+  REQUIRE(online::user_shard("ben", 2) == 1);
+  {
+    test::Process a(serve_at("a"), tmp / "a.err"), b(serve_at("b"), tmp / "b.err");
+    const auto ready_a = json::parse(a.read_line()), ready_b = json::parse(b.read_line());
+    test::Process route({test::cli(), "route", "--shard", ready_a["router"].get<std::string>() + "," + ready_a["pub"].get<std::string>(),
+                         "--shard", ready_b["router"].get<std::string>() + "," + ready_b["pub"].get<std::string>(), "--listen",
+                         "tcp://127.0.0.1:*", "--events", "tcp://127.0.0.1:*"},
+                        tmp / "route.err");
+    const auto ready = json::parse(route.read_line());
+    CHECK(ready["type"] == "ready");
+    CHECK(ready["protocol"] == 1);
+    CHECK(ready["shards"] == 2);
+    Client c(ctx, ready["router"], ready["pub"]);
+
+    for (const auto& user : users) {  // each user's state loads on their instance
+      c.send(json{{"type", "stats"}, {"user", user}});
+      const auto s = c.receive();
+      CHECK(s["type"] == "stats");
+      CHECK(s["user"] == user);
+    }
+    for (const auto& user : users) {
+      c.send(turn(user, "t1", "Look, a rainbow!"));
+      c.send(turn(user, "t2", "My dog died yesterday."));
+    }
+    std::map<std::string, int> decided;
+    for (int i = 0; i < 8; ++i) {
+      const auto d = c.receive();
+      REQUIRE(d["type"] == "decision");
+      ++decided[d["user"]];
+    }
+    for (const auto& user : users) CHECK(decided[user] == 2);
+    for (const auto& user : users) {  // two answers: each user's update (--batch 2), its event through the route
+      c.send(feedback(user, "t1", true));
+      c.send(feedback(user, "t2", false));
+    }
+    for (int i = 0; i < 8; ++i) CHECK(c.receive()["type"] == "ack");
+    std::set<std::string> updated;
+    for (int i = 0; i < 4; ++i) {
+      const auto [topic, ev] = c.event();
+      CHECK(ev["type"] == "update");
+      updated.insert(ev["user"].get<std::string>());
+    }
+    CHECK(updated == std::set<std::string>(users.begin(), users.end()));
+    // A request without a user is answered by the route itself, as grpo serve would.
+    c.send(json{{"type", "turn"}, {"id", "x1"}, {"human", "hi"}});
+    const auto e = c.receive();
+    CHECK(e["code"] == "bad_request");
+    CHECK(e["id"] == "x1");
+    CHECK(e["message"] == "missing \"user\" (grpo serve needs it in every request)");
+
+    route.signal(SIGTERM);
+    CHECK(json::parse(route.read_line())["forwarded"] == 4 + 8 + 8);
+    CHECK(route.wait() == 0);
+    a.signal(SIGTERM);
+    b.signal(SIGTERM);
+    CHECK(a.wait() == 0);
+    CHECK(b.wait() == 0);
+  }
+  // Each user's state is on their own instance only.
+  auto users_of = [&](const std::string& root) {
+    std::set<std::string> names;
+    for (const auto& e : std::filesystem::directory_iterator(tmp / root / "users")) names.insert(e.path().filename().string());
+    return names;
+  };
+  CHECK(users_of("a") == std::set<std::string>{"user0", "user1"});
+  CHECK(users_of("b") == std::set<std::string>{"ann", "ben"});
+
+  // ann moves to instance a with a copy of her directory (a third instance added, or a rebalance):
+  // she resumes there with her update and her turns.
+  std::filesystem::copy(tmp / "b" / "users" / "ann", tmp / "a" / "users" / "ann", std::filesystem::copy_options::recursive);
+  test::Process a(serve_at("a"), tmp / "a2.err");
+  const auto ready = json::parse(a.read_line());
+  Client c(ctx, ready["router"], ready["pub"]);
+  c.send(json{{"type", "stats"}, {"user", "ann"}});
+  const auto s = c.receive();
+  CHECK(s["session"] == 2);
+  CHECK(s["updates"] == 1);
+  CHECK(s["all_sessions"]["turns"] == 2);
+  CHECK(s["all_sessions"]["answered"] == 2);
+  a.signal(SIGTERM);
+  CHECK(a.wait() == 0);
 }
