@@ -213,20 +213,21 @@ double drive_concurrent(const LoadArgs& a, ServeDriver& serve, const std::vector
   auto user_loop = [&](int u) {
     const auto user = "user" + std::to_string(u);
     auto& mine = per_user[static_cast<std::size_t>(u)];
-    zmq::socket_t dealer(serve.context(), zmq::socket_type::dealer);
-    dealer.set(zmq::sockopt::linger, 0);
-    dealer.set(zmq::sockopt::rcvtimeo, 60000);
-    dealer.connect(router);
+    std::optional<zmq::socket_t> dealer;
     auto exchange = [&](const json& request) {
       const auto text = request.dump();
-      dealer.send(zmq::buffer(text), zmq::send_flags::none);
+      dealer->send(zmq::buffer(text), zmq::send_flags::none);
       zmq::message_t reply;
-      if (!dealer.recv(reply)) throw std::runtime_error("grpo serve did not answer " + user + " within 60 s");
+      if (!dealer->recv(reply)) throw std::runtime_error("grpo serve did not answer " + user + " within 60 s");
       auto j = json::parse(reply.to_string());
       if (j.value("type", "") == "error") mine.error(j);
       return j;
     };
     try {
+      dealer.emplace(serve.context(), zmq::socket_type::dealer);
+      dealer->set(zmq::sockopt::linger, 0);
+      dealer->set(zmq::sockopt::rcvtimeo, 60000);
+      dealer->connect(router);
       exchange({{"type", "stats"}, {"user", user}});
       {
         std::unique_lock<std::mutex> lock(m);
@@ -262,6 +263,22 @@ double drive_concurrent(const LoadArgs& a, ServeDriver& serve, const std::vector
     cv.notify_all();
   };
   std::vector<std::thread> threads;
+  // Whatever happens here, the users are let go and joined before this returns or throws.
+  struct JoinAll {
+    std::vector<std::thread>& threads;
+    std::mutex& m;
+    std::condition_variable& cv;
+    bool& go;
+    ~JoinAll() {
+      {
+        std::lock_guard<std::mutex> lock(m);
+        go = true;
+      }
+      cv.notify_all();
+      for (auto& t : threads)
+        if (t.joinable()) t.join();
+    }
+  } join_all{threads, m, cv, go};
   for (int u = 0; u < users; ++u) threads.emplace_back(user_loop, u);
   {
     std::unique_lock<std::mutex> lock(m);
@@ -358,6 +375,7 @@ void run_load(const LoadArgs& a) {
       }
     };
     const auto paced_start = Clock::now();
+    run_start_ms = now_ms();  // after the start (and the ready line)
     for (int i = 0; i < a.turns; ++i) {
       if (a.rate > 0)
         std::this_thread::sleep_until(paced_start + std::chrono::duration_cast<Clock::duration>(

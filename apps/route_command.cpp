@@ -48,9 +48,12 @@ Shard parse_shard(const std::string& text) {
   return {text.substr(0, comma), text.substr(comma + 1)};
 }
 
-void send_frames(zmq::socket_t& socket, std::vector<zmq::message_t>& frames) {
+// Sends one message; with dontwait, false when the socket would block (nothing of it was sent:
+// ZeroMQ queues a multipart message whole or not at all).
+bool send_frames(zmq::socket_t& socket, std::vector<zmq::message_t>& frames, zmq::send_flags flags = zmq::send_flags::none) {
   for (std::size_t i = 0; i < frames.size(); ++i)
-    socket.send(frames[i], i + 1 < frames.size() ? zmq::send_flags::sndmore : zmq::send_flags::none);
+    if (!socket.send(frames[i], i + 1 < frames.size() ? flags | zmq::send_flags::sndmore : flags)) return false;
+  return true;
 }
 
 class Router {
@@ -103,24 +106,24 @@ class Router {
       auto frames = receive_waiting_message(front_);
       if (frames.empty()) return;
       if (frames.size() < 2) continue;  // no envelope: nobody to answer
-      const auto body = frames.back().to_string();
-      const auto j = json::parse(body, nullptr, /*allow_exceptions=*/false);
-      std::string id;
-      if (j.is_object() && j.contains("id") && j["id"].is_string()) id = j["id"].get<std::string>();
-      std::string user;
-      try {
-        if (!j.is_object()) throw online::ProtocolError("not a JSON object");
-        user = check_user(j);
-      } catch (const online::ProtocolError& e) {
-        // Answered here with grpo serve's own words; the instances never see it.
-        json reply = {{"type", "error"}, {"code", "bad_request"}, {"message", e.what()}};
-        if (!id.empty()) reply["id"] = id;
-        if (j.is_object() && j.contains("user") && j["user"].is_string()) reply["user"] = j["user"];
-        frames.back() = zmq::message_t(reply.dump());
+      const auto read = read_serve_request(frames.back().to_string());
+      if (read.refusal) {  // answered here with grpo serve's own words; the instances never see it
+        frames.back() = zmq::message_t(read.refusal->dump());
         send_frames(front_, frames);
         continue;
       }
-      send_frames(backs_[online::user_shard(user, shards_.size())], frames);
+      const auto shard = online::user_shard(read.user, shards_.size());
+      // Never blocks: an instance that is down holds up to its queue's 1000 requests (ZeroMQ's
+      // high-water mark); the next ones are refused at once, and everybody else is served.
+      if (!send_frames(backs_[shard], frames, zmq::send_flags::dontwait)) {
+        json refusal = {{"type", "error"}, {"code", "overloaded"}, {"user", read.user},
+                        {"message", "instance " + std::to_string(shard) + " (" + shards_[shard].router +
+                                        ") is not taking requests: down, or 1000 requests already wait for it"}};
+        if (!read.request.id.empty()) refusal["id"] = read.request.id;
+        frames.back() = zmq::message_t(refusal.dump());
+        send_frames(front_, frames);
+        continue;
+      }
       ++forwarded_;
     }
   }

@@ -522,19 +522,14 @@ class Server {
       }
       frames.pop_back();
       p.envelope = std::move(frames);
-      std::string id;
-      std::optional<std::string> user;  // echoed when it could be read, also when it is ""
-      try {
-        const auto j = json::parse(body, nullptr, /*allow_exceptions=*/false);
-        if (j.is_object() && j.contains("id") && j["id"].is_string()) id = j["id"].get<std::string>();
-        if (j.is_object() && j.contains("user") && j["user"].is_string()) user = j["user"].get<std::string>();
-        p.request = online::parse_request(body);  // the one-line errors of grpo online's protocol
-        id = p.request.id;
-        p.user = check_user(j);
-      } catch (const online::ProtocolError& e) {
-        reply_error(p.envelope, e.id().empty() ? id : e.id(), user, "bad_request", e.what());
+      auto read = read_serve_request(body);
+      if (read.refusal) {
+        reply(p.envelope, *read.refusal);
         continue;
       }
+      p.request = std::move(read.request);
+      p.user = std::move(read.user);
+      const auto& id = p.request.id;
       if (zap_ && (authenticated.empty() || p.user != authenticated)) {  // no User-Id: never admitted
         ++forbidden_;
         std::cerr << "grpo serve: refused a request of " << authenticated << " for user " << p.user << "\n";
@@ -589,8 +584,8 @@ class Server {
   }
 
   // One pass: up to --max-batch turns from the heads of these users' queues, taken one per user in
-  // turn (starting with a different user each pass, so that nobody's turns always wait for the
-  // next one). A user whose turns are refused together (one of them is) gets them decided one by
+  // turn (the first user taken rotates from pass to pass, so that nobody's turns always wait for
+  // the next one). A user whose turns are refused together (one of them is) gets them decided one by
   // one, so that each gets its own reply.
   void decide_turns(const std::vector<std::string>& deciding) {
     std::map<std::string, std::vector<Pending>> taken;
@@ -637,6 +632,8 @@ class Server {
           for (auto& p : turns) serve_one(name, *users_.at(name).manager, p);
       } catch (const std::exception& e) {
         for (auto& p : turns) reply_error(p.envelope, p.request.id, name, "internal", first_line(e.what()));
+      } catch (...) {
+        for (auto& p : turns) reply_error(p.envelope, p.request.id, name, "internal", "an unknown error");
       }
     }
   }

@@ -551,7 +551,7 @@ TEST_CASE("grpo load --serve --concurrent: every user a client of their own, eve
   CHECK(j["logged_turns"] == 20);
   CHECK(j["exit_status"] == 0);
   CHECK(j["decisions_per_s"].get<double>() > 0);
-  CHECK(j["timed_seconds"].get<double>() >= 20 / 3 * 0.010);  // each user waited 10 ms before each answer
+  CHECK(j["timed_seconds"].get<double>() >= 6 * 0.010);  // each user waited 10 ms before each of their 6 or 7 answers
   CHECK(j["pass_turns"]["max"].get<int>() >= 1);
   CHECK(j["pass_turns"]["max"].get<int>() <= 3);  // one turn pending per user at a time
   CHECK(j["round_trip_p99_ms_per_user"]["worst"].get<double>() >= j["round_trip_p99_ms_per_user"]["median"].get<double>());
@@ -625,13 +625,29 @@ TEST_CASE("grpo route: two grpo serve instances behind one endpoint, each user a
     CHECK(updated == std::set<std::string>(users.begin(), users.end()));
     // A request without a user is answered by the route itself, as grpo serve would.
     c.send(json{{"type", "turn"}, {"id", "x1"}, {"human", "hi"}});
-    const auto e = c.receive();
+    auto e = c.receive();
     CHECK(e["code"] == "bad_request");
     CHECK(e["id"] == "x1");
     CHECK(e["message"] == "missing \"user\" (grpo serve needs it in every request)");
+    c.send(std::string("{not json"));
+    e = c.receive();
+    CHECK(e["code"] == "bad_request");
+    CHECK(e["message"].get<std::string>().rfind("not valid JSON", 0) == 0);
+    // A REQ client (its empty delimiter frame) gets its reply through the route too.
+    zmq::socket_t req(ctx, zmq::socket_type::req);
+    req.set(zmq::sockopt::rcvtimeo, 60000);
+    req.connect(ready["router"].get<std::string>());
+    const auto stats = json{{"type", "stats"}, {"user", "ann"}, {"id", "q"}}.dump();
+    req.send(zmq::buffer(stats), zmq::send_flags::none);
+    zmq::message_t answer;
+    REQUIRE(req.recv(answer));
+    const auto s = json::parse(answer.to_string());
+    CHECK(s["type"] == "stats");
+    CHECK(s["id"] == "q");
+    CHECK(s["updates"] == 1);
 
     route.signal(SIGTERM);
-    CHECK(json::parse(route.read_line())["forwarded"] == 4 + 8 + 8);
+    CHECK(json::parse(route.read_line())["forwarded"] == 4 + 8 + 8 + 1);
     CHECK(route.wait() == 0);
     a.signal(SIGTERM);
     b.signal(SIGTERM);
