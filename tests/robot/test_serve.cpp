@@ -507,16 +507,23 @@ TEST_CASE("grpo serve --admission-wait: a new user waits for a held user to beco
   CHECK(test::read_file(tmp / "root" / "users" / "ann" / "log.jsonl").find("\"feedback\"") != std::string::npos);
 }
 
+namespace {
+// grpo load on the test model with `options`, its figures to TMP/load.json, stdout and stderr to
+// TMP/out.txt and TMP/err.txt, its state root TMP/root.
+test::RunResult run_load(const TempDir& tmp, const std::string& options) {
+  const auto m = test::test_model_dir();
+  return test::run_shell(test::cli() + " load " + options + " --threads 1 --policy " + test::quote(m / "policy") +
+                         " --init-adapters " + test::quote(m / "grpo") + " --data " + test::quote(m / "data" / "grpo.jsonl") +
+                         " --state " + test::quote(tmp / "root") + " --json " + test::quote(tmp / "load.json") + " > " +
+                         test::quote(tmp / "out.txt") + " 2> " + test::quote(tmp / "err.txt"));
+}
+}  // namespace
+
 TEST_CASE("grpo load --serve: more users than --max-users, each released and loaded again, every turn logged") {
   // No update runs (batch 100): a user is released only when idle; a third user whose turn finds
   // both held users busy waits for one of them (--admission-wait), so no request is refused.
   TempDir tmp;
-  const auto m = test::test_model_dir();
-  const auto cmd = test::cli() + " load --serve --users 3 --max-users 2 --turns 12 --batch 100 --threads 1 --policy " +
-                   test::quote(m / "policy") + " --init-adapters " + test::quote(m / "grpo") + " --data " +
-                   test::quote(m / "data" / "grpo.jsonl") + " --state " + test::quote(tmp / "root") + " --json " +
-                   test::quote(tmp / "load.json") + " > " + test::quote(tmp / "out.txt") + " 2> " + test::quote(tmp / "err.txt");
-  const auto rc = test::run_shell(cmd);
+  const auto rc = run_load(tmp, "--serve --users 3 --max-users 2 --turns 12 --batch 100");
   const auto err = test::read_file(tmp / "err.txt");
   REQUIRE_MESSAGE(rc.exit_code == 0, err);
   const auto j = json::parse(test::read_file(tmp / "load.json"));
@@ -537,11 +544,7 @@ TEST_CASE("grpo load --serve: more users than --max-users, each released and loa
 TEST_CASE("grpo load --serve --concurrent: every user a client of their own, every turn logged, the figures written") {
   TempDir tmp;
   const auto m = test::test_model_dir();
-  const auto cmd = test::cli() + " load --serve --concurrent --users 3 --turns 20 --batch 4 --answer-delay 10 --threads 1 --policy " +
-                   test::quote(m / "policy") + " --init-adapters " + test::quote(m / "grpo") + " --data " +
-                   test::quote(m / "data" / "grpo.jsonl") + " --state " + test::quote(tmp / "root") + " --json " +
-                   test::quote(tmp / "load.json") + " > " + test::quote(tmp / "out.txt") + " 2> " + test::quote(tmp / "err.txt");
-  const auto rc = test::run_shell(cmd);
+  const auto rc = run_load(tmp, "--serve --concurrent --users 3 --turns 20 --batch 4 --answer-delay 10");
   REQUIRE_MESSAGE(rc.exit_code == 0, test::read_file(tmp / "err.txt"));
   const auto j = json::parse(test::read_file(tmp / "load.json"));
   CHECK(j["concurrent"] == true);
