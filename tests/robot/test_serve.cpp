@@ -681,3 +681,44 @@ TEST_CASE("grpo route: two grpo serve instances behind one endpoint, each user a
   a.signal(SIGTERM);
   CHECK(a.wait() == 0);
 }
+
+TEST_CASE("grpo route: an instance that is down never holds up the others; past its queue, overloaded at once") {
+  TempDir tmp;
+  zmq::context_t ctx;
+  auto args = serve_args(tmp);
+  test::Process a(args, tmp / "a.err");
+  const auto ready_a = json::parse(a.read_line());
+  // Instance 1 is a port nobody listens on (bound and closed by this process: free, not listening).
+  std::string down;
+  {
+    zmq::socket_t probe(ctx, zmq::socket_type::router);
+    probe.bind("tcp://127.0.0.1:*");
+    down = probe.get(zmq::sockopt::last_endpoint);
+  }
+  REQUIRE(online::user_shard("user0", 2) == 0);
+  REQUIRE(online::user_shard("ann", 2) == 1);
+  test::Process route({test::cli(), "route", "--shard", ready_a["router"].get<std::string>() + "," + ready_a["pub"].get<std::string>(),
+                       "--shard", down + "," + down, "--listen", "tcp://127.0.0.1:*", "--events", "tcp://127.0.0.1:*"},
+                      tmp / "route.err");
+  const auto ready = json::parse(route.read_line());
+  Client c(ctx, ready["router"], ready["pub"]);
+  // At least 1000 of ann's requests wait in the route's queue to instance 1 (ZeroMQ's high-water
+  // mark), then the next ones are refused at once.
+  constexpr int kSent = 3000;
+  for (int i = 0; i < kSent; ++i) c.send(json{{"type", "stats"}, {"user", "ann"}, {"id", "s" + std::to_string(i)}});
+  const auto refused = c.receive();
+  CHECK(refused["code"] == "overloaded");
+  CHECK(refused["user"] == "ann");
+  CHECK(std::stoi(refused["id"].get<std::string>().substr(1)) >= 1000);
+  CHECK(refused["message"].get<std::string>().find("instance 1 (" + down + ") is not taking requests") == 0);
+  // user0's instance is served meanwhile (its reply after the rest of ann's refusals).
+  c.send(json{{"type", "stats"}, {"user", "user0"}, {"id", "u"}});
+  auto s = json::object();
+  for (int i = 0; i <= kSent && s.value("id", "") != "u"; ++i) s = c.receive();
+  CHECK(s["type"] == "stats");
+  CHECK(s["id"] == "u");
+  route.signal(SIGTERM);
+  CHECK(route.wait() == 0);
+  a.signal(SIGTERM);
+  CHECK(a.wait() == 0);
+}
