@@ -192,6 +192,30 @@ struct Tally {
   }
 };
 
+// Turn i of the run (record i of the data, cycled; id L<i>) and its answer through `exchange` (a
+// request out, its reply back), user `user` of grpo serve (< 0: grpo online, no "user"), the
+// decision recorded in `tally`; the answer is yes when the shown emotion is the record's, given
+// after `answer_delay_ms`. Returns whether the turn was decided.
+bool one_turn(int i, int user, const std::vector<data::DialogueRecord>& records, const std::vector<std::string>& label_names,
+              double answer_delay_ms, const std::function<json(const json&)>& exchange, const std::function<double()>& now_ms,
+              Tally& tally) {
+  const auto& r = records[static_cast<std::size_t>(i) % records.size()];
+  const auto id = "L" + std::to_string(i);
+  json turn = {{"type", "turn"}, {"id", id}, {"human", r.human}, {"robot", r.robot}};
+  json answer = {{"type", "feedback"}, {"id", id}};
+  if (user >= 0) turn["user"] = answer["user"] = "user" + std::to_string(user);
+  const double sent = now_ms();
+  const auto d = exchange(turn);
+  if (d.value("type", "") != "decision") return false;
+  tally.decided.push_back({now_ms(), d["latency_ms"].get<double>(), now_ms() - sent, d.value("batch", std::int64_t{1}), std::max(user, 0)});
+  const bool yes = d["emotion"].get<std::string>() == label_names[static_cast<std::size_t>(r.emotion)];
+  tally.approved += yes ? 1 : 0;
+  answer["approved"] = yes;
+  if (answer_delay_ms > 0) std::this_thread::sleep_for(std::chrono::duration<double, std::milli>(answer_delay_ms));
+  exchange(answer);
+  return true;
+}
+
 // --serve --concurrent: every user a client of their own (a DEALER and a thread): each user's
 // state is loaded first (a stats request), then, once all are, each sends its turns (records
 // i = k * users + u, so the run's records are the sequential run's) at --rate / users turns a
@@ -214,7 +238,7 @@ double drive_concurrent(const LoadArgs& a, ServeDriver& serve, const std::vector
     const auto user = "user" + std::to_string(u);
     auto& mine = per_user[static_cast<std::size_t>(u)];
     std::optional<zmq::socket_t> dealer;
-    auto exchange = [&](const json& request) {
+    const std::function<json(const json&)> exchange = [&](const json& request) {
       const auto text = request.dump();
       dealer->send(zmq::buffer(text), zmq::send_flags::none);
       zmq::message_t reply;
@@ -223,6 +247,7 @@ double drive_concurrent(const LoadArgs& a, ServeDriver& serve, const std::vector
       if (j.value("type", "") == "error") mine.error(j);
       return j;
     };
+    bool counted = false;  // in `loaded`
     try {
       dealer.emplace(serve.context(), zmq::socket_type::dealer);
       dealer->set(zmq::sockopt::linger, 0);
@@ -232,6 +257,7 @@ double drive_concurrent(const LoadArgs& a, ServeDriver& serve, const std::vector
       {
         std::unique_lock<std::mutex> lock(m);
         ++loaded;
+        counted = true;
         cv.notify_all();
         cv.wait(lock, [&] { return go; });
       }
@@ -241,24 +267,13 @@ double drive_concurrent(const LoadArgs& a, ServeDriver& serve, const std::vector
         if (per_user_rate > 0)
           std::this_thread::sleep_until(start + std::chrono::duration_cast<Clock::duration>(
                                                     std::chrono::duration<double>(static_cast<double>(k) / per_user_rate)));
-        const int i = k * users + u;
-        const auto& r = records[static_cast<std::size_t>(i) % records.size()];
-        const auto id = "L" + std::to_string(i);
-        const double sent = now_ms();
-        const auto d = exchange({{"type", "turn"}, {"user", user}, {"id", id}, {"human", r.human}, {"robot", r.robot}});
-        if (d.value("type", "") != "decision") continue;
-        mine.decided.push_back({now_ms(), d["latency_ms"].get<double>(), now_ms() - sent, d.value("batch", std::int64_t{1}), u});
-        ++decisions;
-        const bool yes = d["emotion"].get<std::string>() == label_names[static_cast<std::size_t>(r.emotion)];
-        mine.approved += yes ? 1 : 0;
-        if (a.answer_delay_ms > 0) std::this_thread::sleep_for(std::chrono::duration<double, std::milli>(a.answer_delay_ms));
-        exchange({{"type", "feedback"}, {"user", user}, {"id", id}, {"approved", yes}});
+        if (one_turn(k * users + u, u, records, label_names, a.answer_delay_ms, exchange, now_ms, mine)) ++decisions;
       }
     } catch (...) {
       failed[static_cast<std::size_t>(u)] = std::current_exception();
     }
     std::lock_guard<std::mutex> lock(m);
-    ++loaded;  // (again, harmless after the start) so that a user who failed before loading never holds the others
+    if (!counted) ++loaded;  // a user who failed before loading never holds the others
     ++done;
     cv.notify_all();
   };
@@ -361,8 +376,9 @@ void run_load(const LoadArgs& a) {
     auto& serve = static_cast<ServeDriver&>(*online);
     run_start_ms = drive_concurrent(a, serve, records, labels_names, users, now_ms, tally);
   } else {
-    // Reads lines until the reply of the request just sent; update events on the way are kept.
-    auto reply = [&]() {
+    // A request out, then lines until its reply; update events on the way are kept.
+    const std::function<json(const json&)> exchange = [&](const json& request) {
+      online->send(request);
       for (;;) {
         auto j = online->receive();
         const auto type = j.value("type", "");
@@ -380,21 +396,7 @@ void run_load(const LoadArgs& a) {
       if (a.rate > 0)
         std::this_thread::sleep_until(paced_start + std::chrono::duration_cast<Clock::duration>(
                                                         std::chrono::duration<double>(static_cast<double>(i) / a.rate)));
-      const auto& r = records[static_cast<std::size_t>(i) % records.size()];
-      const auto id = "L" + std::to_string(i);
-      const double sent = now_ms();
-      json turn = {{"type", "turn"}, {"id", id}, {"human", r.human}, {"robot", r.robot}};
-      json answer = {{"type", "feedback"}, {"id", id}};
-      if (a.serve) turn["user"] = answer["user"] = user_of(i);
-      online->send(turn);
-      const auto d = reply();
-      if (d.value("type", "") != "decision") continue;
-      tally.decided.push_back({now_ms(), d["latency_ms"].get<double>(), now_ms() - sent, d.value("batch", std::int64_t{1}), i % users});
-      const bool yes = d["emotion"].get<std::string>() == labels_names[static_cast<std::size_t>(r.emotion)];
-      tally.approved += yes ? 1 : 0;
-      answer["approved"] = yes;
-      online->send(answer);
-      reply();
+      one_turn(i, a.serve ? i % users : -1, records, labels_names, 0, exchange, now_ms, tally);
       if ((i + 1) % 1000 == 0) tally.rss.emplace_back(i + 1, resident_kb(online->pid()));
     }
   }

@@ -779,7 +779,7 @@ void add_serve_command(CLI::App& app) {
   cmd->add_option("--state-root", a->state_root, "Directory of the users' states (STATE_ROOT/users/NAME)")->required();
   cmd->add_option("--router", a->router, "ROUTER endpoint for requests (tcp://*:5570 for other hosts; a port * picks a free one)")->capture_default_str();
   cmd->add_option("--pub", a->pub, "PUB endpoint for update events (topic update/USER/)")->capture_default_str();
-  cmd->add_option("--max-users", a->max_users, "Users held at once (each holds a model)")->check(CLI::Range(1, 100000))->capture_default_str();
+  cmd->add_option("--max-users", a->max_users, "Users held in memory at once (each their adapters and state, on the one shared base)")->check(CLI::Range(1, 100000))->capture_default_str();
   cmd->add_option("--admission-wait", a->admission_wait,
                   "Seconds a new user's requests wait for a held user to become idle when --max-users are held and all busy (0: too_many_users at once)")
       ->check(CLI::Range(0.0, 3600.0))
