@@ -108,8 +108,7 @@ class Router {
       if (frames.size() < 2) continue;  // no envelope: nobody to answer
       const auto read = read_serve_request(frames.back().to_string());
       if (read.refusal) {  // answered here with grpo serve's own words; the instances never see it
-        frames.back() = zmq::message_t(read.refusal->dump());
-        send_frames(front_, frames);
+        answer_here(frames, *read.refusal);
         continue;
       }
       const auto shard = online::user_shard(read.user, shards_.size());
@@ -120,12 +119,17 @@ class Router {
                         {"message", "instance " + std::to_string(shard) + " (" + shards_[shard].router +
                                         ") is not taking requests: down, or 1000 requests already wait for it"}};
         if (!read.request.id.empty()) refusal["id"] = read.request.id;
-        frames.back() = zmq::message_t(refusal.dump());
-        send_frames(front_, frames);
+        answer_here(frames, refusal);
         continue;
       }
       ++forwarded_;
     }
+  }
+
+  // Replies to a request's sender from the route itself: its envelope, then `reply`.
+  void answer_here(std::vector<zmq::message_t>& frames, const json& reply) {
+    frames.back() = zmq::message_t(reply.dump());
+    send_frames(front_, frames);
   }
 
   static void forward_all(zmq::socket_t& from, zmq::socket_t& to) {
