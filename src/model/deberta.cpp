@@ -130,6 +130,19 @@ RelativeProjections DebertaSelfAttentionImpl::relative_projections(const torch::
   return out;
 }
 
+RelativeProjections DebertaSelfAttentionImpl::relative_projections(const RelativeProjections& frozen,
+                                                                   const torch::Tensor& rel_embeddings) {
+  auto R1 = rel_embeddings.unsqueeze(0);  // [1, 2S, H]
+  const auto plus_branch = [&](const torch::Tensor& base, grpo::nn::LoraLinear& proj) {
+    const auto delta = proj->adapter_delta(R1);
+    return delta.defined() ? base + split_heads(delta) : base;
+  };
+  RelativeProjections out;
+  if (config_.c2p) out.pos_key = plus_branch(frozen.pos_key, config_.share_att_key ? key_proj : pos_key_proj);
+  if (config_.p2c) out.pos_query = plus_branch(frozen.pos_query, config_.share_att_key ? query_proj : pos_query_proj);
+  return out;
+}
+
 torch::Tensor DebertaSelfAttentionImpl::forward(const torch::Tensor& x, const AttentionContext& ctx,
                                                 torch::Tensor* probs_out, const RelativeProjections* cached) {
   const auto B = x.size(0), L = x.size(1), nh = config_.num_attention_heads;
@@ -265,6 +278,22 @@ std::vector<RelativeProjections> DebertaEncoderImpl::relative_projections(std::i
   R = LayerNorm ? LayerNorm(R) : R;
   for (std::int64_t i = 0; i < num_layers(); ++i)
     out.push_back(i < from_layer ? RelativeProjections{} : layer_at(i)->attention->self->relative_projections(R));
+  return out;
+}
+
+std::vector<RelativeProjections> DebertaEncoderImpl::relative_projections(
+    std::int64_t from_layer, const std::vector<RelativeProjections>& frozen) {
+  std::vector<RelativeProjections> out;
+  if (!config_.relative_attention || !(config_.c2p || config_.p2c)) return out;
+  at::NoGradGuard no_grad;
+  auto R = rel_embeddings->weight;
+  R = LayerNorm ? LayerNorm(R) : R;
+  for (std::int64_t i = 0; i < num_layers(); ++i) {
+    const auto& f = static_cast<std::size_t>(i) < frozen.size() ? frozen[static_cast<std::size_t>(i)] : RelativeProjections{};
+    if ((config_.c2p && !f.pos_key.defined()) || (config_.p2c && !f.pos_query.defined()))
+      throw std::invalid_argument("relative_projections: no frozen projections for layer " + std::to_string(i));
+    out.push_back(i < from_layer ? f : layer_at(i)->attention->self->relative_projections(f, R));
+  }
   return out;
 }
 

@@ -207,6 +207,7 @@ struct EmotionManager::Impl {
   // --- the deciding copy: guarded by serving_mutex (decisions, publish, RNG)
   std::mutex serving_mutex;
   std::vector<model::RelativeProjections> projections;
+  std::vector<model::RelativeProjections> frozen_projections;  // without adapters, set once: updates add theirs
   at::Generator gen;
   std::int64_t published_step = 0;
 
@@ -468,7 +469,8 @@ void EmotionManager::Impl::open_state() {
   optimizer = std::make_unique<torch::optim::AdamW>(
       policy::adapter_parameters(*trainer),
       torch::optim::AdamWOptions(options.learning_rate).weight_decay(options.weight_decay));
-  projections = detail::relative_projections(options.shared_base.get(), serving, first);
+  frozen_projections = detail::frozen_relative_projections(options.shared_base.get(), serving);
+  projections = serving.deberta->encoder->relative_projections(first, frozen_projections);
 
   if (state) {
     const auto& s = state->learner;
@@ -942,19 +944,18 @@ UpdateReport EmotionManager::Impl::run_update(std::vector<Turn> batch) {
   }
   optimizer_step += options.update_epochs;
 
-  // Publish: the new relative projections come from the trainer (same values), then one short
-  // locked copy into the deciding policy.
+  // Publish: the new relative projections come from the trainer (same values; the frozen products
+  // were computed once, only the adapters' branches are added), then one short locked copy into
+  // the deciding policy.
   const auto publish_start = Clock::now();
   auto& policy = *trainer;
   auto named = policy::adapter_state(policy);
-  auto new_proj = policy.deberta->encoder->relative_projections(first);  // the frozen layers' never change
+  auto new_proj = policy.deberta->encoder->relative_projections(first, frozen_projections);
   {
     at::NoGradGuard no_grad;
     std::lock_guard<std::mutex> lock(serving_mutex);
     auto serving_state = policy::adapter_state(*loaded.policy);
     for (auto& [k, t] : named) serving_state.at(k).copy_(t);
-    for (std::int64_t i = 0; i < first && static_cast<std::size_t>(i) < projections.size(); ++i)
-      new_proj[static_cast<std::size_t>(i)] = projections[static_cast<std::size_t>(i)];
     projections = std::move(new_proj);
     ++published_step;
   }

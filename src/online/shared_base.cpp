@@ -67,13 +67,11 @@ policy::LoadedPolicy share_base(const SharedBase& base, const OnlineOptions& o) 
   return policy::LoadedPolicy{copy, b.loaded.tokenizer, b.loaded.labels, b.loaded.dir, b.loaded.fingerprint, b.loaded.max_length};
 }
 
-std::vector<model::RelativeProjections> relative_projections(const SharedBase* base, policy::EmotionPolicyImpl& policy,
-                                                             std::int64_t first) {
-  if (base == nullptr) return policy.deberta->encoder->relative_projections();
-  auto out = policy.deberta->encoder->relative_projections(first);
-  const auto& frozen = base->impl().projections;
-  for (std::size_t i = 0; i < out.size() && i < frozen.size() && static_cast<std::int64_t>(i) < first; ++i) out[i] = frozen[i];
-  return out;
+std::vector<model::RelativeProjections> frozen_relative_projections(const SharedBase* base,
+                                                                    policy::EmotionPolicyImpl& policy) {
+  if (base != nullptr) return base->impl().projections;
+  policy::AdaptersOff frozen(policy);
+  return policy.deberta->encoder->relative_projections();
 }
 
 bool share_base_pack(const SharedBase& base, const std::string& name, nn::LoraLinearImpl& layer) {

@@ -42,10 +42,11 @@ policy::LoadedPolicy share_base(const SharedBase& base, const OnlineOptions& o);
 /// Makes every base parameter and buffer of `copy` share storage with `source`'s (same names).
 void share_base_weights(policy::EmotionPolicyImpl& copy, policy::EmotionPolicyImpl& source);
 
-/// The relative-position projections of every layer of `policy`: those of the layers from `first`
-/// on (adapted) computed from it; with a shared base, the frozen layers' are the base's.
-std::vector<model::RelativeProjections> relative_projections(const SharedBase* base, policy::EmotionPolicyImpl& policy,
-                                                             std::int64_t first);
+/// The relative-position projections of every layer of `policy` without its adapters (computed
+/// once, under policy::AdaptersOff; with a shared base, the base's): what
+/// DebertaEncoderImpl::relative_projections(first, frozen) adds each update's adapters to.
+std::vector<model::RelativeProjections> frozen_relative_projections(const SharedBase* base,
+                                                                    policy::EmotionPolicyImpl& policy);
 
 /// Gives `layer` (named `name` in its policy) the base's packed copy of the same weight; false
 /// when the base holds none for it (BLAS kernels, a layer outside the encoder).

@@ -92,6 +92,30 @@ TEST_CASE("cached projections over the used relative rows give the probabilities
   }
 }
 
+TEST_CASE("relative projections from the frozen ones plus the adapters' branches equal those computed whole") {
+  auto p = adapted_policy(5);
+  auto& encoder = *p->deberta->encoder;
+  const auto first = grpo::policy::first_adapted_layer(*p);
+  std::vector<grpo::model::RelativeProjections> frozen;
+  {
+    grpo::policy::AdaptersOff off(*p);
+    frozen = encoder.relative_projections();
+  }
+  const auto whole = encoder.relative_projections();
+  const auto added = encoder.relative_projections(first, frozen);
+  REQUIRE(added.size() == whole.size());
+  for (std::size_t i = 0; i < whole.size(); ++i) {
+    CAPTURE(i);
+    // The same products, the branch added the same way: equal to the bit.
+    CHECK(at::equal(added[i].pos_key, whole[i].pos_key));
+    CHECK(at::equal(added[i].pos_query, whole[i].pos_query));
+    const bool adapted = static_cast<std::int64_t>(i) >= first;
+    CHECK(at::equal(added[i].pos_key, frozen[i].pos_key) == !adapted);  // the adapters change the adapted layers'
+  }
+  CHECK_THROWS_WITH_AS(encoder.relative_projections(first, {}), "relative_projections: no frozen projections for layer 0",
+                       std::invalid_argument);
+}
+
 TEST_CASE("matmul kernels: names, and oneDNN and BLAS agree forward and in the adapters' gradients") {
   CHECK(grpo::parse_matmul_kernels("auto") == grpo::MatmulKernels::kAuto);
   CHECK(grpo::parse_matmul_kernels("blas") == grpo::MatmulKernels::kBlas);
@@ -279,4 +303,35 @@ TEST_CASE("nn::matmul through oneDNN equals torch::matmul on permuted, transpose
   auto e = torch::randn({1, 4, 8, 5}).expand({2, 4, 8, 5});  // stride 0: falls back, same result
   CHECK(max_abs_diff(grpo::nn::matmul(q, e), torch::matmul(q, e)) <= 1e-5);
   CHECK(grpo::nn::matmul(q, k.transpose(-1, -2)).sizes() == at::IntArrayRef({2, 4, 7, 7}));
+}
+
+TEST_CASE("nn::matmul's gradients through oneDNN equal torch::matmul's, broadcast batch dimensions summed") {
+  KernelsGuard guard(grpo::MatmulKernels::kOneDnn);
+  torch::manual_seed(3);
+  auto x = torch::randn({2, 7, 4, 8}).set_requires_grad(true);  // q = x permuted: not contiguous
+  auto r = torch::randn({1, 4, 13, 8}).set_requires_grad(true);  // shared over the batch, a row window
+  auto v = torch::randn({2, 4, 7, 8}).set_requires_grad(true);
+  const auto w = torch::randn({2, 4, 7, 9});  // weights of the loss: every output counts differently
+  auto loss_with = [&](auto&& product) {
+    const auto q = x.permute({0, 2, 1, 3});
+    const auto scores = product(q, r.narrow(2, 3, 9).transpose(-1, -2));  // [2, 4, 7, 9]
+    const auto probs = torch::softmax(scores.narrow(3, 0, 7), -1);    // [2, 4, 7, 7]
+    return (scores * w).sum() + product(probs, v).pow(2).sum();
+  };
+  loss_with([](const at::Tensor& a, const at::Tensor& b) { return grpo::nn::matmul(a, b); }).backward();
+  const auto gx = x.grad().clone(), gr = r.grad().clone(), gv = v.grad().clone();
+  x.mutable_grad().reset();
+  r.mutable_grad().reset();
+  v.mutable_grad().reset();
+  loss_with([](const at::Tensor& a, const at::Tensor& b) { return torch::matmul(a, b); }).backward();
+  CHECK(max_abs_diff(gx, x.grad()) <= 1e-4);
+  CHECK(max_abs_diff(gr, r.grad()) <= 1e-4);
+  CHECK(max_abs_diff(gv, v.grad()) <= 1e-4);
+  CHECK(gr.abs().sum().item<double>() > 0);
+  // A gradient that arrives expanded (of a plain sum) is made real before it reaches oneDNN.
+  auto a = torch::randn({2, 3, 5}).set_requires_grad(true);
+  auto b = torch::randn({2, 5, 4}).set_requires_grad(true);
+  grpo::nn::matmul(a, b).sum().backward();
+  CHECK(max_abs_diff(a.grad(), torch::ones({2, 3, 4}).matmul(b.transpose(-1, -2))) <= 1e-5);
+  CHECK(max_abs_diff(b.grad(), a.transpose(-1, -2).matmul(torch::ones({2, 3, 4}))) <= 1e-5);
 }

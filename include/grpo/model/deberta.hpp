@@ -113,6 +113,9 @@ class DebertaSelfAttentionImpl : public torch::nn::Module {
                         const RelativeProjections* cached = nullptr);
   /// This layer's projections of the relative embeddings R [2S, H] (what forward computes when not cached).
   RelativeProjections relative_projections(const torch::Tensor& rel_embeddings);
+  /// The same from `frozen`, this layer's projections of R without adapters: only the adapters'
+  /// branches are computed and added (rank r instead of the whole weight); the same values.
+  RelativeProjections relative_projections(const RelativeProjections& frozen, const torch::Tensor& rel_embeddings);
 
   grpo::nn::LoraLinear query_proj{nullptr}, key_proj{nullptr}, value_proj{nullptr};  ///< [nh*d, H]
   grpo::nn::LoraLinear pos_key_proj{nullptr};    ///< only if !share_att_key and c2p
@@ -191,6 +194,13 @@ class DebertaEncoderImpl : public torch::nn::Module {
   /// relative attention); store them in AttentionContext::projections while the weights stay fixed.
   /// `from_layer`: layers below it get undefined entries (for a caller that keeps theirs).
   std::vector<RelativeProjections> relative_projections(std::int64_t from_layer = 0);
+  /// The same from `frozen` (every layer's projections without adapters, computed once while
+  /// adapters were off, e.g. under policy::AdaptersOff): layers below `from_layer` get their
+  /// `frozen` entries as they are, layers from `from_layer` on add only their adapters' branches.
+  /// What an online update publishes, without multiplying R by the frozen weights again. Throws
+  /// std::invalid_argument when `frozen` misses a layer.
+  std::vector<RelativeProjections> relative_projections(std::int64_t from_layer,
+                                                        const std::vector<RelativeProjections>& frozen);
   /// Runs layers [first, last) on x [B, L, H]; appends each layer's output to `all` when given.
   torch::Tensor forward_layers(torch::Tensor x, const AttentionContext& ctx, std::int64_t first, std::int64_t last,
                                std::vector<torch::Tensor>* all = nullptr);

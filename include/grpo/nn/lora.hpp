@@ -58,9 +58,10 @@ class SkipInitGuard {
 };
 
 /// a [..., M, K] · b [..., K, N] (torch::matmul for tensors of equal rank >= 2) on the selected kernels:
-/// with oneDNN, float32 CPU and no gradient needed, oneDNN's matmul on the tensors' own strides
-/// (permuted or transposed views are not copied); anything else is torch::matmul. The attention
-/// products of the encoder use it.
+/// with oneDNN and float32 CPU tensors, oneDNN's matmul on the tensors' own strides (permuted or
+/// transposed views are not copied), and when a gradient is needed both gradients through oneDNN
+/// too (summed over broadcast batch dimensions); anything else (expanded views among them) is
+/// torch::matmul. The attention products of the encoder use it.
 torch::Tensor matmul(const torch::Tensor& a, const torch::Tensor& b);
 
 /// Settings of one LoRA adapter. `LoraOptions(8).alpha(16).dropout(0.05).use_rslora(true)`.
@@ -125,6 +126,10 @@ class LoraLinearImpl : public torch::nn::Module {
   std::size_t packed_bytes() const;
   /// x Wᵀ + b alone (no adapter branch), through the packed weight when it is valid.
   torch::Tensor base_forward(const torch::Tensor& x);
+  /// The adapter branch alone, B (A x) scaling [..., out] (with dropout when training), or an
+  /// undefined tensor when no branch adds anything (no adapter, switched off or merged):
+  /// forward(x) is base_forward(x) + adapter_delta(x).
+  torch::Tensor adapter_delta(const torch::Tensor& x);
   /// Lets go of the dense weight (it becomes an empty tensor) to save its memory when the packed copy
   /// is all that will be used: forward then runs only through the pack (and throws std::logic_error
   /// without one, or for a product the pack cannot do). Saving or merging such a layer is not possible.
