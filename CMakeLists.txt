@@ -140,6 +140,7 @@ add_library(grpo STATIC
   src/runtime.cpp
   src/encoder.cpp
   src/online/emotion_manager.cpp
+  src/online/decision_priority.cpp
   src/online/shared_base.cpp
   src/online/trainable_state.cpp
   src/online/simulation.cpp

@@ -73,6 +73,8 @@ void add_bench_command(CLI::App& app) {
       ->check(CLI::IsMember({"auto", "onednn", "blas"}))->capture_default_str();
   cmd->add_option("--decisions", a->o.session_decisions, "Answered decisions per grpo online session")
       ->check(CLI::Range(8, 1000000))->capture_default_str();
+  cmd->add_flag("!--no-yield", a->o.session_yield,
+                "Sessions with grpo online --no-yield: updates share the cores with decisions instead of pausing for them");
   cmd->add_flag("--no-session", a->no_session, "Skip the grpo online sessions (start-up time, memory)");
   cmd->add_flag("!--no-bfloat16", a->o.bfloat16, "Skip the opt-in bfloat16 frozen weights (decisions and a session)");
   cmd->add_option("--batch", a->o.decision_batch, "Pending turns decided in one pass (decide_batch); 0 or 1 = not measured")

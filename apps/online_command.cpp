@@ -400,6 +400,8 @@ void add_learner_options(CLI::App* cmd, online::OnlineOptions& o) {
 void add_learning_options(CLI::App* cmd, online::OnlineOptions& o) {
   add_learner_options(cmd, o);
   cmd->add_flag("--sync-updates", o.sync_updates, "Run each update before the next decision (reproducible runs)");
+  cmd->add_flag("!--no-yield", o.yield_to_decisions,
+                "Let a running update share the cores with decisions (default: it pauses while one computes)");
   cmd->add_flag("--no-update", o.no_update, "Evaluate only: never learn, never write the state");
   add_answer_durability_option(cmd, o);
   cmd->add_option("--seed", o.seed, "Sampling seed of a new state")->check(non_negative_integer())->capture_default_str();

@@ -385,7 +385,8 @@ json fsync_alone(const std::string& dir, int runs) {
   return summary(ms);
 }
 
-json bench_loop_update(const std::string& policy_dir, const BenchOptions& o, const std::string& shape, int replay_turns) {
+json bench_loop_update(const std::string& policy_dir, const BenchOptions& o, const std::string& shape, int replay_turns,
+                       Precision precision) {
   const auto state = (fs::path(o.work_dir) / (shape + "-update-state")).string();
   fs::remove_all(state);
   online::OnlineOptions oo;
@@ -398,6 +399,7 @@ json bench_loop_update(const std::string& policy_dir, const BenchOptions& o, con
   oo.num_threads = o.threads;
   oo.kernels = o.kernels;
   oo.seed = o.seed;
+  oo.precision = precision_name(precision);
   std::vector<online::UpdateReport> reports;
   json out;
   {
@@ -405,8 +407,11 @@ json bench_loop_update(const std::string& policy_dir, const BenchOptions& o, con
     m.on_update([&reports](const online::UpdateReport& r) { reports.push_back(r); });
     const auto tok = text::DebertaTokenizer::load((fs::path(policy_dir) / "spm.model").string());
     std::mt19937_64 rng(o.seed + 11);
-    // Warm-up updates until the replay memory holds what a long session's does (and one more).
-    const int warm = replay_turns > 0 ? static_cast<int>((replay_turns + o.update_batch - 1) / o.update_batch) + 1 : 1;
+    // Warm-up updates until the replay memory holds what a long session's does (and one more), and
+    // at least 3: the first updates of a process make oneDNN's primitives for their row counts and
+    // grow the heap (measured at base size: the second update 20% slower than the fourth).
+    const int warm =
+        std::max(3, replay_turns > 0 ? static_cast<int>((replay_turns + o.update_batch - 1) / o.update_batch) + 1 : 0);
     const int timed = std::max(3, o.runs / 10);
     std::vector<double> tokens;
     for (int u = 0; u < warm + timed; ++u)
@@ -437,7 +442,7 @@ json bench_loop_update(const std::string& policy_dir, const BenchOptions& o, con
     }
     json pass_rows = json::array();
     for (auto& p : passes) pass_rows.push_back(summary(p));
-    out = {{"new_turns", o.update_batch}, {"replayed_turns", summary(replayed)}, {"tokens_per_turn", summary(tokens)},
+    out = {{"precision", oo.precision}, {"new_turns", o.update_batch}, {"replayed_turns", summary(replayed)}, {"tokens_per_turn", summary(tokens)},
            {"group", o.group_size}, {"passes", oo.update_epochs}, {"updates_timed", timed},
            {"total", summary(total)}, {"without_checkpoint", summary(without_checkpoint)}, {"prepare", summary(prepare)},
            {"reference", summary(reference)}, {"pass", pass_rows}, {"publish", summary(publish)},
@@ -445,7 +450,7 @@ json bench_loop_update(const std::string& policy_dir, const BenchOptions& o, con
   }
   out["fsync_4kb"] = fsync_alone(o.work_dir, 20);
   fs::remove_all(state);
-  std::cerr << "  the loop's update (" << o.update_batch << " new turns + " << median_of(out["replayed_turns"])
+  std::cerr << "  the loop's update (" << oo.precision << ", " << o.update_batch << " new turns + " << median_of(out["replayed_turns"])
             << " replayed, " << oo.update_epochs << " passes): " << median_of(out["total"]) << " ms, of which reference "
             << median_of(out["reference"]) << ", passes";
   for (const auto& p : out["pass"]) std::cerr << " " << median_of(p);
@@ -532,6 +537,7 @@ json run_session(const std::string& shape, const std::string& policy_dir, const 
   std::vector<std::string> argv = {o.grpo_binary, "online", "--mode", "jsonl", "--policy", policy_dir,
                                    "--state", state, "--threads", std::to_string(o.threads), "--kernels", o.kernels,
                                    "--precision", precision_name(precision)};
+  if (!o.session_yield) argv.push_back("--no-yield");
   std::mt19937_64 rng(o.seed);
   auto turn = [&](int i) {
     return json{{"type", "turn"}, {"id", "b" + std::to_string(i)}, {"human", turn_text(rng, 12)},
@@ -599,7 +605,7 @@ json run_session(const std::string& shape, const std::string& policy_dir, const 
   const int status = child.wait();
   fs::remove_all(state);
   if (status != 0) throw std::runtime_error("grpo online exited with status " + std::to_string(status));
-  return {{"precision", precision_name(precision)}, {"start_to_ready_ms", ready_ms}, {"start_to_first_decision_ms", first_ms},
+  return {{"precision", precision_name(precision)}, {"yield_to_decisions", o.session_yield}, {"start_to_ready_ms", ready_ms}, {"start_to_first_decision_ms", first_ms},
           {"decisions", n}, {"updates", updates}, {"first_decision_latency_ms", first_latency},
           {"decision_latency_ms", summary(decision_ms)}, {"decision_round_trip_ms", summary(round_trip_ms)},
           {"update_ms", summary(update_ms)}, {"update_turns", summary(update_turns)},
@@ -681,8 +687,10 @@ json run_benchmark(const BenchOptions& o) {
       policy::remove_adapters(*p);
       policy::save_policy(*p, o.spm_model, data::LabelSet::paper_default(), 128, dir);
       p = policy::EmotionPolicy(nullptr);  // measured alone: the loop's manager, then a session's process
-      s["update_loop"] = bench_loop_update(dir, o, shape, online::OnlineOptions().replay_turns);
-      s["update_loop_no_replay"] = bench_loop_update(dir, o, shape, 0);
+      s["update_loop"] = bench_loop_update(dir, o, shape, online::OnlineOptions().replay_turns, Precision::kFloat32);
+      s["update_loop_no_replay"] = bench_loop_update(dir, o, shape, 0, Precision::kFloat32);
+      if (o.bfloat16 && matmul_kernels() == MatmulKernels::kOneDnn)
+        s["update_loop_no_replay_bfloat16"] = bench_loop_update(dir, o, shape, 0, Precision::kBFloat16);
       s["answer_ack"] = bench_answer_ack(dir, o, shape);
       if (o.session) {
         if (o.grpo_binary.empty()) throw std::invalid_argument("a session needs the grpo binary");
@@ -734,14 +742,14 @@ std::string format_tables(const json& r) {
         << " | " << u.at("naive_over_one_pass").get<double>() << "x | | |\n";
   }
   out << "\nThe loop's update (EmotionManager's own, each part timed by it; median ms):\n\n"
-      << "| shape | learner | turns x tokens | total / p95 | without checkpoint | prepare | reference pass | optimizer passes | publish | checkpoint | fsync of 4 KB alone |\n"
-      << "|---|---|---|---|---|---|---|---|---|---|---|\n";
+      << "| shape | learner | precision | turns x tokens | total / p95 | without checkpoint | prepare | reference pass | optimizer passes | publish | checkpoint | fsync of 4 KB alone |\n"
+      << "|---|---|---|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& s : r.at("shapes"))
-    for (const char* key : {"update_loop", "update_loop_no_replay"}) {
+    for (const char* key : {"update_loop", "update_loop_no_replay", "update_loop_no_replay_bfloat16"}) {
       if (!s.contains(key)) continue;
       const auto& u = s.at(key);
       out << "| " << s.at("shape").get<std::string>() << " | " << (std::string(key) == "update_loop" ? "default" : "no replay")
-          << " | " << u.at("new_turns").get<std::int64_t>() << " new + " << ms(u.at("replayed_turns")) << " replayed x "
+          << " | " << u.at("precision").get<std::string>() << " | " << u.at("new_turns").get<std::int64_t>() << " new + " << ms(u.at("replayed_turns")) << " replayed x "
           << ms(u.at("tokens_per_turn")) << " | " << ms(u.at("total")) << " / " << p95(u.at("total")) << " | "
           << ms(u.at("without_checkpoint")) << " | " << ms(u.at("prepare")) << " | " << ms(u.at("reference")) << " | ";
       bool first = true;
@@ -786,14 +794,14 @@ std::string format_tables(const json& r) {
           out << " | |\n";
       }
   }
-  out << "\n| shape | precision | start to first decision (ms) | VmHWM (MB) | decision in session (median / p99 ms) | update in session (median ms) | turns per update (median) | update ms per applied turn | updates |\n"
-      << "|---|---|---|---|---|---|---|---|---|\n";
+  out << "\n| shape | precision | updates pause for decisions | start to first decision (ms) | VmHWM (MB) | decision in session (median / p99 ms) | update in session (median ms) | turns per update (median) | update ms per applied turn | updates |\n"
+      << "|---|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& s : r.at("shapes"))
     for (const char* key : {"session", "session_bfloat16"}) {
       if (!s.contains(key)) continue;
       const auto& x = s.at(key);
       out << "| " << s.at("shape").get<std::string>() << " | " << x.value("precision", "float32") << " | "
-          << x.at("start_to_first_decision_ms").get<double>() << " | " << x.at("vmhwm_mb").get<double>() << " | "
+          << (x.value("yield_to_decisions", true) ? "yes" : "no (--no-yield)") << " | " << x.at("start_to_first_decision_ms").get<double>() << " | " << x.at("vmhwm_mb").get<double>() << " | "
           << ms(x.at("decision_latency_ms")) << " / " << x.at("decision_latency_ms").at("p99").get<double>() << " | "
           << ms(x.at("update_ms")) << " | " << ms(x.at("update_turns")) << " | " << x.at("update_ms_per_turn").get<double>()
           << " | " << x.at("updates").get<int>() << " |\n";

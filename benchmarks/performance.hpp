@@ -27,6 +27,7 @@ struct BenchOptions {
   std::int64_t decision_batch = 4;                      ///< pending turns decided in one pass (0 = not measured)
   bool session = true;                                  ///< also run `grpo online` sessions (start-up, memory)
   int session_decisions = 100;                          ///< answered decisions per session
+  bool session_yield = true;                            ///< false: the sessions run `grpo online --no-yield`
   std::string grpo_binary;                              ///< the grpo executable (for sessions)
   std::string spm_model;                                ///< tokenizer for the session policies
   std::string work_dir;                                 ///< where session policies and states go (removed after)

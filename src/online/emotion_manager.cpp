@@ -4,6 +4,7 @@
 #include "grpo/online/interaction_log.hpp"
 #include "grpo/online/state_lock.hpp"
 #include "grpo/online/update_thread.hpp"
+#include "online/decision_priority.hpp"
 #include "grpo/policy/adapters.hpp"
 #include "grpo/policy/policy_io.hpp"
 #include "grpo/rl/loss.hpp"
@@ -655,6 +656,7 @@ std::vector<PreparedTurn> EmotionManager::Impl::prepare_turns(const std::vector<
 std::vector<Decision> EmotionManager::Impl::decide(const std::vector<TurnInput>& inputs) {
   const auto t0 = Clock::now();
   if (inputs.empty()) return {};
+  detail::Deciding deciding;                 // updates that yield wait for it
   const auto turns = prepare_turns(inputs);  // a batch is decided whole or not at all
   return decide_prepared(turns, frozen_hidden(texts_of(turns)), t0, static_cast<std::int64_t>(turns.size()));
 }
@@ -1009,6 +1011,19 @@ void EmotionManager::Impl::remember(std::vector<Turn>& batch) {
 }
 
 void EmotionManager::Impl::train_step(const std::vector<Turn>& new_turns, UpdateReport& rep) {
+  // Decisions first: every operation of this update waits while a decision computes (no lock a
+  // decision takes is held here; publishing, outside, never waits).
+  std::optional<detail::UpdateYields> yields;
+  if (options.yield_to_decisions) yields.emplace();
+  struct PausedTime {  // recorded however train_step ends
+    const std::optional<detail::UpdateYields>& yields;
+    UpdateReport& rep;
+    ~PausedTime() {
+      if (!yields) return;
+      rep.times.paused = yields->paused_ms();
+      rep.times.pauses = yields->pauses();
+    }
+  } paused{yields, rep};
   detail::slow_update_hook();
   auto phase_start = Clock::now();
   auto phase_ms = [&phase_start] {  // since the previous call
@@ -1210,6 +1225,7 @@ std::vector<Decision> EmotionManager::decide_batch(const std::vector<TurnInput>&
 
 std::vector<ManagerDecisions> decide_across(const std::vector<ManagerTurns>& managers) {
   const auto t0 = Clock::now();
+  detail::Deciding deciding;  // updates that yield wait for it
   std::set<const EmotionManager*> named;
   for (std::size_t i = 0; i < managers.size(); ++i) {
     if (managers[i].manager == nullptr) throw std::invalid_argument("decide_across: entry " + std::to_string(i) + " has no manager");
@@ -1275,6 +1291,7 @@ std::vector<FeedbackOutcome> EmotionManager::feedback_batch(const std::vector<An
 
 std::vector<double> EmotionManager::probabilities(const std::string& human, const std::optional<std::string>& robot) {
   auto& impl = *impl_;
+  detail::Deciding deciding;  // updates that yield wait for it
   auto hidden = impl.frozen_hidden(turn_text(human, robot).text).unsqueeze(0);
   auto mask = at::ones({1, hidden.size(1)}, at::TensorOptions().dtype(at::kLong).device(hidden.device()));
   at::NoGradGuard no_grad;

@@ -2,11 +2,13 @@
 // checkpoints, discarded updates, export, and decisions that keep flowing during a slow update.
 
 #include "online/online_test_util.hpp"
+#include "online/decision_priority.hpp"
 
 #include <grpo/data/labels.hpp>
 #include <grpo/io/safetensors.hpp>
 #include <grpo/online/update_thread.hpp>
 
+#include <ATen/ATen.h>
 #include <doctest/doctest.h>
 
 #include <algorithm>
@@ -474,6 +476,82 @@ TEST_CASE("online: decisions keep flowing while a slow update runs") {
   CHECK(m.stats().updates == 1);
   CHECK(m.decide("And now?").policy_step == 1);  // published
   m.finish();
+}
+
+TEST_CASE("online: an update's operations wait while a decision computes, and only then") {
+  using grpo::online::detail::Deciding;
+  using grpo::online::detail::UpdateYields;
+  // No decision: nothing waits.
+  {
+    UpdateYields yields;
+    auto x = at::ones({4}) + 1;
+    CHECK(x.sum().item<double>() == 8);
+    CHECK(yields.pauses() == 0);
+  }
+  auto deciding = std::make_unique<Deciding>();
+  CHECK(grpo::online::detail::decisions_computing() == 1);
+  std::atomic<bool> done{false};
+  double paused = 0;
+  std::int64_t pauses = 0;
+  std::thread update([&] {
+    UpdateYields yields;
+    auto x = at::ones({4}) * 3;  // waits here
+    done = x.sum().item<double>() == 12;
+    paused = yields.paused_ms();
+    pauses = yields.pauses();
+  });
+  std::thread other([&] {  // a thread without UpdateYields never waits
+    auto y = at::ones({2}) + 1;
+    CHECK(y.sum().item<double>() == 4);
+  });
+  other.join();
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  CHECK_FALSE(done.load());
+  deciding.reset();
+  update.join();
+  CHECK(done.load());
+  CHECK(pauses >= 1);
+  CHECK(paused >= 250);
+  CHECK(grpo::online::detail::decisions_computing() == 0);
+}
+
+TEST_CASE("online: a background update pauses while a decision computes; --no-yield lets it run") {
+  for (const bool yield : {true, false}) {
+    CAPTURE(yield);
+    TempDir tmp;
+    auto o = grpo::test::model_options(tmp / "state");
+    o.yield_to_decisions = yield;
+    EmotionManager m(o);
+    std::vector<grpo::online::UpdateReport> reports;
+    std::mutex mutex;
+    m.on_update([&](const grpo::online::UpdateReport& r) {
+      std::lock_guard<std::mutex> lock(mutex);
+      reports.push_back(r);
+    });
+    auto deciding = std::make_unique<grpo::online::detail::Deciding>();  // a long decision, as far as updates know
+    answer_turns(m, 8);                                                   // starts the update
+    std::this_thread::sleep_for(std::chrono::milliseconds(yield ? 400 : 0));
+    const auto one_update_done = [&m] {  // bounded: a broken yield fails here instead of hanging
+      const auto until = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+      while ((m.stats().updates < 1 || m.stats().update_running) && std::chrono::steady_clock::now() < until)
+        std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      return m.stats().updates == 1;
+    };
+    if (yield) CHECK(m.stats().updates == 0);  // waiting at its first operation
+    if (!yield) CHECK(one_update_done());      // runs to the end beside the decision
+    deciding.reset();
+    CHECK(one_update_done());
+    m.finish();
+    std::lock_guard<std::mutex> lock(mutex);
+    REQUIRE(reports.size() == 1);
+    CHECK_FALSE(reports[0].discarded);
+    if (yield) {
+      CHECK(reports[0].times.pauses >= 1);
+      CHECK(reports[0].times.paused >= 350);
+    } else {
+      CHECK(reports[0].times.pauses == 0);
+    }
+  }
 }
 
 TEST_CASE("online: a learner that fell behind catches up with larger updates, up to the maximum") {

@@ -114,6 +114,11 @@ struct OnlineOptions {
   std::int64_t lora_rank = 8, top_layers = 2;  ///< fresh adapters only
   double lora_alpha = 8;
   bool sync_updates = false;          ///< run each update before returning from feedback() (reproducible)
+  /// Decisions first: while a decision of any manager of this process computes, this manager's
+  /// update pauses at its next libtorch operation, so that the decision has every core (an update
+  /// loses at most one operation's time per decision, and its results do not change). false: the
+  /// two share the cores.
+  bool yield_to_decisions = true;
   /// When an answer is acknowledged (docs/reliability.md measures what each costs). Whatever this
   /// says, a checkpoint is written only after the log records of the answers it applied are on disk.
   AnswerDurability answer_durability = AnswerDurability::kDisk;
@@ -202,10 +207,13 @@ struct UpdateReport {
   /// Where `ms` went (milliseconds): the batch put together (frozen outputs, rewards, advantages),
   /// the reference's pass (adapters off), each optimizer pass (forward, loss, backward, clipping,
   /// AdamW), the new adapters copied into the deciding policy, the checkpoint written (its fsyncs
-  /// included). grpo bench reports them (docs/performance.md).
+  /// included). grpo bench reports them (docs/performance.md). The parts include the time the
+  /// update waited for decisions (OnlineOptions::yield_to_decisions): `paused`, in `pauses` waits.
   struct Times {
     double prepare = 0, reference = 0, publish = 0, checkpoint = 0;
     std::vector<double> passes;
+    double paused = 0;
+    std::int64_t pauses = 0;
   } times;
 };
 
