@@ -402,6 +402,9 @@ void add_learning_options(CLI::App* cmd, online::OnlineOptions& o) {
   cmd->add_flag("--sync-updates", o.sync_updates, "Run each update before the next decision (reproducible runs)");
   cmd->add_flag("!--no-yield", o.yield_to_decisions,
                 "Let a running update share the cores with decisions (default: it pauses while one computes)");
+  cmd->add_option("--update-share", o.update_min_share,
+                  "Share of the wall time an update keeps while decisions never stop (after a 1 s allowance)")
+      ->check(CLI::Range(0.01, 0.99))->capture_default_str();
   cmd->add_flag("--no-update", o.no_update, "Evaluate only: never learn, never write the state");
   add_answer_durability_option(cmd, o);
   cmd->add_option("--seed", o.seed, "Sampling seed of a new state")->check(non_negative_integer())->capture_default_str();

@@ -5,12 +5,17 @@
 // On two cores a decision and an update that run at once each get about half of the machine, and
 // the decision, which a person is waiting for, takes nearly twice as long. An update runs under
 // UpdateYields; every decision (of any manager) runs under Deciding. The update then waits,
-// before each operation it starts (forward, backward and optimizer alike), until no decision is
-// computing: the decision has the cores, the update loses at most one operation's time (a few
+// before each operation it starts (forward, backward and optimizer alike), while a decision is
+// computing: the decision has the cores, the update loses about one operation's time (a few
 // milliseconds at base size) per decision. Nothing is waited on while a lock is held that a
 // decision needs: only the update's passes yield, never its publish step.
+//
+// Decisions that never stop (a server under load) must not stop learning: an update waits at most
+// kPauseAllowanceMs plus (1 / min_share - 1) times the time it has run, so that it keeps at least
+// `min_share` of the wall time once that allowance is spent, running beside the decisions.
 
 #include <cstdint>
+#include <memory>
 
 namespace grpo::online::detail {
 
@@ -23,10 +28,15 @@ class Deciding {
   Deciding& operator=(const Deciding&) = delete;
 };
 
-/// While alive, on this thread, every libtorch operation first waits until no decision computes.
+/// How long an update may wait for decisions before it has run at all (milliseconds).
+constexpr double kPauseAllowanceMs = 1000;
+
+/// While alive, on this thread, every libtorch operation first waits until no decision computes,
+/// as long as the update keeps `min_share` (0 < min_share < 1) of the wall time since it began,
+/// beyond kPauseAllowanceMs. Throws std::invalid_argument for a share outside (0, 1).
 class UpdateYields {
  public:
-  UpdateYields();
+  explicit UpdateYields(double min_share);
   ~UpdateYields();
   UpdateYields(const UpdateYields&) = delete;
   UpdateYields& operator=(const UpdateYields&) = delete;
@@ -35,10 +45,12 @@ class UpdateYields {
   /// Times it waited.
   std::int64_t pauses() const;
 
+  struct Scope;  // when it began, its share, its waits (the observer in the .cpp reads it)
+
  private:
   std::uint64_t handle_;
-  double paused_before_;
-  std::int64_t pauses_before_;
+  std::unique_ptr<Scope> scope_;
+  Scope* previous_;  // of an enclosing UpdateYields on this thread, restored at the end
 };
 
 /// Decisions computing in this process now.

@@ -111,6 +111,8 @@ void check_options(const OnlineOptions& o) {
     fail("max batch (" + std::to_string(o.max_batch_turns) + " turns) must be 0 or at least the batch (" +
          std::to_string(o.batch_turns) + ")");
   if (o.update_epochs < 1) fail("update epochs must be at least 1");
+  if (!(o.update_min_share > 0 && o.update_min_share < 1))
+    fail("the update's share while decisions run must be between 0 and 1 (exclusive), got " + std::to_string(o.update_min_share));
   if (!(o.learning_rate > 0)) fail("learning rate must be positive");
   if (o.weight_decay < 0) fail("weight decay must be >= 0");
   if (!(o.clip_epsilon > 0 && o.clip_epsilon < 1)) fail("clip epsilon must be in (0, 1)");
@@ -1014,7 +1016,7 @@ void EmotionManager::Impl::train_step(const std::vector<Turn>& new_turns, Update
   // Decisions first: every operation of this update waits while a decision computes (no lock a
   // decision takes is held here; publishing, outside, never waits).
   std::optional<detail::UpdateYields> yields;
-  if (options.yield_to_decisions) yields.emplace();
+  if (options.yield_to_decisions) yields.emplace(options.update_min_share);
   struct PausedTime {  // recorded however train_step ends
     const std::optional<detail::UpdateYields>& yields;
     UpdateReport& rep;

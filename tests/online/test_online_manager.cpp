@@ -483,7 +483,7 @@ TEST_CASE("online: an update's operations wait while a decision computes, and on
   using grpo::online::detail::UpdateYields;
   // No decision: nothing waits.
   {
-    UpdateYields yields;
+    UpdateYields yields(0.25);
     auto x = at::ones({4}) + 1;
     CHECK(x.sum().item<double>() == 8);
     CHECK(yields.pauses() == 0);
@@ -494,7 +494,7 @@ TEST_CASE("online: an update's operations wait while a decision computes, and on
   double paused = 0;
   std::int64_t pauses = 0;
   std::thread update([&] {
-    UpdateYields yields;
+    UpdateYields yields(0.25);
     auto x = at::ones({4}) * 3;  // waits here
     done = x.sum().item<double>() == 12;
     paused = yields.paused_ms();
@@ -513,6 +513,34 @@ TEST_CASE("online: an update's operations wait while a decision computes, and on
   CHECK(pauses >= 1);
   CHECK(paused >= 250);
   CHECK(grpo::online::detail::decisions_computing() == 0);
+}
+
+TEST_CASE("online: decisions that never stop hold an update back for its allowance, then it runs beside them") {
+  using grpo::online::detail::Deciding;
+  using grpo::online::detail::UpdateYields;
+  using grpo::online::detail::kPauseAllowanceMs;
+  CHECK_THROWS_WITH_AS(UpdateYields(1.0), "an update's share of the time while decisions run must be in (0, 1), got 1.000000",
+                       std::invalid_argument);
+  CHECK_THROWS_AS(UpdateYields(0.0), std::invalid_argument);
+  Deciding deciding;  // alive until the end: the decisions never stop
+  double paused = 0;
+  std::int64_t pauses = 0;
+  const auto t0 = std::chrono::steady_clock::now();
+  std::thread update([&] {
+    UpdateYields yields(0.5);
+    for (int i = 0; i < 3; ++i) {
+      auto x = at::ones({4}) * 3;  // the first waits the allowance, then each at most what has run since
+      CHECK(x.sum().item<double>() == 12);
+    }
+    paused = yields.paused_ms();
+    pauses = yields.pauses();
+  });
+  update.join();
+  const double took = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  CHECK(pauses >= 1);
+  CHECK(paused >= kPauseAllowanceMs - 50);
+  CHECK(paused < 2.5 * kPauseAllowanceMs);  // with share 0.5: the allowance plus what it ran, not forever
+  CHECK(took < 3 * kPauseAllowanceMs);
 }
 
 TEST_CASE("online: a background update pauses while a decision computes; --no-yield lets it run") {

@@ -116,9 +116,13 @@ struct OnlineOptions {
   bool sync_updates = false;          ///< run each update before returning from feedback() (reproducible)
   /// Decisions first: while a decision of any manager of this process computes, this manager's
   /// update pauses at its next libtorch operation, so that the decision has every core (an update
-  /// loses at most one operation's time per decision, and its results do not change). false: the
+  /// loses about one operation's time per decision, and its results do not change). false: the
   /// two share the cores.
   bool yield_to_decisions = true;
+  /// When decisions never stop (a loaded server), an update still keeps this share of the wall
+  /// time (0 < share < 1), running beside the decisions once it has waited 1 s plus
+  /// (1 / share - 1) times what it has run: learning slows under load but never stops.
+  double update_min_share = 0.25;
   /// When an answer is acknowledged (docs/reliability.md measures what each costs). Whatever this
   /// says, a checkpoint is written only after the log records of the answers it applied are on disk.
   AnswerDurability answer_durability = AnswerDurability::kDisk;
