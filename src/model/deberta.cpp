@@ -264,18 +264,21 @@ AttentionContext DebertaEncoderImpl::make_context(const torch::Tensor& mask) {
     ctx.rel_begin = all ? 0 : index.min().item<std::int64_t>();
     ctx.rel_count = all ? 2 * S : index.max().item<std::int64_t>() - ctx.rel_begin + 1;
     ctx.rel_index = (index - ctx.rel_begin).to(mask.device());
-    auto R = rel_embeddings->weight;
-    ctx.rel_embeddings = LayerNorm ? LayerNorm(R) : R;
+    ctx.rel_embeddings = normalized_rel_embeddings();
   }
   return ctx;
+}
+
+torch::Tensor DebertaEncoderImpl::normalized_rel_embeddings() {
+  const auto& R = rel_embeddings->weight;
+  return LayerNorm ? LayerNorm(R) : R;
 }
 
 std::vector<RelativeProjections> DebertaEncoderImpl::relative_projections(std::int64_t from_layer) {
   std::vector<RelativeProjections> out;
   if (!config_.relative_attention || !(config_.c2p || config_.p2c)) return out;
   at::NoGradGuard no_grad;
-  auto R = rel_embeddings->weight;
-  R = LayerNorm ? LayerNorm(R) : R;
+  const auto R = normalized_rel_embeddings();
   for (std::int64_t i = 0; i < num_layers(); ++i)
     out.push_back(i < from_layer ? RelativeProjections{} : layer_at(i)->attention->self->relative_projections(R));
   return out;
@@ -286,8 +289,7 @@ std::vector<RelativeProjections> DebertaEncoderImpl::relative_projections(
   std::vector<RelativeProjections> out;
   if (!config_.relative_attention || !(config_.c2p || config_.p2c)) return out;
   at::NoGradGuard no_grad;
-  auto R = rel_embeddings->weight;
-  R = LayerNorm ? LayerNorm(R) : R;
+  const auto R = normalized_rel_embeddings();
   for (std::int64_t i = 0; i < num_layers(); ++i) {
     const auto& f = static_cast<std::size_t>(i) < frozen.size() ? frozen[static_cast<std::size_t>(i)] : RelativeProjections{};
     if ((config_.c2p && !f.pos_key.defined()) || (config_.p2c && !f.pos_query.defined()))

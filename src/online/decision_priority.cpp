@@ -61,10 +61,11 @@ Deciding::~Deciding() {
   }
 }
 
-UpdateYields::UpdateYields(double min_share) : handle_(0), scope_(std::make_unique<Scope>()), previous_(current) {
+UpdateYields::UpdateYields(double min_share) : handle_(0), scope_(std::make_unique<Scope>()) {
   if (!(min_share > 0 && min_share < 1))
     throw std::invalid_argument("an update's share of the time while decisions run must be in (0, 1), got " +
                                 std::to_string(min_share));
+  if (current != nullptr) throw std::logic_error("this thread already yields to decisions");
   scope_->min_share = min_share;
   current = scope_.get();
   handle_ = at::addThreadLocalCallback(at::RecordFunctionCallback(wait_for_decisions).needsInputs(false));
@@ -72,7 +73,7 @@ UpdateYields::UpdateYields(double min_share) : handle_(0), scope_(std::make_uniq
 
 UpdateYields::~UpdateYields() {
   at::removeCallback(handle_);
-  current = previous_;
+  current = nullptr;
 }
 
 double UpdateYields::paused_ms() const { return scope_->paused_ms; }

@@ -33,7 +33,8 @@ constexpr double kPauseAllowanceMs = 1000;
 
 /// While alive, on this thread, every libtorch operation first waits until no decision computes,
 /// as long as the update keeps `min_share` (0 < min_share < 1) of the wall time since it began,
-/// beyond kPauseAllowanceMs. Throws std::invalid_argument for a share outside (0, 1).
+/// beyond kPauseAllowanceMs. Throws std::invalid_argument for a share outside (0, 1), and
+/// std::logic_error when this thread already has one.
 class UpdateYields {
  public:
   explicit UpdateYields(double min_share);
@@ -50,7 +51,6 @@ class UpdateYields {
  private:
   std::uint64_t handle_;
   std::unique_ptr<Scope> scope_;
-  Scope* previous_;  // of an enclosing UpdateYields on this thread, restored at the end
 };
 
 /// Decisions computing in this process now.

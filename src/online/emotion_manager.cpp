@@ -921,12 +921,22 @@ UpdateReport EmotionManager::Impl::run_update(std::vector<Turn> batch) {
   rep.batch = static_cast<std::int64_t>(batch.size());
   std::vector<std::string> keys;
   for (const auto& t : batch) keys.push_back(t.key);
-  try {
-    train_step(batch, rep);  // on failure the trainer is as before and rep.discarded is set
-    if (!rep.discarded) remember(batch);
-  } catch (const std::exception& e) {
-    rep.discarded = true;
-    rep.error = "update failed: " + first_line(e.what());
+  {
+    // Decisions first: every operation of the update waits while a decision computes (no lock a
+    // decision takes is held here; publishing, after this block, never waits).
+    std::optional<detail::UpdateYields> yields;
+    if (options.yield_to_decisions) yields.emplace(options.update_min_share);
+    try {
+      train_step(batch, rep);  // on failure the trainer is as before and rep.discarded is set
+      if (!rep.discarded) remember(batch);
+    } catch (const std::exception& e) {
+      rep.discarded = true;
+      rep.error = "update failed: " + first_line(e.what());
+    }
+    if (yields) {
+      rep.times.paused = yields->paused_ms();
+      rep.times.pauses = yields->pauses();
+    }
   }
   auto safe_log = [&](const json& record) {
     try {
@@ -1013,19 +1023,6 @@ void EmotionManager::Impl::remember(std::vector<Turn>& batch) {
 }
 
 void EmotionManager::Impl::train_step(const std::vector<Turn>& new_turns, UpdateReport& rep) {
-  // Decisions first: every operation of this update waits while a decision computes (no lock a
-  // decision takes is held here; publishing, outside, never waits).
-  std::optional<detail::UpdateYields> yields;
-  if (options.yield_to_decisions) yields.emplace(options.update_min_share);
-  struct PausedTime {  // recorded however train_step ends
-    const std::optional<detail::UpdateYields>& yields;
-    UpdateReport& rep;
-    ~PausedTime() {
-      if (!yields) return;
-      rep.times.paused = yields->paused_ms();
-      rep.times.pauses = yields->pauses();
-    }
-  } paused{yields, rep};
   detail::slow_update_hook();
   auto phase_start = Clock::now();
   auto phase_ms = [&phase_start] {  // since the previous call

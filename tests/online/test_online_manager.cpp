@@ -522,6 +522,11 @@ TEST_CASE("online: decisions that never stop hold an update back for its allowan
   CHECK_THROWS_WITH_AS(UpdateYields(1.0), "an update's share of the time while decisions run must be in (0, 1), got 1.000000",
                        std::invalid_argument);
   CHECK_THROWS_AS(UpdateYields(0.0), std::invalid_argument);
+  {
+    UpdateYields outer(0.25);  // one per thread: a second would wait twice per operation
+    CHECK_THROWS_WITH_AS(UpdateYields(0.25), "this thread already yields to decisions", std::logic_error);
+  }
+  { UpdateYields again(0.25); }  // the thread is free again
   Deciding deciding;  // alive until the end: the decisions never stop
   double paused = 0;
   std::int64_t pauses = 0;

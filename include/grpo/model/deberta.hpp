@@ -214,6 +214,9 @@ class DebertaEncoderImpl : public torch::nn::Module {
  private:
   DebertaConfig config_;
   bool all_relative_rows_ = false;
+  /// The relative-position embeddings R [2S, H] as the layers see them (after the encoder's
+  /// LayerNorm when the config has one).
+  torch::Tensor normalized_rel_embeddings();
 };
 TORCH_MODULE(DebertaEncoder);
 
