@@ -96,6 +96,9 @@ add_library(grpo_core STATIC
   src/online/learner_state.cpp
   src/online/protocol_child.cpp
   src/online/shard.cpp
+  src/online/log_scan.cpp
+  src/online/manager_options.cpp
+  src/rl/choices.cpp
   src/robot/behavior.cpp
   src/robot/behavior_library.cpp
   src/robot/executor.cpp
@@ -140,6 +143,9 @@ add_library(grpo STATIC
   src/runtime.cpp
   src/encoder.cpp
   src/online/emotion_manager.cpp
+  src/online/state_restore.cpp
+  src/online/turn.cpp
+  src/online/update_step.cpp
   src/online/decision_priority.cpp
   src/online/shared_base.cpp
   src/online/trainable_state.cpp
@@ -148,6 +154,7 @@ add_library(grpo STATIC
 file(GLOB GRPO_TORCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/policy/*.cpp
                                                 ${CMAKE_CURRENT_SOURCE_DIR}/src/train/*.cpp
                                                 ${CMAKE_CURRENT_SOURCE_DIR}/src/rl/*.cpp)
+list(FILTER GRPO_TORCH_SOURCES EXCLUDE REGEX "src/rl/choices\\.cpp$")  # torch-free: in grpo_core
 target_sources(grpo PRIVATE ${GRPO_TORCH_SOURCES})
 add_library(grpo::grpo ALIAS grpo)
 target_compile_features(grpo PUBLIC cxx_std_17)
@@ -174,8 +181,8 @@ grpo_link_system_library(grpo GLOO gloo/algorithm.h gloo libgloo-dev)
 target_link_libraries(grpo PUBLIC grpo_core ${TORCH_LIBRARIES} Threads::Threads
                            PRIVATE nlohmann_json::nlohmann_json)
 set_target_properties(grpo PROPERTIES POSITION_INDEPENDENT_CODE ON EXPORT_NAME grpo)
-# Only the file that includes the hooks sees the switch (the other objects stay the same, cached).
-set_source_files_properties(src/online/emotion_manager.cpp PROPERTIES
+# Only the files that include the hooks see the switch (the other objects stay the same, cached).
+set_source_files_properties(src/online/emotion_manager.cpp src/online/update_step.cpp PROPERTIES
   COMPILE_DEFINITIONS "GRPO_FAULT_POINTS=$<BOOL:${GRPO_FAULT_POINTS}>")
 grpo_set_warnings(grpo)
 grpo_precompile_headers(grpo TORCH)

@@ -1,6 +1,7 @@
 // grpo bench: how fast a decision and an update are, against the straightforward way and against
 // the hardware's floor, at the DeBERTa-v3-base shape and the tiny default shape (benchmarks/).
 
+#include "choice_option.hpp"
 #include "commands.hpp"
 #include "performance.hpp"
 
@@ -69,8 +70,8 @@ void add_bench_command(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--warmup", a->o.warmup, "Untimed runs first")->check(CLI::Range(0, 1000))->capture_default_str();
   cmd->add_option("--threads", a->o.threads, "libtorch threads (0 = OMP_NUM_THREADS, else one per core)")->check(CLI::NonNegativeNumber);
-  cmd->add_option("--kernels", a->o.kernels, "matmul kernels: auto, onednn or blas")
-      ->check(CLI::IsMember({"auto", "onednn", "blas"}))->capture_default_str();
+  add_choice_option(cmd, "--kernels", a->o.kernels, matmul_kernels_names(), parse_matmul_kernels, matmul_kernels_name,
+                    "matmul kernels: auto, onednn or blas");
   cmd->add_option("--decisions", a->o.session_decisions, "Answered decisions per grpo online session")
       ->check(CLI::Range(8, 1000000))->capture_default_str();
   cmd->add_flag("!--no-yield", a->o.session_yield,

@@ -1,6 +1,7 @@
 // grpo eval: accuracy, macro-F1, per-class scores and the confusion matrix of a policy on a split,
 // beside a bag-of-words naive Bayes baseline trained on the same data directory.
 
+#include "choice_option.hpp"
 #include "commands.hpp"
 
 #include <grpo/data/naive_bayes.hpp>
@@ -19,7 +20,8 @@ namespace grpo::apps {
 namespace {
 
 struct EvalArgs {
-  std::string policy_dir, adapters, data, split = "test", precision = "float32";
+  std::string policy_dir, adapters, data, split = "test";
+  Precision precision = Precision::kFloat32;
   bool json = false, baseline = true;
   int threads = 0;
 };
@@ -31,7 +33,7 @@ void run_eval(const EvalArgs& a) {
     policy::load_adapters(*loaded.policy, a.adapters, loaded.fingerprint);
     loaded.policy->eval();
   }
-  if (parse_precision(a.precision) == Precision::kBFloat16) {
+  if (a.precision == Precision::kBFloat16) {
     // The online loop's opt-in reduced precision: every frozen linear layer packed in bfloat16.
     set_matmul_kernels(MatmulKernels::kOneDnn);
     for (auto& p : loaded.policy->parameters()) p.set_requires_grad(false);  // evaluation never trains
@@ -62,14 +64,14 @@ void run_eval(const EvalArgs& a) {
     j["adapters"] = a.adapters;
     j["data"] = a.data;
     j["split"] = is_dir ? a.split : "file";
-    j["precision"] = a.precision;
+    j["precision"] = precision_name(a.precision);
     j["policy_report"] = nlohmann::json::parse(report.to_json());
     if (nb_report) j["naive_bayes_report"] = nlohmann::json::parse(nb_report->to_json());
     std::cout << j.dump(2) << "\n";
     return;
   }
  std::cout << "policy " << a.policy_dir << (a.adapters.empty() ? "" : " + adapters " + a.adapters) << " on " << records.size() << " records of " << a.data
-            << (is_dir ? " (" + a.split + " split)" : "") << (a.precision == "float32" ? "" : ", " + a.precision + " frozen weights")
+            << (is_dir ? " (" + a.split + " split)" : "") << (a.precision == Precision::kFloat32 ? "" : ", " + precision_name(a.precision) + " frozen weights")
             << "\n"
             << report.to_table() << "\n";
   if (nb_report)
@@ -90,8 +92,8 @@ void add_eval_command(CLI::App& app) {
   cmd->add_flag("--json", a->json, "Print JSON");
   cmd->add_flag("!--no-baseline", a->baseline, "Skip the naive Bayes baseline");
   cmd->add_option("--threads", a->threads, "libtorch threads (0 = OMP_NUM_THREADS, else one per core)")->check(non_negative_integer())->capture_default_str();
-  cmd->add_option("--precision", a->precision, "Frozen linear layers: float32 (exact) or bfloat16 (the online loop's opt-in mode)")
-      ->check(CLI::IsMember({"float32", "bfloat16"}))->capture_default_str();
+  add_choice_option(cmd, "--precision", a->precision, precision_names(), parse_precision, precision_name,
+                    "Frozen linear layers: float32 (exact) or bfloat16 (the online loop's opt-in mode)");
   cmd->callback([a] { run_eval(*a); });
 }
 

@@ -2,6 +2,7 @@
 // grpo export: the adapted policy of an online state as a policy directory. See docs/protocol.md.
 
 #include "commands.hpp"
+#include "choice_option.hpp"
 #include "durability_option.hpp"
 #include "protocol_json.hpp"
 #include "stop_signals.hpp"
@@ -359,15 +360,15 @@ void run_online(const OnlineArgs& a) {
 void add_learner_options(CLI::App* cmd, online::OnlineOptions& o) {
   // First, so that the flags below, given with it, override it (CLI11 runs callbacks in this order).
   cmd->add_flag_callback("--paper-learner", [&o] {
-        o.objective = "sampled";
-        o.candidates = "sampled";
-        o.display = "uniform";
+        o.objective = rl::GrpoObjective::kSampledGroups;
+        o.candidates = rl::CandidateDraw::kSampled;
+        o.display = rl::DisplayRule::kUniform;
         o.replay_turns = 0;
       },
       "The paper's Experiment 2 learner: sampled candidates, one shown uniformly, the sampled objective, no replay");
   cmd->add_option("--group-size", o.group_size, "Candidates per turn (G)")->check(CLI::Range(2, 1000))->capture_default_str();
-  cmd->add_option("--display", o.display, "Which candidate is shown")
-      ->check(CLI::IsMember({"uniform", "most-probable", "sampled"}))->capture_default_str();
+  add_choice_option(cmd, "--display", o.display, rl::display_rule_names(), rl::parse_display_rule, rl::display_rule_name,
+                    "Which candidate is shown");
   cmd->add_option("--temperature", o.temperature, "Sampling temperature")->check(CLI::PositiveNumber)->capture_default_str();
   cmd->add_option("--batch", o.batch_turns, "Answered turns per update")->check(CLI::Range(1, 100000))->capture_default_str();
   cmd->add_option("--max-update-batch", o.max_batch_turns, "Most answered turns in one update when the learner fell behind (0 = 4 x --batch)")
@@ -378,15 +379,15 @@ void add_learner_options(CLI::App* cmd, online::OnlineOptions& o) {
   cmd->add_option("--max-grad-norm", o.max_grad_norm, "Gradient clipping (0: none)")->check(CLI::NonNegativeNumber)->capture_default_str();
   cmd->add_option("--kl-coef", o.kl_coef, "KL penalty to the reference (beta)")->check(CLI::NonNegativeNumber)->capture_default_str();
   cmd->add_option("--clip-eps", o.clip_epsilon, "Clipping range of the surrogate")->check(CLI::Range(1e-6, 0.999999))->capture_default_str();
-  cmd->add_option("--scale-rewards", o.scale_rewards, "Advantage normalisation")
-      ->check(CLI::IsMember({"group", "batch", "none"}))->capture_default_str();
+  add_choice_option(cmd, "--scale-rewards", o.scale_rewards, rl::advantage_scaling_names(), rl::parse_advantage_scaling,
+                    rl::advantage_scaling_name, "Advantage normalisation");
   cmd->add_option("--reward-config", o.reward_config, "Similarity-aware reward JSON")->check(CLI::ExistingFile);
   cmd->add_option("--feedback-window", o.feedback_window, "Turns a decision waits for its answer")
       ->check(CLI::Range(1, 1000000))->capture_default_str();
-  cmd->add_option("--objective", o.objective, "sampled (the paper: the G sampled candidates) or all-classes (one answer scores every class)")
-      ->check(CLI::IsMember({"sampled", "all-classes"}))->capture_default_str();
-  cmd->add_option("--candidates", o.candidates, "sampled (independently, the paper) or distinct (G different classes)")
-      ->check(CLI::IsMember({"sampled", "distinct"}))->capture_default_str();
+  add_choice_option(cmd, "--objective", o.objective, rl::objective_names(), rl::parse_objective, rl::objective_name,
+                    "sampled (the paper: the G sampled candidates) or all-classes (one answer scores every class)");
+  add_choice_option(cmd, "--candidates", o.candidates, rl::candidate_draw_names(), rl::parse_candidate_draw,
+                    rl::candidate_draw_name, "sampled (independently, the paper) or distinct (G different classes)");
   cmd->add_option("--replay", o.replay_turns, "Earlier answered turns replayed in each update (0: none, the paper)")
       ->check(CLI::Range(0, 100000))->capture_default_str();
   cmd->add_option("--replay-memory", o.replay_memory, "Applied turns kept for replay (the newest)")
@@ -409,13 +410,12 @@ void add_learning_options(CLI::App* cmd, online::OnlineOptions& o) {
   add_answer_durability_option(cmd, o);
   cmd->add_option("--seed", o.seed, "Sampling seed of a new state")->check(non_negative_integer())->capture_default_str();
   cmd->add_option("--threads", o.num_threads, "libtorch threads (0 = OMP_NUM_THREADS, else one per core)")->check(non_negative_integer());
-  cmd->add_option("--kernels", o.kernels, "matmul kernels: auto (oneDNN when available), onednn or blas")
-      ->check(CLI::IsMember({"auto", "onednn", "blas"}));
-  cmd->add_option("--embeddings", o.embeddings, "Word-embedding storage: float16 (half the memory) or float32 (exact)")
-      ->check(CLI::IsMember({"float16", "float32"}))->capture_default_str();
-  cmd->add_option("--precision", o.precision,
-                  "Frozen layers' weights: float32 (exact) or bfloat16 (faster, probabilities move by ~1e-2)")
-      ->check(CLI::IsMember({"float32", "bfloat16"}))->capture_default_str();
+  add_choice_option(cmd, "--kernels", o.kernels, matmul_kernels_names(), parse_matmul_kernels, matmul_kernels_name,
+                    "matmul kernels: auto (oneDNN when available), onednn or blas");
+  add_choice_option(cmd, "--embeddings", o.embeddings, embedding_storage_names(), parse_embedding_storage,
+                    embedding_storage_name, "Word-embedding storage: float16 (half the memory) or float32 (exact)");
+  add_choice_option(cmd, "--precision", o.precision, precision_names(), parse_precision, precision_name,
+                    "Frozen layers' weights: float32 (exact) or bfloat16 (faster, probabilities move by ~1e-2)");
 }
 
 void add_online_command(CLI::App& app) {

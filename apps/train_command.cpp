@@ -1,6 +1,7 @@
 // grpo train: offline GRPO on the synthetic data set with the proxy reward.
 
 #include "commands.hpp"
+#include "choice_option.hpp"
 #include "distributed_options.hpp"
 
 #include <grpo/runtime.hpp>
@@ -17,7 +18,7 @@ namespace {
 
 struct TrainArgs {
   train::GrpoRunOptions run;
-  std::string scale = "group", kl = "exact", objective = "sampled", head = "copy", targets;
+  std::string kl = "exact", head = "copy", targets;
   double lora_alpha = 8, lora_dropout = 0;
   bool rslora = false;
   int threads = 0;
@@ -28,11 +29,7 @@ struct TrainArgs {
 void run_train(TrainArgs& a) {
   set_num_threads(a.threads);
   auto& o = a.run.options;
-  o.scaling = a.scale == "batch" ? rl::AdvantageScaling::kBatch
-              : a.scale == "none" ? rl::AdvantageScaling::kNone
-                                  : rl::AdvantageScaling::kGroup;
   o.loss.kl = a.kl == "k3" ? rl::KlMode::kK3 : rl::KlMode::kExact;
-  o.objective = a.objective == "all-classes" ? train::GrpoObjective::kAllClasses : train::GrpoObjective::kSampledGroups;
   o.adapters.head = a.head == "lora" ? policy::HeadMode::kLora
                     : a.head == "frozen" ? policy::HeadMode::kFrozen
                                          : policy::HeadMode::kFullCopy;
@@ -103,8 +100,10 @@ void add_train_command(CLI::App& app) {
       ->check(CLI::Range(1e-6, 0.999999))
       ->capture_default_str();
   g->add_option("--kl", a->kl, "KL: exact or k3")->check(CLI::IsMember({"exact", "k3"}))->capture_default_str();
-  g->add_option("--scale-rewards", a->scale, "group, batch or none")->check(CLI::IsMember({"group", "batch", "none"}))->capture_default_str();
-  g->add_option("--objective", a->objective, "sampled or all-classes")->check(CLI::IsMember({"sampled", "all-classes"}))->capture_default_str();
+  add_choice_option(g, "--scale-rewards", o.scaling, rl::advantage_scaling_names(), rl::parse_advantage_scaling,
+                    rl::advantage_scaling_name, "group, batch or none");
+  add_choice_option(g, "--objective", o.objective, rl::objective_names(), rl::parse_objective, rl::objective_name,
+                    "sampled or all-classes");
   g->add_option("--update-epochs", o.update_epochs, "Optimizer passes over each batch")->check(CLI::PositiveNumber)->capture_default_str();
   g->add_option("--temperature", o.sampler.temperature, "Sampling temperature")->check(CLI::PositiveNumber)->capture_default_str();
   g->add_flag("--with-replacement,!--without-replacement", o.sampler.with_replacement,

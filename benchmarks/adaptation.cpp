@@ -119,9 +119,9 @@ void apply_settings(grpo::online::OnlineOptions& o, const std::vector<std::pair<
     else if (k == "kl-coef") o.kl_coef = std::stod(v);
     else if (k == "batch") o.batch_turns = std::stoi(v);
     else if (k == "update-epochs") o.update_epochs = std::stoi(v);
-    else if (k == "objective") o.objective = v;
-    else if (k == "candidates") o.candidates = v;
-    else if (k == "display") o.display = v;
+    else if (k == "objective") o.objective = grpo::rl::parse_objective(v);
+    else if (k == "candidates") o.candidates = grpo::rl::parse_candidate_draw(v);
+    else if (k == "display") o.display = grpo::rl::parse_display_rule(v);
     else if (k == "replay") o.replay_turns = std::stoi(v);
     else if (k == "replay-memory") o.replay_memory = std::stoi(v);
     else if (k == "temperature") o.temperature = std::stod(v);
@@ -378,9 +378,9 @@ int main(int argc, char** argv) {
             sim.online.sync_updates = mode != "learner-async";
             if (mode == "learner" || mode == "learner-async") apply_settings(sim.online, a.set);
             if (mode == "paper") {  // Experiment 2: G = 4 sampled candidates, one shown uniformly, no replay
-              sim.online.objective = "sampled";
-              sim.online.candidates = "sampled";
-              sim.online.display = "uniform";
+              sim.online.objective = grpo::rl::GrpoObjective::kSampledGroups;
+              sim.online.candidates = grpo::rl::CandidateDraw::kSampled;
+              sim.online.display = grpo::rl::DisplayRule::kUniform;
               sim.online.replay_turns = 0;
               sim.online.group_size = 4;
             }

@@ -399,7 +399,7 @@ json bench_loop_update(const std::string& policy_dir, const BenchOptions& o, con
   oo.num_threads = o.threads;
   oo.kernels = o.kernels;
   oo.seed = o.seed;
-  oo.precision = precision_name(precision);
+  oo.precision = precision;
   std::vector<online::UpdateReport> reports;
   json out;
   {
@@ -442,7 +442,7 @@ json bench_loop_update(const std::string& policy_dir, const BenchOptions& o, con
     }
     json pass_rows = json::array();
     for (auto& p : passes) pass_rows.push_back(summary(p));
-    out = {{"precision", oo.precision}, {"new_turns", o.update_batch}, {"replayed_turns", summary(replayed)}, {"tokens_per_turn", summary(tokens)},
+    out = {{"precision", precision_name(oo.precision)}, {"new_turns", o.update_batch}, {"replayed_turns", summary(replayed)}, {"tokens_per_turn", summary(tokens)},
            {"group", o.group_size}, {"passes", oo.update_epochs}, {"updates_timed", timed},
            {"total", summary(total)}, {"without_checkpoint", summary(without_checkpoint)}, {"prepare", summary(prepare)},
            {"reference", summary(reference)}, {"pass", pass_rows}, {"publish", summary(publish)},
@@ -450,7 +450,7 @@ json bench_loop_update(const std::string& policy_dir, const BenchOptions& o, con
   }
   out["fsync_4kb"] = fsync_alone(o.work_dir, 20);
   fs::remove_all(state);
-  std::cerr << "  the loop's update (" << oo.precision << ", " << o.update_batch << " new turns + " << median_of(out["replayed_turns"])
+  std::cerr << "  the loop's update (" << precision_name(oo.precision) << ", " << o.update_batch << " new turns + " << median_of(out["replayed_turns"])
             << " replayed, " << oo.update_epochs << " passes): " << median_of(out["total"]) << " ms, of which reference "
             << median_of(out["reference"]) << ", passes";
   for (const auto& p : out["pass"]) std::cerr << " " << median_of(p);
@@ -535,7 +535,7 @@ json run_session(const std::string& shape, const std::string& policy_dir, const 
   const auto state = (fs::path(o.work_dir) / (shape + "-state")).string();
   fs::remove_all(state);
   std::vector<std::string> argv = {o.grpo_binary, "online", "--mode", "jsonl", "--policy", policy_dir,
-                                   "--state", state, "--threads", std::to_string(o.threads), "--kernels", o.kernels,
+                                   "--state", state, "--threads", std::to_string(o.threads), "--kernels", matmul_kernels_name(o.kernels),
                                    "--precision", precision_name(precision)};
   if (!o.session_yield) argv.push_back("--no-yield");
   std::mt19937_64 rng(o.seed);
@@ -652,7 +652,7 @@ json machine() {
 json run_benchmark(const BenchOptions& o) {
   std::signal(SIGPIPE, SIG_IGN);  // a session child that died is reported by the failed write
   set_num_threads(o.threads);
-  set_matmul_kernels(parse_matmul_kernels(o.kernels));
+  set_matmul_kernels(o.kernels);
   if (o.runs < 1 || o.warmup < 0) throw std::invalid_argument("--runs must be >= 1 and --warmup >= 0");
   json result = {{"machine", machine()}, {"shapes", json::array()}};
   auto gen = at::make_generator<at::CPUGeneratorImpl>(o.seed);

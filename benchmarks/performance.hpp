@@ -7,6 +7,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include <grpo/runtime.hpp>
+
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -22,7 +24,7 @@ struct BenchOptions {
   int runs = 30;                                        ///< timed runs per figure (after warm-up)
   int warmup = 3;
   int threads = 0;                                      ///< 0 = one per core
-  std::string kernels = "auto";                         ///< auto | onednn | blas
+  MatmulKernels kernels = MatmulKernels::kAuto;
   bool bfloat16 = true;                                 ///< also measure the opt-in bfloat16 frozen weights
   std::int64_t decision_batch = 4;                      ///< pending turns decided in one pass (0 = not measured)
   bool session = true;                                  ///< also run `grpo online` sessions (start-up, memory)

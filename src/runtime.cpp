@@ -56,8 +56,10 @@ MatmulKernels parse_matmul_kernels(const std::string& name) {
 }
 
 std::string matmul_kernels_name(MatmulKernels kernels) {
-  return resolve(kernels) == MatmulKernels::kOneDnn ? "onednn" : "blas";
+  return kernels == MatmulKernels::kAuto ? "auto" : kernels == MatmulKernels::kOneDnn ? "onednn" : "blas";
 }
+
+std::vector<std::string> matmul_kernels_names() { return {"auto", "onednn", "blas"}; }
 
 Precision parse_precision(const std::string& name) {
   if (name == "float32") return Precision::kFloat32;
@@ -66,6 +68,20 @@ Precision parse_precision(const std::string& name) {
 }
 
 std::string precision_name(Precision precision) { return precision == Precision::kBFloat16 ? "bfloat16" : "float32"; }
+
+std::vector<std::string> precision_names() { return {"float32", "bfloat16"}; }
+
+EmbeddingStorage parse_embedding_storage(const std::string& name) {
+  if (name == "float16") return EmbeddingStorage::kFloat16;
+  if (name == "float32") return EmbeddingStorage::kFloat32;
+  throw std::invalid_argument("unknown embedding storage '" + name + "' (use float16 or float32)");
+}
+
+std::string embedding_storage_name(EmbeddingStorage storage) {
+  return storage == EmbeddingStorage::kFloat16 ? "float16" : "float32";
+}
+
+std::vector<std::string> embedding_storage_names() { return {"float16", "float32"}; }
 
 bool cuda_available() { return torch::cuda::is_available(); }
 

@@ -8,6 +8,7 @@
 
 #include "stages.hpp"
 #include "zmq_links.hpp"
+#include "../choice_option.hpp"
 #include "../durability_option.hpp"
 #include "../stop_signals.hpp"
 
@@ -358,7 +359,8 @@ int main(int argc, char** argv) {
   app.add_option("--batch", o.batch_turns, "Answered turns per update")->check(CLI::Range(1, 100000))->capture_default_str();
   app.add_flag("--sync-updates", o.sync_updates, "Run each update before the next turn (reproducible runs, tests)");
   grpo::add_answer_durability_option(&app, o);
-  app.add_option("--precision", o.precision, "float32 or bfloat16")->check(CLI::IsMember({"float32", "bfloat16"}))->capture_default_str();
+  grpo::add_choice_option(&app, "--precision", o.precision, grpo::precision_names(), grpo::parse_precision,
+                          grpo::precision_name, "float32 or bfloat16");
   app.add_option("--seed", a.seed, "Seed of the responder and the behaviour synthesis")->capture_default_str();
   app.add_option("--threads", o.num_threads, "libtorch threads (0 = one per core)")->check(CLI::NonNegativeNumber);
   app.add_option("--input", a.input, "stdin, or retico (Retico ASR words over ZeroMQ; stdin still takes answers)")

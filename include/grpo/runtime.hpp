@@ -3,6 +3,7 @@
 /// Process-wide compute settings (torch-free header).
 
 #include <string>
+#include <vector>
 
 namespace grpo {
 
@@ -26,8 +27,9 @@ void set_matmul_kernels(MatmulKernels kernels);
 MatmulKernels matmul_kernels();
 /// "auto", "blas", "onednn" -> the enum; throws std::invalid_argument naming the choices otherwise.
 MatmulKernels parse_matmul_kernels(const std::string& name);
-/// "blas" or "onednn" (kAuto resolves first).
+/// "auto", "blas" or "onednn" (the kernels in use: matmul_kernels_name(matmul_kernels())).
 std::string matmul_kernels_name(MatmulKernels kernels);
+std::vector<std::string> matmul_kernels_names();
 
 /// How the frozen linear layers' weights are packed for oneDNN (nn::LoraLinearImpl::pack):
 ///  - kFloat32: exact, the same products as the unpacked layers to float32 rounding. The default.
@@ -39,6 +41,15 @@ enum class Precision { kFloat32, kBFloat16 };
 Precision parse_precision(const std::string& name);
 /// "float32" or "bfloat16".
 std::string precision_name(Precision precision);
+std::vector<std::string> precision_names();
+
+/// How the word-embedding table is stored: kFloat16 halves its memory (rows are converted to
+/// float32 on lookup; probabilities move by < 1e-3, docs/performance.md), kFloat32 keeps it exact.
+enum class EmbeddingStorage { kFloat16, kFloat32 };
+/// "float16", "float32" -> the enum; throws std::invalid_argument naming the choices otherwise.
+EmbeddingStorage parse_embedding_storage(const std::string& name);
+std::string embedding_storage_name(EmbeddingStorage storage);
+std::vector<std::string> embedding_storage_names();
 
 /// Whether libtorch sees a CUDA device.
 bool cuda_available();

@@ -7,30 +7,31 @@
 #include "online/decision_priority.hpp"
 #include "grpo/policy/adapters.hpp"
 #include "grpo/policy/policy_io.hpp"
-#include "grpo/rl/loss.hpp"
 #include "grpo/rl/rewards.hpp"
 #include "grpo/rl/sampler.hpp"
 #include "grpo/runtime.hpp"
 #include "data/random.hpp"
 #include "detail/fnv1a.hpp"
-#include "detail/text_util.hpp"
 #include "io/file_util.hpp"
 #include "online/fault_points.hpp"
+#include "online/log_scan.hpp"
+#include "online/manager_options.hpp"
 #include "online/shared_base.hpp"
+#include "online/state_restore.hpp"
 #include "online/trainable_state.hpp"
+#include "online/turn.hpp"
+#include "online/update_step.hpp"
 #include "train/batching.hpp"
 
 #include <ATen/ATen.h>
 #include <ATen/CPUGeneratorImpl.h>
 #include <torch/csrc/autograd/grad_mode.h>
-#include <torch/nn/utils/clip_grad.h>
 #include <torch/optim/adamw.h>
 
 #include <malloc.h>
 
 #include <chrono>
 #include <cmath>
-#include <limits>
 #include <condition_variable>
 #include <deque>
 #include <filesystem>
@@ -45,145 +46,19 @@
 namespace grpo::online {
 namespace {
 
-using grpo::detail::copy_trimmed;
-
 using nlohmann::json;
 using Clock = std::chrono::steady_clock;
 namespace fs = std::filesystem;
 
 double ms_since(Clock::time_point t) { return std::chrono::duration<double, std::milli>(Clock::now() - t).count(); }
 
-std::string turn_key(std::int64_t session, const std::string& id) { return "s" + std::to_string(session) + "/" + id; }
-
-// A turn as the policy reads it: utterance and reply trimmed, an empty reply none. Throws
-// OnlineError(empty_utterance).
-struct TurnText {
-  std::string human, text;
-  std::optional<std::string> robot;
-};
-TurnText turn_text(const std::string& human, const std::optional<std::string>& robot) {
-  TurnText t;
-  t.human = copy_trimmed(human);
-  if (t.human.empty()) throw OnlineError("empty_utterance", "the human utterance is empty");
-  if (robot && !copy_trimmed(*robot).empty()) t.robot = copy_trimmed(*robot);
-  t.text = t.robot ? "HUMAN: " + t.human + " ROBOT: " + *t.robot : "HUMAN: " + t.human + " ROBOT:";
-  return t;
-}
-
-// A turn checked and given its id, waiting for its pass.
-struct PreparedTurn : TurnText {
-  std::string id;
-};
-
-std::vector<std::string> texts_of(const std::vector<PreparedTurn>& turns) {
-  std::vector<std::string> texts;
-  for (const auto& t : turns) texts.push_back(t.text);
-  return texts;
-}
-
-rl::DisplayRule parse_display(const std::string& s) {
-  if (s == "uniform") return rl::DisplayRule::kUniform;
-  if (s == "most-probable") return rl::DisplayRule::kMostProbable;
-  if (s == "sampled") return rl::DisplayRule::kSampled;
-  throw std::invalid_argument("unknown display rule '" + s + "' (expected uniform, most-probable or sampled)");
-}
-
-rl::AdvantageScaling parse_scaling(const std::string& s) {
-  if (s == "group") return rl::AdvantageScaling::kGroup;
-  if (s == "batch") return rl::AdvantageScaling::kBatch;
-  if (s == "none") return rl::AdvantageScaling::kNone;
-  throw std::invalid_argument("unknown reward scaling '" + s + "' (expected group, batch or none)");
-}
-
-void check_options(const OnlineOptions& o) {
-  if (o.embeddings != "float32" && o.embeddings != "float16")
-    throw std::invalid_argument("embeddings must be float32 or float16, got '" + o.embeddings + "'");
-  auto fail = [](const std::string& m) { throw std::invalid_argument("online: " + m); };
-  if (o.policy_dir.empty()) fail("a policy directory is needed");
-  if (parse_precision(o.precision) == Precision::kBFloat16 &&
-      (parse_matmul_kernels(o.kernels) == MatmulKernels::kBlas || o.device.rfind("cpu", 0) != 0))
-    fail("bfloat16 precision runs on oneDNN's CPU kernels: use it with device cpu and kernels auto or onednn");
-  if (o.state_dir.empty() && !o.no_update) fail("a state directory is needed (only an evaluation with no_update runs without one)");
-  if (o.group_size < 2) fail("group size must be at least 2, got " + std::to_string(o.group_size));
-  if (!(o.temperature > 0)) fail("temperature must be positive");
-  if (o.batch_turns < 1) fail("batch must be at least 1 turn");
-  if (o.max_batch_turns != 0 && o.max_batch_turns < o.batch_turns)
-    fail("max batch (" + std::to_string(o.max_batch_turns) + " turns) must be 0 or at least the batch (" +
-         std::to_string(o.batch_turns) + ")");
-  if (o.update_epochs < 1) fail("update epochs must be at least 1");
-  if (!(o.update_min_share > 0 && o.update_min_share < 1))
-    fail("the update's share while decisions run must be between 0 and 1 (exclusive), got " + std::to_string(o.update_min_share));
-  if (!(o.learning_rate > 0)) fail("learning rate must be positive");
-  if (o.weight_decay < 0) fail("weight decay must be >= 0");
-  if (!(o.clip_epsilon > 0 && o.clip_epsilon < 1)) fail("clip epsilon must be in (0, 1)");
-  if (o.kl_coef < 0) fail("KL coefficient must be >= 0");
-  if (o.feedback_window < 1) fail("feedback window must be at least 1 turn");
-  if (o.lora_rank < 1 || o.top_layers < 1 || !(o.lora_alpha > 0)) fail("LoRA rank, alpha and top layers must be positive");
-  parse_display(o.display);
-  parse_scaling(o.scale_rewards);
-  if (o.objective != "sampled" && o.objective != "all-classes")
-    fail("unknown objective '" + o.objective + "' (expected sampled or all-classes)");
-  if (o.candidates != "sampled" && o.candidates != "distinct")
-    fail("unknown candidates '" + o.candidates + "' (expected sampled or distinct)");
-  if (o.replay_turns < 0) fail("replay turns must be >= 0");
-  if (o.replay_memory < 1) fail("replay memory must be at least 1 turn");
-}
-
-std::size_t max_batch_turns(const OnlineOptions& o) {
-  return static_cast<std::size_t>(o.max_batch_turns > 0 ? o.max_batch_turns : 4 * o.batch_turns);
-}
-
-// The options that must not change between the sessions of one state (a different group size or
-// adapter shape would make the saved optimizer and adapters meaningless).
-json state_options(const OnlineOptions& o, const policy::AdapterOptions& a, std::int64_t num_layers) {
-  json out = {{"group_size", o.group_size},
-              {"lora_rank", a.lora.r()},
-              {"lora_alpha", a.lora.alpha()},
-              {"layers", a.resolved_layers(num_layers)},
-              {"targets", a.targets},
-              {"head", a.head == policy::HeadMode::kFullCopy ? "copy" : a.head == policy::HeadMode::kLora ? "lora" : "frozen"}};
-  if (!a.target_pattern.empty()) out["target_pattern"] = a.target_pattern;  // absent in states made before it
-  return out;
-}
-
-// Everything a buffered turn needs for its update.
-// The frozen layers' output of a batch of turns, right-padded to the longest.
-struct FrozenBatch {
-  at::Tensor hidden;                  // [B, L, H]
-  at::Tensor mask;                    // [B, L], 1 on each turn's own tokens
-  std::vector<std::int64_t> lengths;  // tokens of each turn
-  std::vector<bool> truncated;        // longer than the policy's max_length
-};
-
-// The rows [begin, begin + count) of a batch, cut to their own longest turn (a copy: a kept turn
-// must not hold the whole batch alive).
-FrozenBatch rows_of(const FrozenBatch& all, std::int64_t begin, std::int64_t count) {
-  if (begin == 0 && count == all.hidden.size(0)) return all;
-  FrozenBatch out;
-  out.lengths.assign(all.lengths.begin() + begin, all.lengths.begin() + begin + count);
-  out.truncated.assign(all.truncated.begin() + begin, all.truncated.begin() + begin + count);
-  const auto longest = *std::max_element(out.lengths.begin(), out.lengths.end());
-  out.hidden = all.hidden.slice(0, begin, begin + count).slice(1, 0, longest).clone();
-  out.mask = all.mask.slice(0, begin, begin + count).slice(1, 0, longest).clone();
-  return out;
-}
-
-struct Turn {
-  std::string id, key;
-  std::int64_t session = 0, seq = 0;
-  at::Tensor hidden;     // [L, H] output of the frozen layers
-  at::Tensor logp_old;   // [K] sampling distribution at decision time (log)
-  std::vector<std::int64_t> candidates;
-  int shown = 0;
-  bool approved = false;
-};
-
-struct LoadedState {
-  detail::LearnerState learner;
-  std::map<std::string, torch::Tensor> moments;
-  policy::AdapterOptions adapters;
-  std::string dir;
-};
+using detail::check_options;
+using detail::max_batch_turns;
+using detail::turn_text;
+using detail::FrozenBatch;
+using detail::PreparedTurn;
+using detail::Turn;
+using detail::turn_key;
 
 }  // namespace
 
@@ -200,8 +75,6 @@ struct EmotionManager::Impl {
   policy::AdapterOptions adapter_options;
   std::int64_t first = 0;        // lowest adapted layer
   rl::SamplerOptions sampler;
-  rl::LossOptions loss;
-  rl::AdvantageScaling scaling = rl::AdvantageScaling::kGroup;
   rl::SimilarityRewardConfig similar;
   std::unique_ptr<CheckpointStore> store;
   std::unique_ptr<InteractionLog> log;
@@ -294,11 +167,8 @@ std::unique_ptr<StateLock> lock_state(const OnlineOptions& o) {
 EmotionManager::Impl::Impl(const OnlineOptions& o) : state_lock(lock_state(o)), options(o), loaded(load_checked(o)) {
   sampler.group_size = options.group_size;
   sampler.temperature = options.temperature;
-  sampler.display = parse_display(options.display);
-  sampler.with_replacement = options.candidates == "sampled";
-  loss.clip_epsilon = options.clip_epsilon;
-  loss.kl_coef = options.kl_coef;
-  scaling = parse_scaling(options.scale_rewards);
+  sampler.display = options.display;
+  sampler.with_replacement = options.candidates == rl::CandidateDraw::kSampled;
 
   report.fingerprint = loaded.fingerprint;
   for (std::size_t k = 0; k < loaded.labels.size(); ++k) label_names.push_back(loaded.labels.display(k));
@@ -326,103 +196,17 @@ EmotionManager::Impl::~Impl() {
 
 void EmotionManager::Impl::open_state() {
   auto& serving = *loaded.policy;
-  const auto num_layers = serving.config().num_hidden_layers;
-
-  // Fresh adapter options (used for a new state without init adapters).
-  policy::AdapterOptions fresh;
-  fresh.lora = nn::LoraOptions(options.lora_rank).alpha(options.lora_alpha);
-  fresh.top_layers = options.top_layers;
-
-  std::optional<LoadedState> state;
-  if (store) {
-    // A state made for another policy is refused outright (not a reason to fall back).
-    for (const auto& c : store->candidates()) {
-      const auto path = (fs::path(c.path) / "learner.json").string();
-      std::string text;
-      try {
-        text = io::read_text_file(path);
-      } catch (const std::exception&) {
-        continue;
-      }
-      detail::LearnerState s;
-      try {
-        s = detail::LearnerState::parse(text, path);
-      } catch (const std::exception&) {
-        continue;
-      }
-      if (s.fingerprint != loaded.fingerprint)
-        throw std::runtime_error("state " + options.state_dir + " was made for another policy (fingerprint " +
-                                 s.fingerprint + ", " + options.policy_dir + " has " + loaded.fingerprint +
-                                 "); use a new --state directory");
-      break;
-    }
-    // Checkpoints count once CURRENT names one; without CURRENT, what is there was cut short
-    // before its first commit.
-    const bool committed = fs::exists(fs::path(options.state_dir) / "CURRENT");
-    if (!committed)
-      for (const auto& c : store->candidates()) report.notes.push_back("ignored uncommitted " + c.path);
-    auto attempt = !committed ? LoadAttempt<LoadedState>{} : load_newest<LoadedState>(*store, [&](const CheckpointStore::Entry& e) {
-      LoadedState ls;
-      ls.dir = e.path;
-      const auto path = (fs::path(e.path) / "learner.json").string();
-      ls.learner = detail::LearnerState::parse(io::read_text_file(path), path);
-      ls.adapters = policy::load_adapters(serving, (fs::path(e.path) / "adapters").string(), loaded.fingerprint);
-      try {
-        ls.moments = detail::read_optimizer((fs::path(e.path) / "optimizer.safetensors").string(), policy::adapter_state(serving));
-        auto probe = at::make_generator<at::CPUGeneratorImpl>(0);
-        try {
-          probe.set_state(detail::hex_to_bytes(ls.learner.rng_hex, path));
-        } catch (const c10::Error& e) {
-          throw std::runtime_error(path + ": the RNG state does not fit this libtorch's generator");
-        }
-      } catch (...) {
-        policy::remove_adapters(serving);
-        throw;
-      }
-      return ls;
-    });
-    for (const auto& f : attempt.failures) report.notes.push_back("damaged checkpoint skipped: " + f);
-    if (!attempt.value && committed)
-      throw std::runtime_error("state " + options.state_dir + ": no checkpoint could be loaded (" +
-                               (attempt.failures.empty() ? std::string("none found") : attempt.failures.back()) + ")");
-    state = std::move(attempt.value);
-    // A damaged checkpoint newer than the one loaded is moved aside (kept for inspection), so that
-    // the next commit keeps the loaded one as its predecessor instead of the damaged one.
-    if (state && !options.no_update)
-      for (const auto& c : store->candidates())
-        if (c.number > attempt.entry.number) {
-          const auto aside = fs::path(options.state_dir) / ("damaged-" + CheckpointStore::dir_name(c.number));
-          std::error_code ec;
-          fs::remove_all(aside, ec);
-          fs::rename(c.path, aside, ec);
-          if (!ec) report.notes.push_back("moved the damaged " + c.path + " to " + aside.string());
-        }
-  }
-
+  std::optional<detail::RestoredState> state;
+  if (store) state = detail::restore_state(*store, options, serving, loaded.fingerprint, report.notes);
   if (state) {
     adapter_options = state->adapters;
     report.checkpoint = state->learner.checkpoint;
-    const auto expected = state->learner.options;
-    const auto actual = state_options(options, adapter_options, num_layers);
-    if (expected.contains("group_size") && expected.at("group_size") != actual.at("group_size"))
-      throw std::runtime_error("state " + options.state_dir + " was trained with group size " +
-                               expected.at("group_size").dump() + ", not " + actual.at("group_size").dump());
-    if (!options.init_adapters.empty()) {
-      const auto init = policy::read_adapter_config(options.init_adapters);
-      const auto init_opts = state_options(options, init, num_layers);
-      if (init.fingerprint != "" && init.fingerprint != loaded.fingerprint)
-        throw std::runtime_error(options.init_adapters + ": adapters made for another policy (fingerprint " +
-                                 init.fingerprint + ", the policy has " + loaded.fingerprint + ")");
-      for (const char* k : {"lora_rank", "lora_alpha", "layers", "targets", "head", "target_pattern"})
-        if (init_opts.value(k, json()) != actual.value(k, json()))
-          throw std::runtime_error("--init-adapters " + options.init_adapters + " differs from the state's adapters (" +
-                                   k + " " + init_opts.value(k, json()).dump() + " vs " + actual.value(k, json()).dump() + ")");
-      report.notes.push_back("the state's adapters are used; " + options.init_adapters + " was only checked against them");
-    }
   } else if (!options.init_adapters.empty()) {
     adapter_options = policy::load_adapters(serving, options.init_adapters, loaded.fingerprint);
   } else {
-    adapter_options = fresh;
+    // Fresh adapters of the options' rank, alpha and top layers.
+    adapter_options.lora = nn::LoraOptions(options.lora_rank).alpha(options.lora_alpha);
+    adapter_options.top_layers = options.top_layers;
     // A new state's adapters are drawn from its seed, on a stream of their own (not the sampling one).
     policy::inject_adapters(serving, adapter_options, policy::adapter_init_generator(options.seed));
   }
@@ -452,7 +236,7 @@ void EmotionManager::Impl::open_state() {
   // oneDNN's layout for every frozen product: the deciding copy's whole encoder (decisions), the
   // trainer's adapted layers (updates run only those). No-ops with BLAS kernels or on a GPU.
   {
-    const auto precision = parse_precision(options.precision);
+    const auto precision = options.precision;
     std::map<std::string, nn::LoraLinear> trainer_layers;
     for (auto& [name, lin] : trainer->lora_layers()) trainer_layers.emplace(name, lin);
     for (auto& [name, lin] : serving.lora_layers()) {  // one layer at a time: memory never holds both copies
@@ -543,69 +327,23 @@ void EmotionManager::Impl::open_log_and_rebuild(const detail::LearnerState* lear
                            " line(s) of crash debris (NUL bytes where unsynced records never reached the disk)");
 
   // What the log knows: every session's counts, the answered turns, and the turns already consumed.
-  const std::unordered_set<std::string> applied_set(applied.begin(), applied.end());
-  std::unordered_set<std::string> discarded;
-  std::map<std::string, json> turns;       // key -> turn record
-  std::vector<std::pair<std::string, bool>> answers;  // key, approved (log order), of learning sessions
-  std::vector<std::pair<std::string, bool>> every_answer;  // and of evaluations too
-  std::int64_t max_session = learner != nullptr ? learner->session : 0;
-  std::int64_t max_seq = -1;
-  for (const auto& r : log->existing_records()) {
-    const auto type = r.value("type", "");
-    const auto s = r.value("session", std::int64_t{0});
-    max_session = std::max(max_session, s);
-    if (type == "turn") {
-      all_counts.turns++;
-      max_seq = std::max(max_seq, r.value("seq", std::int64_t{-1}));
-      turns[turn_key(s, r.value("id", ""))] = r;
-    } else if (type == "feedback") {
-      all_counts.answered++;
-      if (r.value("approved", false)) all_counts.approved++;
-      every_answer.emplace_back(turn_key(s, r.value("id", "")), r.value("approved", false));
-      // Answers of an evaluation (--no-update) session are never learned from.
-      if (!r.value("no_update", false)) answers.emplace_back(turn_key(s, r.value("id", "")), r.value("approved", false));
-    } else if (type == "update" && r.value("discarded", false)) {
-      for (const auto& k : r.value("turn_keys", std::vector<std::string>{})) discarded.insert(k);
-    }
-  }
-  session = std::max(session, max_session + 1);
-  next_seq = std::max(next_seq, max_seq + 1);
-  // A power cut can keep an answer's record and lose its turn's (neither was synced, so the answer
-  // was never acknowledged): nothing to learn from, and not counted as answered.
-  std::int64_t orphans = 0;
-  for (const auto& [key, approved] : every_answer) {
-    if (turns.count(key) || applied_set.count(key) || discarded.count(key)) continue;
-    ++orphans;
-    all_counts.answered--;
-    if (approved) all_counts.approved--;
-  }
-  if (orphans > 0)
-    report.notes.push_back(std::to_string(orphans) + " answer(s) in the log without their turn's record (lost in a crash "
+  const auto scan = detail::scan_log(log->existing_records(), applied, learner != nullptr ? learner->session : 0);
+  all_counts = scan.counts;
+  session = std::max(session, scan.max_session + 1);
+  next_seq = std::max(next_seq, scan.next_seq);
+  if (scan.orphans > 0)
+    report.notes.push_back(std::to_string(scan.orphans) + " answer(s) in the log without their turn's record (lost in a crash "
                            "before either was synced, so never acknowledged): not counted");
   if (options.no_update) return;
 
   // An answered turn as the update needs it, from its log records; nullopt (and a note) when the
   // record does not fit this policy.
   auto rebuild = [&](const std::string& key, bool approved) -> std::optional<Turn> {
-    auto it = turns.find(key);
-    if (it == turns.end()) return std::nullopt;
-    const auto& r = it->second;
+    const auto it = scan.turns.find(key);
+    if (it == scan.turns.end()) return std::nullopt;
     try {
-      Turn t;
-      t.id = r.at("id").get<std::string>();
-      t.session = r.at("session").get<std::int64_t>();
-      t.key = key;
-      t.seq = r.value("seq", std::int64_t{0});
-      t.candidates = r.at("candidate_ids").get<std::vector<std::int64_t>>();
-      t.shown = r.at("shown").get<int>();
-      const auto logp = r.at("logp").get<std::vector<double>>();
-      if (static_cast<std::int64_t>(logp.size()) != loaded.policy->num_classes() ||
-          static_cast<std::int64_t>(t.candidates.size()) != options.group_size)
-        throw std::runtime_error("its candidates or probabilities do not fit this policy");
-      t.logp_old = at::tensor(logp, at::kDouble).to(at::kFloat);
-      t.approved = approved;
-      t.hidden = frozen_hidden(r.at("text").get<std::string>());
-      return t;
+      return detail::turn_from_record(it->second, key, approved, loaded.policy->num_classes(), options.group_size,
+                                      [this](const std::string& text) { return frozen_hidden(text); });
     } catch (const std::exception& e) {
       report.notes.push_back("answered turn " + key + " could not be rebuilt from the log: " + e.what());
       return std::nullopt;
@@ -613,22 +351,14 @@ void EmotionManager::Impl::open_log_and_rebuild(const detail::LearnerState* lear
   };
   // Answered turns that no loaded checkpoint applied go back into the buffer; the newest applied
   // ones into the replay memory.
-  std::vector<std::pair<std::string, bool>> applied_answers;
-  for (const auto& [key, approved] : answers) {
-    if (discarded.count(key)) continue;
-    if (applied_set.count(key)) {
-      applied_answers.emplace_back(key, approved);
-      continue;
-    }
-    if (!turns.count(key)) continue;  // an orphan, counted out above
+  for (const auto& [key, approved] : scan.unapplied)
     if (auto t = rebuild(key, approved)) buffer.push_back(std::move(*t));
-  }
   report.rebuilt_turns = buffer.size();
   if (!buffer.empty())
     report.notes.push_back(std::to_string(buffer.size()) + " answered turn(s) not applied by the checkpoint were put back into the buffer");
   if (options.replay_turns > 0) {
-    const auto keep = std::min(applied_answers.size(), static_cast<std::size_t>(options.replay_memory));
-    for (auto it = applied_answers.end() - static_cast<std::ptrdiff_t>(keep); it != applied_answers.end(); ++it)
+    const auto keep = std::min(scan.applied.size(), static_cast<std::size_t>(options.replay_memory));
+    for (auto it = scan.applied.end() - static_cast<std::ptrdiff_t>(keep); it != scan.applied.end(); ++it)
       if (auto t = rebuild(it->first, it->second)) replay.push_back(std::move(*t));
     if (!replay.empty())
       report.notes.push_back(std::to_string(replay.size()) + " applied turn(s) rebuilt from the log for replay");
@@ -1024,138 +754,13 @@ void EmotionManager::Impl::remember(std::vector<Turn>& batch) {
 
 void EmotionManager::Impl::train_step(const std::vector<Turn>& new_turns, UpdateReport& rep) {
   detail::slow_update_hook();
-  auto phase_start = Clock::now();
-  auto phase_ms = [&phase_start] {  // since the previous call
-    const auto now = Clock::now();
-    const double ms = std::chrono::duration<double, std::milli>(now - phase_start).count();
-    phase_start = now;
-    return ms;
-  };
-  auto& policy = *trainer;
-  const auto device = policy.classifier->weight.device();
   // The new turns, then the replayed ones.
   std::vector<const Turn*> batch;
   for (const auto& t : new_turns) batch.push_back(&t);
   const auto replayed = replay_sample();
   batch.insert(batch.end(), replayed.begin(), replayed.end());
   rep.replayed = static_cast<std::int64_t>(replayed.size());
-  const auto B = static_cast<std::int64_t>(batch.size());
-  const auto B_new = static_cast<std::int64_t>(new_turns.size());
-  std::int64_t L = 0;
-  for (const auto* t : batch) L = std::max(L, t->hidden.size(0));
-  const auto H = batch.front()->hidden.size(1);
-  auto hidden = at::zeros({B, L, H}, batch.front()->hidden.options());
-  auto mask = at::zeros({B, L}, at::TensorOptions().dtype(at::kLong).device(device));
-  std::vector<at::Tensor> logp_old_rows;
-  std::vector<std::int64_t> cand_flat, shown_class;
-  std::vector<std::uint8_t> approved;
-  for (std::int64_t b = 0; b < B; ++b) {
-    const auto& t = *batch[static_cast<std::size_t>(b)];
-    hidden[b].slice(0, 0, t.hidden.size(0)).copy_(t.hidden);
-    mask[b].slice(0, 0, t.hidden.size(0)).fill_(1);
-    logp_old_rows.push_back(t.logp_old.to(device));
-    cand_flat.insert(cand_flat.end(), t.candidates.begin(), t.candidates.end());
-    shown_class.push_back(t.candidates[static_cast<std::size_t>(t.shown)]);
-    approved.push_back(t.approved ? 1 : 0);
-  }
-  const auto G = static_cast<std::int64_t>(batch.front()->candidates.size());
-  auto candidates = at::tensor(cand_flat, at::kLong).view({B, G}).to(device);
-  auto logp_old_all = at::stack(logp_old_rows);
-  auto logp_old = logp_old_all.gather(1, candidates);
-  const auto shown_t = at::tensor(shown_class, at::kLong).to(device);
-  const auto approved_t = at::tensor(approved, at::kByte).to(device).to(at::kBool);
-  auto rewards = rl::similarity_rewards(candidates, shown_t, approved_t, similar);
-  auto adv = rl::group_advantages(rewards, scaling);
-  const bool all_classes = options.objective == "all-classes";
-  const auto rewards_all = all_classes ? rl::similarity_rewards_all(shown_t, approved_t, similar) : at::Tensor();
-  rep.times.prepare = phase_ms();
-  at::Tensor logp_ref;
-  {
-    at::NoGradGuard no_grad;
-    policy::AdaptersOff reference(policy);
-    logp_ref = at::log_softmax(policy.logits_from(hidden, mask, first) / sampler.temperature, -1);
-    // The all-classes objective is an exact expectation over the classes: a replayed turn is scored
-    // under the policy as it is now (its ratios start at 1), not under the one that decided it.
-    // (A forward without autograd of its own: the first pass's probabilities, computed for the
-    // backward, round differently, and reproducible runs would change.)
-    if (all_classes && B > B_new) {
-      const auto now = at::log_softmax(policy.logits_from(hidden, mask, first) / sampler.temperature, -1);
-      logp_old_all.slice(0, B_new, B).copy_(now.slice(0, B_new, B));
-    }
-  }
-  rep.times.reference = phase_ms();
-
-  rep.reward_mean = rewards.slice(0, 0, B_new).mean().item<double>();
-  rep.zero_std_frac = static_cast<double>(adv.zero_std_groups) / static_cast<double>(B);
-  {
-    // Turns that carry a gradient: some candidate's (all-classes: some class's) reward differs.
-    const auto r = all_classes ? rewards_all : rewards;
-    rep.gradient_turns = (r.amax(1) - r.amin(1) > 1e-9).sum().item<std::int64_t>();
-  }
-  auto named = policy::adapter_state(policy);
-  const auto params = policy::adapter_parameters(policy);
-  std::map<std::string, at::Tensor> before;
-  for (auto& [k, t] : named) before[k] = t.detach().clone();
-  const auto opt_before = detail::snapshot_optimizer(*optimizer, named);
-  rep.times.prepare += phase_ms();  // the copies a rollback would restore belong to putting the update together
-  auto rollback = [&](const std::string& why) {
-    at::NoGradGuard no_grad;
-    for (auto& [k, t] : named) t.copy_(before.at(k));
-    detail::restore_optimizer(*optimizer, named, opt_before);
-    rep.discarded = true;
-    rep.error = why;
-  };
-
-  // The loss of rows [b0, b1) (the new turns, or the replayed ones).
-  auto objective = [&](const at::Tensor& logp, std::int64_t b0, std::int64_t b1) {
-    auto rows = [&](const at::Tensor& t) { return t.slice(0, b0, b1); };
-    return all_classes ? rl::grpo_loss_all_classes(rows(logp), rows(logp_old_all), rows(rewards_all), rows(logp_ref), loss)
-                       : rl::grpo_loss(rows(logp), rows(logp_old), rows(candidates), rows(adv.values), rows(logp_ref), loss);
-  };
-  try {
-    for (int epoch = 0; epoch < options.update_epochs && !rep.discarded; ++epoch) {
-      auto logp = at::log_softmax(policy.logits_from(hidden, mask, first) / sampler.temperature, -1);
-      auto terms = objective(logp, 0, B_new);
-      if (B > B_new) {  // the replayed turns' own mean: they add to the new turns, never dilute them
-        const auto old = objective(logp, B_new, B);
-        terms.loss = terms.loss + old.loss;
-        terms.kl_max = std::max(terms.kl_max, old.kl_max);
-      }
-      if (detail::poison_update_hook()) terms.loss = terms.loss * std::numeric_limits<float>::quiet_NaN();
-      optimizer->zero_grad();
-      const double loss_value = terms.loss.item<double>();
-      if (!std::isfinite(loss_value)) {
-        rollback("the loss is not finite (" + std::to_string(loss_value) + ")");
-        break;
-      }
-      terms.loss.backward();
-      const double norm =
-          torch::nn::utils::clip_grad_norm_(params, options.max_grad_norm > 0 ? options.max_grad_norm : 1e30);
-      if (!std::isfinite(norm)) {
-        rollback("a gradient is not finite");
-        break;
-      }
-      optimizer->step();
-      rep.loss = loss_value;
-      rep.kl = terms.kl.item<double>();
-      rep.kl_max = terms.kl_max;
-      rep.clip_frac = terms.clip_fraction;
-      rep.entropy = terms.entropy;
-      rep.grad_norm = norm;
-      rep.times.passes.push_back(phase_ms());
-      detail::fault_point("update");
-    }
-    if (!rep.discarded) {
-      at::NoGradGuard no_grad;
-      for (auto& [k, t] : named)
-        if (!at::isfinite(t).all().item<bool>()) {
-          rollback("an adapter weight became non-finite");
-          break;
-        }
-    }
-  } catch (const std::exception& e) {  // e.g. out of memory in backward: nothing of it stays
-    rollback("update failed: " + first_line(e.what()));
-  }
+  detail::update_on_turns(*trainer, *optimizer, first, options, similar, batch, static_cast<std::int64_t>(new_turns.size()), rep);
 }
 
 void EmotionManager::Impl::write_checkpoint_locked() {
@@ -1170,7 +775,7 @@ void EmotionManager::Impl::write_checkpoint_locked() {
   s.checkpoint = ++checkpoint_number;
   s.optimizer_step = optimizer_step;
   s.applied = applied;
-  s.options = state_options(options, adapter_options, loaded.policy->config().num_hidden_layers);
+  s.options = detail::state_options(options, adapter_options, loaded.policy->config().num_hidden_layers);
   {
     std::lock_guard<std::mutex> lock(serving_mutex);
     s.rng_hex = detail::bytes_to_hex(gen.get_state());

@@ -18,7 +18,7 @@
 #include <thread>
 
 #ifndef GRPO_FAULT_POINTS
-#error "GRPO_FAULT_POINTS must be 0 or 1 (CMakeLists.txt sets it on src/online/emotion_manager.cpp)"
+#error "GRPO_FAULT_POINTS must be 0 or 1 (CMakeLists.txt sets it on the files that include this one)"
 #endif
 
 namespace grpo::online::detail {

@@ -12,7 +12,7 @@ namespace detail {
 
 void configure_runtime(const OnlineOptions& o) {
   set_num_threads(o.num_threads);
-  set_matmul_kernels(parse_matmul_kernels(o.kernels));
+  set_matmul_kernels(o.kernels);
 }
 
 policy::LoadedPolicy load_online_policy(const OnlineOptions& o) {
@@ -20,7 +20,7 @@ policy::LoadedPolicy load_online_policy(const OnlineOptions& o) {
   check_device(o.device);
   policy::LoadOptions lo;
   lo.device = o.device;
-  lo.float16_word_embeddings = o.embeddings == "float16";  // read as float16: never a float32 copy in memory
+  lo.float16_word_embeddings = o.embeddings == EmbeddingStorage::kFloat16;  // read as float16: never a float32 copy in memory
   return policy::load_policy(o.policy_dir, lo);
 }
 
@@ -48,9 +48,9 @@ policy::LoadedPolicy share_base(const SharedBase& base, const OnlineOptions& o) 
   };
   differs("policy_dir", o.policy_dir, b.loaded.dir);
   differs("device", o.device, b.device);
-  differs("kernels", o.kernels, b.kernels);
-  differs("embeddings", o.embeddings, b.embeddings);
-  differs("precision", o.precision, b.precision);
+  differs("kernels", matmul_kernels_name(o.kernels), matmul_kernels_name(b.kernels));
+  differs("embeddings", embedding_storage_name(o.embeddings), embedding_storage_name(b.embeddings));
+  differs("precision", precision_name(o.precision), precision_name(b.precision));
   configure_runtime(o);
 
   auto holder = b.loaded.policy;  // the module itself is never written through it
@@ -95,7 +95,7 @@ std::shared_ptr<const SharedBase> SharedBase::load(const OnlineOptions& options)
   for (auto& t : p.parameters(/*recurse=*/true)) t.requires_grad_(false);
   // oneDNN's layout for every frozen product of the encoder (no-op with BLAS kernels or on a GPU);
   // the dense copies go: every forward runs through the packs.
-  const auto precision = parse_precision(options.precision);
+  const auto precision = options.precision;
   for (auto& [name, lin] : p.lora_layers())
     if (policy::encoder_layer_of(name) >= 0 && lin->pack(precision)) {
       lin->release_dense_weight();

@@ -15,7 +15,10 @@ struct SharedBase::Impl {
   /// The base policy: eval mode, every tensor frozen, no adapters ever; with oneDNN kernels each
   /// encoder layer's linear weight is packed and its dense copy released.
   policy::LoadedPolicy loaded;
-  std::string device, kernels, embeddings, precision;  // what shaped it (OnlineOptions' names)
+  std::string device;  // what shaped it (as OnlineOptions says)
+  MatmulKernels kernels = MatmulKernels::kAuto;
+  EmbeddingStorage embeddings = EmbeddingStorage::kFloat16;
+  Precision precision = Precision::kFloat32;
   /// Every layer's relative-position projections: a manager's frozen layers use these (about 3 MB
   /// a layer at the base shape, computed once instead of per manager).
   std::vector<model::RelativeProjections> projections;

@@ -1,6 +1,7 @@
 #include "online/trainable_state.hpp"
 
 #include "detail/shape_string.hpp"
+#include "train/adamw_state.hpp"
 #include "grpo/io/tensor_io.hpp"
 
 #include <ATen/ATen.h>
@@ -8,24 +9,14 @@
 #include <stdexcept>
 
 namespace grpo::online::detail {
-namespace {
 
-using nlohmann::json;
-
-std::string state_key(const torch::Tensor& p) { return c10::guts::to_string(p.unsafeGetTensorImpl()); }
-
-torch::optim::AdamWParamState* param_state(torch::optim::AdamW& optimizer, const torch::Tensor& p) {
-  auto it = optimizer.state().find(state_key(p));
-  if (it == optimizer.state().end()) return nullptr;
-  return static_cast<torch::optim::AdamWParamState*>(it->second.get());
-}
-
-}  // namespace
+using train::detail::adamw_state;
+using train::detail::adamw_state_key;
 
 void save_optimizer(const std::string& path, torch::optim::AdamW& optimizer, const NamedParams& params) {
   io::TensorMap out;
   for (const auto& [key, p] : params) {
-    const auto* s = param_state(optimizer, p);
+    const auto* s = adamw_state(optimizer, p);
     out[key + ".exp_avg"] = s != nullptr ? s->exp_avg() : at::zeros_like(p);
     out[key + ".exp_avg_sq"] = s != nullptr ? s->exp_avg_sq() : at::zeros_like(p);
   }
@@ -57,37 +48,14 @@ void apply_optimizer(torch::optim::AdamW& optimizer, const NamedParams& params,
                      const std::map<std::string, torch::Tensor>& moments, std::int64_t step) {
   for (const auto& [key, p] : params) {
     if (step <= 0) {
-      optimizer.state().erase(state_key(p));
+      optimizer.state().erase(adamw_state_key(p));
       continue;
     }
     auto s = std::make_unique<torch::optim::AdamWParamState>();
     s->step(step);
     s->exp_avg(moments.at(key + ".exp_avg").to(p.device()).clone());
     s->exp_avg_sq(moments.at(key + ".exp_avg_sq").to(p.device()).clone());
-    optimizer.state()[state_key(p)] = std::move(s);
-  }
-}
-
-OptimizerSnapshot snapshot_optimizer(torch::optim::AdamW& optimizer, const NamedParams& params) {
-  OptimizerSnapshot snap;
-  for (const auto& [key, p] : params)
-    if (const auto* s = param_state(optimizer, p))
-      snap.entries[key] = {s->step(), {s->exp_avg().clone(), s->exp_avg_sq().clone()}};
-  return snap;
-}
-
-void restore_optimizer(torch::optim::AdamW& optimizer, const NamedParams& params, const OptimizerSnapshot& snapshot) {
-  for (const auto& [key, p] : params) {
-    auto it = snapshot.entries.find(key);
-    if (it == snapshot.entries.end()) {
-      optimizer.state().erase(state_key(p));
-      continue;
-    }
-    auto s = std::make_unique<torch::optim::AdamWParamState>();
-    s->step(it->second.first);
-    s->exp_avg(it->second.second.first.clone());
-    s->exp_avg_sq(it->second.second.second.clone());
-    optimizer.state()[state_key(p)] = std::move(s);
+    optimizer.state()[adamw_state_key(p)] = std::move(s);
   }
 }
 

@@ -31,13 +31,6 @@ std::map<std::string, torch::Tensor> read_optimizer(const std::string& path, con
 void apply_optimizer(torch::optim::AdamW& optimizer, const NamedParams& params,
                      const std::map<std::string, torch::Tensor>& moments, std::int64_t step);
 
-/// Deep copy of an optimizer's per-parameter state, to roll back a discarded update.
-struct OptimizerSnapshot {
-  std::map<std::string, std::pair<std::int64_t, std::pair<torch::Tensor, torch::Tensor>>> entries;
-};
-OptimizerSnapshot snapshot_optimizer(torch::optim::AdamW& optimizer, const NamedParams& params);
-void restore_optimizer(torch::optim::AdamW& optimizer, const NamedParams& params, const OptimizerSnapshot& snapshot);
-
 std::string bytes_to_hex(const torch::Tensor& bytes);
 torch::Tensor hex_to_bytes(const std::string& hex, const std::string& source);
 

@@ -5,7 +5,6 @@
 #include <ATen/ATen.h>
 #include <ATen/CPUGeneratorImpl.h>
 #include <torch/csrc/autograd/grad_mode.h>
-#include <torch/nn/utils/clip_grad.h>
 #include <torch/optim/adamw.h>
 
 #include <chrono>
@@ -185,6 +184,7 @@ GrpoOfflineResult train_grpo_offline(policy::EmotionPolicyImpl& policy, const te
   policy.eval();  // dropout off: cached values are exact, ratios are not noise
   policy.set_adapters_enabled(true);
   const auto params = policy::adapter_parameters(policy);
+  const auto adapters = policy::adapter_state(policy);  // the same tensors by name (a discarded step restores them)
   ProcessGroup* group = o.process_group;
   const int rank = group != nullptr ? group->rank() : 0;
   const int world = group != nullptr ? group->world_size() : 1;
@@ -238,10 +238,41 @@ GrpoOfflineResult train_grpo_offline(policy::EmotionPolicyImpl& policy, const te
 
     GrpoStepStats stats;
     stats.step = step;
-    at::Tensor candidates, logp_old, advantages, rewards_all, logp_old_all;  // this rank's rows
-    for (int epoch = 0; epoch < o.update_epochs; ++epoch) {
+    GrpoTargets targets;  // this rank's rows
+    targets.logp_ref = logp_ref;
+    GrpoStepOptions step_options;
+    step_options.passes = o.update_epochs;
+    step_options.max_grad_norm = o.max_grad_norm;
+    // Every term is a mean over inputs: a rank's share of the global mean is its mean times its
+    // share of the rows, and the gradients add up (alone, weight 1).
+    step_options.loss_weight = weight;
+    GrpoStepHooks hooks;
+    if (group != nullptr) {
+      hooks.sum_gradients = [&] { gradient_sum->finish(); };
+      hooks.agree = [group](bool fine_here) { return group->allreduce_max(fine_here ? 0.0 : 1.0) == 0.0; };
+    }
+    hooks.after_pass = [&](int pass, const std::optional<rl::LossTerms>& terms, double norm) {
+      stats.grad_norm = norm;
+      // Every figure of the report comes from the same (last) pass; with several passes the later
+      // ones see ratios away from 1, which is where clipping shows.
+      if (pass + 1 < o.update_epochs) return;
+      // The report's figures: this rank's share of the global means (alone, all of it), summed.
+      auto figures = at::zeros({5}, at::kDouble);
+      if (terms)
+        figures = at::tensor(std::vector<double>{terms->loss.item<double>(), terms->surrogate.item<double>(),
+                                                 terms->kl.item<double>(), terms->clip_fraction, terms->entropy},
+                             at::kDouble) * weight;
+      if (group != nullptr) group->allreduce_sum({figures});
+      stats.loss = figures[0].item<double>();
+      stats.surrogate = figures[1].item<double>();
+      stats.kl_mean = figures[2].item<double>();
+      stats.clip_fraction = figures[3].item<double>();
+      stats.entropy = figures[4].item<double>();
+      stats.kl_max = group != nullptr ? group->allreduce_max(terms ? terms->kl_max : 0.0) : terms->kl_max;
+    };
+    const auto outcome = grpo_step(optimizer, params, adapters, step_options, [&](int pass) -> std::optional<rl::LossTerms> {
       const auto logits = local.empty() ? at::Tensor() : policy.logits_from(hidden, mask, first);
-      if (epoch == 0) {
+      if (pass == 0) {
         // The sampling policy is the policy before this update. The groups are drawn over the
         // whole global batch on every rank (its logits gathered: B x K numbers), so the draws,
         // the rewards and batch-scaled advantages are those of one process, whatever the ranks.
@@ -250,53 +281,27 @@ GrpoOfflineResult train_grpo_offline(policy::EmotionPolicyImpl& policy, const te
         if (group != nullptr) batch_logits = group->all_gather_rows(batch_logits.to(at::kCPU)).to(device);
         const auto sample = rl::sample_groups(batch_logits, o.sampler, gen);
         const auto probs = sample.log_probs.exp();
-        if (o.objective == GrpoObjective::kAllClasses) {
+        if (o.objective == rl::GrpoObjective::kAllClasses) {
           const auto rewards = rl::proxy_rewards_all(label, probs, similar, o.reward);
           stats.reward_mean = (probs * rewards).sum(1).mean().item<double>();
-          rewards_all = rows_of(rewards);
-          logp_old_all = rows_of(sample.log_probs);
+          targets.rewards_all = rows_of(rewards);
+          targets.logp_old_all = rows_of(sample.log_probs);
         } else {
           auto rewards = rl::proxy_rewards(sample.candidates, label, probs, similar, o.reward);
           auto adv = rl::group_advantages(rewards, o.scaling);
           stats.zero_std_fraction = static_cast<double>(adv.zero_std_groups) / static_cast<double>(idx.size());
           stats.reward_mean = rewards.mean().item<double>();
-          advantages = rows_of(adv.values);
-          candidates = rows_of(sample.candidates);
-          logp_old = rows_of(sample.logp);
+          targets.advantages = rows_of(adv.values);
+          targets.candidates = rows_of(sample.candidates);
+          targets.logp_old = rows_of(sample.logp);
         }
       }
-      optimizer.zero_grad();
-      rl::LossTerms terms;
-      if (!local.empty()) {
-        const auto logp = at::log_softmax(logits / o.sampler.temperature, -1);  // [B_local, K]
-        terms = o.objective == GrpoObjective::kAllClasses
-                    ? rl::grpo_loss_all_classes(logp, logp_old_all, rewards_all, logp_ref, o.loss)
-                    : rl::grpo_loss(logp, logp_old, candidates, advantages, logp_ref, o.loss);
-        // Every term is a mean over inputs: a rank's share of the global mean is its mean times
-        // its share of the rows, and the gradients add up.
-        (terms.loss * weight).backward();  // alone, weight 1
-      }
-      if (gradient_sum) gradient_sum->finish();
-      stats.grad_norm = o.max_grad_norm > 0 ? torch::nn::utils::clip_grad_norm_(params, o.max_grad_norm)
-                                            : torch::nn::utils::clip_grad_norm_(params, 1e30);
-      optimizer.step();
-      // Every figure of the report comes from the same (last) pass; with several passes the later
-      // ones see ratios away from 1, which is where clipping shows.
-      if (epoch + 1 < o.update_epochs) continue;
-      // The report's figures: this rank's share of the global means (alone, all of it), summed.
-      auto figures = at::zeros({5}, at::kDouble);
-      if (!local.empty())
-        figures = at::tensor(std::vector<double>{terms.loss.item<double>(), terms.surrogate.item<double>(),
-                                                 terms.kl.item<double>(), terms.clip_fraction, terms.entropy},
-                             at::kDouble) * weight;
-      if (group != nullptr) group->allreduce_sum({figures});
-      stats.loss = figures[0].item<double>();
-      stats.surrogate = figures[1].item<double>();
-      stats.kl_mean = figures[2].item<double>();
-      stats.clip_fraction = figures[3].item<double>();
-      stats.entropy = figures[4].item<double>();
-      stats.kl_max = group != nullptr ? group->allreduce_max(local.empty() ? 0.0 : terms.kl_max) : terms.kl_max;
-    }
+      if (local.empty()) return std::nullopt;
+      const auto logp = at::log_softmax(logits / o.sampler.temperature, -1);  // [B_local, K]
+      return grpo_objective_loss(o.objective, logp, targets, o.loss);
+    }, hooks);
+    stats.discarded = outcome.discarded;
+    stats.discard_reason = outcome.reason;
     stats.seconds = std::chrono::duration<double>(Clock::now() - step_start).count();
     result.history.push_back(stats);
     const bool last = step == o.steps;

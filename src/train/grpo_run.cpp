@@ -14,10 +14,6 @@ namespace {
 
 using nlohmann::json;
 
-const char* scaling_name(rl::AdvantageScaling s) {
-  return s == rl::AdvantageScaling::kGroup ? "group" : s == rl::AdvantageScaling::kBatch ? "batch" : "none";
-}
-
 }  // namespace
 
 GrpoRunResult run_grpo_offline(const GrpoRunOptions& run, const std::function<void(const GrpoProgress&)>& on_progress) {
@@ -47,8 +43,8 @@ GrpoRunResult run_grpo_offline(const GrpoRunOptions& run, const std::function<vo
       {"steps", o.steps}, {"batch_size", o.batch_size}, {"learning_rate", o.learning_rate},
       {"group_size", o.sampler.group_size}, {"temperature", o.sampler.temperature},
       {"kl_coef", o.loss.kl_coef}, {"clip_epsilon", o.loss.clip_epsilon},
-      {"kl", o.loss.kl == rl::KlMode::kExact ? "exact" : "k3"}, {"scale_rewards", scaling_name(o.scaling)},
-      {"objective", o.objective == GrpoObjective::kAllClasses ? "all-classes" : "sampled"},
+      {"kl", o.loss.kl == rl::KlMode::kExact ? "exact" : "k3"}, {"scale_rewards", rl::advantage_scaling_name(o.scaling)},
+      {"objective", rl::objective_name(o.objective)},
       {"update_epochs", o.update_epochs}, {"agreement_weight", o.reward.agreement_weight},
       {"margin_weight", o.reward.margin_weight}, {"consistency_weight", o.reward.consistency_weight},
       {"entropy_weight", o.reward.entropy_weight}, {"lora_r", o.adapters.lora.r()},
@@ -61,11 +57,14 @@ GrpoRunResult run_grpo_offline(const GrpoRunOptions& run, const std::function<vo
       {"cache_frozen", o.cache_frozen}, {"seed", o.seed}};
   metrics["similarity"] = json::parse(similar.to_json(loaded.labels));
   json history = json::array();
-  for (const auto& s : result.training.history)
-    history.push_back({{"step", s.step}, {"loss", s.loss}, {"surrogate", s.surrogate}, {"kl_mean", s.kl_mean},
-                       {"kl_max", s.kl_max}, {"clip_fraction", s.clip_fraction}, {"entropy", s.entropy},
-                       {"zero_std_fraction", s.zero_std_fraction}, {"grad_norm", s.grad_norm},
-                       {"reward_mean", s.reward_mean}, {"seconds", s.seconds}});
+  for (const auto& s : result.training.history) {
+    json row = {{"step", s.step}, {"loss", s.loss}, {"surrogate", s.surrogate}, {"kl_mean", s.kl_mean},
+                {"kl_max", s.kl_max}, {"clip_fraction", s.clip_fraction}, {"entropy", s.entropy},
+                {"zero_std_fraction", s.zero_std_fraction}, {"grad_norm", s.grad_norm},
+                {"reward_mean", s.reward_mean}, {"seconds", s.seconds}};
+    if (s.discarded) row["discarded"] = s.discard_reason;  // absent for a kept step
+    history.push_back(row);
+  }
   metrics["history"] = history;
   json evals = json::array();
   for (const auto& e : result.training.evals)

@@ -147,7 +147,7 @@ TEST_CASE("online: bfloat16 frozen weights move the probabilities a little, and 
   o.no_update = true;
   o.state_dir.clear();
   EmotionManager exact(o);
-  o.precision = "bfloat16";
+  o.precision = grpo::Precision::kBFloat16;
   EmotionManager reduced(o);
   static const auto records = grpo::test::split_records("test");
   double worst = 0;
@@ -163,11 +163,10 @@ TEST_CASE("online: bfloat16 frozen weights move the probabilities a little, and 
   CHECK(worst > 0);     // it is another computation
   CHECK(worst < 5e-2);  // but close: 2.1e-2 measured on the pretrained tiny model (7e-4 from scratch)
   CHECK(agree >= n - 1);
-  o.kernels = "blas";
+  o.kernels = grpo::MatmulKernels::kBlas;
   CHECK_THROWS_WITH_AS(EmotionManager{o}, doctest::Contains("bfloat16 precision runs on oneDNN"), std::invalid_argument);
-  o.kernels = "auto";
-  o.precision = "float16";
-  CHECK_THROWS_WITH_AS(EmotionManager{o}, doctest::Contains("unknown precision 'float16'"), std::invalid_argument);
+  CHECK_THROWS_WITH_AS(grpo::parse_precision("float16"), "unknown precision 'float16' (use float32 or bfloat16)",
+                       std::invalid_argument);
 }
 
 TEST_CASE("online: bad requests get a coded error and change nothing") {

@@ -31,7 +31,7 @@ std::vector<grpo::online::UpdateReport> drive(grpo::online::EmotionManager& mana
 TEST_CASE("online: distinct candidates are G different classes; more than the classes is refused") {
   TempDir tmp;
   auto options = grpo::test::model_options(tmp / "state");
-  options.candidates = "distinct";
+  options.candidates = grpo::rl::CandidateDraw::kDistinct;
   options.no_update = true;
   options.state_dir.clear();
   grpo::online::EmotionManager manager(options);
@@ -45,10 +45,8 @@ TEST_CASE("online: distinct candidates are G different classes; more than the cl
   CHECK_THROWS_WITH_AS(grpo::online::EmotionManager{options},
                        "online: distinct candidates need a group size of at most 6 (the classes), got 7",
                        std::invalid_argument);
-  options.group_size = 4;
-  options.candidates = "unique";
-  CHECK_THROWS_WITH_AS(grpo::online::EmotionManager{options},
-                       "online: unknown candidates 'unique' (expected sampled or distinct)", std::invalid_argument);
+  CHECK_THROWS_WITH_AS(grpo::rl::parse_candidate_draw("unique"),
+                       "unknown candidates 'unique' (expected sampled or distinct)", std::invalid_argument);
 }
 
 TEST_CASE("online: replay adds earlier answered turns to each update, bounded by the memory") {
@@ -58,8 +56,8 @@ TEST_CASE("online: replay adds earlier answered turns to each update, bounded by
   options.batch_turns = 2;
   options.replay_turns = 3;
   options.replay_memory = 4;
-  options.objective = "all-classes";
-  options.candidates = "distinct";
+  options.objective = grpo::rl::GrpoObjective::kAllClasses;
+  options.candidates = grpo::rl::CandidateDraw::kDistinct;
   std::vector<grpo::online::UpdateReport> first;
   {
     grpo::online::EmotionManager manager(options);

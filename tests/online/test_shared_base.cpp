@@ -48,7 +48,7 @@ void answer_turns(EmotionManager& m, int n) {
   }
 }
 
-OnlineOptions options_for(const std::filesystem::path& state, const std::string& kernels = "auto") {
+OnlineOptions options_for(const std::filesystem::path& state, grpo::MatmulKernels kernels = grpo::MatmulKernels::kAuto) {
   auto o = grpo::test::model_options(state);
   o.kernels = kernels;
   o.sync_updates = true;
@@ -60,15 +60,15 @@ OnlineOptions options_for(const std::filesystem::path& state, const std::string&
 
 TEST_CASE("shared base: managers decide and learn as with their own copy; one's updates never reach another") {
   // With BLAS kernels the managers share the dense weights; with oneDNN's, its packed copies.
-  std::string kernels;
-  SUBCASE("blas") { kernels = "blas"; }
-  SUBCASE("onednn") { kernels = "onednn"; }
-  CAPTURE(kernels);
+  auto kernels = grpo::MatmulKernels::kAuto;
+  SUBCASE("blas") { kernels = grpo::MatmulKernels::kBlas; }
+  SUBCASE("onednn") { kernels = grpo::MatmulKernels::kOneDnn; }
+  CAPTURE(grpo::matmul_kernels_name(kernels));
   TempDir tmp;
   const auto base = SharedBase::load(options_for(tmp / "unused", kernels));
   CHECK(base->policy_dir() == (grpo::test::test_model_dir() / "policy").string());
   CHECK(base->bytes() > base->packed_bytes());
-  CHECK((base->packed_bytes() > 0) == (kernels == "onednn"));
+  CHECK((base->packed_bytes() > 0) == (kernels == grpo::MatmulKernels::kOneDnn));
   auto shared = [&](const char* state) {
     auto o = options_for(tmp / state, kernels);
     o.shared_base = base;
@@ -99,11 +99,11 @@ TEST_CASE("shared base: a manager with another setting than its base's is refuse
   const auto base = SharedBase::load(options_for(tmp / "unused"));
   auto o = options_for(tmp / "a");
   o.shared_base = base;
-  o.embeddings = "float32";
+  o.embeddings = grpo::EmbeddingStorage::kFloat32;
   CHECK_THROWS_WITH_AS(EmotionManager{o},
                        "OnlineOptions::shared_base was loaded with embeddings float16, not float32 (give each setting its own SharedBase)",
                        std::invalid_argument);
-  o.embeddings = "float16";
+  o.embeddings = grpo::EmbeddingStorage::kFloat16;
   o.policy_dir = (tmp / "elsewhere").string();
   CHECK_THROWS_AS(EmotionManager{o}, std::invalid_argument);
 }

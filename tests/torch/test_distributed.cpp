@@ -382,7 +382,7 @@ TEST_CASE("offline GRPO on 2 ranks: the samples, rewards and weights of 1 proces
   };
   const auto summing = GENERATE_SUMMING();
   CAPTURE(summing.overlap);
-  for (const auto objective : {train::GrpoObjective::kSampledGroups, train::GrpoObjective::kAllClasses}) {
+  for (const auto objective : {rl::GrpoObjective::kSampledGroups, rl::GrpoObjective::kAllClasses}) {
     CAPTURE(static_cast<int>(objective));
     train::GrpoOfflineOptions o;
     o.steps = 6;

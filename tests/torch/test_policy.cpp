@@ -19,6 +19,7 @@
 
 #include <cstdlib>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <set>
 
@@ -329,11 +330,27 @@ TEST_CASE("offline GRPO: cached and uncached frozen layers agree; several passes
 
   o.update_epochs = 1;
   o.learning_rate = 1e-3;
-  o.objective = train::GrpoObjective::kAllClasses;
+  o.objective = rl::GrpoObjective::kAllClasses;
   auto d = fresh();
   const auto all = train::train_grpo_offline(*d, tokenizer, train, test, labels, o);
   CHECK(all.evals.back().kl_mean > 0);
   for (const auto& s : all.history) CHECK(std::isfinite(s.loss));
+
+  // A step that cannot be trusted is rolled back (train::grpo_step): with an infinite learning rate
+  // every step's weights become non-finite, every step is discarded, and the policy ends as it began.
+  o.objective = rl::GrpoObjective::kSampledGroups;
+  o.learning_rate = std::numeric_limits<double>::infinity();
+  o.steps = 2;
+  auto e = fresh();
+  const auto wild = train::train_grpo_offline(*e, tokenizer, train, test, labels, o);
+  REQUIRE(wild.history.size() == 2);
+  for (const auto& s : wild.history) {
+    CHECK(s.discarded);
+    CHECK(s.discard_reason == "an adapter weight became non-finite");
+  }
+  CHECK(wild.evals.back().accuracy == wild.evals.front().accuracy);
+  CHECK(wild.evals.back().kl_mean == wild.evals.front().kl_mean);
+  for (const auto& [key, t] : policy::adapter_state(*e)) CHECK(at::isfinite(t).all().item<bool>());
 }
 
 TEST_CASE("hidden_below + logits_from equal forward; failed injections roll back") {

@@ -28,6 +28,9 @@
 ///     manager.feedback(d.id, /*approved=*/true);        // may start an update in the background
 ///     manager.finish();                                 // waits for it, checkpoints, closes the log
 
+#include "grpo/rl/choices.hpp"
+#include "grpo/runtime.hpp"
+
 #include <nlohmann/json_fwd.hpp>
 
 #include <cstdint>
@@ -60,7 +63,7 @@ const char* answer_durability_name(AnswerDurability durability);
 /// split (docs/online.md "Learning from every answer"): G = 4 distinct candidates, the most probable
 /// shown, the all-classes objective, 32 replayed turns per update; KL coefficient 0.04, LoRA on the
 /// top two layers, an update batch of 8 turns and a learning rate chosen for the built-in model. The
-/// paper's Experiment 2 is objective = "sampled", candidates = "sampled", display = "uniform",
+/// paper's Experiment 2 is objective kSampledGroups, candidates kSampled, display kUniform,
 /// replay_turns = 0 (grpo online --paper-learner).
 struct OnlineOptions {
   std::string policy_dir;       ///< the SFT policy directory (also the frozen reference)
@@ -72,7 +75,7 @@ struct OnlineOptions {
   double temperature = 1.0;           ///< sampling softmax(logits / T)
   /// Which candidate is shown: most-probable (the default, docs/online.md "Learning from every
   /// answer"), uniform (the paper) or sampled (in proportion to its probability).
-  std::string display = "most-probable";
+  rl::DisplayRule display = rl::DisplayRule::kMostProbable;
   int batch_turns = 8;                ///< answered turns per update
   /// A learner that fell behind (turns answered faster than updates run) takes every waiting turn,
   /// up to this many, into its next update: each update's fixed cost (the checkpoint) is paid once
@@ -88,16 +91,16 @@ struct OnlineOptions {
   double max_grad_norm = 1.0;         ///< <= 0: no clipping
   double clip_epsilon = 0.2;
   double kl_coef = 0.04;              ///< beta
-  std::string scale_rewards = "group";///< group | batch | none (see grpo/rl/loss.hpp)
+  rl::AdvantageScaling scale_rewards = rl::AdvantageScaling::kGroup;  ///< see grpo/rl/loss.hpp
   /// sampled: the paper's loss over the G sampled candidates; all-classes: the answer about the
   /// shown class scores every class, and the update maximises the exact expectation over classes
   /// under the decision-time policy (grpo/rl/loss.hpp grpo_loss_all_classes).
-  std::string objective = "all-classes";
+  rl::GrpoObjective objective = rl::GrpoObjective::kAllClasses;
   /// How the G candidates are drawn: sampled (independently from the policy, the paper; a confident
   /// policy draws one class G times, all G rewards are equal and the turn carries no gradient) or
   /// distinct (without replacement: G different classes, each drawn in proportion to its
   /// probability among those not drawn yet; needs G <= the number of classes).
-  std::string candidates = "distinct";
+  rl::CandidateDraw candidates = rl::CandidateDraw::kDistinct;
   /// Replay: each update also trains on up to this many earlier answered turns of this state, drawn
   /// uniformly from the last `replay_memory` applied ones (their frozen-layer outputs stay in memory:
   /// about L x H x 4 bytes a turn; rebuilt from the interaction log when a state is opened, so a new
@@ -130,14 +133,14 @@ struct OnlineOptions {
   std::uint64_t seed = 1;             ///< sampling RNG of a new state (a resumed state restores its own)
   std::string device = "cpu";
   int num_threads = 0;                ///< libtorch intra-op threads; 0 = OMP_NUM_THREADS, else one per core
-  std::string kernels = "auto";       ///< matmul kernels: auto | onednn | blas (grpo/runtime.hpp)
-  /// Storage of the word-embedding table: float16 halves its memory (rows are converted to float32
-  /// on lookup; probabilities move by < 1e-3, docs/performance.md), float32 keeps it exact.
-  std::string embeddings = "float16";
+  MatmulKernels kernels = MatmulKernels::kAuto;  ///< matmul kernels (grpo/runtime.hpp)
+  /// Storage of the word-embedding table (grpo/runtime.hpp EmbeddingStorage): float16 halves its
+  /// memory, float32 keeps it exact.
+  EmbeddingStorage embeddings = EmbeddingStorage::kFloat16;
   /// The frozen linear layers' packed weights (grpo/runtime.hpp Precision): float32 (exact) or
   /// bfloat16 (opt-in: about twice as fast a decision at base size, probabilities move by about 1e-2;
   /// CPU with oneDNN kernels only; docs/performance.md).
-  std::string precision = "float32";
+  Precision precision = Precision::kFloat32;
   /// Run this manager's updates on a thread shared with other managers (grpo/online/update_thread.hpp;
   /// grpo serve: one learner for every user) instead of a thread of its own; null = its own.
   std::shared_ptr<UpdateThread> update_thread;

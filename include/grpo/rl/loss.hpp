@@ -20,16 +20,11 @@
 ///     auto terms = grpo::rl::grpo_loss(logp, logp_old, candidates, adv.values, logp_ref, {});
 ///     terms.loss.backward();
 
+#include "grpo/rl/choices.hpp"
+
 #include <ATen/core/Tensor.h>
 
 namespace grpo::rl {
-
-/// How rewards are normalised within a group.
-enum class AdvantageScaling {
-  kGroup,  ///< (R - mean_group) / (std_group + eps)       (GRPO, TRL's "group")
-  kBatch,  ///< (R - mean_group) / (std_batch + eps)       (TRL's "batch")
-  kNone,   ///< R - mean_group                             (Dr. GRPO)
-};
 
 struct Advantages {
   at::Tensor values;                 ///< [B, G]

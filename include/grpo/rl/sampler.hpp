@@ -11,17 +11,12 @@
 ///     auto s = grpo::rl::sample_groups(logits, options, gen);
 ///     // s.candidates [B, G], s.logp [B, G], s.displayed [B] (index into G), s.displayed_class [B]
 
+#include "grpo/rl/choices.hpp"
+
 #include <ATen/core/Generator.h>
 #include <ATen/core/Tensor.h>
 
 namespace grpo::rl {
-
-/// Which candidate the robot shows.
-enum class DisplayRule {
-  kUniform,       ///< uniformly among the G candidates (the paper)
-  kMostProbable,  ///< the candidate with the highest probability
-  kSampled,       ///< one candidate drawn with probability proportional to its probability
-};
 
 struct SamplerOptions {
   std::int64_t group_size = 4;     ///< G (the paper: 4 online, 10 offline)

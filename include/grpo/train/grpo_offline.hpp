@@ -26,17 +26,12 @@
 #include "grpo/rl/sampler.hpp"
 #include "grpo/text/tokenizer.hpp"
 #include "grpo/train/distributed.hpp"
+#include "grpo/train/grpo_step.hpp"
 
 #include <functional>
 #include <vector>
 
 namespace grpo::train {
-
-/// Which surrogate the update maximises.
-enum class GrpoObjective {
-  kSampledGroups,  ///< the paper: G sampled candidates per input, group-normalised advantages
-  kAllClasses,     ///< the exact expectation over every class under the sampling policy
-};
 
 struct GrpoOfflineOptions {
   std::int64_t steps = 5000;
@@ -49,7 +44,7 @@ struct GrpoOfflineOptions {
   rl::LossOptions loss = [] { rl::LossOptions l; l.kl_coef = 0.4; return l; }();
   rl::AdvantageScaling scaling = rl::AdvantageScaling::kGroup;
   rl::ProxyRewardOptions reward;
-  GrpoObjective objective = GrpoObjective::kSampledGroups;
+  rl::GrpoObjective objective = rl::GrpoObjective::kSampledGroups;
   policy::AdapterOptions adapters;     ///< injected when the policy has none
   int eval_every = 250;                ///< steps between evaluations on the test records (0: only at the end)
   bool cache_frozen = true;            ///< keep the frozen layers' output per input (memory: inputs x L x H floats)
@@ -68,6 +63,11 @@ struct GrpoStepStats {
   std::int64_t step = 0;
   double loss = 0, surrogate = 0, kl_mean = 0, kl_max = 0, clip_fraction = 0, entropy = 0;
   double zero_std_fraction = 0, grad_norm = 0, reward_mean = 0, seconds = 0;
+  /// The step was rolled back (grpo/train/grpo_step.hpp: a loss, gradient or weight not finite, or
+  /// a pass that threw): the adapters and the optimizer are as before it; the figures are those of
+  /// its passes before the rollback.
+  bool discarded = false;
+  std::string discard_reason;
 };
 
 /// An evaluation on the test records.
