@@ -96,6 +96,7 @@ add_library(grpo_core STATIC
   src/online/learner_state.cpp
   src/online/protocol_child.cpp
   src/online/shard.cpp
+  src/online/log_records.cpp
   src/online/log_scan.cpp
   src/online/manager_options.cpp
   src/rl/choices.cpp

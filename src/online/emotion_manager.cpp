@@ -2,6 +2,7 @@
 
 #include "grpo/online/checkpoint_store.hpp"
 #include "grpo/online/interaction_log.hpp"
+#include "grpo/online/log_records.hpp"
 #include "grpo/online/state_lock.hpp"
 #include "grpo/online/update_thread.hpp"
 #include "online/decision_priority.hpp"
@@ -142,6 +143,9 @@ struct EmotionManager::Impl {
   void wait_idle();
   void log_record(const json& j) {
     if (log) log->append(j);
+  }
+  void log_record(const LogRecord& r) {
+    if (log) log->append(to_json(r));
   }
 };
 
@@ -327,7 +331,7 @@ void EmotionManager::Impl::open_log_and_rebuild(const detail::LearnerState* lear
                            " line(s) of crash debris (NUL bytes where unsynced records never reached the disk)");
 
   // What the log knows: every session's counts, the answered turns, and the turns already consumed.
-  const auto scan = detail::scan_log(log->existing_records(), applied, learner != nullptr ? learner->session : 0);
+  const auto scan = detail::scan_log(log->existing_records(), applied, learner != nullptr ? learner->session : 0, path);
   all_counts = scan.counts;
   session = std::max(session, scan.max_session + 1);
   next_seq = std::max(next_seq, scan.next_seq);
@@ -451,14 +455,23 @@ std::vector<Decision> EmotionManager::Impl::decide_prepared(const std::vector<Pr
     const auto& p = turns[b];
     turn.seq = next_seq;
     d.latency_ms = latency;
-    std::vector<double> logp;
-    for (std::int64_t k = 0; k < turn.logp_old.size(0); ++k) logp.push_back(turn.logp_old[k].item<double>());
-    json record = {{"type", "turn"}, {"session", session}, {"id", d.id}, {"seq", turn.seq}, {"human", p.human},
-                   {"robot", p.robot ? json(*p.robot) : json(nullptr)}, {"text", p.text}, {"candidates", d.candidates},
-                   {"candidate_ids", d.candidate_ids}, {"shown", d.shown}, {"emotion", d.emotion}, {"logp", logp},
-                   {"policy_step", step}, {"truncated", d.truncated}, {"latency_ms", d.latency_ms}};
-    if (pass_turns > 1) record["batch"] = pass_turns;
-    if (options.no_update) record["no_update"] = true;
+    TurnRecord record;
+    record.session = session;
+    record.id = d.id;
+    record.seq = turn.seq;
+    record.human = p.human;
+    record.robot = p.robot;
+    record.text = p.text;
+    record.candidates = d.candidates;
+    record.candidate_ids = turn.candidates;
+    record.shown = d.shown;
+    record.emotion = d.emotion;
+    for (std::int64_t k = 0; k < turn.logp_old.size(0); ++k) record.logp.push_back(turn.logp_old[k].item<double>());
+    record.policy_step = step;
+    record.truncated = d.truncated;
+    record.latency_ms = d.latency_ms;
+    record.batch = pass_turns;
+    record.no_update = options.no_update;
     log_record(record);  // on record first: a failed write changes nothing for this turn
     ++next_seq;
     seen_ids.insert(d.id);
@@ -531,10 +544,14 @@ FeedbackResult EmotionManager::Impl::record_answer_locked(const Answer& a, std::
   r.id = id;
   r.approved = a.approved;
   for (std::int64_t g = 0; g < G; ++g) r.rewards.push_back(rewards[g].item<double>());
-  json record = {{"type", "feedback"}, {"session", waiting.session}, {"id", id}, {"approved", a.approved},
-                 {"emotion", label_names[static_cast<std::size_t>(shown)]}, {"rewards", r.rewards}};
-  if (options.no_update) record["no_update"] = true;  // never rebuilt into a learning run's buffer
-  if (log) log_position = log->append(record);  // the answer is on record before anything changes
+  FeedbackRecord record;
+  record.session = waiting.session;
+  record.id = id;
+  record.approved = a.approved;
+  record.emotion = label_names[static_cast<std::size_t>(shown)];
+  record.rewards = r.rewards;
+  record.no_update = options.no_update;  // never rebuilt into a learning run's buffer
+  if (log) log_position = log->append(to_json(record));  // the answer is on record before anything changes
   return r;
 }
 
@@ -668,7 +685,7 @@ UpdateReport EmotionManager::Impl::run_update(std::vector<Turn> batch) {
       rep.times.pauses = yields->pauses();
     }
   }
-  auto safe_log = [&](const json& record) {
+  auto safe_log = [&](const LogRecord& record) {
     try {
       log_record(record);
     } catch (const std::exception& e) {
@@ -682,8 +699,14 @@ UpdateReport EmotionManager::Impl::run_update(std::vector<Turn> batch) {
       rep.turns = applied_turns;
     }
     rep.ms = ms_since(t0);
-    safe_log({{"type", "update"}, {"session", session}, {"discarded", true}, {"reason", rep.error},
-              {"step", rep.step}, {"turn_keys", keys}, {"ms", rep.ms}});
+    UpdateRecord record;
+    record.session = session;
+    record.discarded = true;
+    record.reason = rep.error;
+    record.step = rep.step;
+    record.turn_keys = keys;
+    record.ms = rep.ms;
+    safe_log(record);
     return rep;
   }
   optimizer_step += options.update_epochs;
@@ -721,11 +744,25 @@ UpdateReport EmotionManager::Impl::run_update(std::vector<Turn> batch) {
   }
   rep.times.checkpoint = ms_since(checkpoint_start);
   rep.ms = ms_since(t0);
-  safe_log({{"type", "update"}, {"session", session}, {"step", rep.step}, {"turns", rep.turns}, {"batch", rep.batch},
-            {"turn_keys", keys}, {"loss", rep.loss}, {"kl", rep.kl}, {"kl_max", rep.kl_max}, {"clip_frac", rep.clip_frac},
-            {"entropy", rep.entropy}, {"zero_std_frac", rep.zero_std_frac}, {"grad_norm", rep.grad_norm},
-            {"reward_mean", rep.reward_mean}, {"replayed", rep.replayed}, {"gradient_turns", rep.gradient_turns},
-            {"ms", rep.ms}, {"checkpoint_error", rep.error}});
+  UpdateRecord record;
+  record.session = session;
+  record.step = rep.step;
+  record.turns = rep.turns;
+  record.batch = rep.batch;
+  record.turn_keys = keys;
+  record.loss = rep.loss;
+  record.kl = rep.kl;
+  record.kl_max = rep.kl_max;
+  record.clip_frac = rep.clip_frac;
+  record.entropy = rep.entropy;
+  record.zero_std_frac = rep.zero_std_frac;
+  record.grad_norm = rep.grad_norm;
+  record.reward_mean = rep.reward_mean;
+  record.replayed = rep.replayed;
+  record.gradient_turns = rep.gradient_turns;
+  record.ms = rep.ms;
+  record.checkpoint_error = rep.error;
+  safe_log(record);
   return rep;
 }
 
@@ -804,10 +841,15 @@ void EmotionManager::Impl::wait_idle() {
 // -------------------------------------------------------------------------------------------------
 
 EmotionManager::EmotionManager(const OnlineOptions& options) : impl_(std::make_unique<Impl>(options)) {
-  impl_->log_record({{"type", "session"}, {"session", impl_->session}, {"policy", options.policy_dir},
-                     {"fingerprint", impl_->loaded.fingerprint}, {"checkpoint", impl_->report.checkpoint},
-                     {"policy_step", impl_->policy_step}, {"rebuilt_turns", impl_->report.rebuilt_turns},
-                     {"no_update", options.no_update}});
+  SessionRecord record;
+  record.session = impl_->session;
+  record.policy = options.policy_dir;
+  record.fingerprint = impl_->loaded.fingerprint;
+  record.checkpoint = impl_->report.checkpoint;
+  record.policy_step = impl_->policy_step;
+  record.rebuilt_turns = static_cast<std::int64_t>(impl_->report.rebuilt_turns);
+  record.no_update = options.no_update;
+  impl_->log_record(record);
 }
 
 EmotionManager::~EmotionManager() {
@@ -910,6 +952,13 @@ void EmotionManager::log_extra(const nlohmann::json& record) {
     throw std::invalid_argument("log_extra: a record is a JSON object with a \"type\"");
   auto r = record;
   r["session"] = impl_->session;
+  // One of the log's own types (a tutor's record, a questionnaire) is checked and written in its
+  // one form; another tool's record goes in as it is, with the version and the session.
+  if (const auto typed = parse_log_record(r, "log_extra")) {
+    impl_->log_record(*typed);
+    return;
+  }
+  r["v"] = kLogFormatVersion;
   impl_->log_record(r);
 }
 
@@ -1040,9 +1089,15 @@ Stats EmotionManager::finish() {
     impl.callback = nullptr;  // the caller's callback may capture what is about to go away
   }
   try {
-    impl.log_record({{"type", "end"}, {"session", s.session}, {"turns", s.this_session.turns},
-                     {"answered", s.this_session.answered}, {"approved", s.this_session.approved},
-                     {"updates", s.updates}, {"buffered", s.buffered}, {"checkpoint_error", error}});
+    EndRecord record;
+    record.session = s.session;
+    record.turns = s.this_session.turns;
+    record.answered = s.this_session.answered;
+    record.approved = s.this_session.approved;
+    record.updates = s.updates;
+    record.buffered = static_cast<std::int64_t>(s.buffered);
+    record.checkpoint_error = error;
+    impl.log_record(record);
   } catch (const std::exception&) {
   }
   return s;

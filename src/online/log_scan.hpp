@@ -4,6 +4,7 @@
 // applied yet). The manager rebuilds those turns (online/turn.hpp) into its buffer and replay memory.
 
 #include "grpo/online/emotion_manager.hpp"
+#include "grpo/online/log_records.hpp"
 
 #include <nlohmann/json.hpp>
 
@@ -23,7 +24,7 @@ struct LogScan {
   std::int64_t orphans = 0;      ///< those answers (lost with their turn in a crash, never acknowledged)
   std::int64_t max_session = 0;  ///< the highest session of the log, at least the learner's
   std::int64_t next_seq = 0;     ///< one past the highest turn number
-  std::map<std::string, nlohmann::json> turns;  ///< turn key -> its "turn" record
+  std::map<std::string, TurnRecord> turns;  ///< turn key -> its "turn" record
   /// Answers of learning sessions (evaluations never teach), in log order, except those of turns a
   /// discarded update dropped: (turn key, approved).
   /// `unapplied`: not applied by the checkpoint, with their turn record: back into the buffer.
@@ -32,8 +33,9 @@ struct LogScan {
 };
 
 /// Reads a log's records (InteractionLog::existing_records()) against the checkpoint's applied turn
-/// keys and the session that wrote it (0 without a checkpoint).
+/// keys and the session that wrote it (0 without a checkpoint). Throws std::runtime_error naming
+/// `source` (the log's path) and the record for a log record with a field missing or mistyped.
 LogScan scan_log(const std::vector<nlohmann::json>& records, const std::vector<std::string>& applied,
-                 std::int64_t learner_session);
+                 std::int64_t learner_session, const std::string& source);
 
 }  // namespace grpo::online::detail

@@ -1,6 +1,7 @@
 #include "grpo/online/report.hpp"
 
 #include "grpo/data/percentiles.hpp"
+#include "grpo/online/log_records.hpp"
 
 #include "detail/report_css.hpp"
 #include "io/file_util.hpp"
@@ -22,75 +23,10 @@ namespace {
 using json = nlohmann::json;
 using ojson = nlohmann::ordered_json;
 
-// ---------------------------------------------------------------------------------------------
-// Strict field access. `where` is "record 5" or "PATH:12"; every message names the record's type.
-
-class Fields {
- public:
-  Fields(const json& record, std::string where, std::string type)
-      : r_(record), where_(std::move(where)), type_(std::move(type)) {}
-
-  [[noreturn]] void fail(const std::string& what) const {
-    throw std::runtime_error(where_ + " (" + type_ + "): " + what);
-  }
-  bool has(const char* key) const { return r_.contains(key); }
-  const json& need(const char* key) const {
-    const auto it = r_.find(key);
-    if (it == r_.end()) fail(std::string("missing \"") + key + "\"");
-    return *it;
-  }
-  [[noreturn]] void wrong(const char* key, const char* expected, const json& v) const {
-    fail(std::string("\"") + key + "\" must be " + expected + ", got " + v.type_name());
-  }
-  std::string string(const char* key) const {
-    const auto& v = need(key);
-    if (!v.is_string()) wrong(key, "a string", v);
-    return v.get<std::string>();
-  }
-  bool boolean(const char* key) const {
-    const auto& v = need(key);
-    if (!v.is_boolean()) wrong(key, "a boolean", v);
-    return v.get<bool>();
-  }
-  double number(const char* key) const {
-    const auto& v = need(key);
-    if (!v.is_number()) wrong(key, "a number", v);
-    return v.get<double>();
-  }
-  std::int64_t integer(const char* key) const {
-    const auto& v = need(key);
-    if (!v.is_number_integer()) wrong(key, "an integer", v);
-    return v.get<std::int64_t>();
-  }
-  std::optional<std::string> opt_string(const char* key) const {
-    if (!has(key)) return std::nullopt;
-    return string(key);
-  }
-  std::optional<std::int64_t> opt_int(const char* key) const {
-    if (!has(key)) return std::nullopt;
-    return integer(key);
-  }
-  std::optional<bool> opt_boolean(const char* key) const {
-    if (!has(key)) return std::nullopt;
-    return boolean(key);
-  }
-  void opt_integer(const char* key) const {
-    if (has(key)) integer(key);
-  }
-  void opt_strings(const char* key) const {
-    if (!has(key)) return;
-    const auto& v = need(key);
-    if (!v.is_array()) wrong(key, "an array of strings", v);
-    for (const auto& e : v)
-      if (!e.is_string()) wrong(key, "an array of strings", v);
-  }
-  const std::string& where() const { return where_; }
-
- private:
-  const json& r_;
-  std::string where_;
-  std::string type_;
-};
+// Errors about a record, in the log records' own form: "WHERE (TYPE): ...".
+[[noreturn]] void fail_at(const std::string& where, const char* type, const std::string& what) {
+  throw std::runtime_error(where + " (" + type + "): " + what);
+}
 
 struct TutorMark {
   bool truth = false;
@@ -169,89 +105,75 @@ Report compute(const std::vector<json>& records, const ReportOptions& options,
   std::vector<double> update_ms;
   bool has_gradient_counts = false;
 
-  static const std::set<std::string> known = {"session", "turn", "feedback", "update", "end", "tutor", "questionnaire"};
   for (std::size_t i = 0; i < records.size(); ++i) {
-    const json& r = records[i];
-    if (!r.is_object()) throw std::runtime_error(where_of(i) + ": not a JSON object");
-    const auto type_it = r.find("type");
-    if (type_it == r.end()) throw std::runtime_error(where_of(i) + ": missing \"type\"");
-    if (!type_it->is_string())
-      throw std::runtime_error(where_of(i) + ": \"type\" must be a string, got " + type_it->type_name());
-    const std::string type = type_it->get<std::string>();
-    if (!known.count(type)) continue;  // records of later versions or other tools
-    const Fields f(r, where_of(i), type);
-    const std::int64_t session = f.integer("session");
+    const auto record = parse_log_record(records[i], where_of(i));
+    if (!record) continue;  // records of other tools
+    const std::int64_t session = std::visit([](const auto& r) { return r.session; }, *record);
     if (seen_sessions.insert(session).second) session_order.push_back(session);
 
-    if (type == "turn") {
+    if (const auto* r = std::get_if<TurnRecord>(&*record)) {
       TurnRow t;
       t.session = session;
-      t.id = f.string("id");
-      t.emotion = f.string("emotion");
-      t.latency_ms = f.number("latency_ms");
-      t.human = f.opt_string("human").value_or("");
-      if (f.has("robot") && !f.need("robot").is_null()) t.robot = f.string("robot");
-      t.truncated = f.opt_boolean("truncated").value_or(false);
+      t.id = r->id;
+      t.emotion = r->emotion;
+      t.latency_ms = r->latency_ms;
+      t.human = r->human;
+      t.robot = r->robot;
+      t.truncated = r->truncated;
       t.record = i;
       const auto key = std::make_pair(session, t.id);
       if (const auto it = turn_at.find(key); it != turn_at.end())
-        f.fail("a second record for " + turn_name(session, t.id) + " (first: " + where_of(turns[it->second].record) +
-               ")");
+        fail_at(where_of(i), "turn", "a second record for " + turn_name(session, t.id) + " (first: " +
+                                         where_of(turns[it->second].record) + ")");
       turn_at.emplace(key, turns.size());
       turns.push_back(std::move(t));
-    } else if (type == "feedback") {
+    } else if (const auto* r = std::get_if<FeedbackRecord>(&*record)) {
       Attachment a;
       a.index = i;
       a.session = session;
-      a.id = f.string("id");
-      a.where = f.where();
-      a.approved = f.boolean("approved");
-      a.emotion = f.opt_string("emotion");
+      a.id = r->id;
+      a.where = where_of(i);
+      a.approved = r->approved;
+      a.emotion = r->emotion;
       feedbacks.push_back(std::move(a));
-    } else if (type == "tutor") {
+    } else if (const auto* r = std::get_if<TutorRecord>(&*record)) {
       Attachment a;
       a.index = i;
       a.session = session;
-      a.id = f.string("id");
-      a.where = f.where();
-      a.tutor.truth = f.boolean("truth");
-      a.tutor.answer = f.string("answer");
-      if (a.tutor.answer != "yes" && a.tutor.answer != "no" && a.tutor.answer != "silent")
-        f.fail("\"answer\" must be \"yes\", \"no\" or \"silent\", got \"" + a.tutor.answer + "\"");
-      f.opt_strings("accepted");
-      f.opt_integer("late_by");
+      a.id = r->id;
+      a.where = where_of(i);
+      a.tutor.truth = r->truth;
+      a.tutor.answer = r->answer;
       tutors.push_back(std::move(a));
-    } else if (type == "questionnaire") {
+    } else if (const auto* r = std::get_if<QuestionnaireRecord>(&*record)) {
       QuestionnaireRound q;
       q.interaction = turns.size();
       q.session = session;
-      q.name = f.opt_string("name").value_or("");
-      const auto& answers = f.need("answers");
-      if (!answers.is_object()) f.fail("\"answers\" must be an object");
-      q.answers = answers;
+      q.name = r->name;
+      q.answers = r->answers;
       rep.questionnaires.push_back(std::move(q));
-    } else if (type == "update") {
-      if (f.opt_boolean("discarded").value_or(false)) {
+    } else if (const auto* r = std::get_if<UpdateRecord>(&*record)) {
+      if (r->discarded) {
         DiscardedUpdate d;
         d.session = session;
-        d.step = f.has("step") ? f.integer("step") : -1;
-        d.reason = f.opt_string("reason").value_or("");
+        d.step = r->step;
+        d.reason = r->reason;
         rep.updates.discarded_steps.push_back(std::move(d));
         continue;
       }
       UpdatePoint u;
       u.session = session;
-      u.step = f.integer("step");
-      u.kl = f.number("kl");
-      u.kl_max = f.number("kl_max");
-      u.loss = f.number("loss");
-      u.clip_frac = f.number("clip_frac");
-      u.entropy = f.number("entropy");
-      u.ms = f.number("ms");
-      u.batch = f.opt_int("batch").value_or(0);
-      u.replayed = f.opt_int("replayed").value_or(0);
-      if (const auto g = f.opt_int("gradient_turns")) {
-        u.gradient_turns = *g;
+      u.step = r->step;
+      u.kl = r->kl;
+      u.kl_max = r->kl_max;
+      u.loss = r->loss;
+      u.clip_frac = r->clip_frac;
+      u.entropy = r->entropy;
+      u.ms = r->ms;
+      u.batch = r->batch;
+      u.replayed = r->replayed;
+      if (r->gradient_turns) {
+        u.gradient_turns = *r->gradient_turns;
         has_gradient_counts = true;
       }
       update_ms.push_back(u.ms);
@@ -262,24 +184,24 @@ Report compute(const std::vector<json>& records, const ReportOptions& options,
   // Answers and tutor records name their turn; the turn may come anywhere in the log.
   for (const auto& a : feedbacks) {
     const auto it = turn_at.find({a.session, a.id});
-    const Fields f(records[a.index], a.where, "feedback");
-    if (it == turn_at.end()) f.fail("no " + turn_name(a.session, a.id) + " in the log");
+    const auto fail = [&a](const std::string& what) { fail_at(a.where, "feedback", what); };
+    if (it == turn_at.end()) fail("no " + turn_name(a.session, a.id) + " in the log");
     auto& t = turns[it->second];
     if (t.feedback_record)
-      f.fail(turn_name(a.session, a.id) + " already has feedback (" + where_of(t.feedback_record - 1) + ")");
+      fail(turn_name(a.session, a.id) + " already has feedback (" + where_of(t.feedback_record - 1) + ")");
     if (a.emotion && *a.emotion != t.emotion)
-      f.fail("emotion \"" + *a.emotion + "\" is not the one " + turn_name(a.session, a.id) + " showed (\"" +
-             t.emotion + "\")");
+      fail("emotion \"" + *a.emotion + "\" is not the one " + turn_name(a.session, a.id) + " showed (\"" +
+           t.emotion + "\")");
     t.approved = a.approved;
     t.feedback_record = a.index + 1;
   }
   for (const auto& a : tutors) {
     const auto it = turn_at.find({a.session, a.id});
-    const Fields f(records[a.index], a.where, "tutor");
-    if (it == turn_at.end()) f.fail("no " + turn_name(a.session, a.id) + " in the log");
+    const auto fail = [&a](const std::string& what) { fail_at(a.where, "tutor", what); };
+    if (it == turn_at.end()) fail("no " + turn_name(a.session, a.id) + " in the log");
     auto& t = turns[it->second];
     if (t.tutor_record)
-      f.fail(turn_name(a.session, a.id) + " already has a tutor record (" + where_of(t.tutor_record - 1) + ")");
+      fail(turn_name(a.session, a.id) + " already has a tutor record (" + where_of(t.tutor_record - 1) + ")");
     t.tutor = a.tutor;
     t.tutor_record = a.index + 1;
   }

@@ -36,21 +36,23 @@ FrozenBatch rows_of(const FrozenBatch& all, std::int64_t begin, std::int64_t cou
   return out;
 }
 
-Turn turn_from_record(const nlohmann::json& r, const std::string& key, bool approved, std::int64_t num_classes,
+Turn turn_from_record(const TurnRecord& r, const std::string& key, bool approved, std::int64_t num_classes,
                       std::int64_t group_size, const std::function<at::Tensor(const std::string&)>& frozen) {
-  Turn t;
-  t.id = r.at("id").get<std::string>();
-  t.session = r.at("session").get<std::int64_t>();
-  t.key = key;
-  t.seq = r.value("seq", std::int64_t{0});
-  t.candidates = r.at("candidate_ids").get<std::vector<std::int64_t>>();
-  t.shown = r.at("shown").get<int>();
-  const auto logp = r.at("logp").get<std::vector<double>>();
-  if (static_cast<std::int64_t>(logp.size()) != num_classes || static_cast<std::int64_t>(t.candidates.size()) != group_size)
+  if (static_cast<std::int64_t>(r.logp.size()) != num_classes ||
+      static_cast<std::int64_t>(r.candidate_ids.size()) != group_size)
     throw std::runtime_error("its candidates or probabilities do not fit this policy");
-  t.logp_old = at::tensor(logp, at::kDouble).to(at::kFloat);
+  if (r.shown < 0 || r.shown >= group_size) throw std::runtime_error("its shown candidate is not one of its candidates");
+  if (r.text.empty()) throw std::runtime_error("it has no text");
+  Turn t;
+  t.id = r.id;
+  t.session = r.session;
+  t.key = key;
+  t.seq = r.seq.value_or(0);
+  t.candidates = r.candidate_ids;
+  t.shown = r.shown;
+  t.logp_old = at::tensor(r.logp, at::kDouble).to(at::kFloat);
   t.approved = approved;
-  t.hidden = frozen(r.at("text").get<std::string>());
+  t.hidden = frozen(r.text);
   return t;
 }
 

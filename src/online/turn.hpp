@@ -55,9 +55,10 @@ struct Turn {
 };
 
 /// An answered turn rebuilt from its "turn" log record, its frozen-layer output `frozen(text)` of
-/// the record's text. Throws (std::runtime_error, nlohmann::json's errors) when the record lacks a
-/// field or does not fit a policy of `num_classes` classes and groups of `group_size`.
-Turn turn_from_record(const nlohmann::json& record, const std::string& key, bool approved, std::int64_t num_classes,
+/// the record's text. Throws std::runtime_error when the record lacks what an update needs (text,
+/// candidates, probabilities) or does not fit a policy of `num_classes` classes and groups of
+/// `group_size`.
+Turn turn_from_record(const TurnRecord& record, const std::string& key, bool approved, std::int64_t num_classes,
                       std::int64_t group_size, const std::function<at::Tensor(const std::string&)>& frozen);
 
 }  // namespace grpo::online::detail

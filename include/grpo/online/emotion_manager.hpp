@@ -328,7 +328,10 @@ class EmotionManager {
   /// already_answered).
   std::vector<FeedbackOutcome> feedback_batch(const std::vector<Answer>& answers);
   /// Appends a record of the caller's to the interaction log (e.g. a simulated tutor's truth); the
-  /// session number is added. `record` must be a JSON object with a "type". Nothing without a log.
+  /// session number is added. `record` must be a JSON object with a "type"; one of the log's own
+  /// types (grpo/online/log_records.hpp: "tutor", "questionnaire", ...) is checked against its
+  /// definition (std::runtime_error naming the field) and written in its one form, another type as
+  /// it is with "v" added. Nothing without a log.
   void log_extra(const nlohmann::json& record);
   /// Waits for a running update and writes a checkpoint. Nothing happens with no_update.
   void save();

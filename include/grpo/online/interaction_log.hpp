@@ -3,10 +3,10 @@
 /// The append-only interaction log of an online session (torch-free): one JSON object per line,
 /// UTF-8, each line ending in '\n'.
 ///
-///     {"v":1,"type":"turn","id":"t1","human":"Should we draw a circle?","robot":"Yes!","emotion":"joy_hope"}
-///     {"v":1,"type":"feedback","id":"t1","approved":true}
+///     {"approved":true,"emotion":"Joy/Hope","id":"s1-t1","rewards":[3.0,2.0,0.0,2.0],"session":1,"type":"feedback","v":2}
 ///
-/// The records' fields are the caller's; this module only guarantees the line structure. Every
+/// What the records say is grpo/online/log_records.hpp's (the typed records EmotionManager writes
+/// and readers parse); this module only guarantees the line structure. Every
 /// append is one write(2) of the whole line on an O_APPEND descriptor, so a record is either in the
 /// file whole or (after a crash in the middle of a write, which only a full disk or a power loss can
 /// cause) a torn last line without its '\n'. Opening a log repairs that: the torn tail is cut off.
@@ -29,8 +29,8 @@
 ///
 ///     grpo::online::InteractionLog log("state/log.jsonl");
 ///     for (const auto& r : log.existing_records()) replay(r);  // what earlier sessions wrote
-///     log.append({{"v", 1}, {"type", "turn"}, {"id", "t7"}, {"human", "Hello!"}});
-///     const auto at = log.append({{"v", 1}, {"type", "feedback"}, {"id", "t7"}, {"approved", true}});
+///     log.append(grpo::online::to_json(turn_record));                  // grpo/online/log_records.hpp
+///     const auto at = log.append(grpo::online::to_json(feedback_record));
 ///     log.sync_through(at);  // on disk now: acknowledge the answer
 
 #include <condition_variable>
