@@ -85,11 +85,9 @@ add_library(grpo_core STATIC
   src/online/interaction_log.cpp
   src/online/checkpoint_store.cpp
   src/online/state_lock.cpp
-  src/online/report.cpp
   src/study/design.cpp
   src/study/questionnaire.cpp
   src/study/wilcoxon.cpp
-  src/study/study_report.cpp
   src/online/tutor.cpp
   src/online/bandits.cpp
   src/online/update_thread.cpp
@@ -133,6 +131,23 @@ grpo_set_warnings(grpo_core)
 grpo_precompile_headers(grpo_core CORE)
 
 # ---------------------------------------------------------------------------------------------
+# grpo_reports (grpo::reports): the reports `grpo report` renders (a session log's, a study's:
+# Markdown, HTML with SVG charts, JSON). Torch-free like grpo::core, and out of it: a robot links
+# grpo::core and grpo::grpo without them.
+add_library(grpo_reports STATIC
+  src/online/report.cpp
+  src/study/study_report.cpp
+)
+add_library(grpo::reports ALIAS grpo_reports)
+target_compile_features(grpo_reports PUBLIC cxx_std_17)
+target_include_directories(grpo_reports
+  PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
+  PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_link_libraries(grpo_reports PUBLIC grpo_core)
+set_target_properties(grpo_reports PROPERTIES POSITION_INDEPENDENT_CODE ON EXPORT_NAME reports)
+grpo_set_warnings(grpo_reports)
+
+# ---------------------------------------------------------------------------------------------
 # grpo (grpo::grpo): the torch-level library (modules, tensors) and the torch-free facade.
 add_library(grpo STATIC
   src/io/tensor_io.cpp
@@ -147,6 +162,7 @@ add_library(grpo STATIC
   src/online/state_restore.cpp
   src/online/turn.cpp
   src/online/update_step.cpp
+  src/online/session.cpp
   src/online/decision_priority.cpp
   src/online/shared_base.cpp
   src/online/trainable_state.cpp
@@ -213,7 +229,7 @@ endif()
 # ---------------------------------------------------------------------------------------------
 # Install and export: find_package(grpo) then target_link_libraries(app PRIVATE grpo::grpo).
 install(DIRECTORY include/grpo DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
-install(TARGETS grpo_core grpo EXPORT grpoTargets
+install(TARGETS grpo_core grpo_reports grpo EXPORT grpoTargets
         ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
         INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 install(TARGETS grpo_spm LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}/grpo)

@@ -22,7 +22,7 @@ add_executable(grpo_cli
   launch_command.cpp
 )
 set_target_properties(grpo_cli PROPERTIES OUTPUT_NAME grpo)
-target_link_libraries(grpo_cli PRIVATE grpo grpo_perf CLI11::CLI11 nlohmann_json::nlohmann_json cppzmq)
+target_link_libraries(grpo_cli PRIVATE grpo grpo_reports grpo_perf CLI11::CLI11 nlohmann_json::nlohmann_json cppzmq)
 grpo_set_warnings(grpo_cli)
 grpo_precompile_headers(grpo_cli REUSE_FROM grpo_pch_torch_exe)
 # The committed pretrained encoder the default model starts from (datasets/pretrained/tiny-wordnet);

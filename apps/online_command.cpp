@@ -4,12 +4,12 @@
 #include "commands.hpp"
 #include "choice_option.hpp"
 #include "durability_option.hpp"
-#include "protocol_json.hpp"
 #include "stop_signals.hpp"
 #include "questionnaire_prompt.hpp"
 
 #include <grpo/online/emotion_manager.hpp>
 #include <grpo/online/protocol.hpp>
+#include <grpo/online/session.hpp>
 
 #include <nlohmann/json.hpp>
 
@@ -121,21 +121,13 @@ class LineWriter {
 
 void run_jsonl(online::EmotionManager& manager) {
   LineWriter out;
-  manager.on_update([&out](const online::UpdateReport& r) { out.write(update_json(r)); });
-  const auto& report = manager.open_report();
-  out.write({{"type", "ready"}, {"protocol", online::kProtocolVersion}, {"session", report.session},
-             {"labels", manager.labels()}, {"policy_step", manager.stats().updates}, {"checkpoint", report.checkpoint},
-             {"rebuilt_turns", report.rebuilt_turns}, {"notes", report.notes}});
+  manager.on_update([&out](const online::UpdateReport& r) { out.write(online::update_event(r)); });
+  out.write(online::ready_event(manager));
+  online::ProtocolSession session(manager);
   // Each request is answered in order. Answers that arrived together (lines already read when
   // one is taken) are given to the manager as one batch, so that one log sync makes them durable
   // (not with --sync-updates, see below).
   std::int64_t line_no = 0;
-  auto request_error = [&](const std::string& id, const std::exception& e) {
-    if (const auto* p = dynamic_cast<const online::ProtocolError*>(&e))
-      return error_json(p->id(), line_no, "bad_request", p->what());
-    if (const auto* o = dynamic_cast<const online::OnlineError*>(&e)) return error_json(id, line_no, o->code(), o->what());
-    return error_json(id, line_no, "internal", first_line(e.what()));
-  };
   std::optional<online::Request> carried;  // a request read while gathering answers, not an answer
   std::string line;
   bool too_long = false;
@@ -148,92 +140,56 @@ void run_jsonl(online::EmotionManager& manager) {
       if (!read_line(line, &too_long)) break;
       ++line_no;
       if (too_long) {
-        out.write(error_json("", line_no, "bad_request", too_long_message()));
+        out.write(online::error_reply("", line_no, "bad_request", too_long_message()));
         continue;
       }
       if (line.find_first_not_of(" \t\r") == std::string::npos) continue;  // blank lines are ignored
       try {
         req = online::parse_request(line);
       } catch (const std::exception& e) {
-        out.write(request_error("", e));
+        out.write(online::error_reply_for(e, "", line_no));
         continue;
       }
     }
-    try {
-      switch (req.type) {
-        case online::RequestType::kTurn:
-          out.write(decision_json(manager.decide(req.human, req.has_robot ? std::optional<std::string>(req.robot)
-                                                                          : std::nullopt,
-                                                 req.id)));
-          break;
-        case online::RequestType::kFeedback: {
-          std::vector<online::Answer> answers{{req.id, req.approved}};
-          std::vector<std::int64_t> lines{line_no};
-          std::vector<std::pair<std::int64_t, json>> refused;  // lines that do not parse, answered after the batch
-          // Not with --sync-updates: there each answer's update runs before the next line is read,
-          // so that replies and update events come in the same order however stdin was chunked.
-          const bool gather = !manager.options().sync_updates;
-          while (gather && !carried && line_ready() && read_line(line, &too_long)) {
-            ++line_no;
-            if (too_long || line.find_first_not_of(" \t\r") == std::string::npos) {
-              if (too_long) refused.emplace_back(line_no, error_json("", line_no, "bad_request", too_long_message()));
-              continue;
-            }
-            try {
-              auto next = online::parse_request(line);
-              if (next.type != online::RequestType::kFeedback) {
-                carried = std::move(next);
-                break;
-              }
-              answers.push_back({next.id, next.approved});
-              lines.push_back(line_no);
-            } catch (const std::exception& e) {
-              refused.emplace_back(line_no, request_error("", e));
-            }
-          }
-          std::vector<online::FeedbackOutcome> outcomes;
-          try {
-            outcomes = manager.feedback_batch(answers);
-          } catch (const std::exception& e) {  // the log failed: none of them is acknowledged
-            for (std::size_t i = 0; i < answers.size(); ++i)
-              outcomes.emplace_back(online::OnlineError("internal", first_line(e.what())));
-          }
-          for (std::size_t i = 0; i < outcomes.size(); ++i) {
-            for (auto r = refused.begin(); r != refused.end() && r->first < lines[i];) {  // in line order
-              out.write(r->second);
-              r = refused.erase(r);
-            }
-            if (const auto* r = std::get_if<online::FeedbackResult>(&outcomes[i])) {
-              out.write(ack_json(*r));
-            } else {
-              const auto& e = std::get<online::OnlineError>(outcomes[i]);
-              out.write(error_json(answers[i].id, lines[i], e.code(), e.what()));
-            }
-          }
-          for (const auto& r : refused) out.write(r.second);
-          break;
-        }
-        case online::RequestType::kSave: {
-          manager.save();
-          const bool saved = !manager.options().no_update;  // --no-update never writes the state
-          json ack = {{"type", "ack"}, {"saved", saved}, {"updates", manager.stats().updates}};
-          if (!req.id.empty()) ack["id"] = req.id;
-          out.write(ack);
-          break;
-        }
-        case online::RequestType::kStats: {
-          auto j = stats_json(manager.stats(), "stats");
-          if (!req.id.empty()) j["id"] = req.id;
-          out.write(j);
-          break;
-        }
-      }
-    } catch (const std::exception& e) {
-      out.write(request_error(req.id, e));
+    if (req.type != online::RequestType::kFeedback) {
+      out.write(session.serve({req, line_no}));
+      continue;
     }
+    // An answer: with the answers already read behind it, one batch.
+    std::vector<online::NumberedRequest> answers{{req, line_no}};
+    std::vector<std::pair<std::int64_t, json>> refused;  // lines that do not parse, answered after the batch
+    // Not with --sync-updates: there each answer's update runs before the next line is read,
+    // so that replies and update events come in the same order however stdin was chunked.
+    const bool gather = !manager.options().sync_updates;
+    while (gather && !carried && line_ready() && read_line(line, &too_long)) {
+      ++line_no;
+      if (too_long || line.find_first_not_of(" \t\r") == std::string::npos) {
+        if (too_long) refused.emplace_back(line_no, online::error_reply("", line_no, "bad_request", too_long_message()));
+        continue;
+      }
+      try {
+        auto next = online::parse_request(line);
+        if (next.type != online::RequestType::kFeedback) {
+          carried = std::move(next);
+          break;
+        }
+        answers.push_back({std::move(next), line_no});
+      } catch (const std::exception& e) {
+        refused.emplace_back(line_no, online::error_reply_for(e, "", line_no));
+      }
+    }
+    const auto replies = session.answer(answers);
+    for (std::size_t i = 0; i < replies.size(); ++i) {
+      for (auto r = refused.begin(); r != refused.end() && r->first < answers[i].line;) {  // in line order
+        out.write(r->second);
+        r = refused.erase(r);
+      }
+      out.write(replies[i]);
+    }
+    for (const auto& r : refused) out.write(r.second);
   }
   const auto s = manager.finish();  // also drops the callback, which captures `out`
-  auto summary = stats_json(s, "summary");
+  auto summary = online::stats_reply(s, "summary");
   summary["interrupted"] = g_interrupted.load();
   if (!s.checkpoint_error.empty()) summary["checkpoint_error"] = s.checkpoint_error;
   out.write(summary);

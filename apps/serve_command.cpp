@@ -12,12 +12,12 @@
 
 #include "commands.hpp"
 #include "curve_keys.hpp"
-#include "protocol_json.hpp"
 #include "stop_signals.hpp"
 #include "user_name.hpp"
 
 #include <grpo/online/emotion_manager.hpp>
 #include <grpo/online/protocol.hpp>
+#include <grpo/online/session.hpp>
 #include <grpo/online/shared_base.hpp>
 #include <grpo/online/update_thread.hpp>
 
@@ -45,6 +45,11 @@ namespace fs = std::filesystem;
 
 namespace grpo::apps {
 namespace {
+
+using nlohmann::json;
+
+// libtorch's messages carry a stack trace after the first line.
+std::string first_line(const std::string& s) { return s.substr(0, s.find('\n')); }
 
 std::atomic<bool> g_stop{false};
 extern "C" void on_stop_signal(int) { g_stop = true; }
@@ -239,7 +244,7 @@ class Server {
         o.shared_base = base_;
         result.manager = std::make_unique<online::EmotionManager>(o);
         result.manager->on_update([this, name](const online::UpdateReport& r) {
-          auto j = update_json(r);
+          auto j = online::update_event(r);
           j["user"] = name;
           std::lock_guard<std::mutex> l(mutex_);
           events_.emplace_back(name, std::move(j));
@@ -315,9 +320,9 @@ class Server {
       }
       try {
         job.manager->save();
-        job.reply = {{"type", "ack"}, {"saved", !job.manager->options().no_update}, {"updates", job.manager->stats().updates}};
+        job.reply = online::save_reply(*job.manager);
       } catch (const std::exception& e) {
-        job.reply = {{"type", "error"}, {"code", "internal"}, {"message", first_line(e.what())}};
+        job.reply = online::error_reply_for(e, "", 0);
       }
       if (!job.id.empty()) job.reply["id"] = job.id;
       job.reply["user"] = job.user;
@@ -375,7 +380,7 @@ class Server {
     auto& u = it->second;
     u.releasing = false;
     if (!error.empty())
-      std::cerr << "grpo serve: user " << it->first << ": the checkpoint at release failed: " << first_line(error.c_str()) << "\n";
+      std::cerr << "grpo serve: user " << it->first << ": the checkpoint at release failed: " << first_line(error) << "\n";
     if (!u.queue.empty() && stopping_) {
       for (auto& p : u.queue) reply_error(p.envelope, p.request.id, it->first, "internal", "grpo serve is stopping");
       u.queue.clear();
@@ -618,7 +623,7 @@ class Server {
       const auto& outcome = outcomes[i++];
       if (!outcome.error) {
         for (std::size_t t = 0; t < turns.size(); ++t) {
-          auto j = decision_json(outcome.decisions[t]);
+          auto j = online::decision_reply(outcome.decisions[t]);
           j["user"] = name;
           reply(turns[t].envelope, j);
         }
@@ -645,66 +650,37 @@ class Server {
       answers.push_back(std::move(u.queue.front()));
       u.queue.pop_front();
     }
-    std::vector<online::Answer> inputs;
-    for (const auto& p : answers) inputs.push_back({p.request.id, p.request.approved});
-    std::vector<online::FeedbackOutcome> outcomes;
-    try {
-      outcomes = u.manager->feedback_batch(inputs);
-    } catch (const std::exception& e) {  // the log failed: none of them is acknowledged
-      for (auto& p : answers) reply_error(p.envelope, p.request.id, name, "internal", first_line(e.what()));
-      return;
-    }
+    std::vector<online::NumberedRequest> requests;
+    for (const auto& p : answers) requests.push_back({p.request, 0});
+    const auto replies = online::ProtocolSession(*u.manager).answer(requests);
     for (std::size_t i = 0; i < answers.size(); ++i) {
-      if (const auto* r = std::get_if<online::FeedbackResult>(&outcomes[i])) {
-        auto j = ack_json(*r);
-        j["user"] = name;
-        if (answers.size() > 1) j["batch"] = answers.size();
-        reply(answers[i].envelope, j);
-      } else {
-        const auto& e = std::get<online::OnlineError>(outcomes[i]);
-        reply_error(answers[i].envelope, answers[i].request.id, name, e.code(), e.what());
-      }
+      auto j = replies[i];
+      j["user"] = name;
+      if (answers.size() > 1 && j.at("type") == "ack") j["batch"] = answers.size();
+      reply(answers[i].envelope, j);
     }
   }
 
   void serve_one(const std::string& name, online::EmotionManager& m, Pending& p) {
-    const auto& req = p.request;
-    try {
-      json j;
-      switch (req.type) {
-        case online::RequestType::kTurn:
-          j = decision_json(m.decide(req.human, req.has_robot ? std::optional<std::string>(req.robot) : std::nullopt, req.id));
-          break;
-        case online::RequestType::kFeedback:
-          j = ack_json(m.feedback(req.id, req.approved));
-          break;
-        case online::RequestType::kSave: {
-          // save() waits for the user's update, which may queue behind other users' on the one
-          // update thread: it runs on the saver thread, and its ack comes when it is done.
-          std::lock_guard<std::mutex> lock(mutex_);
-          Save job;
-          job.envelope = std::move(p.envelope);
-          job.id = req.id;
-          job.user = name;
-          job.manager = &m;
-          to_save_.push_back(std::move(job));
-          ++users_.at(name).saves_in_flight;
-          saver_cv_.notify_all();
-          return;
-        }
-        case online::RequestType::kStats:
-          j = stats_json(m.stats(), "stats");
-          if (!req.id.empty()) j["id"] = req.id;
-          break;
-      }
-      j["user"] = name;
-      reply(p.envelope, j);
-    } catch (const online::OnlineError& e) {
-      reply_error(p.envelope, req.id, name, e.code(), e.what());
-    } catch (const std::exception& e) {
-      reply_error(p.envelope, req.id, name, "internal", first_line(e.what()));
+    if (p.request.type == online::RequestType::kSave) {
+      // save() waits for the user's update, which may queue behind other users' on the one update
+      // thread: it runs on the saver thread, and its ack comes when it is done.
+      std::lock_guard<std::mutex> lock(mutex_);
+      Save job;
+      job.envelope = std::move(p.envelope);
+      job.id = p.request.id;
+      job.user = name;
+      job.manager = &m;
+      to_save_.push_back(std::move(job));
+      ++users_.at(name).saves_in_flight;
+      saver_cv_.notify_all();
+      return;
     }
+    auto j = online::ProtocolSession(m).serve({p.request, 0});
+    j["user"] = name;
+    reply(p.envelope, j);
   }
+
 
   struct Loaded {
     std::string name;

@@ -15,5 +15,5 @@ grpo_set_warnings(grpo_bench_encoder)
 
 # Online adaptation against the simulated tutors (datasets/tutors), with and without adaptation.
 add_executable(grpo_bench_adaptation adaptation.cpp)
-target_link_libraries(grpo_bench_adaptation PRIVATE grpo)
+target_link_libraries(grpo_bench_adaptation PRIVATE grpo grpo_reports)
 grpo_set_warnings(grpo_bench_adaptation)

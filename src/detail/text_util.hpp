@@ -15,6 +15,9 @@ inline std::string_view trim(std::string_view s) {
   return s;
 }
 
+/// The first line of a message (libtorch's carry a stack trace after it).
+inline std::string first_line(std::string_view s) { return std::string(s.substr(0, s.find('\n'))); }
+
 /// trim() as a string of its own.
 inline std::string copy_trimmed(std::string_view s) { return std::string(trim(s)); }
 

@@ -13,6 +13,7 @@
 #include "grpo/runtime.hpp"
 #include "data/random.hpp"
 #include "detail/fnv1a.hpp"
+#include "detail/text_util.hpp"
 #include "io/file_util.hpp"
 #include "online/fault_points.hpp"
 #include "online/log_scan.hpp"
@@ -53,9 +54,38 @@ namespace fs = std::filesystem;
 
 double ms_since(Clock::time_point t) { return std::chrono::duration<double, std::milli>(Clock::now() - t).count(); }
 
+using grpo::detail::first_line;
 using detail::check_options;
 using detail::max_batch_turns;
 using detail::turn_text;
+
+// An update's log record: its report, the session and its new turns' keys.
+UpdateRecord update_record(const UpdateReport& rep, std::int64_t session, const std::vector<std::string>& keys) {
+  UpdateRecord r;
+  r.session = session;
+  r.step = rep.step;
+  r.turn_keys = keys;
+  r.ms = rep.ms;
+  if (rep.discarded) {
+    r.discarded = true;
+    r.reason = rep.error;
+    return r;
+  }
+  r.turns = rep.turns;
+  r.batch = rep.batch;
+  r.loss = rep.loss;
+  r.kl = rep.kl;
+  r.kl_max = rep.kl_max;
+  r.clip_frac = rep.clip_frac;
+  r.entropy = rep.entropy;
+  r.zero_std_frac = rep.zero_std_frac;
+  r.grad_norm = rep.grad_norm;
+  r.reward_mean = rep.reward_mean;
+  r.replayed = rep.replayed;
+  r.gradient_turns = rep.gradient_turns;
+  r.checkpoint_error = rep.error;
+  return r;
+}
 using detail::FrozenBatch;
 using detail::PreparedTurn;
 using detail::Turn;
@@ -218,45 +248,7 @@ void EmotionManager::Impl::open_state() {
   serving.eval();
   serving.set_adapters_enabled(true);
 
-  // The trainer: same base tensors, its own adapters (a copy of the serving ones) and optimizer.
-  {
-    // Built small and uninitialised: every base tensor is replaced by the serving copy's. A
-    // one-row vocabulary keeps the placeholder word embeddings from costing their full size.
-    nn::SkipInitGuard shared_next;
-    auto skeleton = serving.config();
-    skeleton.vocab_size = 1;
-    skeleton.pad_token_id = 0;  // valid for the one-row table (the config is checked)
-    trainer = policy::EmotionPolicy(skeleton, serving.num_classes(), serving.head_dropout());
-  }
-  detail::share_base_weights(*trainer, serving);
-  policy::inject_adapters(*trainer, adapter_options);
-  {
-    at::NoGradGuard no_grad;
-    auto src = policy::adapter_state(serving);
-    for (auto& [key, t] : policy::adapter_state(*trainer)) t.copy_(src.at(key));
-  }
-  trainer->to(serving.classifier->weight.device());
-  trainer->eval();  // dropout off: the ratios of an update are not noise
-  // oneDNN's layout for every frozen product: the deciding copy's whole encoder (decisions), the
-  // trainer's adapted layers (updates run only those). No-ops with BLAS kernels or on a GPU.
-  {
-    const auto precision = options.precision;
-    std::map<std::string, nn::LoraLinear> trainer_layers;
-    for (auto& [name, lin] : trainer->lora_layers()) trainer_layers.emplace(name, lin);
-    for (auto& [name, lin] : serving.lora_layers()) {  // one layer at a time: memory never holds both copies
-      const auto layer = policy::encoder_layer_of(name);
-      if (layer < 0) continue;
-      // A shared base packed its layers once for every manager; else this manager packs its own.
-      if (!(options.shared_base ? detail::share_base_pack(*options.shared_base, name, *lin) : lin->pack(precision))) continue;
-      auto& twin = trainer_layers.at(name);
-      if (layer >= first) twin->share_pack(*lin);  // the same frozen weight: one packed copy for both
-      // Decisions and updates multiply only through the packs (updates run the adapted layers,
-      // forward and, for the input's gradient, backward): the dense copies go, from both policies,
-      // which share them. export_policy reloads the base from disk.
-      lin->release_dense_weight();
-      twin->release_dense_weight();
-    }
-  }
+  trainer = detail::make_trainer(serving, adapter_options, first, options);
   optimizer = std::make_unique<torch::optim::AdamW>(
       policy::adapter_parameters(*trainer),
       torch::optim::AdamWOptions(options.learning_rate).weight_decay(options.weight_decay));
@@ -657,10 +649,6 @@ void EmotionManager::Impl::run_job() {
   idle_cv.notify_all();
 }
 
-namespace {
-std::string first_line(const std::string& s) { return s.substr(0, s.find('\n')); }
-}  // namespace
-
 UpdateReport EmotionManager::Impl::run_update(std::vector<Turn> batch) {
   const auto t0 = Clock::now();
   std::lock_guard<std::mutex> train_lock(train_mutex);
@@ -699,14 +687,7 @@ UpdateReport EmotionManager::Impl::run_update(std::vector<Turn> batch) {
       rep.turns = applied_turns;
     }
     rep.ms = ms_since(t0);
-    UpdateRecord record;
-    record.session = session;
-    record.discarded = true;
-    record.reason = rep.error;
-    record.step = rep.step;
-    record.turn_keys = keys;
-    record.ms = rep.ms;
-    safe_log(record);
+    safe_log(update_record(rep, session, keys));
     return rep;
   }
   optimizer_step += options.update_epochs;
@@ -744,25 +725,7 @@ UpdateReport EmotionManager::Impl::run_update(std::vector<Turn> batch) {
   }
   rep.times.checkpoint = ms_since(checkpoint_start);
   rep.ms = ms_since(t0);
-  UpdateRecord record;
-  record.session = session;
-  record.step = rep.step;
-  record.turns = rep.turns;
-  record.batch = rep.batch;
-  record.turn_keys = keys;
-  record.loss = rep.loss;
-  record.kl = rep.kl;
-  record.kl_max = rep.kl_max;
-  record.clip_frac = rep.clip_frac;
-  record.entropy = rep.entropy;
-  record.zero_std_frac = rep.zero_std_frac;
-  record.grad_norm = rep.grad_norm;
-  record.reward_mean = rep.reward_mean;
-  record.replayed = rep.replayed;
-  record.gradient_turns = rep.gradient_turns;
-  record.ms = rep.ms;
-  record.checkpoint_error = rep.error;
-  safe_log(record);
+  safe_log(update_record(rep, session, keys));
   return rep;
 }
 

@@ -1,5 +1,7 @@
 #include "grpo/online/log_records.hpp"
 
+#include "io/json_fields.hpp"
+
 #include <stdexcept>
 #include <type_traits>
 #include <utility>
@@ -9,96 +11,8 @@ namespace {
 
 using json = nlohmann::json;
 
-// Strict field access. `where` is "record 5" or "PATH:12"; every message names the record's type.
-class Fields {
- public:
-  Fields(const json& record, std::string where, std::string type)
-      : r_(record), where_(std::move(where)), type_(std::move(type)) {}
-
-  [[noreturn]] void fail(const std::string& what) const {
-    throw std::runtime_error(where_ + " (" + type_ + "): " + what);
-  }
-  bool has(const char* key) const { return r_.contains(key); }
-  const json& need(const char* key) const {
-    const auto it = r_.find(key);
-    if (it == r_.end()) fail(std::string("missing \"") + key + "\"");
-    return *it;
-  }
-  [[noreturn]] void wrong(const char* key, const char* expected, const json& v) const {
-    fail(std::string("\"") + key + "\" must be " + expected + ", got " + v.type_name());
-  }
-  std::string string(const char* key) const {
-    const auto& v = need(key);
-    if (!v.is_string()) wrong(key, "a string", v);
-    return v.get<std::string>();
-  }
-  bool boolean(const char* key) const {
-    const auto& v = need(key);
-    if (!v.is_boolean()) wrong(key, "a boolean", v);
-    return v.get<bool>();
-  }
-  double number(const char* key) const {
-    const auto& v = need(key);
-    if (!v.is_number()) wrong(key, "a number", v);
-    return v.get<double>();
-  }
-  std::int64_t integer(const char* key) const {
-    const auto& v = need(key);
-    if (!v.is_number_integer()) wrong(key, "an integer", v);
-    return v.get<std::int64_t>();
-  }
-  // Optional fields: absent gives the default; present, they must have their type.
-  std::string opt_string(const char* key, std::string fallback = "") const { return has(key) ? string(key) : fallback; }
-  bool opt_boolean(const char* key, bool fallback = false) const { return has(key) ? boolean(key) : fallback; }
-  double opt_number(const char* key, double fallback = 0) const { return has(key) ? number(key) : fallback; }
-  std::int64_t opt_integer(const char* key, std::int64_t fallback = 0) const { return has(key) ? integer(key) : fallback; }
-  std::optional<std::int64_t> maybe_integer(const char* key) const {
-    if (!has(key)) return std::nullopt;
-    return integer(key);
-  }
-  std::optional<std::string> maybe_string(const char* key) const {  // absent or null: none
-    if (!has(key) || need(key).is_null()) return std::nullopt;
-    return string(key);
-  }
-  std::vector<std::string> opt_strings(const char* key) const {
-    std::vector<std::string> out;
-    if (!has(key)) return out;
-    const auto& v = need(key);
-    if (!v.is_array()) wrong(key, "an array of strings", v);
-    for (const auto& e : v) {
-      if (!e.is_string()) wrong(key, "an array of strings", v);
-      out.push_back(e.get<std::string>());
-    }
-    return out;
-  }
-  std::vector<std::int64_t> opt_integers(const char* key) const {
-    std::vector<std::int64_t> out;
-    if (!has(key)) return out;
-    const auto& v = need(key);
-    if (!v.is_array()) wrong(key, "an array of integers", v);
-    for (const auto& e : v) {
-      if (!e.is_number_integer()) wrong(key, "an array of integers", v);
-      out.push_back(e.get<std::int64_t>());
-    }
-    return out;
-  }
-  std::vector<double> opt_numbers(const char* key) const {
-    std::vector<double> out;
-    if (!has(key)) return out;
-    const auto& v = need(key);
-    if (!v.is_array()) wrong(key, "an array of numbers", v);
-    for (const auto& e : v) {
-      if (!e.is_number()) wrong(key, "an array of numbers", v);
-      out.push_back(e.get<double>());
-    }
-    return out;
-  }
-
- private:
-  const json& r_;
-  std::string where_;
-  std::string type_;
-};
+// Each record's messages name it: "WHERE (TYPE): ...".
+using Fields = io::JsonFields;
 
 // Each record's fields, read in the order its messages should name them.
 SessionRecord read_session(const Fields& f, std::int64_t session) {
@@ -306,7 +220,7 @@ std::optional<LogRecord> parse_log_record(const json& r, const std::string& wher
   };
   for (const auto& [name, read] : readers) {
     if (type != name) continue;
-    const Fields f(r, where, type);
+    const Fields f(r, where + " (" + type + ")");
     const auto version = f.opt_integer("v", 1);
     if (version < 1 || version > kLogFormatVersion)
       f.fail("log format version " + std::to_string(version) + " (this grpo reads 1 to " +

@@ -4,6 +4,7 @@
 #include "grpo/online/log_records.hpp"
 
 #include "detail/report_css.hpp"
+#include "detail/report_format.hpp"
 #include "io/file_util.hpp"
 
 #include <algorithm>
@@ -539,15 +540,13 @@ std::string to_json(const Report& r) {
 
 namespace {
 
-std::string fixed(double v, int digits) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%.*f", digits, v);
-  return buf;
-}
+using grpo::detail::fixed;
+using grpo::detail::html_escape;
+using grpo::detail::md_cell;
+using grpo::detail::pct_sign;
 
 // "74.0" (no % sign) or "-".
 std::string pct(const std::optional<double>& v, int digits = 1) { return v ? fixed(*v * 100.0, digits) : "-"; }
-std::string pct_sign(const std::optional<double>& v, int digits = 1) { return v ? fixed(*v * 100.0, digits) + "%" : "-"; }
 std::string num(const std::optional<double>& v, int digits = 3) { return v ? fixed(*v, digits) : "-"; }
 
 // "; 120 of 160 turns carried a gradient (40 new, 120 replayed)", or "" when the log has no counts.
@@ -570,21 +569,6 @@ std::string range_text(std::size_t first, std::size_t last) {
 
 // ---------------------------------------------------------------------------------------------
 // Markdown
-
-namespace {
-
-// Text from the log inside a table cell: no pipes or line breaks.
-std::string md_cell(const std::string& s) {
-  std::string out;
-  for (const char c : s) {
-    if (c == '|') out += "\\|";
-    else if (c == '\n' || c == '\r') out += ' ';
-    else out += c;
-  }
-  return out;
-}
-
-}  // namespace
 
 namespace {
 
@@ -719,22 +703,6 @@ std::string to_markdown(const Report& r) {
 
 // ---------------------------------------------------------------------------------------------
 // HTML
-
-std::string html_escape(const std::string& text) {
-  std::string out;
-  out.reserve(text.size());
-  for (const char c : text) {
-    switch (c) {
-      case '&': out += "&amp;"; break;
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '"': out += "&quot;"; break;
-      case '\'': out += "&#39;"; break;
-      default: out += c;
-    }
-  }
-  return out;
-}
 
 namespace {
 

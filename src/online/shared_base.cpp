@@ -1,10 +1,12 @@
 #include "online/shared_base.hpp"
 
+#include "grpo/policy/adapters.hpp"
 #include "grpo/runtime.hpp"
 
 #include <ATen/ATen.h>
 #include <torch/csrc/autograd/grad_mode.h>
 
+#include <map>
 #include <stdexcept>
 
 namespace grpo::online {
@@ -80,6 +82,49 @@ bool share_base_pack(const SharedBase& base, const std::string& name, nn::LoraLi
   if (it == packed.end()) return false;
   layer.share_pack(*it->second);
   return true;
+}
+
+policy::EmotionPolicy make_trainer(policy::EmotionPolicyImpl& serving, const policy::AdapterOptions& adapters,
+                                   std::int64_t first, const OnlineOptions& options) {
+  policy::EmotionPolicy trainer{nullptr};
+  {
+    // Built small and uninitialised: every base tensor is replaced by the serving copy's. A
+    // one-row vocabulary keeps the placeholder word embeddings from costing their full size.
+    nn::SkipInitGuard shared_next;
+    auto skeleton = serving.config();
+    skeleton.vocab_size = 1;
+    skeleton.pad_token_id = 0;  // valid for the one-row table (the config is checked)
+    trainer = policy::EmotionPolicy(skeleton, serving.num_classes(), serving.head_dropout());
+  }
+  share_base_weights(*trainer, serving);
+  policy::inject_adapters(*trainer, adapters);
+  {
+    at::NoGradGuard no_grad;
+    auto src = policy::adapter_state(serving);
+    for (auto& [key, t] : policy::adapter_state(*trainer)) t.copy_(src.at(key));
+  }
+  trainer->to(serving.classifier->weight.device());
+  trainer->eval();  // dropout off: the ratios of an update are not noise
+  // oneDNN's layout for every frozen product: the deciding copy's whole encoder (decisions), the
+  // trainer's adapted layers (updates run only those). No-ops with BLAS kernels or on a GPU.
+  {
+    std::map<std::string, nn::LoraLinear> trainer_layers;
+    for (auto& [name, lin] : trainer->lora_layers()) trainer_layers.emplace(name, lin);
+    for (auto& [name, lin] : serving.lora_layers()) {  // one layer at a time: memory never holds both copies
+      const auto layer = policy::encoder_layer_of(name);
+      if (layer < 0) continue;
+      // A shared base packed its layers once for every manager; else this manager packs its own.
+      if (!(options.shared_base ? share_base_pack(*options.shared_base, name, *lin) : lin->pack(options.precision))) continue;
+      auto& twin = trainer_layers.at(name);
+      if (layer >= first) twin->share_pack(*lin);  // the same frozen weight: one packed copy for both
+      // Decisions and updates multiply only through the packs (updates run the adapted layers,
+      // forward and, for the input's gradient, backward): the dense copies go, from both policies,
+      // which share them. export_policy reloads the base from disk.
+      lin->release_dense_weight();
+      twin->release_dense_weight();
+    }
+  }
+  return trainer;
 }
 
 }  // namespace detail

@@ -1,8 +1,9 @@
 #pragma once
-// What a manager takes from a SharedBase (grpo/online/shared_base.hpp), and the policy loading
-// both share.
+// What a manager takes from a SharedBase (grpo/online/shared_base.hpp), the policy loading both
+// share, and a manager's policy pair (the deciding copy and the trainer on the same frozen tensors).
 
 #include "grpo/online/shared_base.hpp"
+#include "grpo/policy/adapters.hpp"
 #include "grpo/policy/policy_io.hpp"
 
 #include <map>
@@ -54,6 +55,14 @@ std::vector<model::RelativeProjections> frozen_relative_projections(const Shared
 /// Gives `layer` (named `name` in its policy) the base's packed copy of the same weight; false
 /// when the base holds none for it (BLAS kernels, a layer outside the encoder).
 bool share_base_pack(const SharedBase& base, const std::string& name, nn::LoraLinearImpl& layer);
+
+/// The trainer twin of the deciding policy `serving` (which carries its adapters, `adapters`, from
+/// layer `first` up): every base tensor is serving's, the adapters its own copy of serving's, in
+/// eval mode (an update's ratios are not dropout noise). With oneDNN kernels the encoder's frozen
+/// weights are packed once (or taken from options.shared_base) for both copies and their dense
+/// copies released: decisions and updates multiply only through the packs.
+policy::EmotionPolicy make_trainer(policy::EmotionPolicyImpl& serving, const policy::AdapterOptions& adapters,
+                                   std::int64_t first, const OnlineOptions& options);
 
 }  // namespace detail
 }  // namespace grpo::online

@@ -1,9 +1,10 @@
 #include "grpo/study/study_report.hpp"
 
-#include "grpo/online/report.hpp"  // html_escape
 #include "grpo/study/design.hpp"
 #include "detail/report_css.hpp"
+#include "detail/report_format.hpp"
 #include "io/file_util.hpp"
+#include "io/json_fields.hpp"
 
 #include <algorithm>
 #include <cctype>
@@ -21,57 +22,10 @@ namespace {
 namespace fs = std::filesystem;
 using json = nlohmann::json;
 using ojson = nlohmann::ordered_json;
-using online::html_escape;
+using grpo::detail::html_escape;
 
-// ---------------------------------------------------------------------------------------------
 // Strict field access; every message starts with the file ("STUDY/study.json: participant 3: ...").
-
-class Obj {
- public:
-  Obj(const json& j, std::string where) : j_(j), where_(std::move(where)) {
-    if (!j_.is_object()) fail(std::string("must be an object, got ") + j_.type_name());
-  }
-  [[noreturn]] void fail(const std::string& what) const { throw std::runtime_error(where_ + ": " + what); }
-  bool has(const char* key) const { return j_.contains(key); }
-  const json& need(const char* key) const {
-    const auto it = j_.find(key);
-    if (it == j_.end()) fail(std::string("missing \"") + key + "\"");
-    return *it;
-  }
-  [[noreturn]] void wrong(const char* key, const char* expected, const json& v) const {
-    fail(std::string("\"") + key + "\" must be " + expected + ", got " + v.type_name());
-  }
-  std::string string(const char* key) const {
-    const auto& v = need(key);
-    if (!v.is_string()) wrong(key, "a string", v);
-    return v.get<std::string>();
-  }
-  long long integer(const char* key) const {
-    const auto& v = need(key);
-    if (!v.is_number_integer()) wrong(key, "an integer", v);
-    return v.get<long long>();
-  }
-  std::size_t count(const char* key) const {
-    const long long v = integer(key);
-    if (v < 0) fail(std::string("\"") + key + "\" must be at least 0, got " + std::to_string(v));
-    return static_cast<std::size_t>(v);
-  }
-  // A string, null or absent.
-  std::optional<std::string> opt_string(const char* key) const {
-    if (!has(key) || need(key).is_null()) return std::nullopt;
-    return string(key);
-  }
-  const json& array(const char* key) const {
-    const auto& v = need(key);
-    if (!v.is_array()) wrong(key, "an array", v);
-    return v;
-  }
-  const std::string& where() const { return where_; }
-
- private:
-  const json& j_;
-  std::string where_;
-};
+using Obj = io::JsonFields;
 
 json read_json_file(const fs::path& path) {
   const std::string text = io::read_text_file(path.string());
@@ -152,9 +106,9 @@ void read_study_json(const fs::path& path, StudyReport& r) {
     if (sc.name.empty()) c.fail("\"name\" must not be empty");
     for (const auto& other : r.conditions)
       if (other.name == sc.name) c.fail("duplicate condition name \"" + sc.name + "\"");
-    sc.policy = c.opt_string("policy");
-    sc.adapters = c.opt_string("adapters");
-    sc.state = c.opt_string("state");
+    sc.policy = c.maybe_string("policy");
+    sc.adapters = c.maybe_string("adapters");
+    sc.state = c.maybe_string("state");
     r.conditions.push_back(std::move(sc));
   }
 
@@ -202,8 +156,8 @@ void read_session(const fs::path& path, const StudyReport& r, const StudyPartici
     o.fail("\"condition\" is " + std::to_string(condition) + ", but study.json's order for " + p.id + " puts condition " +
            std::to_string(s.condition) + " at session " + std::to_string(s.session));
   if (o.has("label")) s.label = o.string("label");
-  s.started = o.opt_string("started");
-  s.finished = o.opt_string("finished");
+  s.started = o.maybe_string("started");
+  s.finished = o.maybe_string("finished");
   s.turns = o.count("turns");
   s.answered = o.count("answered");
   s.approved = o.count("approved");
@@ -495,13 +449,11 @@ std::string to_json(const StudyReport& r) {
 
 namespace {
 
-std::string fixed(double v, int digits) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%.*f", digits, v);
-  return buf;
-}
+using grpo::detail::fixed;
+using grpo::detail::md_cell;
+using grpo::detail::pct_sign;
+
 std::string num(const std::optional<double>& v, int digits = 2) { return v && std::isfinite(*v) ? fixed(*v, digits) : "-"; }
-std::string pct_sign(const std::optional<double>& v, int digits = 1) { return v ? fixed(*v * 100.0, digits) + "%" : "-"; }
 // p-values: 3 decimals, "<0.001" below.
 std::string p_text(double p) { return p < 0.001 ? "<0.001" : fixed(p, 3); }
 
@@ -511,16 +463,6 @@ std::string order_text(const StudyReport& r, const std::vector<int>& order) {
   std::string s;
   for (const int c : order) s += (s.empty() ? "" : " \u2192 ") + condition_name(r, c);
   return s;
-}
-
-std::string md_cell(const std::string& s) {
-  std::string out;
-  for (const char c : s) {
-    if (c == '|') out += "\\|";
-    else if (c == '\n' || c == '\r') out += ' ';
-    else out += c;
-  }
-  return out;
 }
 
 std::string dist_text(const ItemConditionStats& c) {

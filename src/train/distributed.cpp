@@ -3,6 +3,8 @@
 #ifndef USE_C10D_GLOO
 #define USE_C10D_GLOO 1  // ProcessGroupGloo.hpp is empty without it; libtorch as Debian ships it is built with Gloo
 #endif
+#include "detail/text_util.hpp"
+
 #include <torch/csrc/distributed/c10d/ProcessGroupGloo.hpp>
 #include <torch/csrc/distributed/c10d/TCPStore.hpp>
 
@@ -31,10 +33,7 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-std::string first_line(const std::string& s) {
-  const auto end = s.find('\n');
-  return end == std::string::npos ? s : s.substr(0, end);
-}
+using grpo::detail::first_line;
 
 // What an exception from c10d or Gloo says: its first line, without libtorch's backtrace or Gloo's
 // "[file.cc:line] " prefix.

@@ -1,5 +1,6 @@
 #include "grpo/train/grpo_step.hpp"
 
+#include "detail/text_util.hpp"
 #include "train/adamw_state.hpp"
 
 #include <ATen/ATen.h>
@@ -13,7 +14,7 @@
 namespace grpo::train {
 namespace {
 
-std::string first_line(const std::string& s) { return s.substr(0, s.find('\n')); }
+using grpo::detail::first_line;
 
 // A deep copy of the trainable tensors and of AdamW's state for each of them: what a discarded
 // update restores.

@@ -243,7 +243,4 @@ std::string to_markdown(const Report& report);
 /// taken from the log is HTML-escaped.
 std::string to_html(const Report& report, const Report* baseline = nullptr);
 
-/// `text` with & < > " ' replaced by their HTML entities.
-std::string html_escape(const std::string& text);
-
 }  // namespace grpo::online
