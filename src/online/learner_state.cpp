@@ -1,5 +1,7 @@
 #include "online/learner_state.hpp"
 
+#include "io/json_fields.hpp"
+
 #include <stdexcept>
 
 namespace grpo::online::detail {
@@ -9,32 +11,31 @@ using nlohmann::json;
 LearnerState LearnerState::parse(const std::string& text, const std::string& source) {
   const json j = json::parse(text, nullptr, /*allow_exceptions=*/false);
   if (j.is_discarded() || !j.is_object()) throw std::runtime_error(source + ": not a valid JSON object");
+  const io::JsonFields f(j, source);
   LearnerState s;
-  try {
-    s.format_version = j.at("format_version").get<int>();
-    if (s.format_version != 1)
-      throw std::runtime_error("format_version " + std::to_string(s.format_version) + " is not supported (expected 1)");
-    s.fingerprint = j.at("fingerprint").get<std::string>();
-    s.policy_dir = j.value("policy_dir", "");
-    s.session = j.at("session").get<std::int64_t>();
-    s.checkpoint = j.at("checkpoint").get<std::int64_t>();
-    s.policy_step = j.at("policy_step").get<std::int64_t>();
-    s.optimizer_step = j.at("optimizer_step").get<std::int64_t>();
-    s.next_seq = j.at("next_seq").get<std::int64_t>();
-    s.last_kl = j.value("last_kl", 0.0);
-    s.applied = j.at("applied").get<std::vector<std::string>>();
-    s.rng_hex = j.at("rng").get<std::string>();
-    s.options = j.value("options", json::object());
-  } catch (const json::exception& e) {
-    throw std::runtime_error(source + ": " + e.what());
+  s.format_version = static_cast<int>(f.integer("format_version"));
+  if (s.format_version != 1)
+    f.fail("format_version " + std::to_string(s.format_version) + " is not supported (expected 1)");
+  s.fingerprint = f.string("fingerprint");
+  s.policy_dir = f.opt_string("policy_dir");
+  s.session = f.integer("session");
+  s.checkpoint = f.integer("checkpoint");
+  s.policy_step = f.integer("policy_step");
+  s.optimizer_step = f.integer("optimizer_step");
+  s.next_seq = f.integer("next_seq");
+  s.last_kl = f.opt_number("last_kl");
+  f.array("applied");
+  s.applied = f.opt_strings("applied");
+  s.rng_hex = f.string("rng");
+  if (f.has("options")) {
+    s.options = f.need("options");
+    if (!s.options.is_object()) f.fail("\"options\" is not an object");
   }
-  const auto fail = [&](const std::string& what) { throw std::runtime_error(source + ": " + what); };
   if (s.session < 0 || s.checkpoint < 0 || s.policy_step < 0 || s.optimizer_step < 0 || s.next_seq < 0)
-    fail("a negative counter (session, checkpoint, policy_step, optimizer_step or next_seq)");
-  if (s.fingerprint.empty()) fail("an empty fingerprint");
+    f.fail("a negative counter (session, checkpoint, policy_step, optimizer_step or next_seq)");
+  if (s.fingerprint.empty()) f.fail("an empty fingerprint");
   if (s.rng_hex.size() % 2 != 0 || s.rng_hex.find_first_not_of("0123456789abcdefABCDEF") != std::string::npos)
-    fail("\"rng\" is not an even number of hex digits");
-  if (!s.options.is_object()) fail("\"options\" is not an object");
+    f.fail("\"rng\" is not an even number of hex digits");
   return s;
 }
 

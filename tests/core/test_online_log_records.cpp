@@ -1,8 +1,10 @@
 // The interaction log's typed records (grpo/online/log_records.hpp): every type round-trips through
 // its one JSON form, logs written before the version field read the same, a newer version and a
-// mistyped field are refused naming the record.
+// mistyped field are refused naming the record; learner.json reads through the same fields.
 
 #include <grpo/online/log_records.hpp>
+
+#include "online/learner_state.hpp"
 
 #include <doctest/doctest.h>
 
@@ -94,4 +96,29 @@ TEST_CASE("log records: version 1 (no \"v\") reads the same; a newer version, ba
                        "log.jsonl:2 (feedback): missing \"approved\"", std::runtime_error);
   CHECK_THROWS_WITH_AS(parse_log_record({{"session", 1}}, "log.jsonl:3"), "log.jsonl:3: missing \"type\"", std::runtime_error);
   CHECK_FALSE(parse_log_record({{"type", "robot_turn"}, {"words", 3}}, "robot.jsonl:1").has_value());
+}
+
+// learner.json (online/learner_state.hpp) reads through the same strict fields.
+TEST_CASE("learner state: round trip; a missing or mistyped field is named with the file") {
+  grpo::online::detail::LearnerState s;
+  s.fingerprint = "44128feaee4c2abb";
+  s.session = 2;
+  s.checkpoint = 3;
+  s.applied = {"s1/t1", "s2/t4"};
+  s.rng_hex = "00ff";
+  s.options = {{"group_size", 4}};
+  const auto back = grpo::online::detail::LearnerState::parse(s.to_json(), "c/learner.json");
+  CHECK(back.to_json() == s.to_json());
+  auto j = nlohmann::json::parse(s.to_json());
+  j["session"] = "2";
+  CHECK_THROWS_WITH_AS(grpo::online::detail::LearnerState::parse(j.dump(), "c/learner.json"),
+                       "c/learner.json: \"session\" must be an integer, got string", std::runtime_error);
+  j = nlohmann::json::parse(s.to_json());
+  j.erase("rng");
+  CHECK_THROWS_WITH_AS(grpo::online::detail::LearnerState::parse(j.dump(), "c/learner.json"),
+                       "c/learner.json: missing \"rng\"", std::runtime_error);
+  j = nlohmann::json::parse(s.to_json());
+  j["applied"] = {"s1/t1", 7};
+  CHECK_THROWS_WITH_AS(grpo::online::detail::LearnerState::parse(j.dump(), "c/learner.json"),
+                       "c/learner.json: \"applied\" must be an array of strings, got array", std::runtime_error);
 }
