@@ -56,7 +56,11 @@ double ms_since(Clock::time_point t) { return std::chrono::duration<double, std:
 
 using grpo::detail::first_line;
 using detail::check_options;
+using detail::FrozenBatch;
 using detail::max_batch_turns;
+using detail::PreparedTurn;
+using detail::Turn;
+using detail::turn_key;
 using detail::turn_text;
 
 // An update's log record: its report, the session and its new turns' keys.
@@ -86,10 +90,6 @@ UpdateRecord update_record(const UpdateReport& rep, std::int64_t session, const 
   r.checkpoint_error = rep.error;
   return r;
 }
-using detail::FrozenBatch;
-using detail::PreparedTurn;
-using detail::Turn;
-using detail::turn_key;
 
 }  // namespace
 
