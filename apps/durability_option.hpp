@@ -8,7 +8,7 @@
 namespace grpo {
 
 inline void add_answer_durability_option(CLI::App* cmd, online::OnlineOptions& o) {
-  add_choice_option(cmd, "--answer-durability", o.answer_durability, {"disk", "os"}, online::parse_answer_durability,
+  add_choice_option(cmd, "--answer-durability", o.answer_durability, online::answer_durability_names(), online::parse_answer_durability,
                     online::answer_durability_name,
                     "When an answer is acknowledged: disk (after its log record is synced: survives a power cut) "
                     "or os (once the kernel has it: survives a killed process)");

@@ -1,5 +1,7 @@
 #include "grpo/runtime.hpp"
 
+#include "detail/enum_names.hpp"
+
 #include <ATen/Context.h>
 #include <ATen/Parallel.h>
 #include <c10/core/Device.h>
@@ -48,40 +50,46 @@ void set_matmul_kernels(MatmulKernels kernels) {
 
 MatmulKernels matmul_kernels() { return resolve(g_kernels.load()); }
 
-MatmulKernels parse_matmul_kernels(const std::string& name) {
-  if (name == "auto") return MatmulKernels::kAuto;
-  if (name == "blas") return MatmulKernels::kBlas;
-  if (name == "onednn") return MatmulKernels::kOneDnn;
-  throw std::invalid_argument("unknown matmul kernels '" + name + "' (use auto, blas or onednn)");
+namespace {
+
+using grpo::detail::EnumNames;
+
+const EnumNames<MatmulKernels>& kernels_table() {
+  static const EnumNames<MatmulKernels> table = {
+      {"auto", MatmulKernels::kAuto}, {"blas", MatmulKernels::kBlas}, {"onednn", MatmulKernels::kOneDnn}};
+  return table;
+}
+const EnumNames<Precision>& precisions_table() {
+  static const EnumNames<Precision> table = {{"float32", Precision::kFloat32}, {"bfloat16", Precision::kBFloat16}};
+  return table;
+}
+const EnumNames<EmbeddingStorage>& embeddings_table() {
+  static const EnumNames<EmbeddingStorage> table = {{"float16", EmbeddingStorage::kFloat16},
+                                                    {"float32", EmbeddingStorage::kFloat32}};
+  return table;
 }
 
-std::string matmul_kernels_name(MatmulKernels kernels) {
-  return kernels == MatmulKernels::kAuto ? "auto" : kernels == MatmulKernels::kOneDnn ? "onednn" : "blas";
+template <class E>
+E parse_in(const EnumNames<E>& table, const std::string& name, const char* what) {
+  if (const auto value = grpo::detail::value_named(table, name)) return *value;
+  throw std::invalid_argument(std::string("unknown ") + what + " '" + name + "' (use " + grpo::detail::listing(table) + ")");
 }
 
-std::vector<std::string> matmul_kernels_names() { return {"auto", "onednn", "blas"}; }
+}  // namespace
 
-Precision parse_precision(const std::string& name) {
-  if (name == "float32") return Precision::kFloat32;
-  if (name == "bfloat16") return Precision::kBFloat16;
-  throw std::invalid_argument("unknown precision '" + name + "' (use float32 or bfloat16)");
-}
+MatmulKernels parse_matmul_kernels(const std::string& name) { return parse_in(kernels_table(), name, "matmul kernels"); }
+std::string matmul_kernels_name(MatmulKernels kernels) { return grpo::detail::name_of(kernels_table(), kernels); }
+std::vector<std::string> matmul_kernels_names() { return grpo::detail::names_of(kernels_table()); }
 
-std::string precision_name(Precision precision) { return precision == Precision::kBFloat16 ? "bfloat16" : "float32"; }
-
-std::vector<std::string> precision_names() { return {"float32", "bfloat16"}; }
+Precision parse_precision(const std::string& name) { return parse_in(precisions_table(), name, "precision"); }
+std::string precision_name(Precision precision) { return grpo::detail::name_of(precisions_table(), precision); }
+std::vector<std::string> precision_names() { return grpo::detail::names_of(precisions_table()); }
 
 EmbeddingStorage parse_embedding_storage(const std::string& name) {
-  if (name == "float16") return EmbeddingStorage::kFloat16;
-  if (name == "float32") return EmbeddingStorage::kFloat32;
-  throw std::invalid_argument("unknown embedding storage '" + name + "' (use float16 or float32)");
+  return parse_in(embeddings_table(), name, "embedding storage");
 }
-
-std::string embedding_storage_name(EmbeddingStorage storage) {
-  return storage == EmbeddingStorage::kFloat16 ? "float16" : "float32";
-}
-
-std::vector<std::string> embedding_storage_names() { return {"float16", "float32"}; }
+std::string embedding_storage_name(EmbeddingStorage storage) { return grpo::detail::name_of(embeddings_table(), storage); }
+std::vector<std::string> embedding_storage_names() { return grpo::detail::names_of(embeddings_table()); }
 
 bool cuda_available() { return torch::cuda::is_available(); }
 

@@ -13,6 +13,7 @@
 #include "grpo/runtime.hpp"
 #include "data/random.hpp"
 #include "detail/fnv1a.hpp"
+#include "detail/enum_names.hpp"
 #include "detail/text_util.hpp"
 #include "io/file_util.hpp"
 #include "online/fault_points.hpp"
@@ -963,15 +964,26 @@ std::string EmotionManager::export_policy(const std::string& out_dir, bool merge
   return fingerprint;
 }
 
+namespace {
+const grpo::detail::EnumNames<AnswerDurability>& durabilities_table() {
+  static const grpo::detail::EnumNames<AnswerDurability> table = {{"disk", AnswerDurability::kDisk},
+                                                                  {"os", AnswerDurability::kOs}};
+  return table;
+}
+}  // namespace
+
 AnswerDurability parse_answer_durability(const std::string& name) {
-  if (name == "disk") return AnswerDurability::kDisk;
-  if (name == "os") return AnswerDurability::kOs;
-  throw std::invalid_argument("unknown answer durability '" + name + "' (disk or os)");
+  if (const auto value = grpo::detail::value_named(durabilities_table(), name)) return *value;
+  throw std::invalid_argument("unknown answer durability '" + name + "' (" + grpo::detail::listing(durabilities_table()) + ")");
 }
 
 const char* answer_durability_name(AnswerDurability durability) {
-  return durability == AnswerDurability::kDisk ? "disk" : "os";
+  for (const auto& [name, value] : durabilities_table())
+    if (value == durability) return name.c_str();
+  throw std::logic_error("an answer durability without a name");
 }
+
+std::vector<std::string> answer_durability_names() { return grpo::detail::names_of(durabilities_table()); }
 
 std::uint64_t user_seed(std::uint64_t seed, const std::string& user) {
   grpo::detail::Fnv1a name;

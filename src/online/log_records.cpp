@@ -2,6 +2,7 @@
 
 #include "io/json_fields.hpp"
 
+#include <iterator>
 #include <stdexcept>
 #include <type_traits>
 #include <utility>
@@ -14,7 +15,8 @@ using json = nlohmann::json;
 // Each record's messages name it: "WHERE (TYPE): ...".
 using Fields = io::JsonFields;
 
-// Each record's fields, read in the order its messages should name them.
+// Each record's own fields, read in the order its messages should name them ("v", "type" and
+// "session", every record's, are parse_log_record's and to_json's).
 SessionRecord read_session(const Fields& f, std::int64_t session) {
   SessionRecord r;
   r.session = session;
@@ -125,23 +127,16 @@ QuestionnaireRecord read_questionnaire(const Fields& f, std::int64_t session) {
   return r;
 }
 
-json header(const char* type, std::int64_t session) {
-  return {{"v", kLogFormatVersion}, {"type", type}, {"session", session}};
-}
-
 json to_json_of(const SessionRecord& r) {
-  auto j = header("session", r.session);
-  j.update({{"policy", r.policy}, {"fingerprint", r.fingerprint}, {"checkpoint", r.checkpoint},
-            {"policy_step", r.policy_step}, {"rebuilt_turns", r.rebuilt_turns}, {"no_update", r.no_update}});
-  return j;
+  return {{"policy", r.policy}, {"fingerprint", r.fingerprint}, {"checkpoint", r.checkpoint},
+          {"policy_step", r.policy_step}, {"rebuilt_turns", r.rebuilt_turns}, {"no_update", r.no_update}};
 }
 
 json to_json_of(const TurnRecord& r) {
-  auto j = header("turn", r.session);
-  j.update({{"id", r.id}, {"human", r.human}, {"robot", r.robot ? json(*r.robot) : json(nullptr)}, {"text", r.text},
+  json j = {{"id", r.id}, {"human", r.human}, {"robot", r.robot ? json(*r.robot) : json(nullptr)}, {"text", r.text},
             {"candidates", r.candidates}, {"candidate_ids", r.candidate_ids}, {"shown", r.shown},
             {"emotion", r.emotion}, {"logp", r.logp}, {"policy_step", r.policy_step}, {"truncated", r.truncated},
-            {"latency_ms", r.latency_ms}});
+            {"latency_ms", r.latency_ms}};
   if (r.seq) j["seq"] = *r.seq;
   if (r.batch > 1) j["batch"] = r.batch;
   if (r.no_update) j["no_update"] = true;
@@ -149,57 +144,61 @@ json to_json_of(const TurnRecord& r) {
 }
 
 json to_json_of(const FeedbackRecord& r) {
-  auto j = header("feedback", r.session);
-  j.update({{"id", r.id}, {"approved", r.approved}, {"rewards", r.rewards}});
+  json j = {{"id", r.id}, {"approved", r.approved}, {"rewards", r.rewards}};
   if (r.emotion) j["emotion"] = *r.emotion;
   if (r.no_update) j["no_update"] = true;
   return j;
 }
 
 json to_json_of(const UpdateRecord& r) {
-  auto j = header("update", r.session);
-  if (r.discarded) {
-    j.update({{"discarded", true}, {"reason", r.reason}, {"step", r.step}, {"turn_keys", r.turn_keys}, {"ms", r.ms}});
-    return j;
-  }
-  j.update({{"step", r.step}, {"turns", r.turns}, {"batch", r.batch}, {"turn_keys", r.turn_keys}, {"loss", r.loss},
+  if (r.discarded)
+    return {{"discarded", true}, {"reason", r.reason}, {"step", r.step}, {"turn_keys", r.turn_keys}, {"ms", r.ms}};
+  json j = {{"step", r.step}, {"turns", r.turns}, {"batch", r.batch}, {"turn_keys", r.turn_keys}, {"loss", r.loss},
             {"kl", r.kl}, {"kl_max", r.kl_max}, {"clip_frac", r.clip_frac}, {"entropy", r.entropy},
             {"zero_std_frac", r.zero_std_frac}, {"grad_norm", r.grad_norm}, {"reward_mean", r.reward_mean},
-            {"replayed", r.replayed}, {"ms", r.ms}, {"checkpoint_error", r.checkpoint_error}});
+            {"replayed", r.replayed}, {"ms", r.ms}, {"checkpoint_error", r.checkpoint_error}};
   if (r.gradient_turns) j["gradient_turns"] = *r.gradient_turns;
   return j;
 }
 
 json to_json_of(const EndRecord& r) {
-  auto j = header("end", r.session);
-  j.update({{"turns", r.turns}, {"answered", r.answered}, {"approved", r.approved}, {"updates", r.updates},
-            {"buffered", r.buffered}, {"checkpoint_error", r.checkpoint_error}});
-  return j;
+  return {{"turns", r.turns}, {"answered", r.answered}, {"approved", r.approved}, {"updates", r.updates},
+          {"buffered", r.buffered}, {"checkpoint_error", r.checkpoint_error}};
 }
 
 json to_json_of(const TutorRecord& r) {
-  auto j = header("tutor", r.session);
-  j.update({{"id", r.id}, {"accepted", r.accepted}, {"truth", r.truth}, {"answer", r.answer}, {"flipped", r.flipped},
-            {"late_by", r.late_by}, {"record", r.record}});
-  return j;
+  return {{"id", r.id}, {"accepted", r.accepted}, {"truth", r.truth}, {"answer", r.answer}, {"flipped", r.flipped},
+          {"late_by", r.late_by}, {"record", r.record}};
 }
 
 json to_json_of(const QuestionnaireRecord& r) {
-  auto j = header("questionnaire", r.session);
-  j.update({{"name", r.name}, {"answers", r.answers}});
-  return j;
+  return {{"name", r.name}, {"answers", r.answers}};
 }
+
+// The variant's types in its order: their "type" names and their readers.
+constexpr const char* kTypes[] = {"session", "turn", "feedback", "update", "end", "tutor", "questionnaire"};
+using Reader = LogRecord (*)(const Fields&, std::int64_t);
+constexpr Reader kReaders[] = {
+    [](const Fields& f, std::int64_t s) -> LogRecord { return read_session(f, s); },
+    [](const Fields& f, std::int64_t s) -> LogRecord { return read_turn(f, s); },
+    [](const Fields& f, std::int64_t s) -> LogRecord { return read_feedback(f, s); },
+    [](const Fields& f, std::int64_t s) -> LogRecord { return read_update(f, s); },
+    [](const Fields& f, std::int64_t s) -> LogRecord { return read_end(f, s); },
+    [](const Fields& f, std::int64_t s) -> LogRecord { return read_tutor(f, s); },
+    [](const Fields& f, std::int64_t s) -> LogRecord { return read_questionnaire(f, s); },
+};
+static_assert(std::size(kTypes) == std::variant_size_v<LogRecord> && std::size(kReaders) == std::size(kTypes));
 
 }  // namespace
 
-const char* log_record_type(const LogRecord& record) {
-  static const char* const names[] = {"session", "turn", "feedback", "update", "end", "tutor", "questionnaire"};
-  static_assert(std::variant_size_v<LogRecord> == sizeof(names) / sizeof(names[0]));
-  return names[record.index()];
-}
+const char* log_record_type(const LogRecord& record) { return kTypes[record.index()]; }
 
 json to_json(const LogRecord& record) {
-  return std::visit([](const auto& r) { return to_json_of(r); }, record);
+  auto j = std::visit([](const auto& r) { return to_json_of(r); }, record);
+  j["v"] = kLogFormatVersion;
+  j["type"] = log_record_type(record);
+  j["session"] = std::visit([](const auto& r) { return r.session; }, record);
+  return j;
 }
 
 std::optional<LogRecord> parse_log_record(const json& r, const std::string& where) {
@@ -208,24 +207,14 @@ std::optional<LogRecord> parse_log_record(const json& r, const std::string& wher
   if (type_it == r.end()) throw std::runtime_error(where + ": missing \"type\"");
   if (!type_it->is_string()) throw std::runtime_error(where + ": \"type\" must be a string, got " + type_it->type_name());
   const auto type = type_it->get<std::string>();
-  using Reader = LogRecord (*)(const Fields&, std::int64_t);
-  static const std::pair<const char*, Reader> readers[] = {
-      {"session", [](const Fields& f, std::int64_t s) -> LogRecord { return read_session(f, s); }},
-      {"turn", [](const Fields& f, std::int64_t s) -> LogRecord { return read_turn(f, s); }},
-      {"feedback", [](const Fields& f, std::int64_t s) -> LogRecord { return read_feedback(f, s); }},
-      {"update", [](const Fields& f, std::int64_t s) -> LogRecord { return read_update(f, s); }},
-      {"end", [](const Fields& f, std::int64_t s) -> LogRecord { return read_end(f, s); }},
-      {"tutor", [](const Fields& f, std::int64_t s) -> LogRecord { return read_tutor(f, s); }},
-      {"questionnaire", [](const Fields& f, std::int64_t s) -> LogRecord { return read_questionnaire(f, s); }},
-  };
-  for (const auto& [name, read] : readers) {
-    if (type != name) continue;
+  for (std::size_t i = 0; i < std::size(kTypes); ++i) {
+    if (type != kTypes[i]) continue;
     const Fields f(r, where + " (" + type + ")");
     const auto version = f.opt_integer("v", 1);
     if (version < 1 || version > kLogFormatVersion)
       f.fail("log format version " + std::to_string(version) + " (this grpo reads 1 to " +
              std::to_string(kLogFormatVersion) + ")");
-    return read(f, f.integer("session"));
+    return kReaders[i](f, f.integer("session"));
   }
   return std::nullopt;  // another tool's record, or a type added later
 }

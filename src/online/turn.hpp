@@ -8,7 +8,6 @@
 #include "online/log_scan.hpp"  // turn_key
 
 #include <ATen/core/Tensor.h>
-#include <nlohmann/json.hpp>
 
 #include <cstdint>
 #include <functional>

@@ -70,7 +70,6 @@ GrpoStepResult grpo_step(torch::optim::AdamW& optimizer, const std::vector<at::T
                          const std::map<std::string, at::Tensor>& named, const GrpoStepOptions& options,
                          const GrpoPassLoss& loss, const GrpoStepHooks& hooks) {
   if (options.passes < 1) throw std::invalid_argument("grpo_step: passes must be at least 1, got " + std::to_string(options.passes));
-  const auto agreed = [&hooks](bool fine_here) { return hooks.agree ? hooks.agree(fine_here) : fine_here; };
   const Snapshot before(optimizer, named);
   GrpoStepResult result;
   const auto discard = [&](const std::string& why) {
@@ -83,7 +82,8 @@ GrpoStepResult grpo_step(torch::optim::AdamW& optimizer, const std::vector<at::T
       optimizer.zero_grad();
       auto terms = loss(pass);
       const double loss_value = terms ? terms->loss.item<double>() : 0.0;
-      if (!agreed(std::isfinite(loss_value))) {
+      const bool finite_everywhere = hooks.agree ? hooks.agree(std::isfinite(loss_value)) : std::isfinite(loss_value);
+      if (!finite_everywhere) {
         discard(std::isfinite(loss_value) ? "the loss is not finite on another rank"
                                           : "the loss is not finite (" + std::to_string(loss_value) + ")");
         return result;
@@ -91,7 +91,7 @@ GrpoStepResult grpo_step(torch::optim::AdamW& optimizer, const std::vector<at::T
       if (terms) (options.loss_weight == 1.0 ? terms->loss : terms->loss * options.loss_weight).backward();
       if (hooks.sum_gradients) hooks.sum_gradients();
       const double norm = torch::nn::utils::clip_grad_norm_(params, options.max_grad_norm > 0 ? options.max_grad_norm : 1e30);
-      if (!agreed(std::isfinite(norm))) {
+      if (!std::isfinite(norm)) {  // of the summed gradients: the same on every rank
         discard("a gradient is not finite");
         return result;
       }
@@ -106,7 +106,7 @@ GrpoStepResult grpo_step(torch::optim::AdamW& optimizer, const std::vector<at::T
       at::NoGradGuard no_grad;
       for (const auto& [key, t] : named) finite = finite && at::isfinite(t).all().item<bool>();
     }
-    if (!agreed(finite)) discard("an adapter weight became non-finite");
+    if (!finite) discard("an adapter weight became non-finite");  // the same weights on every rank
   } catch (const std::exception& e) {  // e.g. out of memory in backward: nothing of it stays
     discard("update failed: " + first_line(e.what()));
   }

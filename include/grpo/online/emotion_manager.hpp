@@ -58,6 +58,8 @@ enum class AnswerDurability {
 /// "disk" | "os"; anything else throws std::invalid_argument naming the accepted values.
 AnswerDurability parse_answer_durability(const std::string& name);
 const char* answer_durability_name(AnswerDurability durability);
+/// {"disk", "os"}: the names parse_answer_durability takes.
+std::vector<std::string> answer_durability_names();
 
 /// Settings of an online run. The defaults are those that measured best on the natural kit's dev
 /// split (docs/online.md "Learning from every answer"): G = 4 distinct candidates, the most probable

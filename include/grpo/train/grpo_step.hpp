@@ -7,8 +7,9 @@
 ///
 /// An update is discarded, and nothing of it stays, when a pass's loss or gradient norm is not
 /// finite, when a weight is not finite after the passes, or when a pass throws (out of memory in
-/// backward, say). Data-parallel ranks agree on every such verdict (GrpoStepHooks::agree), so that
-/// they all keep or all drop the same update.
+/// backward, say). Data-parallel ranks keep or drop the same update: the loss is each rank's own, so
+/// its verdict goes through GrpoStepHooks::agree; the gradient norm and the weights come from the
+/// summed gradients, the same on every rank, so theirs need no agreement.
 ///
 /// Example (one process, the objective's targets made by the caller):
 ///
@@ -70,7 +71,7 @@ using GrpoPassLoss = std::function<std::optional<rl::LossTerms>(int pass)>;
 struct GrpoStepHooks {
   /// After each backward, before clipping: sum the gradients over the ranks.
   std::function<void()> sum_gradients;
-  /// Every rank's verdict (true: fine here) -> true when it is fine on every rank.
+  /// Every rank's verdict on its loss (true: finite here) -> true when it is finite on every rank.
   std::function<bool(bool)> agree;
   /// After each kept pass's optimizer step, with that pass's loss terms and clipped-from norm.
   std::function<void(int pass, const std::optional<rl::LossTerms>& terms, double grad_norm)> after_pass;
