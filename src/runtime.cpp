@@ -71,8 +71,7 @@ const EnumNames<EmbeddingStorage>& embeddings_table() {
 
 template <class E>
 E parse_in(const EnumNames<E>& table, const std::string& name, const char* what) {
-  if (const auto value = grpo::detail::value_named(table, name)) return *value;
-  throw std::invalid_argument(std::string("unknown ") + what + " '" + name + "' (use " + grpo::detail::listing(table) + ")");
+  return grpo::detail::parse_named(table, name, what, "use");
 }
 
 }  // namespace

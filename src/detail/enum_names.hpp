@@ -49,4 +49,12 @@ std::string listing(const EnumNames<E>& table) {
   return out;
 }
 
+/// The value named `name`, or std::invalid_argument "unknown WHAT 'NAME' (HOW a, b or c)" (HOW:
+/// "expected", "use", or "" for the names alone).
+template <class E>
+E parse_named(const EnumNames<E>& table, const std::string& name, const std::string& what, const std::string& how) {
+  if (const auto value = value_named(table, name)) return *value;
+  throw std::invalid_argument("unknown " + what + " '" + name + "' (" + (how.empty() ? "" : how + " ") + listing(table) + ")");
+}
+
 }  // namespace grpo::detail

@@ -973,8 +973,7 @@ const grpo::detail::EnumNames<AnswerDurability>& durabilities_table() {
 }  // namespace
 
 AnswerDurability parse_answer_durability(const std::string& name) {
-  if (const auto value = grpo::detail::value_named(durabilities_table(), name)) return *value;
-  throw std::invalid_argument("unknown answer durability '" + name + "' (" + grpo::detail::listing(durabilities_table()) + ")");
+  return grpo::detail::parse_named(durabilities_table(), name, "answer durability", "");
 }
 
 const char* answer_durability_name(AnswerDurability durability) {
