@@ -137,6 +137,7 @@ grpo_precompile_headers(grpo_core CORE)
 add_library(grpo_reports STATIC
   src/online/report.cpp
   src/study/study_report.cpp
+  src/detail/report_table.cpp
 )
 add_library(grpo::reports ALIAS grpo_reports)
 target_compile_features(grpo_reports PUBLIC cxx_std_17)

@@ -57,6 +57,8 @@ grpo_add_header_check(grpo_header_check grpo ${PROJECT_SOURCE_DIR}/include/grpo)
 # Torch-free tests: file formats, configs, tokenizer (starts in milliseconds).
 grpo_add_test_binary(grpo_core_tests ${CMAKE_CURRENT_SOURCE_DIR}/core/*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/crash/crash_states.cpp)
 target_link_libraries(grpo_core_tests PRIVATE grpo_core grpo_reports)
+# test_report_table.cpp tests the reports' private table model (src/detail/report_table.hpp).
+target_include_directories(grpo_core_tests PRIVATE ${PROJECT_SOURCE_DIR}/src)
 grpo_test_headers(grpo_core_tests CORE)
 
 # Torch-level tests: encoder parity, weights, the facade.

@@ -5,6 +5,7 @@
 
 #include "detail/report_css.hpp"
 #include "detail/report_format.hpp"
+#include "detail/report_table.hpp"
 #include "io/file_util.hpp"
 
 #include <algorithm>
@@ -568,9 +569,32 @@ std::string range_text(std::size_t first, std::size_t last) {
 }  // namespace
 
 // ---------------------------------------------------------------------------------------------
-// Markdown
+// Tables: each built once, written by both renderers
 
 namespace {
+
+using grpo::detail::Cell;
+using grpo::detail::Column;
+using grpo::detail::In;
+using grpo::detail::kLeft;
+using grpo::detail::Row;
+using grpo::detail::Table;
+
+// Escaped text that may wrap after a slash ("Confusion/Sorrow/Boredom") when the column is narrow.
+std::string breakable(const std::string& escaped) {
+  std::string out;
+  for (const char c : escaped) {
+    out += c;
+    if (c == '/') out += "<wbr>";
+  }
+  return out;
+}
+
+std::string bar(const std::optional<double>& v, bool truth = false) {
+  if (!v) return "";
+  return std::string("<span class=\"bar") + (truth ? " true" : "") + "\"><i style=\"width:" +
+         fixed(std::clamp(*v, 0.0, 1.0) * 100.0, 1) + "%\"></i></span>";
+}
 
 // Every item id answered in some round, in first-seen order.
 std::vector<std::string> questionnaire_keys(const Report& r) {
@@ -587,7 +611,111 @@ std::string answer_text(const json& answers, const std::string& key) {
   return v.is_string() ? v.get<std::string>() : v.dump();
 }
 
+Cell count(std::size_t n) { return {std::to_string(n)}; }
+// A share with its bar beside it (HTML only).
+Column bar_column() { return {"", kLeft, "l", "l", In::kHtml}; }
+Cell bar_cell(const std::optional<double>& v, bool truth = false) { return {"", bar(v, truth)}; }
+
+// The totals line (Markdown; the HTML shows them as cards).
+Table totals_table(const Report& r) {
+  const auto& t = r.totals;
+  Table tab{{{"Interactions"}, {"Answered"}, {"YES"}, {"NO"}, {"Silent"}, {"Approval"}, {"Sessions"}}, {}};
+  tab.rows.push_back({{count(t.interactions), count(t.answered), count(t.approved), count(t.answered - t.approved),
+                       count(t.silent), {pct_sign(t.approval)}, count(t.sessions)}});
+  return tab;
+}
+
+Table bins_table(const Report& r) {
+  const auto& t = r.totals;
+  Table tab{{{"Interactions", kLeft, "l", "l"}, {"n"}, {"YES"}, {"NO"}, {"Silent"}, {"YES %"}, bar_column()}, {}};
+  if (r.tutor) {
+    tab.columns.push_back({"True %"});
+    tab.columns.push_back(bar_column());
+  }
+  const auto row = [&](Cell first, std::size_t answered, std::size_t approved, std::size_t silent,
+                       const std::optional<double>& approval, const std::optional<double>& truth) {
+    Row out{{std::move(first), count(answered), count(approved), count(answered - approved), count(silent), {pct(approval)},
+             bar_cell(approval)}};
+    if (r.tutor) {
+      out.cells.push_back({pct(truth)});
+      out.cells.push_back(bar_cell(truth, true));
+    }
+    return out;
+  };
+  for (const auto& b : r.bins)
+    tab.rows.push_back(row({range_text(b.first, b.last)}, b.answered, b.approved, b.turns() - b.answered, b.approval,
+                           b.true_approval));
+  tab.rows.push_back(row({"Total"}, t.answered, t.approved, t.silent, t.approval,
+                         r.tutor ? r.tutor->true_approval : std::optional<double>()));
+  tab.rows.back().html_class = "total";
+  return tab;
+}
+
+// The first and last session with an answer highlighted (HTML).
+Table sessions_table(const Report& r) {
+  Table tab{{{"Session", grpo::detail::kRight, "l", "l"}, {"Turns"}, {"Answered"}, {"YES"}, {"YES %"}}, {}};
+  for (const auto& s : r.sessions) {
+    const bool first = r.first_session && r.first_session->session == s.session;
+    const bool last = r.last_session && r.last_session->session == s.session;
+    const auto n = std::to_string(s.session);
+    Cell name{n, n + (first ? "<span class=\"tag\">first</span>" : "") + (last ? "<span class=\"tag\">last</span>" : "")};
+    tab.rows.push_back({{name, count(s.turns), count(s.answered), count(s.approved), {pct(s.approval)}},
+                        first || last ? "hl" : ""});
+  }
+  return tab;
+}
+
+Table emotions_table(const Report& r) {
+  Table tab{{{"Emotion", kLeft, "l", "name"}, {"Shown"}, {"Answered"}, {"YES"}, {"YES %"}, bar_column()}, {}, "No turns."};
+  for (const auto& e : r.emotions)
+    tab.rows.push_back({{{e.emotion, breakable(html_escape(e.emotion))}, count(e.shown), count(e.answered),
+                         count(e.approved), {pct(e.approval)}, bar_cell(e.approval)}});
+  return tab;
+}
+
+Table latency_table(const Report& r) {
+  Table tab{{{"", kLeft, "l", "l"}, {"n"}, {"p50"}, {"p90"}, {"p99"}, {"max"}}, {}};
+  const std::pair<const char*, const LatencyStats*> latencies[] = {{"Decision", &r.decision_latency},
+                                                                   {"Update", &r.update_latency}};
+  for (const auto& [name, s] : latencies)
+    tab.rows.push_back({{{name}, count(s->count), {num(s->p50, 1)}, {num(s->p90, 1)}, {num(s->p99, 1)}, {num(s->max, 1)}}});
+  return tab;
+}
+
+// Updates discarded (HTML; Markdown lists them).
+Table discarded_table(const Report& r) {
+  Table tab{{{"Discarded in session", kLeft, "l", "l"}, {"Reason", kLeft, "l", "text"}}, {}};
+  for (const auto& d : r.updates.discarded_steps) tab.rows.push_back({{{std::to_string(d.session)}, {d.reason}}});
+  return tab;
+}
+
+Table rejected_table(const Report& r) {
+  Table tab{{{"#"}, {"Session"}, {"Emotion", kLeft, "l", "l", In::kBoth, "Shown"}, {"Human", kLeft, "l", "text"},
+             {"Robot", kLeft, "l", "text"}},
+            {}};
+  for (const auto& q : r.rejected)
+    tab.rows.push_back({{count(q.interaction), {std::to_string(q.session)}, {q.emotion}, {q.human}, {q.robot.value_or("")}}});
+  return tab;
+}
+
+Table questionnaire_table(const Report& r) {
+  Table tab{{{"after turn", grpo::detail::kRight, "", "", In::kBoth, "After turn"},
+             {"session", grpo::detail::kRight, "", "", In::kBoth, "Session"}},
+            {}};
+  const auto keys = questionnaire_keys(r);
+  for (const auto& k : keys) tab.columns.push_back({k, kLeft, "l", "text"});
+  for (const auto& q : r.questionnaires) {
+    Row row{{count(q.interaction), {std::to_string(q.session)}}};
+    for (const auto& k : keys) row.cells.push_back({answer_text(q.answers, k)});
+    tab.rows.push_back(std::move(row));
+  }
+  return tab;
+}
+
 }  // namespace
+
+// ---------------------------------------------------------------------------------------------
+// Markdown
 
 std::string to_markdown(const Report& r) {
   std::ostringstream o;
@@ -596,24 +724,9 @@ std::string to_markdown(const Report& r) {
   const auto target = fixed(r.options.target * 100.0, 0) + "%";
   o << "# Online session report\n\n";
   if (!r.source.empty()) o << "Log: `" << r.source << "`\n\n";
-  o << "| Interactions | Answered | YES | NO | Silent | Approval | Sessions |\n"
-    << "|---:|---:|---:|---:|---:|---:|---:|\n"
-    << "| " << t.interactions << " | " << t.answered << " | " << t.approved << " | " << t.answered - t.approved
-    << " | " << t.silent << " | " << pct_sign(t.approval) << " | " << t.sessions << " |\n\n";
+  o << markdown_table(totals_table(r)) << "\n";
 
-  o << "## Approval in bins of " << r.options.bin_size << " interactions\n\n"
-    << "| Interactions | n | YES | NO | Silent | YES % |" << (r.tutor ? " True % |" : "") << "\n"
-    << "|---|---:|---:|---:|---:|---:|" << (r.tutor ? "---:|" : "") << "\n";
-  for (const auto& b : r.bins) {
-    o << "| " << range_text(b.first, b.last) << " | " << b.answered << " | " << b.approved << " | "
-      << b.answered - b.approved << " | " << b.turns() - b.answered << " | " << pct(b.approval) << " |";
-    if (r.tutor) o << " " << pct(b.true_approval) << " |";
-    o << "\n";
-  }
-  o << "| Total | " << t.answered << " | " << t.approved << " | " << t.answered - t.approved << " | " << t.silent
-    << " | " << pct(t.approval) << " |";
-  if (r.tutor) o << " " << pct(r.tutor->true_approval) << " |";
-  o << "\n\n";
+  o << "## Approval in bins of " << r.options.bin_size << " interactions\n\n" << markdown_table(bins_table(r)) << "\n";
 
   o << "## Rolling approval (last " << w << " answers)\n\n";
   if (r.target.reached_at) {
@@ -635,17 +748,9 @@ std::string to_markdown(const Report& r) {
   if (r.first_session && r.last_session)
     o << "First session (" << r.first_session->session << "): " << pct_sign(r.first_session->approval)
       << "; last session (" << r.last_session->session << "): " << pct_sign(r.last_session->approval) << ".\n\n";
-  o << "| Session | Turns | Answered | YES | YES % |\n|---:|---:|---:|---:|---:|\n";
-  for (const auto& s : r.sessions)
-    o << "| " << s.session << " | " << s.turns << " | " << s.answered << " | " << s.approved << " | "
-      << pct(s.approval) << " |\n";
-  o << "\n";
+  o << markdown_table(sessions_table(r)) << "\n";
 
-  o << "## Per emotion\n\n| Emotion | Shown | Answered | YES | YES % |\n|---|---:|---:|---:|---:|\n";
-  for (const auto& e : r.emotions)
-    o << "| " << md_cell(e.emotion) << " | " << e.shown << " | " << e.answered << " | " << e.approved << " | "
-      << pct(e.approval) << " |\n";
-  o << "\n";
+  o << "## Per emotion\n\n" << markdown_table(emotions_table(r)) << "\n";
 
   const auto& u = r.updates;
   o << "## Updates\n\n";
@@ -661,13 +766,7 @@ std::string to_markdown(const Report& r) {
     o << "- discarded in session " << d.session << ": " << md_cell(d.reason) << "\n";
   if (!u.discarded_steps.empty()) o << "\n";
 
-  o << "## Latency (ms)\n\n| | n | p50 | p90 | p99 | max |\n|---|---:|---:|---:|---:|---:|\n";
-  const std::pair<const char*, const LatencyStats*> latencies[] = {{"Decision", &r.decision_latency},
-                                                                   {"Update", &r.update_latency}};
-  for (const auto& [name, s] : latencies)
-    o << "| " << name << " | " << s->count << " | " << num(s->p50, 1) << " | " << num(s->p90, 1) << " | "
-      << num(s->p99, 1) << " | " << num(s->max, 1) << " |\n";
-  o << "\n";
+  o << "## Latency (ms)\n\n" << markdown_table(latency_table(r)) << "\n";
 
   if (r.tutor) {
     const auto& ts = *r.tutor;
@@ -677,27 +776,8 @@ std::string to_markdown(const Report& r) {
       << " answers); silence rate " << pct_sign(ts.silence_rate) << " (" << ts.silent << ").\n\n";
   }
 
-  if (!r.rejected.empty()) {
-    o << "## Last rejected turns\n\n| # | Session | Emotion | Human | Robot |\n|---:|---:|---|---|---|\n";
-    for (const auto& q : r.rejected)
-      o << "| " << q.interaction << " | " << q.session << " | " << md_cell(q.emotion) << " | " << md_cell(q.human)
-        << " | " << md_cell(q.robot.value_or("")) << " |\n";
-    o << "\n";
-  }
-  if (!r.questionnaires.empty()) {
-    const auto keys = questionnaire_keys(r);
-    o << "## Questionnaires over time\n\n| after turn | session |";
-    for (const auto& k : keys) o << " " << md_cell(k) << " |";
-    o << "\n|---:|---:|";
-    for (std::size_t i = 0; i < keys.size(); ++i) o << "---|";
-    o << "\n";
-    for (const auto& q : r.questionnaires) {
-      o << "| " << q.interaction << " | " << q.session << " |";
-      for (const auto& k : keys) o << " " << md_cell(answer_text(q.answers, k)) << " |";
-      o << "\n";
-    }
-    o << "\n";
-  }
+  if (!r.rejected.empty()) o << "## Last rejected turns\n\n" << markdown_table(rejected_table(r)) << "\n";
+  if (!r.questionnaires.empty()) o << "## Questionnaires over time\n\n" << markdown_table(questionnaire_table(r)) << "\n";
   return o.str();
 }
 
@@ -898,22 +978,6 @@ td.name{text-align:left;min-width:110px}
 section{overflow-x:auto}
 )css";
 
-// Escaped text that may wrap after a slash ("Confusion/Sorrow/Boredom") when the column is narrow.
-std::string breakable(const std::string& escaped) {
-  std::string out;
-  for (const char c : escaped) {
-    out += c;
-    if (c == '/') out += "<wbr>";
-  }
-  return out;
-}
-
-std::string bar(const std::optional<double>& v, bool truth = false) {
-  if (!v) return "";
-  return std::string("<span class=\"bar") + (truth ? " true" : "") + "\"><i style=\"width:" +
-         fixed(std::clamp(*v, 0.0, 1.0) * 100.0, 1) + "%\"></i></span>";
-}
-
 std::string card(const std::string& key, const std::string& value, const std::string& detail = "") {
   // Long values ("70% \u2192 94%") in a smaller size so that they stay on one line.
   const bool long_value = value.size() > 9;
@@ -1065,57 +1129,19 @@ std::string to_html(const Report& r, const Report* baseline) {
 
   // Bins.
   h << "<section><h2>Approval in bins of " << r.options.bin_size << " interactions</h2>"
-    << "<p class=\"note\">Answered turns only; silent turns are counted apart.</p>\n<table><thead><tr>"
-    << "<th class=\"l\">Interactions</th><th>n</th><th>YES</th><th>NO</th><th>Silent</th><th>YES %</th>"
-    << "<th class=\"l\"></th>" << (r.tutor ? "<th>True %</th><th class=\"l\"></th>" : "") << "</tr></thead><tbody>\n";
-  for (const auto& b : r.bins) {
-    h << "<tr><td class=\"l\">" << range_text(b.first, b.last) << "</td><td>" << b.answered << "</td><td>"
-      << b.approved << "</td><td>" << b.answered - b.approved << "</td><td>" << b.turns() - b.answered << "</td><td>"
-      << pct(b.approval) << "</td><td class=\"l\">" << bar(b.approval) << "</td>";
-    if (r.tutor) h << "<td>" << pct(b.true_approval) << "</td><td class=\"l\">" << bar(b.true_approval, true) << "</td>";
-    h << "</tr>\n";
-  }
-  h << "<tr class=\"total\"><td class=\"l\">Total</td><td>" << t.answered << "</td><td>" << t.approved << "</td><td>"
-    << t.answered - t.approved << "</td><td>" << t.silent << "</td><td>" << pct(t.approval) << "</td><td class=\"l\">"
-    << bar(t.approval) << "</td>";
-  if (r.tutor)
-    h << "<td>" << pct(r.tutor->true_approval) << "</td><td class=\"l\">" << bar(r.tutor->true_approval, true)
-      << "</td>";
-  h << "</tr>\n</tbody></table></section>\n";
+    << "<p class=\"note\">Answered turns only; silent turns are counted apart.</p>\n" << html_table(bins_table(r))
+    << "</section>\n";
 
   // Sessions and emotions side by side.
   h << "<div class=\"grid2\">\n<section><h2>Sessions</h2><p class=\"note\">First and last session with an answer "
-       "highlighted.</p>\n<table><thead><tr><th class=\"l\">Session</th><th>Turns</th><th>Answered</th><th>YES</th>"
-       "<th>YES %</th></tr></thead><tbody>\n";
-  for (const auto& s : r.sessions) {
-    const bool first = r.first_session && r.first_session->session == s.session;
-    const bool last = r.last_session && r.last_session->session == s.session;
-    h << "<tr" << (first || last ? " class=\"hl\"" : "") << "><td class=\"l\">" << s.session
-      << (first ? "<span class=\"tag\">first</span>" : "") << (last ? "<span class=\"tag\">last</span>" : "")
-      << "</td><td>" << s.turns << "</td><td>" << s.answered << "</td><td>" << s.approved << "</td><td>"
-      << pct(s.approval) << "</td></tr>\n";
-  }
-  h << "</tbody></table></section>\n";
+       "highlighted.</p>\n"
+    << html_table(sessions_table(r)) << "</section>\n";
   h << "<div class=\"stack\">\n<section><h2>Per emotion</h2><p class=\"note\">By the emotion shown; most shown first.</p>\n"
-    << "<table><thead><tr><th class=\"l\">Emotion</th><th>Shown</th><th>Answered</th><th>YES</th><th>YES %</th>"
-    << "<th class=\"l\"></th></tr></thead><tbody>\n";
-  for (const auto& e : r.emotions)
-    h << "<tr><td class=\"name\">" << breakable(html_escape(e.emotion)) << "</td><td>" << e.shown << "</td><td>" << e.answered
-      << "</td><td>" << e.approved << "</td><td>" << pct(e.approval) << "</td><td class=\"l\">" << bar(e.approval)
-      << "</td></tr>\n";
-  if (r.emotions.empty()) h << "<tr><td class=\"l empty\" colspan=\"6\">No turns.</td></tr>\n";
-  h << "</tbody></table></section>\n";
+    << html_table(emotions_table(r)) << "</section>\n";
   // Latency.
   h << "<section><h2>Latency</h2><p class=\"note\">Milliseconds; nearest-rank percentiles. Decisions: the engine's "
        "time per turn; updates: the wall time of each applied update (off the dialogue's path).</p>\n"
-    << "<table><thead><tr><th class=\"l\"></th><th>n</th><th>p50</th><th>p90</th><th>p99</th><th>max</th></tr>"
-       "</thead><tbody>\n";
-  const std::pair<const char*, const LatencyStats*> latencies[] = {{"Decision", &r.decision_latency},
-                                                                   {"Update", &r.update_latency}};
-  for (const auto& [name, s] : latencies)
-    h << "<tr><td class=\"l\">" << name << "</td><td>" << s->count << "</td><td>" << num(s->p50, 1) << "</td><td>"
-      << num(s->p90, 1) << "</td><td>" << num(s->p99, 1) << "</td><td>" << num(s->max, 1) << "</td></tr>\n";
-  h << "</tbody></table></section>\n";
+    << html_table(latency_table(r)) << "</section>\n";
 
   h << "</div>\n</div>\n";
 
@@ -1131,12 +1157,7 @@ std::string to_html(const Report& r, const Report* baseline) {
   }
   h << "; " << u.discarded << " discarded.</p>\n";
   if (u.count > 0) h << update_charts(r);
-  if (!u.discarded_steps.empty()) {
-    h << "<table><thead><tr><th class=\"l\">Discarded in session</th><th class=\"l\">Reason</th></tr></thead><tbody>\n";
-    for (const auto& d : u.discarded_steps)
-      h << "<tr><td class=\"l\">" << d.session << "</td><td class=\"text\">" << html_escape(d.reason) << "</td></tr>\n";
-    h << "</tbody></table>\n";
-  }
+  if (!u.discarded_steps.empty()) h << html_table(discarded_table(r)) << "\n";
   h << "</section>\n";
 
   // Tutor.
@@ -1158,29 +1179,13 @@ std::string to_html(const Report& r, const Report* baseline) {
   // Rejected turns.
   if (!r.rejected.empty()) {
     h << "<section><h2>Last rejected turns</h2><p class=\"note\">The " << r.rejected.size()
-      << " most recent turns answered NO.</p>\n<table><thead><tr><th>#</th><th>Session</th>"
-         "<th class=\"l\">Shown</th><th class=\"l\">Human</th><th class=\"l\">Robot</th></tr></thead><tbody>\n";
-    for (const auto& q : r.rejected)
-      h << "<tr><td>" << q.interaction << "</td><td>" << q.session << "</td><td class=\"l\">" << html_escape(q.emotion)
-        << "</td><td class=\"text\">" << html_escape(q.human) << "</td><td class=\"text\">"
-        << html_escape(q.robot.value_or("")) << "</td></tr>\n";
-    h << "</tbody></table></section>\n";
+      << " most recent turns answered NO.</p>\n" << html_table(rejected_table(r)) << "</section>\n";
   }
 
-  if (!r.questionnaires.empty()) {
-    const auto keys = questionnaire_keys(r);
+  if (!r.questionnaires.empty())
     h << "<section><h2>Questionnaires over time</h2><p class=\"note\">Filled in during the run "
-         "(<code>grpo online --questionnaire</code>), one row per round.</p>\n<table><thead><tr><th>After turn</th>"
-         "<th>Session</th>";
-    for (const auto& k : keys) h << "<th class=\"l\">" << html_escape(k) << "</th>";
-    h << "</tr></thead><tbody>\n";
-    for (const auto& q : r.questionnaires) {
-      h << "<tr><td>" << q.interaction << "</td><td>" << q.session << "</td>";
-      for (const auto& k : keys) h << "<td class=\"text\">" << html_escape(answer_text(q.answers, k)) << "</td>";
-      h << "</tr>\n";
-    }
-    h << "</tbody></table></section>\n";
-  }
+         "(<code>grpo online --questionnaire</code>), one row per round.</p>\n"
+      << html_table(questionnaire_table(r)) << "</section>\n";
 
   h << "<footer>grpo report &middot; approval counts answered turns only; " << t.silent
     << " silent turn" << (t.silent == 1 ? "" : "s") << " excluded</footer>\n</main>\n</body>\n</html>\n";

@@ -3,6 +3,7 @@
 #include "grpo/study/design.hpp"
 #include "detail/report_css.hpp"
 #include "detail/report_format.hpp"
+#include "detail/report_table.hpp"
 #include "io/file_util.hpp"
 #include "io/json_fields.hpp"
 
@@ -480,113 +481,6 @@ std::size_t count_of(const ItemConditionStats& c, const std::string& value) {
 }  // namespace
 
 // ---------------------------------------------------------------------------------------------
-// Markdown
-
-std::string to_markdown(const StudyReport& r) {
-  std::ostringstream o;
-  o << "# Study report: " << r.name << "\n\n";
-  if (!r.source.empty()) o << "Study: `" << r.source << "`\n\n";
-  o << r.participants.size() << " participants (" << r.complete_participants << " complete), "
-    << r.conditions.size() << " conditions, " << r.present_sessions << " of " << r.expected_sessions
-    << " sessions.";
-  if (!r.imbalance.empty()) o << " Design: " << md_cell(r.imbalance) << ".";
-  o << "\n\n## Conditions\n\n| # | Condition | Sessions | Turns | Answered | YES | Approval |\n"
-    << "|---:|---|---:|---:|---:|---:|---:|\n";
-  for (std::size_t i = 0; i < r.conditions.size(); ++i) {
-    const auto& c = r.conditions[i];
-    o << "| " << i << " | " << md_cell(c.name) << " | " << c.sessions << " | " << c.turns << " | " << c.answered << " | "
-      << c.approved << " | " << pct_sign(c.approval) << " |\n";
-  }
-  o << "\n";
-
-  o << "## Participants\n\n| Participant | Sequence (1-based) | Order | Sessions |\n|---|---:|---|---|\n";
-  for (const auto& p : r.participants) {
-    std::string sessions;
-    for (const auto& s : p.sessions) {
-      sessions += (sessions.empty() ? "" : "; ") + std::to_string(s.session) + ": " + md_cell(s.label) + " (" +
-                  md_cell(condition_name(r, s.condition)) + ") ";
-      sessions += s.present ? std::to_string(s.approved) + "/" + std::to_string(s.answered) + " YES" : "**missing**";
-    }
-    o << "| " << md_cell(p.id) << " | " << p.sequence + 1 << " | " << md_cell(order_text(r, p.order)) << " | " << sessions
-      << " |\n";
-  }
-  o << "\n";
-
-  const auto item_table = [&](Scale scale, const char* title) {
-    bool any = false;
-    for (const auto& it : r.items) any |= it.item.scale == scale;
-    if (!any) return;
-    o << "## " << title << "\n\n";
-    if (scale == Scale::Likert5)
-      o << "| Item | Condition | n | Mean | SD | Median | 1 / 2 / 3 / 4 / 5 |\n|---|---|---:|---:|---:|---:|---|\n";
-    else
-      o << "| Item | Condition | n | A | N | D | Mean |\n|---|---|---:|---:|---:|---:|---:|\n";
-    for (const auto& it : r.items) {
-      if (it.item.scale != scale) continue;
-      for (const auto& c : it.conditions) {
-        o << "| " << (c.condition == 0 ? md_cell(it.item.label()) : "") << " | " << md_cell(condition_name(r, c.condition))
-          << " | " << c.n << " | ";
-        if (scale == Scale::Likert5)
-          o << num(c.mean) << " | " << num(c.sd) << " | " << num(c.median, 1) << " | " << dist_text(c) << " |\n";
-        else
-          o << count_of(c, "agree") << " | " << count_of(c, "neutral") << " | " << count_of(c, "disagree") << " | "
-            << num(c.mean) << " |\n";
-      }
-    }
-    o << "\n";
-  };
-  item_table(Scale::Likert5, "5-point items (1-5, higher = more positive)");
-  item_table(Scale::AgreeNeutralDisagree, "Agree / Neutral / Disagree items (mean: agree 1, neutral 0, disagree -1)");
-
-  if (!r.tests.empty()) {
-    o << "## Paired tests (Wilcoxon signed-rank, two-sided; x = first condition)\n\n"
-      << "| Item | Conditions | Pairs | Mean x | Mean y | Nonzero | W+ | W- | W | z | p | Method |\n"
-      << "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|\n";
-    for (const auto& t : r.tests) {
-      const auto& w = t.result;
-      o << "| " << md_cell(t.item) << " | " << md_cell(condition_name(r, t.a)) << " vs " << md_cell(condition_name(r, t.b))
-        << " | " << t.pairs << " | " << num(t.mean_a) << " | " << num(t.mean_b) << " | ";
-      if (t.pairs == 0)
-        o << "- | - | - | - | - | - | - |\n";
-      else
-        o << w.nonzero << " | " << num(w.w_plus, 1) << " | " << num(w.w_minus, 1) << " | " << num(w.statistic, 1)
-          << " | " << num(w.z, 3) << " | " << p_text(w.p_value) << " | " << w.method << " |\n";
-    }
-    o << "\n";
-  }
-
-  if (!r.order_effects.empty()) {
-    o << "## Order effects (mean by session position)\n\n| Item |";
-    const std::size_t k = r.conditions.size();
-    for (std::size_t p = 1; p <= k; ++p) o << " Session " << p << " |";
-    for (const auto& c : r.conditions) o << " " << md_cell(c.name) << " |";
-    o << "\n|---|";
-    for (std::size_t p = 0; p < 2 * k; ++p) o << "---:|";
-    o << "\n";
-    for (const auto& oe : r.order_effects) {
-      o << "| " << md_cell(oe.item) << " |";
-      for (const auto& p : oe.positions) o << " " << num(p.mean) << " (" << p.n << ") |";
-      for (const auto& row : oe.by_condition) {
-        std::string cell;
-        for (const auto& p : row) cell += (cell.empty() ? "" : " / ") + num(p.mean);
-        o << " " << cell << " |";
-      }
-      o << "\n";
-    }
-    o << "\nPer condition: the mean at session 1 / 2 / ... (n in parentheses for all participants).\n\n";
-  }
-
-  if (!r.text_answers.empty()) {
-    o << "## Text answers\n\n| Condition | Participant | Session | Item | Answer |\n|---|---|---:|---|---|\n";
-    for (const auto& a : r.text_answers)
-      o << "| " << md_cell(condition_name(r, a.condition)) << " | " << md_cell(a.participant) << " | " << a.session
-        << " | " << md_cell(a.item) << " | " << md_cell(a.text) << " |\n";
-    o << "\n";
-  }
-  return o.str();
-}
-
-// ---------------------------------------------------------------------------------------------
 // HTML
 
 namespace {
@@ -714,6 +608,233 @@ std::string means_chart(const StudyReport& r, Scale scale) {
 
 }  // namespace
 
+// ---------------------------------------------------------------------------------------------
+// Tables: each built once, written by both renderers
+
+namespace {
+
+using grpo::detail::Cell;
+using grpo::detail::Column;
+using grpo::detail::In;
+using grpo::detail::kLeft;
+using grpo::detail::Row;
+using grpo::detail::Table;
+
+Cell count(std::size_t n) { return {std::to_string(n)}; }
+bool has_items(const StudyReport& r, Scale scale) {
+  return std::any_of(r.items.begin(), r.items.end(), [&](const auto& it) { return it.item.scale == scale; });
+}
+// A condition's name after its colour's swatch (HTML).
+Cell condition_cell(const StudyReport& r, std::size_t c) {
+  return {r.conditions[c].name, swatch(c) + html_escape(r.conditions[c].name)};
+}
+
+Table conditions_table(const StudyReport& r) {
+  Table t{{{"#", grpo::detail::kRight, "", "", In::kMarkdown},
+           {"Condition", kLeft, "l", "l"},
+           {"Policy", kLeft, "l", "text", In::kHtml},
+           {"Adapters", kLeft, "l", "text", In::kHtml},
+           {"State", kLeft, "l", "text", In::kHtml},
+           {"Sessions"},
+           {"Turns"},
+           {"Answered"},
+           {"YES"},
+           {"Approval", grpo::detail::kRight, "", "", In::kBoth, "YES %"},
+           {"", kLeft, "l", "l", In::kHtml}},
+          {}};
+  for (std::size_t c = 0; c < r.conditions.size(); ++c) {
+    const auto& cond = r.conditions[c];
+    t.rows.push_back({{count(c), condition_cell(r, c), {cond.policy.value_or("-")}, {cond.adapters.value_or("-")},
+                       {cond.state.value_or("-")}, count(cond.sessions), count(cond.turns), count(cond.answered),
+                       count(cond.approved), {pct_sign(cond.approval)}, {"", bar(cond.approval)}}});
+  }
+  return t;
+}
+
+// Markdown joins a participant's sessions in one cell; HTML gives each session position a column.
+Table participants_table(const StudyReport& r) {
+  const std::size_t k = r.conditions.size();
+  Table t{{{"Participant", kLeft, "l", "l"},
+           {"Sequence (1-based)", grpo::detail::kRight, "", "", In::kBoth, "Sequence"},
+           {"Order", kLeft, "l", "l"},
+           {"Sessions", kLeft, "", "", In::kMarkdown}},
+          {},
+          "No participants."};
+  for (std::size_t p = 1; p <= k; ++p) t.columns.push_back({"Session " + std::to_string(p), kLeft, "l", "l", In::kHtml});
+  for (const auto& p : r.participants) {
+    std::string sessions;
+    for (const auto& s : p.sessions) {
+      sessions += (sessions.empty() ? "" : "; ") + std::to_string(s.session) + ": " + s.label + " (" +
+                  condition_name(r, s.condition) + ") ";
+      sessions += s.present ? std::to_string(s.approved) + "/" + std::to_string(s.answered) + " YES" : "**missing**";
+    }
+    Row row{{{p.id}, count(static_cast<std::size_t>(p.sequence + 1)), {order_text(r, p.order)}, {sessions}},
+            p.complete() ? "" : "hl"};
+    for (const auto& s : p.sessions) {
+      std::string html = swatch(static_cast<std::size_t>(s.condition)) + html_escape(s.label) + " ";
+      html += s.present ? "<span class=\"muted\">" + std::to_string(s.approved) + "/" + std::to_string(s.answered) +
+                              " YES, " + std::to_string(s.answers.size()) + " answers</span>"
+                        : std::string("<span class=\"tag miss\">missing</span>");
+      row.cells.push_back({"", html});
+    }
+    t.rows.push_back(std::move(row));
+  }
+  return t;
+}
+
+// One scale's items, a row per condition. Markdown gives the 5-point distribution in one cell;
+// HTML a column per value, the item and its tests once per item (rowspan), the SD of A/N/D items.
+Table items_table(const StudyReport& r, Scale scale) {
+  const std::size_t k = r.conditions.size();
+  const bool likert = scale == Scale::Likert5;
+  Table t{{{"Item", kLeft, "l", "name"}, {"Condition", kLeft, "l", "l"}, {"n"}}, {}};
+  if (likert) {
+    for (const char* h : {"Mean", "SD", "Median"}) t.columns.push_back({h});
+    t.columns.push_back({"1 / 2 / 3 / 4 / 5", kLeft, "", "", In::kMarkdown});
+    for (const auto& v : scale_values(scale)) t.columns.push_back({v, grpo::detail::kRight, "", "", In::kHtml});
+  } else {
+    for (const char* h : {"A", "N", "D", "Mean"}) t.columns.push_back({h});
+    t.columns.push_back({"SD", grpo::detail::kRight, "", "", In::kHtml});
+  }
+  t.columns.push_back({"Test", kLeft, "l", "test", In::kHtml});
+  for (const auto& it : r.items) {
+    if (it.item.scale != scale) continue;
+    std::string tests;  // HTML: the item's paired tests
+    for (const auto& pt : r.tests) {
+      if (pt.item != it.item.id) continue;
+      const auto pair = html_escape(condition_name(r, pt.a)) + " vs " + html_escape(condition_name(r, pt.b));
+      if (pt.pairs == 0) {
+        tests += pair + ": no pairs<br>";
+        continue;
+      }
+      tests += (k > 2 ? pair + ": " : "") + "p = " + html_escape(p_text(pt.result.p_value)) +
+               " <span class=\"muted\">(W = " + num(pt.result.statistic, 1) + ", n = " + std::to_string(pt.pairs) +
+               ")</span><br>";
+    }
+    const int span = static_cast<int>(k);
+    for (std::size_t c = 0; c < it.conditions.size(); ++c) {
+      const auto& st = it.conditions[c];
+      const bool first = c == 0;
+      Row row{{first ? Cell{it.item.label(),
+                            html_escape(it.item.label()) + "<br><span class=\"muted\">" + html_escape(it.item.id) + "</span>", span}
+                     : Cell{},
+               condition_cell(r, c), count(st.n)},
+              first ? "first" : ""};
+      const Cell mean{num(st.mean), "<b>" + num(st.mean) + "</b>"};
+      if (likert) {
+        row.cells.insert(row.cells.end(), {mean, {num(st.sd)}, {num(st.median, 1)}, {dist_text(st)}});
+        for (const auto& v : scale_values(scale)) row.cells.push_back(count(count_of(st, v)));
+      } else {
+        row.cells.insert(row.cells.end(), {count(count_of(st, "agree")), count(count_of(st, "neutral")),
+                                           count(count_of(st, "disagree")), mean, {num(st.sd)}});
+      }
+      row.cells.push_back(first ? Cell{"", tests, span} : Cell{});
+      t.rows.push_back(std::move(row));
+    }
+  }
+  return t;
+}
+
+// Rows with p < 0.05 highlighted (HTML).
+Table tests_table(const StudyReport& r) {
+  Table t{{{"Item", kLeft, "l", "l"},
+           {"Conditions", kLeft, "l", "l", In::kBoth, "x vs y"},
+           {"Pairs"},
+           {"Mean x"},
+           {"Mean y"},
+           {"Nonzero"},
+           {"W+"},
+           {"W-", grpo::detail::kRight, "", "", In::kBoth, "W\u2212"},
+           {"W"},
+           {"z"},
+           {"p"},
+           {"Method", kLeft, "l", "l"}},
+          {}};
+  for (const auto& pt : r.tests) {
+    const auto& w = pt.result;
+    Row row{{{pt.item}, {condition_name(r, pt.a) + " vs " + condition_name(r, pt.b)}, count(pt.pairs), {num(pt.mean_a)},
+             {num(pt.mean_b)}},
+            pt.pairs > 0 && w.p_value < 0.05 ? "hl" : ""};
+    if (pt.pairs == 0)
+      row.cells.resize(t.columns.size(), Cell{"-"});
+    else
+      row.cells.insert(row.cells.end(), {count(w.nonzero), {num(w.w_plus, 1)}, {num(w.w_minus, 1)}, {num(w.statistic, 1)},
+                                         {num(w.z, 3)}, {p_text(w.p_value)}, {w.method}});
+    t.rows.push_back(std::move(row));
+  }
+  return t;
+}
+
+// The mean by session position (all participants), the change from the first to the last (HTML),
+// and each condition's means by position.
+Table order_effects_table(const StudyReport& r) {
+  const std::size_t k = r.conditions.size();
+  Table t{{{"Item", kLeft, "l", "l"}}, {}};
+  for (std::size_t p = 1; p <= k; ++p) t.columns.push_back({"Session " + std::to_string(p)});
+  t.columns.push_back({"\u0394 last \u2212 first", grpo::detail::kRight, "", "", In::kHtml});
+  for (std::size_t c = 0; c < k; ++c)
+    t.columns.push_back({r.conditions[c].name, grpo::detail::kRight, "", "", In::kBoth,
+                         swatch(c) + html_escape(r.conditions[c].name) + " by session"});
+  for (const auto& oe : r.order_effects) {
+    Row row{{{oe.item}}};
+    for (const auto& p : oe.positions)
+      row.cells.push_back({num(p.mean) + " (" + std::to_string(p.n) + ")",
+                           num(p.mean) + " <span class=\"muted\">(" + std::to_string(p.n) + ")</span>"});
+    std::optional<double> delta;
+    if (oe.positions.front().mean && oe.positions.back().mean) delta = *oe.positions.back().mean - *oe.positions.front().mean;
+    row.cells.push_back({(delta && *delta > 0 ? "+" : "") + num(delta)});
+    for (const auto& by_position : oe.by_condition) {
+      std::string cell;
+      for (const auto& p : by_position) cell += (cell.empty() ? "" : " / ") + num(p.mean);
+      row.cells.push_back({cell});
+    }
+    t.rows.push_back(std::move(row));
+  }
+  return t;
+}
+
+// All text answers (with their condition), or one condition's (HTML: a table per condition).
+Table text_answers_table(const StudyReport& r, std::optional<int> only = std::nullopt) {
+  Table t{{{"Participant", kLeft, "l", "l"}, {"Session"}, {"Item", kLeft, "l", "l"}, {"Answer", kLeft, "l", "text"}}, {}};
+  if (!only) t.columns.insert(t.columns.begin(), {"Condition", kLeft, "l", "l"});
+  for (const auto& a : r.text_answers) {
+    if (only && a.condition != *only) continue;
+    Row row{{{a.participant}, {std::to_string(a.session)}, {a.item}, {a.text}}};
+    if (!only) row.cells.insert(row.cells.begin(), {condition_name(r, a.condition)});
+    t.rows.push_back(std::move(row));
+  }
+  return t;
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------
+// Markdown
+
+std::string to_markdown(const StudyReport& r) {
+  std::ostringstream o;
+  o << "# Study report: " << r.name << "\n\n";
+  if (!r.source.empty()) o << "Study: `" << r.source << "`\n\n";
+  o << r.participants.size() << " participants (" << r.complete_participants << " complete), "
+    << r.conditions.size() << " conditions, " << r.present_sessions << " of " << r.expected_sessions
+    << " sessions.";
+  if (!r.imbalance.empty()) o << " Design: " << md_cell(r.imbalance) << ".";
+  o << "\n\n## Conditions\n\n" << markdown_table(conditions_table(r)) << "\n";
+  o << "## Participants\n\n" << markdown_table(participants_table(r)) << "\n";
+  for (const auto& [scale, title] : {std::pair{Scale::Likert5, "5-point items (1-5, higher = more positive)"},
+                                     std::pair{Scale::AgreeNeutralDisagree,
+                                               "Agree / Neutral / Disagree items (mean: agree 1, neutral 0, disagree -1)"}}) {
+    if (has_items(r, scale)) o << "## " << title << "\n\n" << markdown_table(items_table(r, scale)) << "\n";
+  }
+  if (!r.tests.empty())
+    o << "## Paired tests (Wilcoxon signed-rank, two-sided; x = first condition)\n\n" << markdown_table(tests_table(r)) << "\n";
+  if (!r.order_effects.empty())
+    o << "## Order effects (mean by session position)\n\n" << markdown_table(order_effects_table(r))
+      << "\nPer condition: the mean at session 1 / 2 / ... (n in parentheses for all participants).\n\n";
+  if (!r.text_answers.empty()) o << "## Text answers\n\n" << markdown_table(text_answers_table(r)) << "\n";
+  return o.str();
+}
+
 std::string to_html(const StudyReport& r) {
   const std::size_t k = r.conditions.size();
   std::ostringstream h;
@@ -743,18 +864,7 @@ std::string to_html(const StudyReport& r) {
   // Conditions.
   h << "<section><h2>Conditions</h2><p class=\"note\">Approval from the session files: approved / answered turns. "
        "Participants saw only the blind labels (robot A, robot B, ...), by session order.</p>\n"
-    << "<table><thead><tr><th class=\"l\">Condition</th><th class=\"l\">Policy</th><th class=\"l\">Adapters</th>"
-       "<th class=\"l\">State</th>"
-       "<th>Sessions</th><th>Turns</th><th>Answered</th><th>YES</th><th>YES %</th><th class=\"l\"></th></tr></thead><tbody>\n";
-  for (std::size_t c = 0; c < k; ++c) {
-    const auto& cond = r.conditions[c];
-    h << "<tr><td class=\"l\">" << swatch(c) << html_escape(cond.name) << "</td><td class=\"text\">"
-      << html_escape(cond.policy.value_or("-")) << "</td><td class=\"text\">" << html_escape(cond.adapters.value_or("-"))
-      << "</td><td class=\"text\">" << html_escape(cond.state.value_or("-")) << "</td><td>" << cond.sessions << "</td><td>" << cond.turns << "</td><td>" << cond.answered << "</td><td>"
-      << cond.approved << "</td><td>" << pct_sign(cond.approval) << "</td><td class=\"l\">" << bar(cond.approval)
-      << "</td></tr>\n";
-  }
-  h << "</tbody></table></section>\n";
+    << html_table(conditions_table(r)) << "</section>\n";
 
   // Charts.
   for (const Scale scale : {Scale::Likert5, Scale::AgreeNeutralDisagree}) {
@@ -769,61 +879,14 @@ std::string to_html(const StudyReport& r) {
   }
 
   // Item tables.
-  const auto tests_of = [&](const std::string& item) {
-    std::vector<const PairedTest*> v;
-    for (const auto& t : r.tests)
-      if (t.item == item) v.push_back(&t);
-    return v;
-  };
   for (const Scale scale : {Scale::Likert5, Scale::AgreeNeutralDisagree}) {
-    bool any = false;
-    for (const auto& it : r.items) any |= it.item.scale == scale;
-    if (!any) continue;
+    if (!has_items(r, scale)) continue;
     const bool likert = scale == Scale::Likert5;
     h << "<section><h2>" << (likert ? "5-point items" : "Agree / Neutral / Disagree items") << "</h2><p class=\"note\">"
       << (likert ? "Counts of answers 1 to 5; sd is the sample standard deviation."
                  : "Counts of Agree / Neutral / Disagree; the mean takes them as 1 / 0 / \u22121.")
       << " p: two-sided Wilcoxon signed-rank test over participants who answered under both conditions.</p>\n"
-      << "<table><thead><tr><th class=\"l\">Item</th><th class=\"l\">Condition</th><th>n</th>";
-    if (likert)
-      h << "<th>Mean</th><th>SD</th><th>Median</th><th>1</th><th>2</th><th>3</th><th>4</th><th>5</th>";
-    else
-      h << "<th>A</th><th>N</th><th>D</th><th>Mean</th><th>SD</th>";
-    h << "<th class=\"l\">Test</th></tr></thead><tbody>\n";
-    for (const auto& it : r.items) {
-      if (it.item.scale != scale) continue;
-      const auto tests = tests_of(it.item.id);
-      for (std::size_t c = 0; c < it.conditions.size(); ++c) {
-        const auto& st = it.conditions[c];
-        h << "<tr" << (c == 0 ? " class=\"first\"" : "") << ">";
-        if (c == 0)
-          h << "<td class=\"name\" rowspan=\"" << k << "\">" << html_escape(it.item.label()) << "<br><span class=\"muted\">"
-            << html_escape(it.item.id) << "</span></td>";
-        h << "<td class=\"l\">" << swatch(c) << html_escape(r.conditions[c].name) << "</td><td>" << st.n << "</td>";
-        if (likert) {
-          h << "<td><b>" << num(st.mean) << "</b></td><td>" << num(st.sd) << "</td><td>" << num(st.median, 1) << "</td>";
-          for (const auto& [v, n] : st.distribution) h << "<td>" << n << "</td>";
-        } else {
-          h << "<td>" << count_of(st, "agree") << "</td><td>" << count_of(st, "neutral") << "</td><td>"
-            << count_of(st, "disagree") << "</td><td><b>" << num(st.mean) << "</b></td><td>" << num(st.sd) << "</td>";
-        }
-        if (c == 0) {
-          h << "<td class=\"test\" rowspan=\"" << k << "\">";
-          for (const auto* t : tests) {
-            if (t->pairs == 0) {
-              h << html_escape(condition_name(r, t->a)) << " vs " << html_escape(condition_name(r, t->b)) << ": no pairs<br>";
-              continue;
-            }
-            h << (k > 2 ? html_escape(condition_name(r, t->a)) + " vs " + html_escape(condition_name(r, t->b)) + ": " : "")
-              << "p = " << p_text(t->result.p_value) << " <span class=\"muted\">(W = " << num(t->result.statistic, 1)
-              << ", n = " << t->pairs << ")</span><br>";
-          }
-          h << "</td>";
-        }
-        h << "</tr>\n";
-      }
-    }
-    h << "</tbody></table></section>\n";
+      << html_table(items_table(r, scale)) << "</section>\n";
   }
 
   // Paired tests.
@@ -831,73 +894,22 @@ std::string to_html(const StudyReport& r) {
     h << "<section><h2>Paired tests</h2><p class=\"note\">Wilcoxon signed-rank, two-sided, on x \u2212 y with x the "
          "first condition of the pair (study.json's order). Zero differences by Pratt's method, ties by midranks; exact "
          "p-value up to 20 nonzero differences, else the normal approximation without continuity correction. "
-         "Rows with p &lt; 0.05 highlighted.</p>\n<table><thead><tr><th class=\"l\">Item</th><th class=\"l\">x vs y</th>"
-         "<th>Pairs</th><th>Mean x</th><th>Mean y</th><th>Nonzero</th><th>W+</th><th>W\u2212</th><th>W</th><th>z</th>"
-         "<th>p</th><th class=\"l\">Method</th></tr></thead><tbody>\n";
-    for (const auto& t : r.tests) {
-      const auto& w = t.result;
-      const bool sig = t.pairs > 0 && w.p_value < 0.05;
-      h << "<tr" << (sig ? " class=\"hl\"" : "") << "><td class=\"l\">" << html_escape(t.item) << "</td><td class=\"l\">"
-        << html_escape(condition_name(r, t.a)) << " vs " << html_escape(condition_name(r, t.b)) << "</td><td>" << t.pairs
-        << "</td><td>" << num(t.mean_a) << "</td><td>" << num(t.mean_b) << "</td>";
-      if (t.pairs == 0)
-        h << "<td>-</td><td>-</td><td>-</td><td>-</td><td>-</td><td>-</td><td class=\"l\">-</td>";
-      else
-        h << "<td>" << w.nonzero << "</td><td>" << num(w.w_plus, 1) << "</td><td>" << num(w.w_minus, 1) << "</td><td>"
-          << num(w.statistic, 1) << "</td><td>" << num(w.z, 3) << "</td><td>" << p_text(w.p_value) << "</td><td class=\"l\">"
-          << w.method << "</td>";
-      h << "</tr>\n";
-    }
-    h << "</tbody></table></section>\n";
+         "Rows with p &lt; 0.05 highlighted.</p>\n"
+      << html_table(tests_table(r)) << "</section>\n";
   }
 
   // Order effects.
   if (!r.order_effects.empty()) {
     h << "<section><h2>Order effects</h2><p class=\"note\">Mean answer by the session's position, over all participants "
          "(n in parentheses), and per condition at each position. The paper saw participants favour their second "
-         "session.</p>\n<table><thead><tr><th class=\"l\">Item</th>";
-    for (std::size_t p = 1; p <= k; ++p) h << "<th>Session " << p << "</th>";
-    h << "<th>\u0394 last \u2212 first</th>";
-    for (std::size_t c = 0; c < k; ++c) h << "<th>" << swatch(c) << html_escape(r.conditions[c].name) << " by session</th>";
-    h << "</tr></thead><tbody>\n";
-    for (const auto& oe : r.order_effects) {
-      h << "<tr><td class=\"l\">" << html_escape(oe.item) << "</td>";
-      for (const auto& p : oe.positions) h << "<td>" << num(p.mean) << " <span class=\"muted\">(" << p.n << ")</span></td>";
-      std::optional<double> delta;
-      if (oe.positions.front().mean && oe.positions.back().mean) delta = *oe.positions.back().mean - *oe.positions.front().mean;
-      h << "<td>" << (delta && *delta > 0 ? "+" : "") << num(delta) << "</td>";
-      for (const auto& row : oe.by_condition) {
-        std::string cell;
-        for (const auto& p : row) cell += (cell.empty() ? "" : " / ") + num(p.mean);
-        h << "<td>" << cell << "</td>";
-      }
-      h << "</tr>\n";
-    }
-    h << "</tbody></table></section>\n";
+         "session.</p>\n"
+      << html_table(order_effects_table(r)) << "</section>\n";
   }
 
   // Participants.
   h << "<section><h2>Participants</h2><p class=\"note\">Sequence: the row of the Williams design (1-based). "
     << (r.imbalance.empty() ? std::string("The design is balanced.") : "Imbalance: " + html_escape(r.imbalance))
-    << "</p>\n<table><thead><tr><th class=\"l\">Participant</th><th>Sequence</th><th class=\"l\">Order</th>";
-  for (std::size_t p = 1; p <= k; ++p) h << "<th class=\"l\">Session " << p << "</th>";
-  h << "</tr></thead><tbody>\n";
-  for (const auto& p : r.participants) {
-    h << "<tr" << (p.complete() ? "" : " class=\"hl\"") << "><td class=\"l\">" << html_escape(p.id) << "</td><td>"
-      << p.sequence + 1 << "</td><td class=\"l\">" << html_escape(order_text(r, p.order)) << "</td>";
-    for (const auto& s : p.sessions) {
-      h << "<td class=\"l\">" << swatch(static_cast<std::size_t>(s.condition)) << html_escape(s.label) << " ";
-      if (s.present)
-        h << "<span class=\"muted\">" << s.approved << "/" << s.answered << " YES, " << s.answers.size()
-          << " answers</span>";
-      else
-        h << "<span class=\"tag miss\">missing</span>";
-      h << "</td>";
-    }
-    h << "</tr>\n";
-  }
-  if (r.participants.empty()) h << "<tr><td class=\"l empty\" colspan=\"" << 3 + k << "\">No participants.</td></tr>\n";
-  h << "</tbody></table></section>\n";
+    << "</p>\n" << html_table(participants_table(r)) << "</section>\n";
 
   // Text answers.
   h << "<section><h2>Text answers</h2><p class=\"note\">Open questions, by condition.</p>\n";
@@ -906,13 +918,8 @@ std::string to_html(const StudyReport& r) {
     bool any = false;
     for (const auto& a : r.text_answers) any |= a.condition == static_cast<int>(c);
     if (!any) continue;
-    h << "<h3>" << swatch(c) << html_escape(r.conditions[c].name) << "</h3>\n<table><thead><tr><th class=\"l\">Participant"
-      << "</th><th>Session</th><th class=\"l\">Item</th><th class=\"l\">Answer</th></tr></thead><tbody>\n";
-    for (const auto& a : r.text_answers)
-      if (a.condition == static_cast<int>(c))
-        h << "<tr><td class=\"l\">" << html_escape(a.participant) << "</td><td>" << a.session << "</td><td class=\"l\">"
-          << html_escape(a.item) << "</td><td class=\"text\">" << html_escape(a.text) << "</td></tr>\n";
-    h << "</tbody></table>\n";
+    h << "<h3>" << swatch(c) << html_escape(r.conditions[c].name) << "</h3>\n"
+      << html_table(text_answers_table(r, static_cast<int>(c))) << "\n";
   }
   h << "</section>\n";
 
