@@ -10,6 +10,7 @@
 //     html_table(t);      // "<table><thead><tr><th class=\"l\">Emotion</th><th>Shown</th></tr></thead><tbody>\n"
 //                         // "<tr><td class=\"name\">Joy</td><td>3</td></tr>\n</tbody></table>"
 
+#include <cstddef>
 #include <optional>
 #include <string>
 #include <utility>
@@ -57,6 +58,9 @@ struct Table {
   std::vector<Row> rows;
   std::string empty_html;  ///< HTML: with no rows, one row of this text across every column ("" none)
 };
+
+/// A count's cell.
+inline Cell count_cell(std::size_t n) { return {std::to_string(n)}; }
 
 /// Header, alignment line and one line per row, each ending in '\n'.
 std::string markdown_table(const Table& t);

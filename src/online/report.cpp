@@ -574,6 +574,9 @@ std::string range_text(std::size_t first, std::size_t last) {
 namespace {
 
 using grpo::detail::Cell;
+using grpo::detail::count_cell;
+using grpo::detail::html_bar;
+using grpo::detail::html_card;
 using grpo::detail::Column;
 using grpo::detail::In;
 using grpo::detail::kLeft;
@@ -590,11 +593,6 @@ std::string breakable(const std::string& escaped) {
   return out;
 }
 
-std::string bar(const std::optional<double>& v, bool truth = false) {
-  if (!v) return "";
-  return std::string("<span class=\"bar") + (truth ? " true" : "") + "\"><i style=\"width:" +
-         fixed(std::clamp(*v, 0.0, 1.0) * 100.0, 1) + "%\"></i></span>";
-}
 
 // Every item id answered in some round, in first-seen order.
 std::vector<std::string> questionnaire_keys(const Report& r) {
@@ -611,17 +609,16 @@ std::string answer_text(const json& answers, const std::string& key) {
   return v.is_string() ? v.get<std::string>() : v.dump();
 }
 
-Cell count(std::size_t n) { return {std::to_string(n)}; }
 // A share with its bar beside it (HTML only).
 Column bar_column() { return {"", kLeft, "l", "l", In::kHtml}; }
-Cell bar_cell(const std::optional<double>& v, bool truth = false) { return {"", bar(v, truth)}; }
+Cell bar_cell(const std::optional<double>& v, bool truth = false) { return {"", html_bar(v, truth)}; }
 
 // The totals line (Markdown; the HTML shows them as cards).
 Table totals_table(const Report& r) {
   const auto& t = r.totals;
   Table tab{{{"Interactions"}, {"Answered"}, {"YES"}, {"NO"}, {"Silent"}, {"Approval"}, {"Sessions"}}, {}};
-  tab.rows.push_back({{count(t.interactions), count(t.answered), count(t.approved), count(t.answered - t.approved),
-                       count(t.silent), {pct_sign(t.approval)}, count(t.sessions)}});
+  tab.rows.push_back({{count_cell(t.interactions), count_cell(t.answered), count_cell(t.approved), count_cell(t.answered - t.approved),
+                       count_cell(t.silent), {pct_sign(t.approval)}, count_cell(t.sessions)}});
   return tab;
 }
 
@@ -634,7 +631,7 @@ Table bins_table(const Report& r) {
   }
   const auto row = [&](Cell first, std::size_t answered, std::size_t approved, std::size_t silent,
                        const std::optional<double>& approval, const std::optional<double>& truth) {
-    Row out{{std::move(first), count(answered), count(approved), count(answered - approved), count(silent), {pct(approval)},
+    Row out{{std::move(first), count_cell(answered), count_cell(approved), count_cell(answered - approved), count_cell(silent), {pct(approval)},
              bar_cell(approval)}};
     if (r.tutor) {
       out.cells.push_back({pct(truth)});
@@ -659,7 +656,7 @@ Table sessions_table(const Report& r) {
     const bool last = r.last_session && r.last_session->session == s.session;
     const auto n = std::to_string(s.session);
     Cell name{n, n + (first ? "<span class=\"tag\">first</span>" : "") + (last ? "<span class=\"tag\">last</span>" : "")};
-    tab.rows.push_back({{name, count(s.turns), count(s.answered), count(s.approved), {pct(s.approval)}},
+    tab.rows.push_back({{name, count_cell(s.turns), count_cell(s.answered), count_cell(s.approved), {pct(s.approval)}},
                         first || last ? "hl" : ""});
   }
   return tab;
@@ -668,8 +665,8 @@ Table sessions_table(const Report& r) {
 Table emotions_table(const Report& r) {
   Table tab{{{"Emotion", kLeft, "l", "name"}, {"Shown"}, {"Answered"}, {"YES"}, {"YES %"}, bar_column()}, {}, "No turns."};
   for (const auto& e : r.emotions)
-    tab.rows.push_back({{{e.emotion, breakable(html_escape(e.emotion))}, count(e.shown), count(e.answered),
-                         count(e.approved), {pct(e.approval)}, bar_cell(e.approval)}});
+    tab.rows.push_back({{{e.emotion, breakable(html_escape(e.emotion))}, count_cell(e.shown), count_cell(e.answered),
+                         count_cell(e.approved), {pct(e.approval)}, bar_cell(e.approval)}});
   return tab;
 }
 
@@ -678,7 +675,7 @@ Table latency_table(const Report& r) {
   const std::pair<const char*, const LatencyStats*> latencies[] = {{"Decision", &r.decision_latency},
                                                                    {"Update", &r.update_latency}};
   for (const auto& [name, s] : latencies)
-    tab.rows.push_back({{{name}, count(s->count), {num(s->p50, 1)}, {num(s->p90, 1)}, {num(s->p99, 1)}, {num(s->max, 1)}}});
+    tab.rows.push_back({{{name}, count_cell(s->count), {num(s->p50, 1)}, {num(s->p90, 1)}, {num(s->p99, 1)}, {num(s->max, 1)}}});
   return tab;
 }
 
@@ -694,7 +691,7 @@ Table rejected_table(const Report& r) {
              {"Robot", kLeft, "l", "text"}},
             {}};
   for (const auto& q : r.rejected)
-    tab.rows.push_back({{count(q.interaction), {std::to_string(q.session)}, {q.emotion}, {q.human}, {q.robot.value_or("")}}});
+    tab.rows.push_back({{count_cell(q.interaction), {std::to_string(q.session)}, {q.emotion}, {q.human}, {q.robot.value_or("")}}});
   return tab;
 }
 
@@ -705,7 +702,7 @@ Table questionnaire_table(const Report& r) {
   const auto keys = questionnaire_keys(r);
   for (const auto& k : keys) tab.columns.push_back({k, kLeft, "l", "text"});
   for (const auto& q : r.questionnaires) {
-    Row row{{count(q.interaction), {std::to_string(q.session)}}};
+    Row row{{count_cell(q.interaction), {std::to_string(q.session)}}};
     for (const auto& k : keys) row.cells.push_back({answer_text(q.answers, k)});
     tab.rows.push_back(std::move(row));
   }
@@ -978,14 +975,6 @@ td.name{text-align:left;min-width:110px}
 section{overflow-x:auto}
 )css";
 
-std::string card(const std::string& key, const std::string& value, const std::string& detail = "") {
-  // Long values ("70% \u2192 94%") in a smaller size so that they stay on one line.
-  const bool long_value = value.size() > 9;
-  std::string s = "<div class=\"card\"><div class=\"k\">" + key + "</div><div class=\"v" + (long_value ? " long" : "") +
-                  "\">" + value + "</div>";
-  if (!detail.empty()) s += "<div class=\"d\">" + detail + "</div>";
-  return s + "</div>\n";
-}
 
 std::vector<std::pair<double, std::optional<double>>> indexed(const std::vector<std::optional<double>>& v) {
   std::vector<std::pair<double, std::optional<double>>> p;
@@ -1084,12 +1073,12 @@ std::string to_html(const Report& r, const Report* baseline) {
     << (r.source.empty() ? std::string("Interaction log") : html_escape(r.source)) << " &middot; " << t.interactions
     << " interactions in " << t.sessions << " session" << (t.sessions == 1 ? "" : "s") << "</p></header>\n";
   h << "<div class=\"cards\">\n";
-  h << card("Approval", pct_sign(t.approval), std::to_string(t.approved) + " YES of " + std::to_string(t.answered) +
+  h << html_card("Approval", pct_sign(t.approval), std::to_string(t.approved) + " YES of " + std::to_string(t.answered) +
                                                   " answered");
-  h << card("Interactions", std::to_string(t.interactions),
+  h << html_card("Interactions", std::to_string(t.interactions),
             std::to_string(t.answered) + " answered, " + std::to_string(t.silent) + " silent");
   if (r.first_session && r.last_session)
-    h << card("First \u2192 last session", pct_sign(r.first_session->approval, 0) + " \u2192 " +
+    h << html_card("First \u2192 last session", pct_sign(r.first_session->approval, 0) + " \u2192 " +
                                                pct_sign(r.last_session->approval, 0),
               r.first_session->session == r.last_session->session
                   ? "session " + std::to_string(r.first_session->session) + " only"
@@ -1108,11 +1097,11 @@ std::string to_html(const Report& r, const Report* baseline) {
     crossing = "never";
     crossing_detail = "highest rolling " + pct_sign(best);
   }
-  h << card("Rolling " + std::to_string(r.options.window) + " \u2265 " + target, crossing, crossing_detail);
-  h << card("Updates", std::to_string(r.updates.count),
+  h << html_card("Rolling " + std::to_string(r.options.window) + " \u2265 " + target, crossing, crossing_detail);
+  h << html_card("Updates", std::to_string(r.updates.count),
             "mean KL " + num(r.updates.mean_kl) + ", max " + num(r.updates.max_kl) +
                 (r.updates.discarded ? ", " + std::to_string(r.updates.discarded) + " discarded" : ""));
-  if (baseline) h << card("Baseline approval", pct_sign(baseline->totals.approval),
+  if (baseline) h << html_card("Baseline approval", pct_sign(baseline->totals.approval),
                           std::to_string(baseline->totals.answered) + " answered" +
                               (baseline->source.empty() ? "" : " &middot; " + html_escape(baseline->source)));
   h << "</div>\n";
@@ -1165,14 +1154,14 @@ std::string to_html(const Report& r, const Report* baseline) {
     const auto& ts = *r.tutor;
     h << "<section><h2>Simulated tutor</h2><p class=\"note\">The tutor's truth: whether the shown emotion was in its "
          "accepted set, whatever it answered. Its answers may be flipped or withheld on purpose.</p>\n"
-      << "<div class=\"cards\">" << card("True approval", pct_sign(ts.true_approval), std::to_string(ts.truthful) +
+      << "<div class=\"cards\">" << html_card("True approval", pct_sign(ts.true_approval), std::to_string(ts.truthful) +
                                                                                           " of " +
                                                                                           std::to_string(ts.records) +
                                                                                           " turns")
-      << card("Observed approval", pct_sign(t.approval), "from the answers given")
-      << card("Flip rate", pct_sign(ts.flip_rate), std::to_string(ts.flipped) + " of " + std::to_string(ts.answered) +
+      << html_card("Observed approval", pct_sign(t.approval), "from the answers given")
+      << html_card("Flip rate", pct_sign(ts.flip_rate), std::to_string(ts.flipped) + " of " + std::to_string(ts.answered) +
                                                        " answers")
-      << card("Silence rate", pct_sign(ts.silence_rate), std::to_string(ts.silent) + " silent") << "</div>\n"
+      << html_card("Silence rate", pct_sign(ts.silence_rate), std::to_string(ts.silent) + " silent") << "</div>\n"
       << "</section>\n";
   }
 

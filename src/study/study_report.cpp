@@ -505,18 +505,7 @@ tr.first td{border-top:2px solid var(--line)}
 const char* kPalette[] = {"#9ca3af", "#2563eb", "#ea8a0b", "#15803d", "#7c3aed", "#c026d3", "#0f766e", "#c2410c"};
 std::string color_of(std::size_t c) { return kPalette[c % (sizeof kPalette / sizeof *kPalette)]; }
 
-std::string card(const std::string& key, const std::string& value, const std::string& detail = "") {
-  const bool long_value = value.size() > 9;
-  std::string s = "<div class=\"card\"><div class=\"k\">" + key + "</div><div class=\"v" + (long_value ? " long" : "") +
-                  "\">" + value + "</div>";
-  if (!detail.empty()) s += "<div class=\"d\">" + detail + "</div>";
-  return s + "</div>\n";
-}
 
-std::string bar(const std::optional<double>& v) {
-  if (!v) return "";
-  return "<span class=\"bar\"><i style=\"width:" + fixed(std::clamp(*v, 0.0, 1.0) * 100.0, 1) + "%\"></i></span>";
-}
 
 std::string swatch(std::size_t c) {
   return "<span class=\"swatch\" style=\"background:" + color_of(c) + "\"></span>";
@@ -614,13 +603,15 @@ std::string means_chart(const StudyReport& r, Scale scale) {
 namespace {
 
 using grpo::detail::Cell;
+using grpo::detail::count_cell;
+using grpo::detail::html_bar;
+using grpo::detail::html_card;
 using grpo::detail::Column;
 using grpo::detail::In;
 using grpo::detail::kLeft;
 using grpo::detail::Row;
 using grpo::detail::Table;
 
-Cell count(std::size_t n) { return {std::to_string(n)}; }
 bool has_items(const StudyReport& r, Scale scale) {
   return std::any_of(r.items.begin(), r.items.end(), [&](const auto& it) { return it.item.scale == scale; });
 }
@@ -644,9 +635,9 @@ Table conditions_table(const StudyReport& r) {
           {}};
   for (std::size_t c = 0; c < r.conditions.size(); ++c) {
     const auto& cond = r.conditions[c];
-    t.rows.push_back({{count(c), condition_cell(r, c), {cond.policy.value_or("-")}, {cond.adapters.value_or("-")},
-                       {cond.state.value_or("-")}, count(cond.sessions), count(cond.turns), count(cond.answered),
-                       count(cond.approved), {pct_sign(cond.approval)}, {"", bar(cond.approval)}}});
+    t.rows.push_back({{count_cell(c), condition_cell(r, c), {cond.policy.value_or("-")}, {cond.adapters.value_or("-")},
+                       {cond.state.value_or("-")}, count_cell(cond.sessions), count_cell(cond.turns), count_cell(cond.answered),
+                       count_cell(cond.approved), {pct_sign(cond.approval)}, {"", html_bar(cond.approval)}}});
   }
   return t;
 }
@@ -668,7 +659,7 @@ Table participants_table(const StudyReport& r) {
                   condition_name(r, s.condition) + ") ";
       sessions += s.present ? std::to_string(s.approved) + "/" + std::to_string(s.answered) + " YES" : "**missing**";
     }
-    Row row{{{p.id}, count(static_cast<std::size_t>(p.sequence + 1)), {order_text(r, p.order)}, {sessions}},
+    Row row{{{p.id}, count_cell(static_cast<std::size_t>(p.sequence + 1)), {order_text(r, p.order)}, {sessions}},
             p.complete() ? "" : "hl"};
     for (const auto& s : p.sessions) {
       std::string html = swatch(static_cast<std::size_t>(s.condition)) + html_escape(s.label) + " ";
@@ -718,15 +709,15 @@ Table items_table(const StudyReport& r, Scale scale) {
       Row row{{first ? Cell{it.item.label(),
                             html_escape(it.item.label()) + "<br><span class=\"muted\">" + html_escape(it.item.id) + "</span>", span}
                      : Cell{},
-               condition_cell(r, c), count(st.n)},
+               condition_cell(r, c), count_cell(st.n)},
               first ? "first" : ""};
       const Cell mean{num(st.mean), "<b>" + num(st.mean) + "</b>"};
       if (likert) {
         row.cells.insert(row.cells.end(), {mean, {num(st.sd)}, {num(st.median, 1)}, {dist_text(st)}});
-        for (const auto& v : scale_values(scale)) row.cells.push_back(count(count_of(st, v)));
+        for (const auto& v : scale_values(scale)) row.cells.push_back(count_cell(count_of(st, v)));
       } else {
-        row.cells.insert(row.cells.end(), {count(count_of(st, "agree")), count(count_of(st, "neutral")),
-                                           count(count_of(st, "disagree")), mean, {num(st.sd)}});
+        row.cells.insert(row.cells.end(), {count_cell(count_of(st, "agree")), count_cell(count_of(st, "neutral")),
+                                           count_cell(count_of(st, "disagree")), mean, {num(st.sd)}});
       }
       row.cells.push_back(first ? Cell{"", tests, span} : Cell{});
       t.rows.push_back(std::move(row));
@@ -752,13 +743,13 @@ Table tests_table(const StudyReport& r) {
           {}};
   for (const auto& pt : r.tests) {
     const auto& w = pt.result;
-    Row row{{{pt.item}, {condition_name(r, pt.a) + " vs " + condition_name(r, pt.b)}, count(pt.pairs), {num(pt.mean_a)},
+    Row row{{{pt.item}, {condition_name(r, pt.a) + " vs " + condition_name(r, pt.b)}, count_cell(pt.pairs), {num(pt.mean_a)},
              {num(pt.mean_b)}},
             pt.pairs > 0 && w.p_value < 0.05 ? "hl" : ""};
     if (pt.pairs == 0)
       row.cells.resize(t.columns.size(), Cell{"-"});
     else
-      row.cells.insert(row.cells.end(), {count(w.nonzero), {num(w.w_plus, 1)}, {num(w.w_minus, 1)}, {num(w.statistic, 1)},
+      row.cells.insert(row.cells.end(), {count_cell(w.nonzero), {num(w.w_plus, 1)}, {num(w.w_minus, 1)}, {num(w.statistic, 1)},
                                          {num(w.z, 3)}, {p_text(w.p_value)}, {w.method}});
     t.rows.push_back(std::move(row));
   }
@@ -849,13 +840,13 @@ std::string to_html(const StudyReport& r) {
 
   // Cards.
   h << "<div class=\"cards\">\n";
-  h << card("Participants", std::to_string(r.complete_participants) + " / " + std::to_string(r.participants.size()),
+  h << html_card("Participants", std::to_string(r.complete_participants) + " / " + std::to_string(r.participants.size()),
             "complete; " + std::to_string(r.present_sessions) + " of " + std::to_string(r.expected_sessions) + " sessions");
-  h << card("Design", r.imbalance.empty() ? "balanced" : "imbalanced",
+  h << html_card("Design", r.imbalance.empty() ? "balanced" : "imbalanced",
             r.imbalance.empty() ? "counterbalanced orders" : "see the participants table");
   for (std::size_t c = 0; c < k; ++c) {
     const auto& cond = r.conditions[c];
-    h << card(swatch(c) + "Approval &middot; " + html_escape(cond.name), pct_sign(cond.approval),
+    h << html_card(swatch(c) + "Approval &middot; " + html_escape(cond.name), pct_sign(cond.approval),
               std::to_string(cond.approved) + " YES of " + std::to_string(cond.answered) + " answered, " +
                   std::to_string(cond.sessions) + " session" + (cond.sessions == 1 ? "" : "s"));
   }
