@@ -208,10 +208,12 @@ TEST_CASE("grpo serve: turns of different users pending together share one pass;
     c.send(json{{"type", "stats"}, {"user", user}});
     CHECK(c.receive()["type"] == "stats");
   }
-  // Sent back to back, the three users' turns are nearly always read in one go and decided in
-  // one pass; a few tries make room for a poll that took only some of them.
+  // Sent back to back, the three users' turns are usually read in one go and decided in one pass;
+  // tries make room for a poll that took only some of them (under a sanitizer, beside another
+  // test binary on the two cores, 5 tries were once not enough). That pending turns are decided
+  // together is tested without the timing in tests/online/test_service.cpp.
   int shared_pass = 0;
-  for (int attempt = 1; attempt <= 5 && shared_pass == 0; ++attempt) {
+  for (int attempt = 1; attempt <= 20 && shared_pass == 0; ++attempt) {
     const auto id = "t" + std::to_string(attempt);
     for (const auto& user : users) c.send(turn(user, id, "Look, a rainbow!"));
     std::map<std::string, json> got;
