@@ -541,10 +541,7 @@ std::string to_json(const Report& r) {
 
 namespace {
 
-using grpo::detail::fixed;
-using grpo::detail::html_escape;
-using grpo::detail::md_cell;
-using grpo::detail::pct_sign;
+using namespace grpo::detail;  // the reports' formatting (report_format.hpp) and tables (report_table.hpp)
 
 // "74.0" (no % sign) or "-".
 std::string pct(const std::optional<double>& v, int digits = 1) { return v ? fixed(*v * 100.0, digits) : "-"; }
@@ -573,15 +570,6 @@ std::string range_text(std::size_t first, std::size_t last) {
 
 namespace {
 
-using grpo::detail::Cell;
-using grpo::detail::count_cell;
-using grpo::detail::html_bar;
-using grpo::detail::html_card;
-using grpo::detail::Column;
-using grpo::detail::In;
-using grpo::detail::kLeft;
-using grpo::detail::Row;
-using grpo::detail::Table;
 
 // Escaped text that may wrap after a slash ("Confusion/Sorrow/Boredom") when the column is narrow.
 std::string breakable(const std::string& escaped) {
@@ -650,7 +638,7 @@ Table bins_table(const Report& r) {
 
 // The first and last session with an answer highlighted (HTML).
 Table sessions_table(const Report& r) {
-  Table tab{{{"Session", grpo::detail::kRight, "l", "l"}, {"Turns"}, {"Answered"}, {"YES"}, {"YES %"}}, {}};
+  Table tab{{{"Session", kRight, "l", "l"}, {"Turns"}, {"Answered"}, {"YES"}, {"YES %"}}, {}};
   for (const auto& s : r.sessions) {
     const bool first = r.first_session && r.first_session->session == s.session;
     const bool last = r.last_session && r.last_session->session == s.session;
@@ -696,8 +684,8 @@ Table rejected_table(const Report& r) {
 }
 
 Table questionnaire_table(const Report& r) {
-  Table tab{{{"after turn", grpo::detail::kRight, "", "", In::kBoth, "After turn"},
-             {"session", grpo::detail::kRight, "", "", In::kBoth, "Session"}},
+  Table tab{{{"after turn", kRight, "", "", In::kBoth, "After turn"},
+             {"session", kRight, "", "", In::kBoth, "Session"}},
             {}};
   const auto keys = questionnaire_keys(r);
   for (const auto& k : keys) tab.columns.push_back({k, kLeft, "l", "text"});
@@ -1066,7 +1054,7 @@ std::string to_html(const Report& r, const Report* baseline) {
   h << "<!doctype html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
     << "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n"
     << "<title>Online session report" << (r.source.empty() ? "" : " \u2014 " + html_escape(r.source))
-    << "</title>\n<style>" << grpo::detail::report_base_css() << kPageCss << "</style>\n</head>\n<body>\n<main>\n";
+    << "</title>\n<style>" << report_base_css() << kPageCss << "</style>\n</head>\n<body>\n<main>\n";
 
   // Header and totals.
   h << "<header><h1>Online session report</h1><p class=\"sub\">"

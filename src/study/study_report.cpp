@@ -23,7 +23,7 @@ namespace {
 namespace fs = std::filesystem;
 using json = nlohmann::json;
 using ojson = nlohmann::ordered_json;
-using grpo::detail::html_escape;
+using namespace grpo::detail;  // the reports' formatting (report_format.hpp) and tables (report_table.hpp)
 
 // Strict field access; every message starts with the file ("STUDY/study.json: participant 3: ...").
 using Obj = io::JsonFields;
@@ -450,9 +450,6 @@ std::string to_json(const StudyReport& r) {
 
 namespace {
 
-using grpo::detail::fixed;
-using grpo::detail::md_cell;
-using grpo::detail::pct_sign;
 
 std::string num(const std::optional<double>& v, int digits = 2) { return v && std::isfinite(*v) ? fixed(*v, digits) : "-"; }
 // p-values: 3 decimals, "<0.001" below.
@@ -602,15 +599,6 @@ std::string means_chart(const StudyReport& r, Scale scale) {
 
 namespace {
 
-using grpo::detail::Cell;
-using grpo::detail::count_cell;
-using grpo::detail::html_bar;
-using grpo::detail::html_card;
-using grpo::detail::Column;
-using grpo::detail::In;
-using grpo::detail::kLeft;
-using grpo::detail::Row;
-using grpo::detail::Table;
 
 bool has_items(const StudyReport& r, Scale scale) {
   return std::any_of(r.items.begin(), r.items.end(), [&](const auto& it) { return it.item.scale == scale; });
@@ -621,7 +609,7 @@ Cell condition_cell(const StudyReport& r, std::size_t c) {
 }
 
 Table conditions_table(const StudyReport& r) {
-  Table t{{{"#", grpo::detail::kRight, "", "", In::kMarkdown},
+  Table t{{{"#", kRight, "", "", In::kMarkdown},
            {"Condition", kLeft, "l", "l"},
            {"Policy", kLeft, "l", "text", In::kHtml},
            {"Adapters", kLeft, "l", "text", In::kHtml},
@@ -630,7 +618,7 @@ Table conditions_table(const StudyReport& r) {
            {"Turns"},
            {"Answered"},
            {"YES"},
-           {"Approval", grpo::detail::kRight, "", "", In::kBoth, "YES %"},
+           {"Approval", kRight, "", "", In::kBoth, "YES %"},
            {"", kLeft, "l", "l", In::kHtml}},
           {}};
   for (std::size_t c = 0; c < r.conditions.size(); ++c) {
@@ -646,7 +634,7 @@ Table conditions_table(const StudyReport& r) {
 Table participants_table(const StudyReport& r) {
   const std::size_t k = r.conditions.size();
   Table t{{{"Participant", kLeft, "l", "l"},
-           {"Sequence (1-based)", grpo::detail::kRight, "", "", In::kBoth, "Sequence"},
+           {"Sequence (1-based)", kRight, "", "", In::kBoth, "Sequence"},
            {"Order", kLeft, "l", "l"},
            {"Sessions", kLeft, "", "", In::kMarkdown}},
           {},
@@ -682,10 +670,10 @@ Table items_table(const StudyReport& r, Scale scale) {
   if (likert) {
     for (const char* h : {"Mean", "SD", "Median"}) t.columns.push_back({h});
     t.columns.push_back({"1 / 2 / 3 / 4 / 5", kLeft, "", "", In::kMarkdown});
-    for (const auto& v : scale_values(scale)) t.columns.push_back({v, grpo::detail::kRight, "", "", In::kHtml});
+    for (const auto& v : scale_values(scale)) t.columns.push_back({v, kRight, "", "", In::kHtml});
   } else {
     for (const char* h : {"A", "N", "D", "Mean"}) t.columns.push_back({h});
-    t.columns.push_back({"SD", grpo::detail::kRight, "", "", In::kHtml});
+    t.columns.push_back({"SD", kRight, "", "", In::kHtml});
   }
   t.columns.push_back({"Test", kLeft, "l", "test", In::kHtml});
   for (const auto& it : r.items) {
@@ -735,7 +723,7 @@ Table tests_table(const StudyReport& r) {
            {"Mean y"},
            {"Nonzero"},
            {"W+"},
-           {"W-", grpo::detail::kRight, "", "", In::kBoth, "W\u2212"},
+           {"W-", kRight, "", "", In::kBoth, "W\u2212"},
            {"W"},
            {"z"},
            {"p"},
@@ -762,9 +750,9 @@ Table order_effects_table(const StudyReport& r) {
   const std::size_t k = r.conditions.size();
   Table t{{{"Item", kLeft, "l", "l"}}, {}};
   for (std::size_t p = 1; p <= k; ++p) t.columns.push_back({"Session " + std::to_string(p)});
-  t.columns.push_back({"\u0394 last \u2212 first", grpo::detail::kRight, "", "", In::kHtml});
+  t.columns.push_back({"\u0394 last \u2212 first", kRight, "", "", In::kHtml});
   for (std::size_t c = 0; c < k; ++c)
-    t.columns.push_back({r.conditions[c].name, grpo::detail::kRight, "", "", In::kBoth,
+    t.columns.push_back({r.conditions[c].name, kRight, "", "", In::kBoth,
                          swatch(c) + html_escape(r.conditions[c].name) + " by session"});
   for (const auto& oe : r.order_effects) {
     Row row{{{oe.item}}};
@@ -831,7 +819,7 @@ std::string to_html(const StudyReport& r) {
   std::ostringstream h;
   h << "<!doctype html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
     << "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">\n"
-    << "<title>Study report \u2014 " << html_escape(r.name) << "</title>\n<style>" << grpo::detail::report_base_css() << kPageCss
+    << "<title>Study report \u2014 " << html_escape(r.name) << "</title>\n<style>" << report_base_css() << kPageCss
     << "</style>\n</head>\n<body>\n<main>\n";
   h << "<header><h1>Study report: " << html_escape(r.name) << "</h1><p class=\"sub\">"
     << (r.source.empty() ? std::string("Study") : html_escape(r.source)) << " &middot; " << r.participants.size()
