@@ -165,6 +165,7 @@ add_library(grpo STATIC
   src/online/update_step.cpp
   src/online/session.cpp
   src/online/service.cpp
+  src/study/blind_session.cpp
   src/online/decision_priority.cpp
   src/online/shared_base.cpp
   src/online/trainable_state.cpp

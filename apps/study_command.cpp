@@ -12,6 +12,7 @@
 #include <grpo/online/protocol.hpp>
 #include <grpo/study/design.hpp>
 #include <grpo/study/questionnaire.hpp>
+#include <grpo/study/blind_session.hpp>
 
 #include <nlohmann/json.hpp>
 
@@ -167,108 +168,28 @@ void write_line(const json& j) {
   std::fflush(stdout);
 }
 
-// One session over the JSONL protocol (docs/study.md): turn / feedback / stats as in
-// docs/protocol.md, then {"type": "end"}, the questionnaire's items, and {"type": "answers", ...}.
-SessionResult jsonl_session(online::EmotionManager& manager, int session, std::size_t sessions, const std::string& label,
-                            const std::vector<std::string>& first_utterances, const study::Questionnaire& q,
-                            int max_turns, double max_minutes, std::int64_t& line_no) {
-  const auto t0 = std::chrono::steady_clock::now();
+// One session over the JSON-lines protocol (grpo/study/blind_session.hpp): lines from stdin, replies
+// to stdout.
+SessionResult jsonl_session(online::EmotionManager& manager, const study::Questionnaire& q, study::BlindSessionOptions o,
+                            std::int64_t& line_no) {
+  study::BlindSession session(manager, q, std::move(o));
+  write_line(session.opening());
   SessionResult r;
-  write_line({{"type", "session"}, {"session", session}, {"of", sessions}, {"label", label},
-              {"first_utterances", first_utterances}, {"labels", manager.labels()}});
-  auto error = [](std::int64_t line, const std::string& id, const std::string& code, const std::string& message) {
-    json j = {{"type", "error"}, {"line", line}, {"code", code}, {"message", message}};
-    if (!id.empty()) j["id"] = id;
-    write_line(j);
-  };
   std::string line;
-  bool ended = false;
-  while (!ended) {
+  while (!session.done()) {
     if (!next_line(line)) {
       r.input_ended = true;
-      return r;
+      break;
     }
-    ++line_no;
-    if (trim(line).empty()) continue;
-    const auto j = json::parse(line, nullptr, false);
-    const std::string type = j.is_object() && j.contains("type") && j.at("type").is_string() ? j.at("type").get<std::string>() : "";
-    if (type == "end") {
-      ended = true;
-      continue;
-    }
-    std::string id;
-    try {
-      const auto req = online::parse_request(line);
-      id = req.id;
-      if (req.type == online::RequestType::kTurn) {
-        if (max_minutes > 0 &&
-            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() >= max_minutes * 60) {
-          error(line_no, id, "time_up", "this session's " + std::to_string(max_minutes) + " minutes are over; send {\"type\": \"end\"}");
-          continue;
-        }
-        if (max_turns > 0 && r.turns >= max_turns) {
-          error(line_no, id, "session_full", "this session has its " + std::to_string(max_turns) + " turns; send {\"type\": \"end\"}");
-          continue;
-        }
-        const auto d = manager.decide(req.human, req.has_robot ? std::optional<std::string>(req.robot) : std::nullopt, req.id);
-        ++r.turns;
-        r.utterances.push_back(req.human);
-        json probs = json::object();
-        for (std::size_t k = 0; k < d.labels.size(); ++k) probs[d.labels[k]] = d.probs[k];
-        write_line({{"type", "decision"}, {"id", d.id}, {"label", label}, {"emotion", d.emotion}, {"probs", probs},
-                    {"latency_ms", d.latency_ms}});
-      } else if (req.type == online::RequestType::kFeedback) {
-        const auto f = manager.feedback(req.id, req.approved);
-        ++r.answered;
-        r.approved += req.approved;
-        write_line({{"type", "ack"}, {"id", f.id}, {"approved", f.approved}});
-      } else if (req.type == online::RequestType::kStats) {
-        json s = {{"type", "stats"}, {"session", session}, {"label", label}, {"turns", r.turns},
-                  {"answered", r.answered}, {"approved", r.approved}};
-        if (!req.id.empty()) s["id"] = req.id;
-        write_line(s);
-      } else {
-        error(line_no, id, "bad_request", "a study session takes turn, feedback, stats and end");
-      }
-    } catch (const online::ProtocolError& e) {
-      error(line_no, e.id(), "bad_request", e.what());
-    } catch (const online::OnlineError& e) {
-      error(line_no, id, e.code(), e.what());
-    }
+    for (const auto& reply : session.serve_line(line, ++line_no)) write_line(reply);
   }
-  json items = json::array();
-  for (const auto& item : q.items()) {
-    json it = {{"id", item.id}, {"text", item.text}, {"scale", study::scale_name(item.scale)}};
-    if (!item.anchors.empty()) it["anchors"] = item.anchors;
-    items.push_back(it);
-  }
-  write_line({{"type", "questionnaire"}, {"session", session}, {"label", label}, {"items", items}});
-  for (;;) {
-    if (!next_line(line)) {
-      r.input_ended = true;
-      return r;
-    }
-    ++line_no;
-    if (trim(line).empty()) continue;
-    const auto j = json::parse(line, nullptr, false);
-    if (!j.is_object() || j.value("type", "") != "answers" || !j.contains("answers") || !j.at("answers").is_object()) {
-      error(line_no, "", "bad_request", "expected {\"type\": \"answers\", \"answers\": {item id: answer}}");
-      continue;
-    }
-    try {
-      for (const auto& kv : j.at("answers").items()) {
-        const auto* item = q.find(kv.key());
-        if (item == nullptr) throw std::invalid_argument("no item \"" + kv.key() + "\" in the questionnaire");
-        study::check_answer(*item, kv.value());
-      }
-    } catch (const std::invalid_argument& e) {
-      error(line_no, "", "bad_answer", e.what());
-      continue;
-    }
-    r.answers = j.at("answers");
-    write_line({{"type", "ack"}, {"session", session}, {"saved", true}});
-    return r;
-  }
+  const auto& t = session.tally();
+  r.turns = t.turns;
+  r.answered = t.answered;
+  r.approved = t.approved;
+  r.utterances = t.utterances;
+  if (session.done()) r.answers = t.answers;
+  return r;
 }
 
 void run_participant(const RunArgs& a) {
@@ -323,8 +244,14 @@ void run_participant(const RunArgs& a) {
     bool input_ended = false;
     json answers = json::object();
     if (a.mode == "jsonl") {
-      const auto r = jsonl_session(manager, session, order.size(), label, first_utterances, questionnaire, a.turns,
-                                   a.minutes, jsonl_line);
+      study::BlindSessionOptions so;
+      so.session = session;
+      so.sessions = order.size();
+      so.label = label;
+      so.first_utterances = first_utterances;
+      so.max_turns = a.turns;
+      so.max_minutes = a.minutes;
+      const auto r = jsonl_session(manager, questionnaire, std::move(so), jsonl_line);
       turns = r.turns;
       answered = r.answered;
       approved = r.approved;
