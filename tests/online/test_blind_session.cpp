@@ -14,6 +14,15 @@ using nlohmann::json;
 
 namespace {
 
+// An evaluation-only manager on the test model, as `grpo study run` opens one.
+grpo::online::OnlineOptions evaluation_options(const TempDir& tmp) {
+  auto o = grpo::test::model_options(tmp / "unused");
+  o.state_dir.clear();
+  o.no_update = true;
+  o.log_path = (tmp / "session.log.jsonl").string();
+  return o;
+}
+
 grpo::study::Questionnaire two_items() {
   return grpo::study::Questionnaire(
       "mini", {{"clear", "The robot's emotions were clear.", grpo::study::Scale::Likert5, {"Confusing", "Clear"}},
@@ -24,11 +33,7 @@ grpo::study::Questionnaire two_items() {
 
 TEST_CASE("blind session: blinded decisions, answers, stats, limits, the questionnaire, the tally") {
   TempDir tmp;
-  auto o = grpo::test::model_options(tmp / "unused");
-  o.state_dir.clear();
-  o.no_update = true;
-  o.log_path = (tmp / "session.log.jsonl").string();
-  grpo::online::EmotionManager manager(o);
+  grpo::online::EmotionManager manager(evaluation_options(tmp));
   const auto q = two_items();
   grpo::study::BlindSessionOptions so;
   so.session = 2;
@@ -87,11 +92,7 @@ TEST_CASE("blind session: blinded decisions, answers, stats, limits, the questio
 
 TEST_CASE("blind session: past max_minutes a turn is refused with time_up") {
   TempDir tmp;
-  auto o = grpo::test::model_options(tmp / "unused");
-  o.state_dir.clear();
-  o.no_update = true;
-  o.log_path = (tmp / "session.log.jsonl").string();
-  grpo::online::EmotionManager manager(o);
+  grpo::online::EmotionManager manager(evaluation_options(tmp));
   const auto q = two_items();
   grpo::study::BlindSessionOptions so;
   so.label = "robot A";
