@@ -155,13 +155,6 @@ struct RunArgs {
   std::string mode = "interactive";
 };
 
-struct SessionResult {
-  int turns = 0, answered = 0, approved = 0;
-  std::vector<std::string> utterances;
-  json answers = json::object();
-  bool input_ended = false;
-};
-
 void write_line(const json& j) {
   const auto line = j.dump(-1, ' ', false, json::error_handler_t::replace) + "\n";
   std::fwrite(line.data(), 1, line.size(), stdout);
@@ -169,27 +162,16 @@ void write_line(const json& j) {
 }
 
 // One session over the JSON-lines protocol (grpo/study/blind_session.hpp): lines from stdin, replies
-// to stdout.
-SessionResult jsonl_session(online::EmotionManager& manager, const study::Questionnaire& q, study::BlindSessionOptions o,
-                            std::int64_t& line_no) {
+// to stdout. False when the input ended first (the tally holds what came before, no answers).
+bool jsonl_session(online::EmotionManager& manager, const study::Questionnaire& q, study::BlindSessionOptions o,
+                   std::int64_t& line_no, study::BlindSessionTally& tally) {
   study::BlindSession session(manager, q, std::move(o));
   write_line(session.opening());
-  SessionResult r;
   std::string line;
-  while (!session.done()) {
-    if (!next_line(line)) {
-      r.input_ended = true;
-      break;
-    }
+  while (!session.done() && next_line(line))
     for (const auto& reply : session.serve_line(line, ++line_no)) write_line(reply);
-  }
-  const auto& t = session.tally();
-  r.turns = t.turns;
-  r.answered = t.answered;
-  r.approved = t.approved;
-  r.utterances = t.utterances;
-  if (session.done()) r.answers = t.answers;
-  return r;
+  tally = session.tally();
+  return session.done();
 }
 
 void run_participant(const RunArgs& a) {
@@ -239,10 +221,8 @@ void run_participant(const RunArgs& a) {
     online::EmotionManager manager(o);
 
     const auto started = now_iso();
-    int turns = 0, answered = 0, approved = 0;
-    std::vector<std::string> utterances;
+    study::BlindSessionTally tally;  // both modes count the same way
     bool input_ended = false;
-    json answers = json::object();
     if (a.mode == "jsonl") {
       study::BlindSessionOptions so;
       so.session = session;
@@ -251,13 +231,7 @@ void run_participant(const RunArgs& a) {
       so.first_utterances = first_utterances;
       so.max_turns = a.turns;
       so.max_minutes = a.minutes;
-      const auto r = jsonl_session(manager, questionnaire, std::move(so), jsonl_line);
-      turns = r.turns;
-      answered = r.answered;
-      approved = r.approved;
-      utterances = r.utterances;
-      input_ended = r.input_ended;
-      answers = r.answers;
+      input_ended = !jsonl_session(manager, questionnaire, std::move(so), jsonl_line, tally);
       manager.finish();
     } else {
       std::fprintf(stderr, "\n=== Session %d of %zu: you are talking to %s ===\n", session, order.size(), label.c_str());
@@ -269,7 +243,7 @@ void run_participant(const RunArgs& a) {
                            "Type /end to finish this session.\n");
       const auto t0 = std::chrono::steady_clock::now();
       for (;;) {
-        if (a.turns > 0 && turns >= a.turns) break;
+        if (a.turns > 0 && tally.turns >= a.turns) break;
         if (a.minutes > 0 &&
             std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() >= a.minutes * 60) {
           std::fprintf(stderr, "(time is up for this session)\n");
@@ -299,8 +273,8 @@ void run_participant(const RunArgs& a) {
           std::fprintf(stderr, "error: %s\n", e.what());
           continue;
         }
-        ++turns;
-        utterances.push_back(human);
+        ++tally.turns;
+        tally.utterances.push_back(human);
         std::printf("%s shows: %s\n", label.c_str(), d.emotion.c_str());
         std::fflush(stdout);
         for (;;) {
@@ -315,8 +289,8 @@ void run_participant(const RunArgs& a) {
             const auto yes = online::parse_answer(answer);
             if (yes) {
               manager.feedback(d.id, *yes);
-              ++answered;
-              approved += *yes;
+              ++tally.answered;
+              tally.approved += *yes;
             }
             break;
           } catch (const std::invalid_argument&) {
@@ -326,7 +300,7 @@ void run_participant(const RunArgs& a) {
         if (input_ended) break;
       }
       manager.finish();
-      answers = input_ended ? json::object() : ask_questionnaire(questionnaire, next_line);
+      if (!input_ended) tally.answers = ask_questionnaire(questionnaire, next_line);
     }
     write_json(session_file, {{"participant", a.participant},
                               {"session", session},
@@ -334,14 +308,14 @@ void run_participant(const RunArgs& a) {
                               {"label", label},
                               {"started", started},
                               {"finished", now_iso()},
-                              {"turns", turns},
-                              {"answered", answered},
-                              {"approved", approved},
-                              {"answers", answers},
-                              {"utterances", utterances},
+                              {"turns", tally.turns},
+                              {"answered", tally.answered},
+                              {"approved", tally.approved},
+                              {"answers", tally.answers},
+                              {"utterances", tally.utterances},
                               {"complete", !input_ended}});
-    std::fprintf(stderr, "session %d saved (%d turns).\n", session, turns);
-    if (k == 0) first_utterances = utterances;
+    std::fprintf(stderr, "session %d saved (%d turns).\n", session, tally.turns);
+    if (k == 0) first_utterances = tally.utterances;
     if (input_ended) {
       std::fprintf(stderr, "input ended: the remaining sessions of %s can be run later with the same command\n",
                    a.participant.c_str());
