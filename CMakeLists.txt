@@ -79,6 +79,7 @@ add_library(grpo_core STATIC
   src/io/file_util.cpp
   src/io/token_batch_json.cpp
   src/io/curve_certificate.cpp
+  src/io/child_process.cpp
   src/model/config.cpp
   src/model/model_dir.cpp
   src/online/protocol.cpp

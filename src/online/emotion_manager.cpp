@@ -6,14 +6,13 @@
 #include "grpo/online/state_lock.hpp"
 #include "grpo/online/update_thread.hpp"
 #include "online/decision_priority.hpp"
+#include "online/dialogue_book.hpp"
 #include "grpo/policy/adapters.hpp"
 #include "grpo/policy/policy_io.hpp"
 #include "grpo/rl/rewards.hpp"
 #include "grpo/rl/sampler.hpp"
 #include "grpo/runtime.hpp"
 #include "data/random.hpp"
-#include "detail/fnv1a.hpp"
-#include "detail/enum_names.hpp"
 #include "detail/text_util.hpp"
 #include "io/file_util.hpp"
 #include "online/fault_points.hpp"
@@ -24,7 +23,6 @@
 #include "online/trainable_state.hpp"
 #include "online/turn.hpp"
 #include "online/update_step.hpp"
-#include "train/batching.hpp"
 
 #include <ATen/ATen.h>
 #include <ATen/CPUGeneratorImpl.h>
@@ -43,7 +41,6 @@
 #include <numeric>
 #include <set>
 #include <thread>
-#include <unordered_map>
 #include <unordered_set>
 
 namespace grpo::online {
@@ -127,16 +124,11 @@ struct EmotionManager::Impl {
   std::vector<std::string> applied;  // keys of applied turns (all sessions)
   std::deque<Turn> replay;           // the last replay_memory applied turns (with replay_turns > 0)
 
-  // --- dialogue state and the update queue: guarded by m
+  // --- the dialogue's book and the update queue: guarded by m
   mutable std::mutex m;
   std::condition_variable idle_cv;
   std::condition_variable work_cv;
-  std::deque<Turn> buffer;                      // answered, not applied yet
-  std::unordered_map<std::string, Turn> pending;// id -> decided, not answered (this session)
-  std::deque<std::pair<std::int64_t, std::string>> pending_order;  // (seq, id)
-  std::unordered_set<std::string> seen_ids, expired_ids, answered_ids;
-  std::int64_t next_seq = 0, assigned = 0;
-  Counts session_counts, all_counts;
+  detail::DialogueBook book{options.feedback_window};
   std::int64_t policy_step = 0, applied_turns = 0;
   double last_kl = 0;
   std::vector<Turn> job;
@@ -264,7 +256,6 @@ void EmotionManager::Impl::open_state() {
     policy_step = published_step = s.policy_step;
     applied = s.applied;
     applied_turns = static_cast<std::int64_t>(applied.size());
-    next_seq = s.next_seq;
     last_kl = s.last_kl;
     checkpoint_number = std::max(s.checkpoint, store->current());
     session = s.session + 1;
@@ -315,7 +306,11 @@ at::Tensor EmotionManager::Impl::frozen_hidden(const std::string& text) { return
 void EmotionManager::Impl::open_log_and_rebuild(const detail::LearnerState* learner) {
   std::string path = options.log_path;
   if (path.empty() && !options.no_update) path = (fs::path(options.state_dir) / "log.jsonl").string();
-  if (path.empty()) return;
+  const std::int64_t learner_seq = learner != nullptr ? learner->next_seq : 0;
+  if (path.empty()) {  // no log: the learner's sequence, no earlier counts
+    book.resume(learner_seq, Counts());
+    return;
+  }
   log = std::make_unique<InteractionLog>(path);
   if (log->repaired_bytes() > 0)
     report.notes.push_back(path + ": cut off a torn last line (" + std::to_string(log->repaired_bytes()) + " bytes)");
@@ -325,9 +320,8 @@ void EmotionManager::Impl::open_log_and_rebuild(const detail::LearnerState* lear
 
   // What the log knows: every session's counts, the answered turns, and the turns already consumed.
   const auto scan = detail::scan_log(log->existing_records(), applied, learner != nullptr ? learner->session : 0, path);
-  all_counts = scan.counts;
   session = std::max(session, scan.max_session + 1);
-  next_seq = std::max(next_seq, scan.next_seq);
+  book.resume(std::max(learner_seq, scan.next_seq), scan.counts);
   if (scan.orphans > 0)
     report.notes.push_back(std::to_string(scan.orphans) + " answer(s) in the log without their turn's record (lost in a crash "
                            "before either was synced, so never acknowledged): not counted");
@@ -349,10 +343,10 @@ void EmotionManager::Impl::open_log_and_rebuild(const detail::LearnerState* lear
   // Answered turns that no loaded checkpoint applied go back into the buffer; the newest applied
   // ones into the replay memory.
   for (const auto& [key, approved] : scan.unapplied)
-    if (auto t = rebuild(key, approved)) buffer.push_back(std::move(*t));
-  report.rebuilt_turns = buffer.size();
-  if (!buffer.empty())
-    report.notes.push_back(std::to_string(buffer.size()) + " answered turn(s) not applied by the checkpoint were put back into the buffer");
+    if (auto t = rebuild(key, approved)) book.buffer(std::move(*t));
+  report.rebuilt_turns = book.buffered();
+  if (report.rebuilt_turns > 0)
+    report.notes.push_back(std::to_string(report.rebuilt_turns) + " answered turn(s) not applied by the checkpoint were put back into the buffer");
   if (options.replay_turns > 0) {
     const auto keep = std::min(scan.applied.size(), static_cast<std::size_t>(options.replay_memory));
     for (auto it = scan.applied.end() - static_cast<std::ptrdiff_t>(keep); it != scan.applied.end(); ++it)
@@ -368,17 +362,7 @@ std::vector<PreparedTurn> EmotionManager::Impl::prepare_turns(const std::vector<
   std::unique_lock<std::mutex> lock(m);
   if (finished) throw OnlineError("bad_request", "the session is finished");
   start_updates(lock);  // e.g. a full batch rebuilt from the log at start
-  std::unordered_set<std::string> given;
-  for (const auto& p : turns) {
-    if (p.id.empty()) continue;
-    if (seen_ids.count(p.id) || !given.insert(p.id).second)
-      throw OnlineError("duplicate_id", "turn id '" + p.id + "' was already used in this session");
-  }
-  for (auto& p : turns) {
-    if (!p.id.empty()) continue;
-    do p.id = "s" + std::to_string(session) + "-t" + std::to_string(++assigned);
-    while (seen_ids.count(p.id) || given.count(p.id));
-  }
+  book.assign_ids(turns, session);
   return turns;
 }
 
@@ -439,14 +423,13 @@ std::vector<Decision> EmotionManager::Impl::decide_prepared(const std::vector<Pr
   }
 
   std::lock_guard<std::mutex> lock(m);
-  for (const auto& d : decisions)
-    if (seen_ids.count(d.id)) throw OnlineError("duplicate_id", "turn id '" + d.id + "' was already used in this session");
+  for (const auto& d : decisions) book.check_unused(d.id);  // by a decision of another thread meanwhile
   const double latency = ms_since(t0);
   for (std::size_t b = 0; b < decided.size(); ++b) {
     auto& turn = decided[b];
     auto& d = decisions[b];
     const auto& p = turns[b];
-    turn.seq = next_seq;
+    turn.seq = book.next_seq();
     d.latency_ms = latency;
     TurnRecord record;
     record.session = session;
@@ -466,18 +449,7 @@ std::vector<Decision> EmotionManager::Impl::decide_prepared(const std::vector<Pr
     record.batch = pass_turns;
     record.no_update = options.no_update;
     log_record(record);  // on record first: a failed write changes nothing for this turn
-    ++next_seq;
-    seen_ids.insert(d.id);
-    session_counts.turns++;
-    all_counts.turns++;
-    // Turns older than the feedback window lose their cached data.
-    while (!pending_order.empty() && pending_order.front().first <= turn.seq - options.feedback_window) {
-      const auto old = pending_order.front().second;
-      pending_order.pop_front();
-      if (pending.erase(old) > 0) expired_ids.insert(old);
-    }
-    pending_order.emplace_back(turn.seq, d.id);
-    pending.emplace(d.id, std::move(turn));
+    book.add_decided(std::move(turn));
   }
   return decisions;
 }
@@ -519,15 +491,7 @@ std::vector<FeedbackOutcome> EmotionManager::Impl::feedback(const std::vector<An
 FeedbackResult EmotionManager::Impl::record_answer_locked(const Answer& a, std::uint64_t& log_position) {
   const std::string& id = a.id;
   if (finished) throw OnlineError("bad_request", "the session is finished");
-  auto it = pending.find(id);
-  if (it == pending.end()) {
-    if (answered_ids.count(id)) throw OnlineError("already_answered", "turn '" + id + "' already has its answer");
-    if (expired_ids.count(id))
-      throw OnlineError("expired", "turn '" + id + "' is older than the feedback window (" +
-                                       std::to_string(options.feedback_window) + " turns); its data was dropped");
-    throw OnlineError("unknown_turn", "no turn '" + id + "' in this session");
-  }
-  const auto& waiting = it->second;
+  const auto& waiting = book.waiting(id);
   const auto G = static_cast<std::int64_t>(waiting.candidates.size());
   const auto shown = waiting.candidates[static_cast<std::size_t>(waiting.shown)];
   auto cands = at::tensor(waiting.candidates, at::kLong).view({1, G});
@@ -549,22 +513,13 @@ FeedbackResult EmotionManager::Impl::record_answer_locked(const Answer& a, std::
 }
 
 void EmotionManager::Impl::apply_answer_locked(FeedbackResult& r, std::unique_lock<std::mutex>& lock) {
-  auto it = pending.find(r.id);  // still there: only the dialogue thread answers or expires turns
-  Turn turn = std::move(it->second);
-  pending.erase(it);
-  answered_ids.insert(r.id);
-  turn.approved = r.approved;
-  session_counts.answered++;
-  all_counts.answered++;
-  if (r.approved) {
-    session_counts.approved++;
-    all_counts.approved++;
-  }
+  // Still waiting: only the dialogue thread answers or expires turns.
+  Turn turn = book.take_answered(r.id, r.approved);
   if (options.no_update) return;
-  buffer.push_back(std::move(turn));
-  r.update_started = buffer.size() >= static_cast<std::size_t>(options.batch_turns);
+  book.buffer(std::move(turn));
+  r.update_started = book.buffered() >= static_cast<std::size_t>(options.batch_turns);
   start_updates(lock);
-  r.buffered = buffer.size();
+  r.buffered = book.buffered();
 }
 
 void EmotionManager::Impl::start_updates(std::unique_lock<std::mutex>& lock) {
@@ -573,10 +528,8 @@ void EmotionManager::Impl::start_updates(std::unique_lock<std::mutex>& lock) {
     return;
   }
   // In the foreground, before the caller goes on; run_update never throws after taking a batch.
-  while (!running && buffer.size() >= static_cast<std::size_t>(options.batch_turns)) {
-    std::vector<Turn> batch(std::make_move_iterator(buffer.begin()),
-                            std::make_move_iterator(buffer.begin() + options.batch_turns));
-    buffer.erase(buffer.begin(), buffer.begin() + options.batch_turns);
+  while (!running && book.buffered() >= static_cast<std::size_t>(options.batch_turns)) {
+    auto batch = book.take_buffered(static_cast<std::size_t>(options.batch_turns));
     running = true;
     auto cb = callback;
     lock.unlock();
@@ -594,11 +547,8 @@ void EmotionManager::Impl::start_updates(std::unique_lock<std::mutex>& lock) {
 }
 
 void EmotionManager::Impl::maybe_start_locked(std::unique_lock<std::mutex>& /*lock*/) {
-  if (running || stopping || buffer.size() < static_cast<std::size_t>(options.batch_turns)) return;
-  // Behind: every waiting turn, up to the maximum, in this one update.
-  const auto take = static_cast<std::ptrdiff_t>(std::min(buffer.size(), max_batch_turns(options)));
-  job.assign(std::make_move_iterator(buffer.begin()), std::make_move_iterator(buffer.begin() + take));
-  buffer.erase(buffer.begin(), buffer.begin() + take);
+  if (running || stopping || book.buffered() < static_cast<std::size_t>(options.batch_turns)) return;
+  job = book.take_buffered(max_batch_turns(options));  // behind: every waiting turn, up to the maximum
   running = true;
   if (options.update_thread) {  // a thread shared with other managers (grpo serve): wait_idle() waits for the job
     options.update_thread->post([this] { run_job(); });
@@ -784,7 +734,7 @@ void EmotionManager::Impl::write_checkpoint_locked() {
   {
     std::lock_guard<std::mutex> lock(m);
     s.policy_step = policy_step;
-    s.next_seq = next_seq;
+    s.next_seq = book.next_seq();
     s.last_kl = last_kl;
   }
   const auto dir = fs::path(store->begin(s.checkpoint));
@@ -964,55 +914,16 @@ std::string EmotionManager::export_policy(const std::string& out_dir, bool merge
   return fingerprint;
 }
 
-namespace {
-const grpo::detail::EnumNames<AnswerDurability>& durabilities_table() {
-  static const grpo::detail::EnumNames<AnswerDurability> table = {{"disk", AnswerDurability::kDisk},
-                                                                  {"os", AnswerDurability::kOs}};
-  return table;
-}
-}  // namespace
-
-AnswerDurability parse_answer_durability(const std::string& name) {
-  return grpo::detail::parse_named(durabilities_table(), name, "answer durability", "");
-}
-
-const char* answer_durability_name(AnswerDurability durability) {
-  for (const auto& [name, value] : durabilities_table())
-    if (value == durability) return name.c_str();
-  throw std::logic_error("an answer durability without a name");
-}
-
-std::vector<std::string> answer_durability_names() { return grpo::detail::names_of(durabilities_table()); }
-
-std::uint64_t user_seed(std::uint64_t seed, const std::string& user) {
-  grpo::detail::Fnv1a name;
-  name.add(user);
-  return train::detail::SplitMix64{seed ^ name.h}.next();
-}
-
-std::string state_policy_dir(const std::string& state_dir) {
-  if (!fs::is_directory(state_dir)) throw std::runtime_error("state " + state_dir + " is not a directory");
-  CheckpointStore store(state_dir);
-  for (const auto& c : store.candidates()) {
-    const auto path = (fs::path(c.path) / "learner.json").string();
-    try {
-      return detail::LearnerState::parse(io::read_text_file(path), path).policy_dir;
-    } catch (const std::exception&) {
-    }
-  }
-  throw std::runtime_error("state " + state_dir + " holds no readable checkpoint");
-}
-
 Stats EmotionManager::stats() const {
   std::lock_guard<std::mutex> lock(impl_->m);
   Stats s;
   s.session = impl_->session;
-  s.this_session = impl_->session_counts;
-  s.all_sessions = impl_->all_counts;
+  s.this_session = impl_->book.session_counts();
+  s.all_sessions = impl_->book.all_counts();
   s.updates = impl_->policy_step;
   s.applied_turns = impl_->applied_turns;
-  s.buffered = impl_->buffer.size();
-  s.pending = impl_->pending.size();
+  s.buffered = impl_->book.buffered();
+  s.pending = impl_->book.pending();
   s.last_kl = impl_->last_kl;
   s.update_running = impl_->running;
   s.log_syncs = impl_->log ? impl_->log->syncs() : 0;
@@ -1031,11 +942,11 @@ Stats EmotionManager::finish() {
     if (impl.finished) {
       Stats s;
       s.session = impl.session;
-      s.this_session = impl.session_counts;
-      s.all_sessions = impl.all_counts;
+      s.this_session = impl.book.session_counts();
+      s.all_sessions = impl.book.all_counts();
       s.updates = impl.policy_step;
       s.applied_turns = impl.applied_turns;
-      s.buffered = impl.buffer.size();
+      s.buffered = impl.book.buffered();
       s.last_kl = impl.last_kl;
       s.checkpoint_error = impl.finish_error;
       return s;

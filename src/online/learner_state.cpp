@@ -1,6 +1,10 @@
 #include "online/learner_state.hpp"
 
+#include "grpo/online/checkpoint_store.hpp"
+#include "io/file_util.hpp"
 #include "io/json_fields.hpp"
+
+#include <filesystem>
 
 #include <stdexcept>
 
@@ -57,3 +61,22 @@ std::string LearnerState::to_json() const {
 }
 
 }  // namespace grpo::online::detail
+
+namespace grpo::online {
+
+namespace fs = std::filesystem;
+
+std::string state_policy_dir(const std::string& state_dir) {
+  if (!fs::is_directory(state_dir)) throw std::runtime_error("state " + state_dir + " is not a directory");
+  CheckpointStore store(state_dir);
+  for (const auto& c : store.candidates()) {
+    const auto path = (fs::path(c.path) / "learner.json").string();
+    try {
+      return detail::LearnerState::parse(io::read_text_file(path), path).policy_dir;
+    } catch (const std::exception&) {
+    }
+  }
+  throw std::runtime_error("state " + state_dir + " holds no readable checkpoint");
+}
+
+}  // namespace grpo::online

@@ -1,5 +1,9 @@
 #include "online/manager_options.hpp"
 
+#include "data/random.hpp"
+#include "detail/enum_names.hpp"
+#include "detail/fnv1a.hpp"
+
 #include <stdexcept>
 #include <string>
 
@@ -35,3 +39,34 @@ std::size_t max_batch_turns(const OnlineOptions& o) {
 }
 
 }  // namespace grpo::online::detail
+
+namespace grpo::online {
+
+namespace {
+const grpo::detail::EnumNames<AnswerDurability>& durabilities_table() {
+  static const grpo::detail::EnumNames<AnswerDurability> table = {{"disk", AnswerDurability::kDisk},
+                                                                  {"os", AnswerDurability::kOs}};
+  return table;
+}
+}  // namespace
+
+AnswerDurability parse_answer_durability(const std::string& name) {
+  return grpo::detail::parse_named(durabilities_table(), name, "answer durability", "");
+}
+
+const char* answer_durability_name(AnswerDurability durability) {
+  for (const auto& [name, value] : durabilities_table())
+    if (value == durability) return name.c_str();
+  throw std::logic_error("an answer durability without a name");
+}
+
+std::vector<std::string> answer_durability_names() { return grpo::detail::names_of(durabilities_table()); }
+
+std::uint64_t user_seed(std::uint64_t seed, const std::string& user) {
+  grpo::detail::Fnv1a name;
+  name.add(user);
+  std::uint64_t state = seed ^ name.h;
+  return data::detail::splitmix64(state);
+}
+
+}  // namespace grpo::online

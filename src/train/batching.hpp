@@ -5,6 +5,7 @@
 #include "grpo/data/dialogue.hpp"
 #include "grpo/text/tokenizer.hpp"
 #include "grpo/train/distributed.hpp"
+#include "data/random.hpp"
 #include "detail/fnv1a.hpp"
 
 #include <ATen/ATen.h>
@@ -47,12 +48,7 @@ inline void broadcast_module(ProcessGroup& group, torch::nn::Module& module) {
 // splitmix64: the same order on every platform (std::shuffle's output differs across standard libraries).
 struct SplitMix64 {
   std::uint64_t state;
-  std::uint64_t next() {
-    std::uint64_t z = (state += 0x9e3779b97f4a7c15ULL);
-    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
-    z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
-    return z ^ (z >> 31);
-  }
+  std::uint64_t next() { return data::detail::splitmix64(state); }
   template <typename T>
   void shuffle(std::vector<T>& v) {
     for (std::size_t i = v.size(); i > 1; --i) std::swap(v[i - 1], v[next() % i]);
