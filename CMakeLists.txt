@@ -163,6 +163,7 @@ add_library(grpo STATIC
   src/online/emotion_manager.cpp
   src/online/state_restore.cpp
   src/online/turn.cpp
+  src/online/dialogue_book.cpp
   src/online/update_step.cpp
   src/online/session.cpp
   src/online/service.cpp

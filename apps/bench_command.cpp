@@ -5,6 +5,7 @@
 #include "commands.hpp"
 #include "performance.hpp"
 
+#include <grpo/io/child_process.hpp>
 #include <grpo/online/protocol_child.hpp>
 
 #include <cstdlib>
@@ -26,7 +27,7 @@ struct BenchArgs {
 void run_bench(BenchArgs& a) {
   auto& o = a.o;
   o.session = !a.no_session;
-  o.grpo_binary = online::current_executable_path();
+  o.grpo_binary = io::current_executable_path();
   if (o.spm_model.empty()) {  // the loop's update and the sessions tokenize text
     if (!fs::exists("models/default/policy/spm.model"))
       throw std::invalid_argument("grpo bench needs a tokenizer: give --spm or run `grpo default-model` first");

@@ -5,9 +5,10 @@
 #include "commands.hpp"
 #include "stop_signals.hpp"
 
+#include <grpo/io/child_process.hpp>
+
 #include <arpa/inet.h>
 #include <netinet/in.h>
-#include <sys/prctl.h>
 #include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -53,41 +54,14 @@ int free_loopback_port() {
   return ntohs(a.sin_port);
 }
 
-std::string describe(int status) {
-  if (WIFEXITED(status)) return "exited with status " + std::to_string(WEXITSTATUS(status));
-  if (WIFSIGNALED(status)) return std::string("was killed by signal ") + std::to_string(WTERMSIG(status));
-  return "stopped";
-}
-
-int exit_code(int status) {
-  if (WIFEXITED(status)) return WEXITSTATUS(status);
-  if (WIFSIGNALED(status)) return 128 + WTERMSIG(status);
-  return 1;
-}
-
 pid_t start_rank(const std::vector<std::string>& command, int rank, int ranks, int port) {
-  const pid_t parent = ::getpid();
-  const pid_t pid = ::fork();
-  if (pid < 0) throw std::runtime_error("cannot fork rank " + std::to_string(rank) + ": " + std::strerror(errno));
-  if (pid > 0) return pid;
-  // A launcher killed outright (SIGKILL) takes its ranks with it.
-  ::prctl(PR_SET_PDEATHSIG, SIGTERM);
-  if (::getppid() != parent) ::_exit(128 + SIGTERM);
-  const auto world = std::to_string(ranks), r = std::to_string(rank), p = std::to_string(port);
-  ::setenv("WORLD_SIZE", world.c_str(), 1);
-  ::setenv("LOCAL_WORLD_SIZE", world.c_str(), 1);
-  ::setenv("RANK", r.c_str(), 1);
-  ::setenv("LOCAL_RANK", r.c_str(), 1);
-  ::setenv("MASTER_ADDR", "127.0.0.1", 1);
-  ::setenv("MASTER_PORT", p.c_str(), 1);
-  std::vector<char*> argv;
-  for (const auto& a : command) argv.push_back(const_cast<char*>(a.c_str()));
-  argv.push_back(nullptr);
-  // "grpo" is this very binary, wherever it was built.
-  if (command.front() == "grpo") ::execv("/proc/self/exe", argv.data());
-  ::execvp(argv[0], argv.data());
-  std::fprintf(stderr, "grpo launch: cannot start %s: %s\n", argv[0], std::strerror(errno));
-  ::_exit(127);
+  const auto world = std::to_string(ranks), r = std::to_string(rank);
+  io::ChildOptions o;
+  o.environment = {{"WORLD_SIZE", world}, {"LOCAL_WORLD_SIZE", world}, {"RANK", r}, {"LOCAL_RANK", r},
+                   {"MASTER_ADDR", "127.0.0.1"}, {"MASTER_PORT", std::to_string(port)}};
+  o.parent_death_signal = SIGTERM;  // a launcher killed outright (SIGKILL) takes its ranks with it
+  if (command.front() == "grpo") o.program = io::current_executable_path();  // this very binary
+  return io::start_child(command, o).pid;
 }
 
 int run_launch(const LaunchArgs& a) {
@@ -106,7 +80,7 @@ int run_launch(const LaunchArgs& a) {
     for (int r = 0; r < a.ranks; ++r) pids.push_back(start_rank(a.command, r, a.ranks, port));
   } catch (...) {
     for (const pid_t pid : pids) ::kill(pid, SIGTERM);  // those started would wait for the rest
-    for (const pid_t pid : pids) ::waitpid(pid, nullptr, 0);
+    for (const pid_t pid : pids) io::wait_child(pid);
     throw;
   }
 
@@ -153,9 +127,9 @@ int run_launch(const LaunchArgs& a) {
     --running;
     const bool failed = !(WIFEXITED(status) && WEXITSTATUS(status) == 0);
     if (failed && !stopping) {
-      std::cerr << "grpo launch: rank " << rank << " " << describe(status) << "; stopping the other "
+      std::cerr << "grpo launch: rank " << rank << " " << io::describe_exit(status) << "; stopping the other "
                 << running << " rank" << (running == 1 ? "" : "s") << "\n";
-      result = exit_code(status);
+      result = io::exit_code(status);
       stop_all(SIGTERM);
       stopping = true;
       stop_deadline = std::chrono::steady_clock::now() + std::chrono::seconds(10);

@@ -10,6 +10,7 @@
 
 #include "commands.hpp"
 
+#include <grpo/io/child_process.hpp>
 #include <grpo/data/dialogue.hpp>
 #include <grpo/data/labels.hpp>
 #include <grpo/data/percentiles.hpp>
@@ -339,12 +340,12 @@ void run_load(const LoadArgs& a) {
   if (!a.concurrent && a.answer_delay_ms > 0) throw std::invalid_argument("--answer-delay needs --concurrent");
   std::vector<std::string> argv;
   if (a.serve) {
-    argv = {online::current_executable_path(), "serve", "--policy", a.policy, "--state-root", a.state, "--router", "tcp://127.0.0.1:*",
+    argv = {io::current_executable_path(), "serve", "--policy", a.policy, "--state-root", a.state, "--router", "tcp://127.0.0.1:*",
             "--pub", "tcp://127.0.0.1:*"};
     if (a.max_users > 0) argv.insert(argv.end(), {"--max-users", std::to_string(a.max_users)});
     if (a.max_batch > 0) argv.insert(argv.end(), {"--max-batch", std::to_string(a.max_batch)});
   } else {
-    argv = {online::current_executable_path(), "online", "--policy", a.policy, "--state", a.state, "--mode", "jsonl"};
+    argv = {io::current_executable_path(), "online", "--policy", a.policy, "--state", a.state, "--mode", "jsonl"};
   }
   argv.insert(argv.end(), {"--batch", std::to_string(a.batch), "--max-update-batch", std::to_string(a.max_update_batch), "--threads",
                            std::to_string(a.threads)});

@@ -6,6 +6,7 @@
 
 #include "commands.hpp"
 
+#include <grpo/io/child_process.hpp>
 #include <grpo/data/labels.hpp>
 #include <grpo/online/protocol_child.hpp>
 
@@ -79,7 +80,7 @@ void run_tutor(const TutorArgs& a) {
       throw std::runtime_error("--fresh: " + a.state + " does not look like an online state; not removing it");
     std::filesystem::remove_all(a.state);
   }
-  std::vector<std::string> argv = {online::current_executable_path(), "online", "--mode", "jsonl", "--policy", a.policy, "--state", a.state};
+  std::vector<std::string> argv = {io::current_executable_path(), "online", "--mode", "jsonl", "--policy", a.policy, "--state", a.state};
   if (!a.init_adapters.empty()) argv.insert(argv.end(), {"--init-adapters", a.init_adapters});
   // A script answers in microseconds; a person takes seconds, long enough for each update to finish
   // before the next turn. --sync-updates gives that timing, reproducibly.

@@ -1,76 +1,40 @@
 #include "grpo/robot/command.hpp"
 
-#include <fcntl.h>
+#include "grpo/io/child_process.hpp"
+
 #include <poll.h>
-#include <pthread.h>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include <cerrno>
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
-#include <cstring>
 #include <stdexcept>
 
 namespace grpo::robot {
-namespace {
-
-// The input, one line of at most 4 KB (what fits a pipe at once: the write never blocks). A command
-// that exits without reading must not kill us with SIGPIPE: it is blocked on this thread for the
-// write and a pending one consumed, so other threads and the process's setting are untouched.
-void write_input(int fd, const std::string& input) {
-  std::string line = input.substr(0, 4095);
-  for (auto& c : line)
-    if (c == '\n' || c == '\r') c = ' ';
-  line += '\n';
-  sigset_t pipe_set, old_set;
-  sigemptyset(&pipe_set);
-  sigaddset(&pipe_set, SIGPIPE);
-  ::pthread_sigmask(SIG_BLOCK, &pipe_set, &old_set);
-  ::fcntl(fd, F_SETFL, O_NONBLOCK);
-  (void)!::write(fd, line.data(), line.size());
-  ::close(fd);
-  const timespec zero{0, 0};
-  while (::sigtimedwait(&pipe_set, nullptr, &zero) == SIGPIPE) {
-  }
-  ::pthread_sigmask(SIG_SETMASK, &old_set, nullptr);
-}
-
-}  // namespace
 
 std::string run_command(const std::vector<std::string>& argv, const std::string& input, const CommandOptions& options) {
   if (argv.empty() || argv.front().empty()) throw std::invalid_argument(options.what + ": no command given");
   const std::string name = options.what + " '" + argv.front() + "'";
-  int in_pipe[2], out_pipe[2];
-  // Close-on-exec: a command started at the same time by another thread must not inherit these.
-  if (::pipe2(in_pipe, O_CLOEXEC) != 0) throw std::runtime_error(name + ": cannot make a pipe: " + std::strerror(errno));
-  if (::pipe2(out_pipe, O_CLOEXEC) != 0) {
-    const int e = errno;
-    ::close(in_pipe[0]);
-    ::close(in_pipe[1]);
-    throw std::runtime_error(name + ": cannot make a pipe: " + std::strerror(e));
+  io::ChildOptions start;
+  start.pipe_stdin = start.pipe_stdout = true;
+  start.own_process_group = true;  // a timeout kills what it started too
+  io::Child child;
+  try {
+    child = io::start_child(argv, start);
+  } catch (const io::ChildStartError& e) {
+    throw std::runtime_error(name + ": cannot start: " + e.reason());
   }
-  std::vector<std::string> copy = argv;
-  std::vector<char*> args;
-  for (auto& a : copy) args.push_back(a.data());
-  args.push_back(nullptr);
-  const pid_t pid = ::fork();
-  if (pid < 0) {
-    const int e = errno;
-    for (int fd : {in_pipe[0], in_pipe[1], out_pipe[0], out_pipe[1]}) ::close(fd);
-    throw std::runtime_error(name + ": cannot start: " + std::strerror(e));
-  }
-  if (pid == 0) {
-    ::setpgid(0, 0);  // its own process group: a timeout kills what it started too
-    ::dup2(in_pipe[0], 0);
-    ::dup2(out_pipe[1], 1);
-    ::execvp(args[0], args.data());
-    ::_exit(127);
-  }
-  ::close(in_pipe[0]);
-  ::close(out_pipe[1]);
-  write_input(in_pipe[1], input);
+  const pid_t pid = child.pid;
+  // The input, one line of at most 4 KB: it fits the pipe at once, so the write never blocks. A
+  // command that exits without reading it is no error of ours.
+  std::string line = input.substr(0, 4095);
+  for (auto& c : line)
+    if (c == '\n' || c == '\r') c = ' ';
+  io::write_all_without_sigpipe(child.stdin_fd, line + "\n");
+  ::close(child.stdin_fd);
+  const int out_fd = child.stdout_fd;
 
   const bool first_line = options.output == CommandOutput::kFirstLine;
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(options.timeout_ms);
@@ -85,7 +49,7 @@ std::string run_command(const std::vector<std::string>& argv, const std::string&
       timed_out = true;
       break;
     }
-    pollfd p{out_pipe[0], POLLIN, 0};
+    pollfd p{out_fd, POLLIN, 0};
     const int r = ::poll(&p, 1, static_cast<int>(left));
     if (r < 0 && errno == EINTR) continue;
     if (r <= 0) {
@@ -93,7 +57,7 @@ std::string run_command(const std::vector<std::string>& argv, const std::string&
       break;
     }
     char buf[65536];
-    const auto n = ::read(out_pipe[0], buf, sizeof buf);
+    const auto n = ::read(out_fd, buf, sizeof buf);
     if (n < 0 && errno == EINTR) continue;
     if (n <= 0) {
       closed = true;
@@ -106,7 +70,7 @@ std::string run_command(const std::vector<std::string>& argv, const std::string&
       break;
     }
   }
-  ::close(out_pipe[0]);
+  ::close(out_fd);
   // Reaped within the deadline too: a command that printed its line gets 200 ms more to exit, then
   // it is killed (with what it started), so a command that lingers never holds up the caller.
   const bool got_line = first_line && out.find('\n') != std::string::npos;
@@ -125,13 +89,9 @@ std::string run_command(const std::vector<std::string>& argv, const std::string&
   if (!exited) {
     ::kill(-pid, SIGKILL);
     ::kill(pid, SIGKILL);
-    while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
-    }
+    status = io::wait_child(pid);
   }
-  const auto failure = [&] {
-    return name + ": " + (WIFEXITED(status) ? "exited with status " + std::to_string(WEXITSTATUS(status))
-                                            : "killed by signal " + std::to_string(WTERMSIG(status)));
-  };
+  const auto failure = [&] { return name + ": " + io::describe_exit(status); };
   if (too_long) throw std::runtime_error(name + ": printed more than " + std::to_string(options.max_output) + " bytes");
   if (first_line) {
     const bool newline = out.find('\n') != std::string::npos;

@@ -200,7 +200,7 @@ TEST_CASE("run_command: first line, all output, failures named") {
   CHECK_THROWS_WITH_AS(run_command({"sh", "-c", "echo partial; exit 3"}, "", o), "test command 'sh': exited with status 3",
                        std::runtime_error);
   CHECK_THROWS_WITH_AS(run_command({"sh", "-c", "true"}, "", o), "test command 'sh': printed nothing", std::runtime_error);
-  CHECK_THROWS_WITH_AS(run_command({"/nonexistent/espeak"}, "", o), "test command '/nonexistent/espeak': exited with status 127",
+  CHECK_THROWS_WITH_AS(run_command({"/nonexistent/espeak"}, "", o), "test command '/nonexistent/espeak': cannot start: No such file or directory",
                        std::runtime_error);
   o.timeout_ms = 200;
   CHECK_THROWS_WITH_AS(run_command({"sh", "-c", "echo x; sleep 5"}, "", o), "test command 'sh': not done within 200 ms",

@@ -62,9 +62,4 @@ TEST_CASE("protocol child: a silent child is killed at the timeout; an early end
   CHECK(prose.wait() == 0);
 }
 
-TEST_CASE("protocol child: current_executable_path names this test binary") {
-  const auto self = grpo::online::current_executable_path();
-  CHECK(self.find("grpo_core_tests") != std::string::npos);
-}
-
 }  // TEST_SUITE

@@ -163,5 +163,5 @@ TEST_CASE("responders: toddler replies are short and fit the utterance; a comman
   grpo::robot::CommandResponder deaf({"sh", "-c", "exec 0<&-; echo Ok"});
   CHECK(deaf.reply(std::string(100000, 'a')) == "Ok");
   grpo::robot::CommandResponder missing({"/nonexistent/childlm"});
-  CHECK_THROWS_WITH_AS(missing.reply("hi"), "reply command '/nonexistent/childlm': exited with status 127", std::runtime_error);
+  CHECK_THROWS_WITH_AS(missing.reply("hi"), "reply command '/nonexistent/childlm': cannot start: No such file or directory", std::runtime_error);
 }

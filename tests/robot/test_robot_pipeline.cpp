@@ -174,7 +174,7 @@ TEST_CASE("grpo-robot: a GRED model's text goes through the strict parser") {
       CHECK(notes.find("behaviour token 2 'turn_in_place_30'") != std::string::npos);
       CHECK(notes.find("the fallback behaviour is used") != std::string::npos);
     } else {
-      CHECK(notes.find("GRED command '" + c.command + "': exited with status 127; a synthesized behaviour is used") != std::string::npos);
+      CHECK(notes.find("GRED command '" + c.command + "': cannot start: No such file or directory; a synthesized behaviour is used") != std::string::npos);
     }
   }
 }

@@ -62,7 +62,4 @@ class ProtocolChild {
   std::string buffer_;  // read from out_, not yet returned
 };
 
-/// The path of the running executable (/proc/self/exe): how a CLI starts another command of itself.
-std::string current_executable_path();
-
 }  // namespace grpo::online

@@ -13,7 +13,7 @@
 /// (at most 4 KB, newlines inside turned into spaces), standard error inherited.
 /// - kFirstLine: the first line it prints is the result, whatever it does afterwards (it gets
 ///   200 ms to exit, then it is killed with everything it started). It fails when it cannot start
-///   (exit status 127), exits or is killed before printing a line, or prints none within the deadline.
+///   ("cannot start: No such file or directory"), exits or is killed before printing a line, or prints none within the deadline.
 /// - kAll: everything it prints until it closes its output; it fails when it exits non-zero, is
 ///   killed, prints nothing or more than max_output, or is not done within the deadline.
 /// Failures throw std::runtime_error, one line naming the command:
