@@ -18,7 +18,6 @@
 
 #include <unistd.h>
 
-#include <chrono>
 #include <cstdio>
 #include <ctime>
 #include <filesystem>
@@ -57,12 +56,6 @@ std::string now_iso() {
   char buf[32];
   std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", std::gmtime(&t));
   return buf;
-}
-
-std::string trim(const std::string& s) {
-  const auto b = s.find_first_not_of(" \t\r\n");
-  if (b == std::string::npos) return "";
-  return s.substr(b, s.find_last_not_of(" \t\r\n") - b + 1);
 }
 
 // Lines from stdin; false at end of input.
@@ -163,15 +156,61 @@ void write_line(const json& j) {
 
 // One session over the JSON-lines protocol (grpo/study/blind_session.hpp): lines from stdin, replies
 // to stdout. False when the input ended first (the tally holds what came before, no answers).
-bool jsonl_session(online::EmotionManager& manager, const study::Questionnaire& q, study::BlindSessionOptions o,
-                   std::int64_t& line_no, study::BlindSessionTally& tally) {
-  study::BlindSession session(manager, q, std::move(o));
+bool jsonl_session(study::BlindSession& session, std::int64_t& line_no) {
   write_line(session.opening());
   std::string line;
   while (!session.done() && next_line(line))
     for (const auto& reply : session.serve_line(line, ++line_no)) write_line(reply);
-  tally = session.tally();
   return session.done();
+}
+
+// One session with a person at the terminal, up to its questionnaire: what they say and their
+// y/n through the session's turn() and answer() (its limits, its counts). False when the input
+// ended first.
+bool prompt_session(study::BlindSession& session, const study::BlindSessionOptions& o) {
+  std::fprintf(stderr, "\n=== Session %d of %zu: you are talking to %s ===\n", o.session, o.sessions, o.label.c_str());
+  if (!o.first_utterances.empty()) {
+    std::fprintf(stderr, "In your first session you said (you may say the same things again):\n");
+    for (const auto& u : o.first_utterances) std::fprintf(stderr, "  - %s\n", u.c_str());
+  }
+  std::fprintf(stderr, "Type what you say; after each reply say whether the robot's emotion fit (y/n). "
+                       "Type /end to finish this session.\n");
+  const auto prompt = [](const char* text, std::string& line) {
+    std::fprintf(stderr, "%s", text);
+    std::fflush(stderr);
+    return next_line(line);
+  };
+  for (;;) {
+    if (const auto limit = session.limit_reached()) {
+      if (limit->code() == "time_up") std::fprintf(stderr, "(time is up for this session)\n");
+      return true;
+    }
+    std::string human, robot;
+    if (!prompt("you> ", human)) return false;
+    human = online::trim_text(human);
+    if (human == "/end") return true;
+    if (human.empty()) continue;
+    if (!prompt("robot's reply (Enter: none)> ", robot)) return false;
+    online::Decision d;
+    try {
+      d = session.turn(human, robot);  // a blank reply is none
+    } catch (const std::exception& e) {
+      if (!session.limit_reached()) std::fprintf(stderr, "error: %s\n", e.what());  // a limit: said at the loop's top
+      continue;
+    }
+    std::printf("%s shows: %s\n", o.label.c_str(), d.emotion.c_str());
+    std::fflush(stdout);
+    for (;;) {
+      std::string answer;
+      if (!prompt("did it fit? [y/n, Enter skips] ", answer)) return false;
+      try {
+        if (const auto yes = online::parse_answer(answer)) session.answer(d.id, *yes);
+        break;
+      } catch (const std::invalid_argument&) {
+        std::fprintf(stderr, "please answer y or n (or press Enter to skip)\n");
+      }
+    }
+  }
 }
 
 void run_participant(const RunArgs& a) {
@@ -221,87 +260,24 @@ void run_participant(const RunArgs& a) {
     online::EmotionManager manager(o);
 
     const auto started = now_iso();
-    study::BlindSessionTally tally;  // both modes count the same way
+    study::BlindSessionOptions so;
+    so.session = session;
+    so.sessions = order.size();
+    so.label = label;
+    so.first_utterances = first_utterances;
+    so.max_turns = a.turns;
+    so.max_minutes = a.minutes;
+    study::BlindSession blind(manager, questionnaire, so);  // both modes: its limits, its counts
     bool input_ended = false;
     if (a.mode == "jsonl") {
-      study::BlindSessionOptions so;
-      so.session = session;
-      so.sessions = order.size();
-      so.label = label;
-      so.first_utterances = first_utterances;
-      so.max_turns = a.turns;
-      so.max_minutes = a.minutes;
-      input_ended = !jsonl_session(manager, questionnaire, std::move(so), jsonl_line, tally);
+      input_ended = !jsonl_session(blind, jsonl_line);
       manager.finish();
     } else {
-      std::fprintf(stderr, "\n=== Session %d of %zu: you are talking to %s ===\n", session, order.size(), label.c_str());
-      if (!first_utterances.empty()) {
-        std::fprintf(stderr, "In your first session you said (you may say the same things again):\n");
-        for (const auto& u : first_utterances) std::fprintf(stderr, "  - %s\n", u.c_str());
-      }
-      std::fprintf(stderr, "Type what you say; after each reply say whether the robot's emotion fit (y/n). "
-                           "Type /end to finish this session.\n");
-      const auto t0 = std::chrono::steady_clock::now();
-      for (;;) {
-        if (a.turns > 0 && tally.turns >= a.turns) break;
-        if (a.minutes > 0 &&
-            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() >= a.minutes * 60) {
-          std::fprintf(stderr, "(time is up for this session)\n");
-          break;
-        }
-        std::fprintf(stderr, "you> ");
-        std::fflush(stderr);
-        std::string human;
-        if (!next_line(human)) {
-          input_ended = true;
-          break;
-        }
-        human = trim(human);
-        if (human == "/end") break;
-        if (human.empty()) continue;
-        std::fprintf(stderr, "robot's reply (Enter: none)> ");
-        std::fflush(stderr);
-        std::string robot;
-        if (!next_line(robot)) {
-          input_ended = true;
-          break;
-        }
-        online::Decision d;
-        try {
-          d = manager.decide(human, trim(robot).empty() ? std::nullopt : std::optional<std::string>(trim(robot)));
-        } catch (const std::exception& e) {
-          std::fprintf(stderr, "error: %s\n", e.what());
-          continue;
-        }
-        ++tally.turns;
-        tally.utterances.push_back(human);
-        std::printf("%s shows: %s\n", label.c_str(), d.emotion.c_str());
-        std::fflush(stdout);
-        for (;;) {
-          std::fprintf(stderr, "did it fit? [y/n, Enter skips] ");
-          std::fflush(stderr);
-          std::string answer;
-          if (!next_line(answer)) {
-            input_ended = true;
-            break;
-          }
-          try {
-            const auto yes = online::parse_answer(answer);
-            if (yes) {
-              manager.feedback(d.id, *yes);
-              ++tally.answered;
-              tally.approved += *yes;
-            }
-            break;
-          } catch (const std::invalid_argument&) {
-            std::fprintf(stderr, "please answer y or n (or press Enter to skip)\n");
-          }
-        }
-        if (input_ended) break;
-      }
+      input_ended = !prompt_session(blind, so);
       manager.finish();
-      if (!input_ended) tally.answers = ask_questionnaire(questionnaire, next_line);
+      if (!input_ended) blind.finish_with(ask_questionnaire(questionnaire, next_line));
     }
+    const auto& tally = blind.tally();
     write_json(session_file, {{"participant", a.participant},
                               {"session", session},
                               {"condition", order[k]},

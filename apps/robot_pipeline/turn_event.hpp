@@ -3,6 +3,7 @@
 // its part; the last stage writes it to the per-turn log record.
 
 #include <grpo/online/emotion_manager.hpp>
+#include <grpo/online/session.hpp>
 #include <grpo/robot/behavior.hpp>
 #include <grpo/robot/executor.hpp>
 
@@ -60,11 +61,11 @@ struct TurnEvent {
   double total_ms = 0;                 // from the utterance's commit to the end of execution
 };
 
-inline nlohmann::json decision_json(const online::Decision& d) {
-  nlohmann::json probs = nlohmann::json::object();
-  for (std::size_t k = 0; k < d.labels.size(); ++k) probs[d.labels[k]] = d.probs[k];
-  return {{"emotion", d.emotion}, {"candidates", d.candidates}, {"shown", d.shown}, {"probs", probs},
-          {"policy_step", d.policy_step}, {"truncated", d.truncated}, {"latency_ms", d.latency_ms}};
+// A reply of the protocol (grpo/online/session.hpp) without what the turn record says itself.
+inline nlohmann::json without_type_and_id(nlohmann::json reply) {
+  reply.erase("type");
+  reply.erase("id");
+  return reply;
 }
 
 inline nlohmann::json executed_json(const std::vector<robot::TimedAction>& t) {
@@ -81,7 +82,7 @@ inline nlohmann::json turn_record(const TurnEvent& t, const TurnEvent* answer) {
                       {"utterance", t.utterance}, {"reply", t.reply}};
   if (!t.reply_error.empty()) j["reply_error"] = t.reply_error;
   j["reply_ms"] = t.reply_ms;
-  j["decision"] = t.decision ? decision_json(*t.decision) : nlohmann::json(nullptr);
+  j["decision"] = t.decision ? without_type_and_id(online::decision_reply(*t.decision)) : nlohmann::json(nullptr);
   if (!t.decision_error.empty()) j["decision_error"] = t.decision_error;
   j["behavior"] = t.decision ? nlohmann::json(robot::to_string(t.behavior)) : nlohmann::json(nullptr);
   j["behavior_source"] = t.behavior_source;
@@ -93,12 +94,11 @@ inline nlohmann::json turn_record(const TurnEvent& t, const TurnEvent* answer) {
   if (answer == nullptr) {
     j["feedback"] = nullptr;
   } else {
-    nlohmann::json f = {{"approved", answer->approved}, {"via", answer->feedback_via}, {"text", answer->feedback_text}};
-    if (answer->feedback) {
-      f["rewards"] = answer->feedback->rewards;
-      f["buffered"] = answer->feedback->buffered;
-      f["update_started"] = answer->feedback->update_started;
-    }
+    // approved, rewards, buffered, update_started as the protocol's ack; only approved when refused
+    nlohmann::json f = answer->feedback ? without_type_and_id(online::ack_reply(*answer->feedback))
+                                        : nlohmann::json{{"approved", answer->approved}};
+    f["via"] = answer->feedback_via;
+    f["text"] = answer->feedback_text;
     if (!answer->feedback_error.empty()) f["error"] = answer->feedback_error;
     j["feedback"] = f;
   }

@@ -128,6 +128,8 @@ Request parse_request(const std::string& line) {
   return r;
 }
 
+std::string trim_text(const std::string& text) { return std::string(trim(text)); }
+
 std::optional<bool> parse_answer(const std::string& text) {
   if (trim(text).empty()) return std::nullopt;
   if (auto verdict = answer_word(text)) return verdict;

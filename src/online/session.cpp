@@ -21,12 +21,16 @@ json ready_event(EmotionManager& manager) {
           {"notes", report.notes}};
 }
 
-json decision_reply(const Decision& d) {
+json probabilities_json(const Decision& d) {
   json probs = json::object();
   for (std::size_t k = 0; k < d.labels.size(); ++k) probs[d.labels[k]] = d.probs[k];
+  return probs;
+}
+
+json decision_reply(const Decision& d) {
   json j = {{"type", "decision"}, {"id", d.id}, {"emotion", d.emotion}, {"candidates", d.candidates},
-            {"shown", d.shown}, {"probs", probs}, {"policy_step", d.policy_step}, {"truncated", d.truncated},
-            {"latency_ms", d.latency_ms}};
+            {"shown", d.shown}, {"probs", probabilities_json(d)}, {"policy_step", d.policy_step},
+            {"truncated", d.truncated}, {"latency_ms", d.latency_ms}};
   if (d.pass_turns > 1) j["batch"] = d.pass_turns;  // turns that shared its pass through the frozen layers
   return j;
 }

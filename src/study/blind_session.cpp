@@ -2,6 +2,7 @@
 
 #include "detail/text_util.hpp"
 #include "grpo/online/protocol.hpp"
+#include "grpo/online/session.hpp"
 
 #include <stdexcept>
 #include <utility>
@@ -45,25 +46,13 @@ json BlindSession::talk(const std::string& line, std::int64_t line_no) {
     id = req.id;
     switch (req.type) {
       case online::RequestType::kTurn: {
-        const double minutes = std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count() / 60;
-        if (options_.max_minutes > 0 && minutes >= options_.max_minutes)
-          return error_line(line_no, id, "time_up",
-                            "this session's " + std::to_string(options_.max_minutes) + " minutes are over; send {\"type\": \"end\"}");
-        if (options_.max_turns > 0 && tally_.turns >= options_.max_turns)
-          return error_line(line_no, id, "session_full",
-                            "this session has its " + std::to_string(options_.max_turns) + " turns; send {\"type\": \"end\"}");
-        const auto d = manager_.decide(req.human, req.has_robot ? std::optional<std::string>(req.robot) : std::nullopt, req.id);
-        ++tally_.turns;
-        tally_.utterances.push_back(req.human);
-        json probs = json::object();
-        for (std::size_t k = 0; k < d.labels.size(); ++k) probs[d.labels[k]] = d.probs[k];
-        return {{"type", "decision"}, {"id", d.id}, {"label", options_.label}, {"emotion", d.emotion}, {"probs", probs},
-                {"latency_ms", d.latency_ms}};
+        const auto d = turn(req.human, req.has_robot ? std::optional<std::string>(req.robot) : std::nullopt, req.id);
+        // Blinded: nothing that tells the condition apart (no candidates, policy step).
+        return {{"type", "decision"}, {"id", d.id}, {"label", options_.label}, {"emotion", d.emotion},
+                {"probs", online::probabilities_json(d)}, {"latency_ms", d.latency_ms}};
       }
       case online::RequestType::kFeedback: {
-        const auto f = manager_.feedback(req.id, req.approved);
-        ++tally_.answered;
-        tally_.approved += req.approved;
+        const auto f = answer(req.id, req.approved);
         return {{"type", "ack"}, {"id", f.id}, {"approved", f.approved}};
       }
       case online::RequestType::kStats: {
@@ -80,6 +69,37 @@ json BlindSession::talk(const std::string& line, std::int64_t line_no) {
   } catch (const online::OnlineError& e) {
     return error_line(line_no, id, e.code(), e.what());
   }
+}
+
+std::optional<online::OnlineError> BlindSession::limit_reached() const {
+  const double minutes = std::chrono::duration<double>(std::chrono::steady_clock::now() - started_).count() / 60;
+  if (options_.max_minutes > 0 && minutes >= options_.max_minutes)
+    return online::OnlineError("time_up", "this session's " + std::to_string(options_.max_minutes) +
+                                              " minutes are over; send {\"type\": \"end\"}");
+  if (options_.max_turns > 0 && tally_.turns >= options_.max_turns)
+    return online::OnlineError("session_full", "this session has its " + std::to_string(options_.max_turns) +
+                                                   " turns; send {\"type\": \"end\"}");
+  return std::nullopt;
+}
+
+online::Decision BlindSession::turn(const std::string& human, const std::optional<std::string>& robot, const std::string& id) {
+  if (auto limit = limit_reached()) throw *limit;
+  auto d = manager_.decide(human, robot, id);
+  ++tally_.turns;
+  tally_.utterances.push_back(online::trim_text(human));
+  return d;
+}
+
+online::FeedbackResult BlindSession::answer(const std::string& id, bool approved) {
+  auto f = manager_.feedback(id, approved);
+  ++tally_.answered;
+  tally_.approved += approved;
+  return f;
+}
+
+void BlindSession::finish_with(json answers) {
+  tally_.answers = std::move(answers);
+  phase_ = Phase::kDone;
 }
 
 json BlindSession::questionnaire_message() const {
@@ -105,8 +125,7 @@ json BlindSession::take_answers(const std::string& line, std::int64_t line_no) {
   } catch (const std::invalid_argument& e) {
     return error_line(line_no, "", "bad_answer", e.what());
   }
-  tally_.answers = j.at("answers");
-  phase_ = Phase::kDone;
+  finish_with(j.at("answers"));
   return {{"type", "ack"}, {"session", options_.session}, {"saved", true}};
 }
 

@@ -90,7 +90,7 @@ TEST_CASE("blind session: blinded decisions, answers, stats, limits, the questio
   CHECK(t.answers == json{{"clear", 4}, {"notes", "fun"}});
 }
 
-TEST_CASE("blind session: past max_minutes a turn is refused with time_up") {
+TEST_CASE("blind session: past max_minutes a turn is refused with time_up, as a line and typed") {
   TempDir tmp;
   grpo::online::EmotionManager manager(evaluation_options(tmp));
   const auto q = two_items();
@@ -100,5 +100,42 @@ TEST_CASE("blind session: past max_minutes a turn is refused with time_up") {
   BlindSession s(manager, q, so);
   const auto r = s.serve_line(R"({"type": "turn", "id": "a", "human": "hi"})", 1);
   CHECK(r[0].at("code") == "time_up");
+  REQUIRE(s.limit_reached());  // typed, the same limit
+  CHECK(s.limit_reached()->code() == "time_up");
+  CHECK_THROWS_AS(s.turn("Hello?", std::nullopt), grpo::online::OnlineError);
   CHECK(s.tally().turns == 0);
+}
+
+TEST_CASE("blind session typed (the prompt's way): turn and answer counted, the turn limit, the questionnaire's answers") {
+  TempDir tmp;
+  grpo::online::EmotionManager manager(evaluation_options(tmp));
+  const auto q = two_items();
+  grpo::study::BlindSessionOptions so;
+  so.label = "robot A";
+  so.max_turns = 2;
+  BlindSession s(manager, q, so);
+  CHECK_FALSE(s.limit_reached());
+  const auto a = s.turn("  Look, a rainbow!  ", std::string("   "));  // a blank reply is none
+  CHECK(manager.labels().size() == a.probs.size());
+  s.answer(a.id, false);
+  const auto b = s.turn("My tower fell down.", std::nullopt, "mine");
+  CHECK(b.id == "mine");
+  REQUIRE(s.limit_reached());
+  CHECK(s.limit_reached()->code() == "session_full");
+  try {
+    s.turn("One more?", std::nullopt);
+    FAIL("a third turn was decided");
+  } catch (const grpo::online::OnlineError& e) {
+    CHECK(e.code() == "session_full");
+  }
+  CHECK_THROWS_AS(s.answer(a.id, true), grpo::online::OnlineError);  // already answered: not counted
+  CHECK_FALSE(s.done());
+  s.finish_with(json{{"clear", 4}});
+  CHECK(s.done());
+  const auto& t = s.tally();
+  CHECK(t.turns == 2);
+  CHECK(t.answered == 1);
+  CHECK(t.approved == 0);
+  CHECK(t.utterances == std::vector<std::string>{"Look, a rainbow!", "My tower fell down."});
+  CHECK(t.answers == json{{"clear", 4}});
 }

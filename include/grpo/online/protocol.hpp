@@ -84,4 +84,8 @@ Request parse_request(const std::string& line);
 /// std::invalid_argument("unknown answer \"maybe\" (expected y, yes, n or no; empty to skip)").
 std::optional<bool> parse_answer(const std::string& text);
 
+/// `text` without the whitespace around it (spaces, tabs, newlines), as requests store an utterance
+/// and a reply.
+std::string trim_text(const std::string& text);
+
 }  // namespace grpo::online

@@ -32,6 +32,8 @@ nlohmann::json ready_event(EmotionManager& manager);
 /// {"type": "decision", "id", "emotion", "candidates", "shown", "probs" (label -> p), "policy_step",
 /// "truncated", "latency_ms"; "batch" when other turns shared its pass}
 nlohmann::json decision_reply(const Decision& d);
+/// A decision's probabilities as its replies give them: {label: p}.
+nlohmann::json probabilities_json(const Decision& d);
 /// {"type": "ack", "id", "approved", "rewards", "buffered", "update_started"}
 nlohmann::json ack_reply(const FeedbackResult& r);
 /// {"type": "ack", "saved", "updates"} after a save (saved: false with no_update, which never writes)

@@ -25,6 +25,7 @@
 #include <chrono>
 #include <cstddef>
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -59,6 +60,18 @@ class BlindSession {
   /// (codes: bad_request, time_up, session_full, bad_answer, and the manager's own). A blank line
   /// has none. Never throws for a line it cannot take.
   std::vector<nlohmann::json> serve_line(const std::string& line, std::int64_t line_no);
+
+  // The same session typed, for a transport of its own (`grpo study run`'s prompt): what
+  // serve_line() does with a turn and an answer, the limits and the counting included.
+  /// Why the session takes no more turns: OnlineError time_up or session_full; nullopt when it does.
+  std::optional<online::OnlineError> limit_reached() const;
+  /// One turn decided and counted. Throws OnlineError: limit_reached()'s, or the manager's
+  /// (empty_utterance, duplicate_id).
+  online::Decision turn(const std::string& human, const std::optional<std::string>& robot, const std::string& id = "");
+  /// One answer given and counted. Throws OnlineError (unknown_turn, already_answered, expired).
+  online::FeedbackResult answer(const std::string& id, bool approved);
+  /// The questionnaire's answers, checked by the caller (ask_questionnaire): the session is done.
+  void finish_with(nlohmann::json answers);
 
   /// The questionnaire's answers were taken: the session is over.
   bool done() const { return phase_ == Phase::kDone; }
