@@ -161,6 +161,7 @@ add_library(grpo STATIC
   src/runtime.cpp
   src/encoder.cpp
   src/online/emotion_manager.cpp
+  src/online/manager_updates.cpp
   src/online/state_restore.cpp
   src/online/turn.cpp
   src/online/dialogue_book.cpp
@@ -204,7 +205,7 @@ target_link_libraries(grpo PUBLIC grpo_core ${TORCH_LIBRARIES} Threads::Threads
                            PRIVATE nlohmann_json::nlohmann_json)
 set_target_properties(grpo PROPERTIES POSITION_INDEPENDENT_CODE ON EXPORT_NAME grpo)
 # Only the files that include the hooks see the switch (the other objects stay the same, cached).
-set_source_files_properties(src/online/emotion_manager.cpp src/online/update_step.cpp PROPERTIES
+set_source_files_properties(src/online/manager_updates.cpp src/online/update_step.cpp PROPERTIES
   COMPILE_DEFINITIONS "GRPO_FAULT_POINTS=$<BOOL:${GRPO_FAULT_POINTS}>")
 grpo_set_warnings(grpo)
 grpo_precompile_headers(grpo TORCH)

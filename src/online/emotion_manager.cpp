@@ -1,178 +1,37 @@
-#include "grpo/online/emotion_manager.hpp"
+// An EmotionManager (its state: manager_impl.hpp): opening a state, decisions, answers and the
+// facade. The update side is in manager_updates.cpp.
 
-#include "grpo/online/checkpoint_store.hpp"
-#include "grpo/online/interaction_log.hpp"
-#include "grpo/online/log_records.hpp"
-#include "grpo/online/state_lock.hpp"
-#include "grpo/online/update_thread.hpp"
-#include "online/decision_priority.hpp"
-#include "online/dialogue_book.hpp"
-#include "grpo/policy/adapters.hpp"
-#include "grpo/policy/policy_io.hpp"
-#include "grpo/rl/rewards.hpp"
-#include "grpo/rl/sampler.hpp"
-#include "grpo/runtime.hpp"
-#include "data/random.hpp"
-#include "detail/text_util.hpp"
+#include "online/manager_impl.hpp"
+
 #include "io/file_util.hpp"
-#include "online/fault_points.hpp"
+#include "online/decision_priority.hpp"
 #include "online/log_scan.hpp"
 #include "online/manager_options.hpp"
 #include "online/shared_base.hpp"
 #include "online/state_restore.hpp"
 #include "online/trainable_state.hpp"
-#include "online/turn.hpp"
-#include "online/update_step.hpp"
 
 #include <ATen/ATen.h>
 #include <ATen/CPUGeneratorImpl.h>
 #include <torch/csrc/autograd/grad_mode.h>
-#include <torch/optim/adamw.h>
 
-#include <malloc.h>
-
-#include <chrono>
-#include <cmath>
-#include <condition_variable>
-#include <deque>
 #include <filesystem>
 #include <map>
-#include <mutex>
-#include <numeric>
 #include <set>
-#include <thread>
 #include <unordered_set>
 
 namespace grpo::online {
 namespace {
 
-using nlohmann::json;
 using Clock = std::chrono::steady_clock;
 namespace fs = std::filesystem;
-
-double ms_since(Clock::time_point t) { return std::chrono::duration<double, std::milli>(Clock::now() - t).count(); }
-
-using grpo::detail::first_line;
-using detail::check_options;
 using detail::FrozenBatch;
-using detail::max_batch_turns;
 using detail::PreparedTurn;
+using detail::ms_since;
 using detail::Turn;
 using detail::turn_key;
 using detail::turn_text;
 
-// An update's log record: its report, the session and its new turns' keys.
-UpdateRecord update_record(const UpdateReport& rep, std::int64_t session, const std::vector<std::string>& keys) {
-  UpdateRecord r;
-  r.session = session;
-  r.step = rep.step;
-  r.turn_keys = keys;
-  r.ms = rep.ms;
-  if (rep.discarded) {
-    r.discarded = true;
-    r.reason = rep.error;
-    return r;
-  }
-  r.turns = rep.turns;
-  r.batch = rep.batch;
-  r.loss = rep.loss;
-  r.kl = rep.kl;
-  r.kl_max = rep.kl_max;
-  r.clip_frac = rep.clip_frac;
-  r.entropy = rep.entropy;
-  r.zero_std_frac = rep.zero_std_frac;
-  r.grad_norm = rep.grad_norm;
-  r.reward_mean = rep.reward_mean;
-  r.replayed = rep.replayed;
-  r.gradient_turns = rep.gradient_turns;
-  r.checkpoint_error = rep.error;
-  return r;
-}
-
-}  // namespace
-
-struct EmotionManager::Impl {
-  // First, so that it goes last: the state is written by this manager alone while it lives.
-  std::unique_ptr<StateLock> state_lock;
-  OnlineOptions options;
-  OpenReport report;
-  std::vector<std::string> label_names;
-
-  // --- read-only after construction
-  policy::LoadedPolicy loaded;   // loaded.policy is the serving (deciding) copy
-  policy::EmotionPolicy trainer{nullptr};
-  policy::AdapterOptions adapter_options;
-  std::int64_t first = 0;        // lowest adapted layer
-  rl::SamplerOptions sampler;
-  rl::SimilarityRewardConfig similar;
-  std::unique_ptr<CheckpointStore> store;
-  std::unique_ptr<InteractionLog> log;
-  std::int64_t session = 1;
-
-  // --- the deciding copy: guarded by serving_mutex (decisions, publish, RNG)
-  std::mutex serving_mutex;
-  std::vector<model::RelativeProjections> projections;
-  std::vector<model::RelativeProjections> frozen_projections;  // without adapters, set once: updates add theirs
-  at::Generator gen;
-  std::int64_t published_step = 0;
-
-  // --- the trainer: guarded by train_mutex (updates, checkpoints)
-  std::mutex train_mutex;
-  std::unique_ptr<torch::optim::AdamW> optimizer;
-  std::int64_t optimizer_step = 0;
-  std::int64_t checkpoint_number = 0;
-  std::vector<std::string> applied;  // keys of applied turns (all sessions)
-  std::deque<Turn> replay;           // the last replay_memory applied turns (with replay_turns > 0)
-
-  // --- the dialogue's book and the update queue: guarded by m
-  mutable std::mutex m;
-  std::condition_variable idle_cv;
-  std::condition_variable work_cv;
-  detail::DialogueBook book{options.feedback_window};
-  std::int64_t policy_step = 0, applied_turns = 0;
-  double last_kl = 0;
-  std::vector<Turn> job;
-  bool running = false, stopping = false, finished = false;
-  std::string finish_error;
-  std::thread worker;
-  std::function<void(const UpdateReport&)> callback;
-
-  explicit Impl(const OnlineOptions& o);
-  ~Impl();
-
-  void open_state();
-  void open_log_and_rebuild(const detail::LearnerState* learner);
-  FrozenBatch frozen_hidden(const std::vector<std::string>& texts);  // the frozen layers, batched
-  at::Tensor frozen_hidden(const std::string& text);                  // one turn: [L, H]
-  std::vector<Decision> decide(const std::vector<TurnInput>& turns);
-  // decide() in its two halves, so that decide_across() can run several managers' turns through
-  // the shared frozen layers in one pass between them: the checks and ids (m), then the adapted
-  // layers, the sampling and the log records of the turns' rows of a frozen pass of pass_turns.
-  std::vector<PreparedTurn> prepare_turns(const std::vector<TurnInput>& inputs);
-  std::vector<Decision> decide_prepared(const std::vector<PreparedTurn>& turns, const FrozenBatch& frozen,
-                                        Clock::time_point t0, std::int64_t pass_turns);
-  std::vector<FeedbackOutcome> feedback(const std::vector<Answer>& answers);
-  FeedbackResult record_answer_locked(const Answer& a, std::uint64_t& log_position);  // m held: checked, logged
-  void apply_answer_locked(FeedbackResult& r, std::unique_lock<std::mutex>& lock);       // m held: takes effect
-  void maybe_start_locked(std::unique_lock<std::mutex>& lock);
-  void start_updates(std::unique_lock<std::mutex>& lock);  // m held
-  void worker_loop();
-  void run_job();  // the queued job: update, callback, the next job if one is due
-  UpdateReport run_update(std::vector<Turn> batch);        // never throws
-  void train_step(const std::vector<Turn>& batch, UpdateReport& rep);  // train_mutex held
-  std::vector<const Turn*> replay_sample();  // train_mutex held; deterministic given the optimizer step
-  void remember(std::vector<Turn>& batch);   // train_mutex held: applied turns into the replay memory
-  void write_checkpoint_locked();  // train_mutex held
-  void wait_idle();
-  void log_record(const json& j) {
-    if (log) log->append(j);
-  }
-  void log_record(const LogRecord& r) {
-    if (log) log->append(to_json(r));
-  }
-};
-
-namespace {
 policy::LoadedPolicy load_checked(const OnlineOptions& o) {  // after lock_state, which checked the options
   return o.shared_base ? detail::share_base(*o.shared_base, o) : detail::load_online_policy(o);
 }
@@ -180,7 +39,7 @@ policy::LoadedPolicy load_checked(const OnlineOptions& o) {  // after lock_state
 // The state's lock, taken before anything is loaded so that a second writer is refused at once
 // (a manager that only evaluates reads the state and takes none).
 std::unique_ptr<StateLock> lock_state(const OnlineOptions& o) {
-  check_options(o);  // a bad option is reported as such, also on a state in use
+  detail::check_options(o);  // a bad option is reported as such, also on a state in use
   if (o.state_dir.empty() || o.no_update) return nullptr;
   try {
     io::create_directories_durably(o.state_dir);  // its name survives a power cut, as what is synced into it
@@ -522,235 +381,6 @@ void EmotionManager::Impl::apply_answer_locked(FeedbackResult& r, std::unique_lo
   r.buffered = book.buffered();
 }
 
-void EmotionManager::Impl::start_updates(std::unique_lock<std::mutex>& lock) {
-  if (!options.sync_updates) {
-    maybe_start_locked(lock);
-    return;
-  }
-  // In the foreground, before the caller goes on; run_update never throws after taking a batch.
-  while (!running && book.buffered() >= static_cast<std::size_t>(options.batch_turns)) {
-    auto batch = book.take_buffered(static_cast<std::size_t>(options.batch_turns));
-    running = true;
-    auto cb = callback;
-    lock.unlock();
-    auto rep = run_update(std::move(batch));
-    if (cb) {
-      try {
-        cb(rep);
-      } catch (...) {  // a caller's callback must not wedge the loop
-      }
-    }
-    lock.lock();
-    running = false;
-    idle_cv.notify_all();
-  }
-}
-
-void EmotionManager::Impl::maybe_start_locked(std::unique_lock<std::mutex>& /*lock*/) {
-  if (running || stopping || book.buffered() < static_cast<std::size_t>(options.batch_turns)) return;
-  job = book.take_buffered(max_batch_turns(options));  // behind: every waiting turn, up to the maximum
-  running = true;
-  if (options.update_thread) {  // a thread shared with other managers (grpo serve): wait_idle() waits for the job
-    options.update_thread->post([this] { run_job(); });
-    return;
-  }
-  if (!worker.joinable()) worker = std::thread([this] { worker_loop(); });
-  work_cv.notify_all();
-}
-
-void EmotionManager::Impl::worker_loop() {
-  std::unique_lock<std::mutex> lock(m);
-  for (;;) {
-    work_cv.wait(lock, [&] { return stopping || !job.empty(); });
-    if (job.empty()) return;  // stopping
-    lock.unlock();
-    run_job();
-    lock.lock();
-  }
-}
-
-void EmotionManager::Impl::run_job() {
-  std::unique_lock<std::mutex> lock(m);
-  auto batch = std::move(job);
-  job.clear();
-  lock.unlock();
-  UpdateReport rep;
-  try {
-    rep = run_update(std::move(batch));
-  } catch (const std::exception& e) {
-    rep.discarded = true;
-    rep.error = std::string("update failed: ") + e.what();
-  }
-  // An update frees tensors of sizes that change with every batch; glibc keeps the freed pages
-  // inside its heaps, fragmented, so the resident size ratchets up over a session. Handing the
-  // free pages back once per update (off the decision's path) keeps it flat.
-  ::malloc_trim(0);
-  lock.lock();
-  auto cb = callback;
-  lock.unlock();
-  if (cb) {
-    try {
-      cb(rep);
-    } catch (...) {  // a caller's callback must not stop the update thread
-    }
-  }
-  lock.lock();
-  running = false;
-  maybe_start_locked(lock);  // a full batch may have accumulated meanwhile
-  idle_cv.notify_all();
-}
-
-UpdateReport EmotionManager::Impl::run_update(std::vector<Turn> batch) {
-  const auto t0 = Clock::now();
-  std::lock_guard<std::mutex> train_lock(train_mutex);
-  UpdateReport rep;
-  rep.batch = static_cast<std::int64_t>(batch.size());
-  std::vector<std::string> keys;
-  for (const auto& t : batch) keys.push_back(t.key);
-  {
-    // Decisions first: every operation of the update waits while a decision computes (no lock a
-    // decision takes is held here; publishing, after this block, never waits).
-    std::optional<detail::UpdateYields> yields;
-    if (options.yield_to_decisions) yields.emplace(options.update_min_share);
-    try {
-      train_step(batch, rep);  // on failure the trainer is as before and rep.discarded is set
-      if (!rep.discarded) remember(batch);
-    } catch (const std::exception& e) {
-      rep.discarded = true;
-      rep.error = "update failed: " + first_line(e.what());
-    }
-    if (yields) {
-      rep.times.paused = yields->paused_ms();
-      rep.times.pauses = yields->pauses();
-    }
-  }
-  auto safe_log = [&](const LogRecord& record) {
-    try {
-      log_record(record);
-    } catch (const std::exception& e) {
-      rep.error += (rep.error.empty() ? "" : "; ") + std::string("log failed: ") + first_line(e.what());
-    }
-  };
-  if (rep.discarded) {
-    {
-      std::lock_guard<std::mutex> lock(m);
-      rep.step = policy_step;
-      rep.turns = applied_turns;
-    }
-    rep.ms = ms_since(t0);
-    safe_log(update_record(rep, session, keys));
-    return rep;
-  }
-  optimizer_step += options.update_epochs;
-
-  // Publish: the new relative projections come from the trainer (same values; the frozen products
-  // were computed once, only the adapters' branches are added), then one short locked copy into
-  // the deciding policy.
-  const auto publish_start = Clock::now();
-  auto& policy = *trainer;
-  auto named = policy::adapter_state(policy);
-  auto new_proj = policy.deberta->encoder->relative_projections(first, frozen_projections);
-  {
-    at::NoGradGuard no_grad;
-    std::lock_guard<std::mutex> lock(serving_mutex);
-    auto serving_state = policy::adapter_state(*loaded.policy);
-    for (auto& [k, t] : named) serving_state.at(k).copy_(t);
-    projections = std::move(new_proj);
-    ++published_step;
-  }
-  {
-    std::lock_guard<std::mutex> lock(m);
-    ++policy_step;
-    applied_turns += rep.batch;
-    last_kl = rep.kl;
-    rep.step = policy_step;
-    rep.turns = applied_turns;
-  }
-  applied.insert(applied.end(), keys.begin(), keys.end());
-  rep.times.publish = ms_since(publish_start);
-  const auto checkpoint_start = Clock::now();
-  try {
-    write_checkpoint_locked();
-  } catch (const std::exception& e) {
-    rep.error = std::string("checkpoint failed: ") + first_line(e.what());
-  }
-  rep.times.checkpoint = ms_since(checkpoint_start);
-  rep.ms = ms_since(t0);
-  safe_log(update_record(rep, session, keys));
-  return rep;
-}
-
-std::vector<const Turn*> EmotionManager::Impl::replay_sample() {
-  const auto n = replay.size();
-  const auto k = std::min(n, static_cast<std::size_t>(options.replay_turns));
-  if (k == 0) return {};
-  // Partial Fisher-Yates on indices, seeded by the state's optimizer step: a resumed state draws
-  // what an uninterrupted one would have.
-  std::vector<std::size_t> idx(n);
-  std::iota(idx.begin(), idx.end(), std::size_t{0});
-  std::uint64_t rng = options.seed * 0x9e3779b97f4a7c15ULL + static_cast<std::uint64_t>(optimizer_step);
-  std::vector<const Turn*> out;
-  for (std::size_t i = 0; i < k; ++i) {
-    std::swap(idx[i], idx[i + data::detail::splitmix64(rng) % (n - i)]);
-    out.push_back(&replay[idx[i]]);
-  }
-  return out;
-}
-
-void EmotionManager::Impl::remember(std::vector<Turn>& batch) {
-  if (options.replay_turns <= 0) return;
-  for (auto& t : batch) replay.push_back(std::move(t));
-  while (replay.size() > static_cast<std::size_t>(options.replay_memory)) replay.pop_front();
-}
-
-void EmotionManager::Impl::train_step(const std::vector<Turn>& new_turns, UpdateReport& rep) {
-  detail::slow_update_hook();
-  // The new turns, then the replayed ones.
-  std::vector<const Turn*> batch;
-  for (const auto& t : new_turns) batch.push_back(&t);
-  const auto replayed = replay_sample();
-  batch.insert(batch.end(), replayed.begin(), replayed.end());
-  rep.replayed = static_cast<std::int64_t>(replayed.size());
-  detail::update_on_turns(*trainer, *optimizer, first, options, similar, batch, static_cast<std::int64_t>(new_turns.size()), rep);
-}
-
-void EmotionManager::Impl::write_checkpoint_locked() {
-  if (!store || options.no_update) return;
-  // The log first: a checkpoint must never count answers (or name turns) that a power cut could
-  // take out of the log, whatever answer_durability says.
-  if (log) log->sync();
-  detail::LearnerState s;
-  s.fingerprint = loaded.fingerprint;
-  s.policy_dir = fs::absolute(options.policy_dir).lexically_normal().string();
-  s.session = session;
-  s.checkpoint = ++checkpoint_number;
-  s.optimizer_step = optimizer_step;
-  s.applied = applied;
-  s.options = detail::state_options(options, adapter_options, loaded.policy->config().num_hidden_layers);
-  {
-    std::lock_guard<std::mutex> lock(serving_mutex);
-    s.rng_hex = detail::bytes_to_hex(gen.get_state());
-  }
-  {
-    std::lock_guard<std::mutex> lock(m);
-    s.policy_step = policy_step;
-    s.next_seq = book.next_seq();
-    s.last_kl = last_kl;
-  }
-  const auto dir = fs::path(store->begin(s.checkpoint));
-  policy::save_adapters(*trainer, adapter_options, (dir / "adapters").string(), options.policy_dir, loaded.fingerprint);
-  detail::fault_point("checkpoint-files");
-  detail::save_optimizer((dir / "optimizer.safetensors").string(), *optimizer, policy::adapter_state(*trainer));
-  io::write_file_atomic((dir / "learner.json").string(), s.to_json());
-  detail::fault_point("before-current");
-  store->commit(s.checkpoint);
-  detail::fault_point("after-current");
-}
-
-void EmotionManager::Impl::wait_idle() {
-  std::unique_lock<std::mutex> lock(m);
-  idle_cv.wait(lock, [&] { return !running; });
-}
 
 // -------------------------------------------------------------------------------------------------
 
