@@ -2,19 +2,14 @@
 // Private: the text formatting both reports share (grpo report for logs, for studies): numbers,
 // Markdown table cells, HTML escaping, the HTML's cards and bars.
 
+#include "detail/text_util.hpp"  // fixed
+
 #include <algorithm>
 #include <cstdio>
 #include <optional>
 #include <string>
 
 namespace grpo::detail {
-
-/// `v` with `digits` decimals ("%.*f").
-inline std::string fixed(double v, int digits) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%.*f", digits, v);
-  return buf;
-}
 
 /// A share as a percentage with its sign ("74.0%"), or "-".
 inline std::string pct_sign(const std::optional<double>& v, int digits = 1) {

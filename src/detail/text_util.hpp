@@ -1,12 +1,20 @@
 #pragma once
-// Private text helpers shared by the readers (ASCII whitespace and case only).
+// Private text helpers shared by the readers and writers (ASCII whitespace and case only).
 
 #include <algorithm>
 #include <cctype>
+#include <cstdio>
 #include <string>
 #include <string_view>
 
 namespace grpo::detail {
+
+/// `v` with `digits` decimals ("%.*f").
+inline std::string fixed(double v, int digits) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.*f", digits, v);
+  return buf;
+}
 
 inline std::string_view trim(std::string_view s) {
   auto is_space = [](char c) { return std::isspace(static_cast<unsigned char>(c)) != 0; };

@@ -1,17 +1,14 @@
 #include "grpo/robot/executor.hpp"
 
+#include "detail/text_util.hpp"
+
 #include <cmath>
-#include <cstdio>
 #include <ostream>
 
 namespace grpo::robot {
 namespace {
 
-std::string fixed(double v, int decimals) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%.*f", decimals, v);
-  return buf;
-}
+using grpo::detail::fixed;
 
 std::string trimmed(double v) {  // 90, 0.5, -30.25
   std::string s = fixed(v, 2);
