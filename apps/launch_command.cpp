@@ -125,7 +125,7 @@ int run_launch(const LaunchArgs& a) {
     if (rank < 0) continue;
     pids[static_cast<std::size_t>(rank)] = -1;
     --running;
-    const bool failed = !(WIFEXITED(status) && WEXITSTATUS(status) == 0);
+    const bool failed = io::exit_code(status) != 0;
     if (failed && !stopping) {
       std::cerr << "grpo launch: rank " << rank << " " << io::describe_exit(status) << "; stopping the other "
                 << running << " rank" << (running == 1 ? "" : "s") << "\n";

@@ -544,20 +544,24 @@ std::string EmotionManager::export_policy(const std::string& out_dir, bool merge
   return fingerprint;
 }
 
+Stats EmotionManager::Impl::stats_locked() const {
+  Stats s;
+  s.session = session;
+  s.this_session = book.session_counts();
+  s.all_sessions = book.all_counts();
+  s.updates = policy_step;
+  s.applied_turns = applied_turns;
+  s.buffered = book.buffered();
+  s.pending = book.pending();
+  s.last_kl = last_kl;
+  s.update_running = running;
+  s.log_syncs = log ? log->syncs() : 0;
+  return s;
+}
+
 Stats EmotionManager::stats() const {
   std::lock_guard<std::mutex> lock(impl_->m);
-  Stats s;
-  s.session = impl_->session;
-  s.this_session = impl_->book.session_counts();
-  s.all_sessions = impl_->book.all_counts();
-  s.updates = impl_->policy_step;
-  s.applied_turns = impl_->applied_turns;
-  s.buffered = impl_->book.buffered();
-  s.pending = impl_->book.pending();
-  s.last_kl = impl_->last_kl;
-  s.update_running = impl_->running;
-  s.log_syncs = impl_->log ? impl_->log->syncs() : 0;
-  return s;
+  return impl_->stats_locked();
 }
 
 void EmotionManager::on_update(std::function<void(const UpdateReport&)> callback) {
@@ -569,15 +573,8 @@ Stats EmotionManager::finish() {
   auto& impl = *impl_;
   {
     std::lock_guard<std::mutex> lock(impl.m);
-    if (impl.finished) {
-      Stats s;
-      s.session = impl.session;
-      s.this_session = impl.book.session_counts();
-      s.all_sessions = impl.book.all_counts();
-      s.updates = impl.policy_step;
-      s.applied_turns = impl.applied_turns;
-      s.buffered = impl.book.buffered();
-      s.last_kl = impl.last_kl;
+    if (impl.finished) {  // again: what the first call said, now
+      auto s = impl.stats_locked();
       s.checkpoint_error = impl.finish_error;
       return s;
     }

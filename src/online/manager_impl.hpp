@@ -116,6 +116,7 @@ struct EmotionManager::Impl {
   void remember(std::vector<detail::Turn>& batch);   // train_mutex held: applied turns into the replay memory
   void write_checkpoint_locked();  // train_mutex held
   void wait_idle();
+  Stats stats_locked() const;  // m held
   void log_record(const nlohmann::json& j) {
     if (log) log->append(j);
   }

@@ -97,12 +97,12 @@ std::string run_command(const std::vector<std::string>& argv, const std::string&
     const bool newline = out.find('\n') != std::string::npos;
     if (timed_out || (!exited && !newline))
       throw std::runtime_error(name + ": no reply within " + std::to_string(options.timeout_ms) + " ms");
-    if (!newline && (!WIFEXITED(status) || WEXITSTATUS(status) != 0)) throw std::runtime_error(failure());
+    if (!newline && io::exit_code(status) != 0) throw std::runtime_error(failure());
     return out.substr(0, out.find('\n'));
   }
   if (timed_out || !exited || !closed)
     throw std::runtime_error(name + ": not done within " + std::to_string(options.timeout_ms) + " ms");
-  if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) throw std::runtime_error(failure());
+  if (io::exit_code(status) != 0) throw std::runtime_error(failure());
   if (out.empty()) throw std::runtime_error(name + ": printed nothing");
   return out;
 }
