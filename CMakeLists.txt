@@ -163,6 +163,7 @@ add_library(grpo STATIC
   src/nn/linear.cpp
   src/nn/packed_linear.cpp
   src/model/deberta.cpp
+  src/model/layer_across.cpp
   src/model/weights.cpp
   src/runtime.cpp
   src/encoder.cpp

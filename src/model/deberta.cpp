@@ -49,6 +49,34 @@ torch::Tensor mean_pool(const torch::Tensor& hidden, const torch::Tensor& mask) 
 }
 
 // ---------------------------------------------------------------------------------------------
+// Token packing
+
+TokenPacking pack_tokens(const torch::Tensor& mask) {
+  if (mask.dim() != 2) throw std::invalid_argument("pack_tokens: the mask must be [B, L], got " + std::to_string(mask.dim()) + " dimensions");
+  TokenPacking p;
+  p.batch = mask.size(0);
+  p.length = mask.size(1);
+  p.index = mask.reshape({-1}).ne(0).nonzero().reshape({-1});  // ascending: row by row
+  return p;
+}
+
+torch::Tensor TokenPacking::pack(const torch::Tensor& padded) const {
+  if (padded.dim() != 3 || padded.size(0) != batch || padded.size(1) != length)
+    throw std::invalid_argument("TokenPacking::pack: expected [" + std::to_string(batch) + ", " + std::to_string(length) +
+                                ", F], got " + std::to_string(padded.dim()) + " dimensions");
+  return padded.reshape({batch * length, padded.size(2)}).index_select(0, index.to(padded.device()));
+}
+
+torch::Tensor TokenPacking::unpack(const torch::Tensor& packed) const {
+  if (packed.dim() != 2 || packed.size(0) != tokens())
+    throw std::invalid_argument("TokenPacking::unpack: expected [" + std::to_string(tokens()) + ", F] rows");
+  const auto F = packed.size(1);
+  return torch::zeros({batch * length, F}, packed.options())
+      .index_copy(0, index.to(packed.device()), packed)
+      .view({batch, length, F});
+}
+
+// ---------------------------------------------------------------------------------------------
 // Embeddings
 
 namespace {
@@ -145,10 +173,27 @@ RelativeProjections DebertaSelfAttentionImpl::relative_projections(const Relativ
 
 torch::Tensor DebertaSelfAttentionImpl::forward(const torch::Tensor& x, const AttentionContext& ctx,
                                                 torch::Tensor* probs_out, const RelativeProjections* cached) {
-  const auto B = x.size(0), L = x.size(1), nh = config_.num_attention_heads;
-  auto q = split_heads(query_proj(x));  // [B, nh, L, d]
-  auto k = split_heads(key_proj(x));
-  auto v = split_heads(value_proj(x));
+  auto q = query_proj(x);
+  auto k = key_proj(x);
+  auto v = value_proj(x);
+  return attend(q, k, v, ctx, probs_out, cached);
+}
+
+torch::Tensor DebertaSelfAttentionImpl::forward_packed(const torch::Tensor& x, const TokenPacking& packing,
+                                                       const AttentionContext& ctx, const RelativeProjections* cached) {
+  auto q = packing.unpack(query_proj(x));
+  auto k = packing.unpack(key_proj(x));
+  auto v = packing.unpack(value_proj(x));
+  return packing.pack(attend(q, k, v, ctx, nullptr, cached));
+}
+
+torch::Tensor DebertaSelfAttentionImpl::attend(const torch::Tensor& query, const torch::Tensor& key,
+                                               const torch::Tensor& value, const AttentionContext& ctx,
+                                               torch::Tensor* probs_out, const RelativeProjections* cached) {
+  const auto B = query.size(0), L = query.size(1), nh = config_.num_attention_heads;
+  auto q = split_heads(query);  // [B, nh, L, d]
+  auto k = split_heads(key);
+  auto v = split_heads(value);
 
   // Same order of operations as transformers 4.27.1: Q (K^T / scale), then + c2p / scale + p2c / scale.
   const float scale = std::sqrt(static_cast<float>(q.size(-1)) * static_cast<float>(config_.scale_factor()));
@@ -214,8 +259,9 @@ DebertaIntermediateImpl::DebertaIntermediateImpl(const DebertaConfig& config) : 
   dense = register_module("dense", grpo::nn::LoraLinear(config.hidden_size, config.intermediate_size));
 }
 
-torch::Tensor DebertaIntermediateImpl::forward(const torch::Tensor& x) {
-  auto h = dense(x);
+torch::Tensor DebertaIntermediateImpl::forward(const torch::Tensor& x) { return activate(dense(x)); }
+
+torch::Tensor DebertaIntermediateImpl::activate(const torch::Tensor& h) const {
   if (act_ == "gelu") return torch::gelu(h);
   if (act_ == "gelu_new" || act_ == "gelu_pytorch_tanh") return torch::gelu(h, "tanh");
   if (act_ == "relu") return torch::relu(h);
@@ -232,6 +278,12 @@ DebertaLayerImpl::DebertaLayerImpl(const DebertaConfig& config) {
 torch::Tensor DebertaLayerImpl::forward(const torch::Tensor& x, const AttentionContext& ctx, torch::Tensor* probs,
                                         const RelativeProjections* cached) {
   auto a = attention->forward(x, ctx, probs, cached);
+  return output(intermediate(a), a);
+}
+
+torch::Tensor DebertaLayerImpl::forward_packed(const torch::Tensor& x, const TokenPacking& packing,
+                                               const AttentionContext& ctx, const RelativeProjections* cached) {
+  auto a = attention->output(attention->self->forward_packed(x, packing, ctx, cached), x);
   return output(intermediate(a), a);
 }
 
@@ -299,25 +351,40 @@ std::vector<RelativeProjections> DebertaEncoderImpl::relative_projections(
   return out;
 }
 
+namespace {
+void check_layer_range(std::int64_t first, std::int64_t last, std::int64_t layers) {
+  if (first < 0 || last > layers || first > last)
+    throw std::out_of_range("layers [" + std::to_string(first) + ", " + std::to_string(last) + ") outside [0, " +
+                            std::to_string(layers) + ")");
+}
+}  // namespace
+
 DebertaLayer DebertaEncoderImpl::layer_at(std::int64_t i) const {
   return layer->ptr<DebertaLayerImpl>(static_cast<std::size_t>(i));
 }
 
 torch::Tensor DebertaEncoderImpl::forward_layers(torch::Tensor x, const AttentionContext& ctx, std::int64_t first,
                                                  std::int64_t last, std::vector<torch::Tensor>* all) {
-  if (first < 0 || last > num_layers() || first > last)
-    throw std::out_of_range("layers [" + std::to_string(first) + ", " + std::to_string(last) + ") outside [0, " +
-                            std::to_string(num_layers()) + ")");
+  check_layer_range(first, last, num_layers());
   for (auto i = first; i < last; ++i) {
-    const RelativeProjections* cached = nullptr;
-    if (static_cast<std::size_t>(i) < ctx.projections.size()) {
-      const auto& p = ctx.projections[static_cast<std::size_t>(i)];
-      if (p.pos_key.defined() || p.pos_query.defined()) cached = &p;
-    }
-    x = layer_at(i)->forward(x, ctx, nullptr, cached);
+    x = layer_at(i)->forward(x, ctx, nullptr, cached_projections(ctx, i));
     if (all != nullptr) all->push_back(x);
   }
   return x;
+}
+
+torch::Tensor DebertaEncoderImpl::forward_layers_packed(torch::Tensor x, const AttentionContext& ctx,
+                                                        const TokenPacking& packing, std::int64_t first,
+                                                        std::int64_t last) {
+  check_layer_range(first, last, num_layers());
+  for (auto i = first; i < last; ++i) x = layer_at(i)->forward_packed(x, packing, ctx, cached_projections(ctx, i));
+  return x;
+}
+
+const RelativeProjections* cached_projections(const AttentionContext& ctx, std::int64_t layer) {
+  if (layer < 0 || static_cast<std::size_t>(layer) >= ctx.projections.size()) return nullptr;
+  const auto& p = ctx.projections[static_cast<std::size_t>(layer)];
+  return p.pos_key.defined() || p.pos_query.defined() ? &p : nullptr;
 }
 
 void init_deberta_weights(torch::nn::Module& module, double std, at::Generator& generator, std::int64_t pad_id) {

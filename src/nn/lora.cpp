@@ -106,6 +106,13 @@ void LoraLinearImpl::share_pack(const LoraLinearImpl& other) {
   packed_weight_data_ = weight.data_ptr();
 }
 
+bool LoraLinearImpl::shares_base_with(const LoraLinearImpl& other) const {
+  if (merged_ || other.merged_) return false;
+  if (bias.defined() != other.bias.defined() || (bias.defined() && bias.data_ptr() != other.bias.data_ptr())) return false;
+  if (packed_ && packed_ == other.packed_ && packed_valid() && other.packed_valid()) return true;
+  return !dense_released_ && !other.dense_released_ && weight.data_ptr() == other.weight.data_ptr();
+}
+
 void LoraLinearImpl::release_dense_weight() {
   if (merged_) throw std::logic_error("cannot release the weight of a merged LoraLinear");
   if (packed_ && !packed_valid()) throw std::logic_error("cannot release a weight whose pack is stale");

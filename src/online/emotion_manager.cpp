@@ -15,10 +15,13 @@
 #include <ATen/CPUGeneratorImpl.h>
 #include <torch/csrc/autograd/grad_mode.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <map>
 #include <set>
+#include <tuple>
 #include <unordered_set>
+#include <utility>
 
 namespace grpo::online {
 namespace {
@@ -235,14 +238,26 @@ std::vector<Decision> EmotionManager::Impl::decide(const std::vector<TurnInput>&
 
 std::vector<Decision> EmotionManager::Impl::decide_prepared(const std::vector<PreparedTurn>& turns, const FrozenBatch& frozen,
                                                             Clock::time_point t0, std::int64_t pass_turns) {
+  at::Tensor logits;
   std::int64_t step = 0;
-  rl::GroupSample sample;
   {
     at::NoGradGuard no_grad;
     std::lock_guard<std::mutex> lock(serving_mutex);
-    auto logits = loaded.policy->logits_from(frozen.hidden, frozen.mask, first, projections);
-    sample = rl::sample_groups(logits.to(at::kCPU), sampler, gen);  // the generator is a CPU one
+    logits = loaded.policy->logits_from(frozen.hidden, frozen.mask, first, projections);
     step = published_step;
+  }
+  return decide_from_logits(turns, frozen, logits, step, t0, pass_turns);
+}
+
+std::vector<Decision> EmotionManager::Impl::decide_from_logits(const std::vector<PreparedTurn>& turns,
+                                                               const FrozenBatch& frozen, const at::Tensor& logits,
+                                                               std::int64_t step, Clock::time_point t0,
+                                                               std::int64_t pass_turns) {
+  rl::GroupSample sample;
+  {
+    at::NoGradGuard no_grad;
+    std::lock_guard<std::mutex> lock(serving_mutex);                 // the generator
+    sample = rl::sample_groups(logits.to(at::kCPU), sampler, gen);  // the generator is a CPU one
   }
   const auto log_probs = sample.log_probs.to(at::kCPU).to(at::kFloat);
   const auto candidates = sample.candidates.to(at::kCPU);
@@ -413,6 +428,78 @@ Decision EmotionManager::decide(const std::string& human, const std::optional<st
 
 std::vector<Decision> EmotionManager::decide_batch(const std::vector<TurnInput>& turns) { return impl_->decide(turns); }
 
+// The logits of each manager's turns (`counts[j]` rows of `frozen` each, in order) and the policy
+// step they were computed at: one pass through the adapted layers for all (policy::logits_across),
+// every manager's serving_mutex held for it (taken in address order, so that two passes over
+// overlapping managers cannot deadlock).
+std::pair<std::vector<at::Tensor>, std::vector<std::int64_t>> EmotionManager::Impl::logits_across(
+    const std::vector<Impl*>& impls, const std::vector<std::int64_t>& counts, const FrozenBatch& frozen) {
+  auto order = impls;
+  std::sort(order.begin(), order.end(), std::less<Impl*>());
+  std::vector<std::unique_lock<std::mutex>> locks;
+  for (auto* impl : order) locks.emplace_back(impl->serving_mutex);
+
+  std::vector<policy::PolicyRows> rows;
+  std::vector<std::int64_t> steps;
+  std::int64_t begin = 0;
+  for (std::size_t j = 0; j < impls.size(); ++j) {
+    rows.push_back({impls[j]->loaded.policy.get(), &impls[j]->projections, begin, counts[j]});
+    steps.push_back(impls[j]->published_step);
+    begin += counts[j];
+  }
+  at::NoGradGuard no_grad;
+  return {policy::logits_across(rows, frozen.hidden, frozen.mask, impls.front()->first), steps};
+}
+
+void EmotionManager::Impl::decide_group(const std::vector<Impl*>& impls, const std::vector<const std::vector<PreparedTurn>*>& turns,
+                                       const std::vector<ManagerDecisions*>& out, Clock::time_point t0) {
+  std::vector<std::string> texts;
+  std::vector<std::int64_t> counts;
+  for (const auto* t : turns) {
+    for (const auto& turn : *t) texts.push_back(turn.text);
+    counts.push_back(static_cast<std::int64_t>(t->size()));
+  }
+  const auto pass_turns = static_cast<std::int64_t>(texts.size());
+  const auto fail_all = [&] {
+    for (auto* o : out) o->error = std::current_exception();
+  };
+  FrozenBatch frozen;
+  try {
+    frozen = impls.front()->frozen_hidden(texts);
+  } catch (...) {
+    fail_all();
+    return;
+  }
+  if (impls.size() == 1) {  // alone: exactly its own decide()
+    try {
+      out.front()->decisions = impls.front()->decide_prepared(*turns.front(), frozen, t0, pass_turns);
+    } catch (...) {
+      out.front()->error = std::current_exception();
+    }
+    return;
+  }
+  // The adapted layers across the members too: their frozen products once, each one's adapters on
+  // its own rows, with every member's deciding copy held still meanwhile.
+  std::vector<at::Tensor> logits;
+  std::vector<std::int64_t> steps;
+  try {
+    std::tie(logits, steps) = logits_across(impls, counts, frozen);
+  } catch (...) {
+    fail_all();
+    return;
+  }
+  std::int64_t begin = 0;
+  for (std::size_t j = 0; j < impls.size(); ++j) {
+    try {
+      out[j]->decisions =
+          impls[j]->decide_from_logits(*turns[j], rows_of(frozen, begin, counts[j]), logits[j], steps[j], t0, pass_turns);
+    } catch (...) {
+      out[j]->error = std::current_exception();
+    }
+    begin += counts[j];
+  }
+}
+
 std::vector<ManagerDecisions> decide_across(const std::vector<ManagerTurns>& managers) {
   const auto t0 = Clock::now();
   detail::Deciding deciding;  // updates that yield wait for it
@@ -443,27 +530,15 @@ std::vector<ManagerDecisions> decide_across(const std::vector<ManagerTurns>& man
     groups[{base, impl.first}].push_back(i);
   }
   for (const auto& [key, members] : groups) {
-    std::vector<std::string> texts;
-    for (const auto i : members)
-      for (const auto& t : prepared[i]) texts.push_back(t.text);
-    FrozenBatch frozen;
-    try {
-      frozen = managers[members.front()].manager->impl_->frozen_hidden(texts);
-    } catch (...) {
-      for (const auto i : members) out[i].error = std::current_exception();
-      continue;
-    }
-    std::int64_t begin = 0;
+    std::vector<EmotionManager::Impl*> impls;
+    std::vector<const std::vector<PreparedTurn>*> turns;
+    std::vector<ManagerDecisions*> results;
     for (const auto i : members) {
-      const auto count = static_cast<std::int64_t>(prepared[i].size());
-      try {
-        out[i].decisions = managers[i].manager->impl_->decide_prepared(prepared[i], rows_of(frozen, begin, count), t0,
-                                                                      static_cast<std::int64_t>(texts.size()));
-      } catch (...) {
-        out[i].error = std::current_exception();
-      }
-      begin += count;
+      impls.push_back(managers[i].manager->impl_.get());
+      turns.push_back(&prepared[i]);
+      results.push_back(&out[i]);
     }
+    EmotionManager::Impl::decide_group(impls, turns, results, t0);
   }
   return out;
 }

@@ -31,6 +31,7 @@
 #include <mutex>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 namespace grpo::online {
@@ -103,6 +104,20 @@ struct EmotionManager::Impl {
   std::vector<detail::PreparedTurn> prepare_turns(const std::vector<TurnInput>& inputs);
   std::vector<Decision> decide_prepared(const std::vector<detail::PreparedTurn>& turns, const detail::FrozenBatch& frozen,
                                         std::chrono::steady_clock::time_point t0, std::int64_t pass_turns);
+  // decide_prepared() from logits of the turns that a pass across managers computed with this
+  // manager's adapters of `step` (serving_mutex held for both while they were computed).
+  std::vector<Decision> decide_from_logits(const std::vector<detail::PreparedTurn>& turns, const detail::FrozenBatch& frozen,
+                                           const at::Tensor& logits, std::int64_t step,
+                                           std::chrono::steady_clock::time_point t0, std::int64_t pass_turns);
+  // The logits of several managers' turns, `counts[j]` rows of `frozen` each, through their adapted
+  // layers in one pass (policy::logits_across), and the policy step of each.
+  static std::pair<std::vector<at::Tensor>, std::vector<std::int64_t>> logits_across(
+      const std::vector<Impl*>& impls, const std::vector<std::int64_t>& counts, const detail::FrozenBatch& frozen);
+  // decide_across() for one group of managers on one base: their turns through the frozen layers
+  // in one pass, then the adapted layers across them (alone: the manager's own decide_prepared);
+  // each manager's decisions or error into its `out` entry.
+  static void decide_group(const std::vector<Impl*>& impls, const std::vector<const std::vector<detail::PreparedTurn>*>& turns,
+                           const std::vector<ManagerDecisions*>& out, std::chrono::steady_clock::time_point t0);
   std::vector<FeedbackOutcome> feedback(const std::vector<Answer>& answers);
   FeedbackResult record_answer_locked(const Answer& a, std::uint64_t& log_position);  // m held: checked, logged
   void apply_answer_locked(FeedbackResult& r, std::unique_lock<std::mutex>& lock);       // m held: takes effect

@@ -1,5 +1,7 @@
 #include "grpo/policy/emotion_policy.hpp"
 
+#include "grpo/model/layer_across.hpp"
+
 #include <torch/csrc/autograd/grad_mode.h>
 #include <torch/nn/init.h>
 
@@ -43,16 +45,76 @@ torch::Tensor EmotionPolicyImpl::hidden_below(const torch::Tensor& input_ids, co
   auto x = deberta->embeddings->forward(input_ids, attention_mask);
   auto ctx = deberta->encoder->make_context(attention_mask);
   ctx.projections = projections;
-  return deberta->encoder->forward_layers(x, ctx, 0, layer);
+  // A batch of turns of different lengths: the layers' products only on the real tokens.
+  const auto packing = model::pack_tokens(attention_mask);
+  if (!packing.saves_rows()) return deberta->encoder->forward_layers(x, ctx, 0, layer);
+  return packing.unpack(deberta->encoder->forward_layers_packed(packing.pack(x), ctx, packing, 0, layer));
 }
 
 torch::Tensor EmotionPolicyImpl::logits_from(const torch::Tensor& hidden, const torch::Tensor& attention_mask,
                                              std::int64_t layer,
                                              const std::vector<model::RelativeProjections>& projections) {
-  auto ctx = deberta->encoder->make_context(attention_mask);
+  auto& encoder = *deberta->encoder;
+  auto ctx = encoder.make_context(attention_mask);
   ctx.projections = projections;
-  auto x = deberta->encoder->forward_layers(hidden, ctx, layer, deberta->encoder->num_layers());
+  const auto packing = model::pack_tokens(attention_mask);
+  const auto x = packing.saves_rows()
+                     ? packing.unpack(encoder.forward_layers_packed(packing.pack(hidden), ctx, packing, layer, encoder.num_layers()))
+                     : encoder.forward_layers(hidden, ctx, layer, encoder.num_layers());
   return head(model::mean_pool(x, attention_mask));
+}
+
+std::vector<torch::Tensor> logits_across(const std::vector<PolicyRows>& rows, const torch::Tensor& hidden,
+                                         const torch::Tensor& mask, std::int64_t layer) {
+  if (rows.empty()) return {};
+  if (hidden.dim() != 3 || mask.dim() != 2 || hidden.size(0) != mask.size(0) || hidden.size(1) != mask.size(1))
+    throw std::invalid_argument("logits_across: hidden must be [B, L, H] and mask [B, L] of the same B and L");
+  // Each policy's own batch: its rows, cut to its longest turn, with its context and packing.
+  struct Own {
+    torch::Tensor mask;
+    model::AttentionContext ctx;
+    model::TokenPacking packing;
+  };
+  std::vector<Own> own(rows.size());
+  std::vector<model::LayerSegment> segments(rows.size());
+  std::int64_t next_row = 0, next_token = 0;
+  for (std::size_t u = 0; u < rows.size(); ++u) {
+    const auto& r = rows[u];
+    if (r.policy == nullptr || r.begin != next_row || r.count < 1 || r.begin + r.count > mask.size(0))
+      throw std::invalid_argument("logits_across: entry " + std::to_string(u) + " is not a policy with the next rows of the batch");
+    if (r.policy->deberta->encoder->num_layers() != rows.front().policy->deberta->encoder->num_layers())
+      throw std::invalid_argument("logits_across: entry " + std::to_string(u) + " has another number of layers");
+    auto m = mask.narrow(0, r.begin, r.count);
+    const auto used = m.ne(0).any(0).nonzero();
+    const auto length = used.numel() > 0 ? used.max().item<std::int64_t>() + 1 : 1;
+    own[u].mask = m.narrow(1, 0, length);
+    own[u].ctx = r.policy->deberta->encoder->make_context(own[u].mask);
+    if (r.projections != nullptr) own[u].ctx.projections = *r.projections;
+    own[u].packing = model::pack_tokens(own[u].mask);
+    segments[u] = {next_token, own[u].packing.tokens(), &own[u].packing, &own[u].ctx};
+    next_row += r.count;
+    next_token += own[u].packing.tokens();
+  }
+  if (next_row != hidden.size(0))
+    throw std::invalid_argument("logits_across: the entries cover " + std::to_string(next_row) + " of " +
+                                std::to_string(hidden.size(0)) + " rows");
+
+  const auto num_layers = rows.front().policy->deberta->encoder->num_layers();
+  if (layer < 0 || layer > num_layers)
+    throw std::out_of_range("logits_across: layer " + std::to_string(layer) + " outside [0, " + std::to_string(num_layers) + "]");
+  auto x = model::pack_tokens(mask).pack(hidden);
+  for (auto i = layer; i < num_layers; ++i) {
+    std::vector<model::DebertaLayer> copies;
+    for (const auto& r : rows) copies.push_back(r.policy->deberta->encoder->layer_at(i));
+    x = model::forward_layer_across(copies, i, x, segments);
+  }
+  std::vector<torch::Tensor> out;
+  for (std::size_t u = 0; u < rows.size(); ++u) {
+    const auto& s = segments[u];
+    const auto mine = own[u].packing.unpack(x.narrow(0, s.begin, s.count));
+    out.push_back(rows[u].policy->head(model::mean_pool(mine, own[u].mask)));
+  }
+  return out;
 }
 
 std::vector<std::pair<std::string, nn::LoraLinear>> EmotionPolicyImpl::lora_layers() {

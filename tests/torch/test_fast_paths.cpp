@@ -335,3 +335,128 @@ TEST_CASE("nn::matmul's gradients through oneDNN equal torch::matmul's, broadcas
   CHECK(max_abs_diff(a.grad(), torch::ones({2, 3, 4}).matmul(b.transpose(-1, -2))) <= 1e-5);
   CHECK(max_abs_diff(b.grad(), a.transpose(-1, -2).matmul(torch::ones({2, 3, 4}))) <= 1e-5);
 }
+
+TEST_CASE("token packing: the layers on the real tokens alone give the padded batch's values") {
+  const auto mask = at::tensor({1, 1, 1, 0, 1, 1, 0, 0, 1, 1, 1, 1}, at::kLong).view({3, 4});
+  const auto packing = grpo::model::pack_tokens(mask);
+  CHECK(packing.tokens() == 9);
+  CHECK(packing.saves_rows());
+  CHECK(at::equal(packing.index, at::tensor({0, 1, 2, 4, 5, 8, 9, 10, 11}, at::kLong)));
+  auto gen = at::make_generator<at::CPUGeneratorImpl>(19);
+  const auto x = at::randn({3, 4, 5}, gen);
+  CHECK(at::equal(packing.unpack(packing.pack(x)), x * mask.unsqueeze(-1).to(at::kFloat)));
+  CHECK_FALSE(grpo::model::pack_tokens(at::ones({2, 3}, at::kLong)).saves_rows());
+  CHECK_THROWS_AS(packing.pack(at::zeros({3, 5, 5})), std::invalid_argument);
+  CHECK_THROWS_AS(packing.unpack(at::zeros({8, 5})), std::invalid_argument);
+  CHECK_THROWS_AS(grpo::model::pack_tokens(at::ones({3}, at::kLong)), std::invalid_argument);
+
+  for (const auto kernels : {grpo::MatmulKernels::kBlas, grpo::MatmulKernels::kOneDnn}) {
+    if (kernels == grpo::MatmulKernels::kOneDnn && !at::hasMKLDNN()) continue;
+    CAPTURE(grpo::matmul_kernels_name(kernels));
+    KernelsGuard guard(kernels);
+    auto p = adapted_policy(13);
+    auto& encoder = *p->deberta->encoder;
+    torch::NoGradGuard no_grad;
+    auto ids = at::randint(3, 120, {3, 4}, gen, at::TensorOptions().dtype(at::kLong));
+    auto embedded = p->deberta->embeddings->forward(ids, mask);
+    const auto ctx = encoder.make_context(mask);
+    const auto padded = encoder.forward_layers(embedded, ctx, 0, 3);
+    const auto packed = encoder.forward_layers_packed(packing.pack(embedded), ctx, packing, 0, 3);
+    CHECK(max_abs_diff(packing.unpack(packed), padded * mask.unsqueeze(-1).to(at::kFloat)) <= 1e-5);
+    // hidden_below packs a batch with padding: each turn's rows are those of its forward alone.
+    const auto below = p->hidden_below(ids, mask, 2);
+    for (std::int64_t b = 0; b < 3; ++b) {
+      const auto n = mask[b].sum().item<std::int64_t>();
+      const auto alone = p->hidden_below(ids[b].slice(0, 0, n).unsqueeze(0), at::ones({1, n}, at::kLong), 2);
+      CHECK(max_abs_diff(below[b].slice(0, 0, n), alone[0]) <= 1e-5);
+    }
+    CHECK_THROWS_AS(encoder.forward_layers_packed(packing.pack(embedded), ctx, packing, 2, 4), std::out_of_range);
+
+    // An update's pass (logits_from with gradients) on the packed rows: the adapters' gradients of
+    // the whole padded forward.
+    torch::AutoGradMode grad(true);
+    const auto params = grpo::policy::adapter_parameters(*p);
+    const auto first = grpo::policy::first_adapted_layer(*p);
+    auto gradients = [&](bool packed) {
+      at::Tensor hidden;
+      {
+        torch::NoGradGuard frozen;
+        hidden = p->hidden_below(ids, mask, first);
+      }
+      const auto logits = packed ? p->logits_from(hidden, mask, first) : p->forward(ids, mask);
+      const auto logp = at::log_softmax(logits, -1);
+      for (auto& t : params) t.mutable_grad() = at::Tensor();
+      (logp[0][1] + logp[1][4] - logp[2][0]).backward();
+      std::vector<at::Tensor> grads;
+      for (auto& t : params) grads.push_back(t.grad().clone());
+      return grads;
+    };
+    const auto packed_grads = gradients(true), padded_grads = gradients(false);
+    for (std::size_t i = 0; i < params.size(); ++i) {
+      const double scale = std::max(1e-3, padded_grads[i].abs().max().item<double>());
+      CHECK(max_abs_diff(packed_grads[i], padded_grads[i]) / scale <= 1e-4);
+    }
+  }
+}
+
+namespace {
+// A policy on `base`'s frozen tensors (the same storage, as grpo serve's users have) with adapters
+// and a head copy of its own; with oneDNN kernels, base's packed copies too.
+grpo::policy::EmotionPolicy on_base(grpo::policy::EmotionPolicyImpl& base, std::uint64_t seed) {
+  auto p = adapted_policy(seed);
+  torch::NoGradGuard no_grad;
+  const auto mine = base.named_parameters();
+  for (auto& item : p->named_parameters()) {
+    const auto& name = item.key();
+    if (name.find("lora_") == std::string::npos && name.find("trainable_classifier") == std::string::npos)
+      item.value().set_data(mine[name]);
+  }
+  const auto base_layers = base.lora_layers();
+  auto layers = p->lora_layers();
+  for (std::size_t i = 0; i < layers.size(); ++i)
+    if (base_layers[i].second->packed()) layers[i].second->share_pack(*base_layers[i].second);
+  return p;
+}
+}  // namespace
+
+TEST_CASE("logits_across: users on one base, each over its own rows, get their own logits_from's logits") {
+  for (const auto kernels : {grpo::MatmulKernels::kBlas, grpo::MatmulKernels::kOneDnn}) {
+    if (kernels == grpo::MatmulKernels::kOneDnn && !at::hasMKLDNN()) continue;
+    CAPTURE(grpo::matmul_kernels_name(kernels));
+    KernelsGuard guard(kernels);
+    auto ann = adapted_policy(21);
+    const auto first = grpo::policy::first_adapted_layer(*ann);
+    CHECK((grpo::policy::pack_frozen_weights(*ann, first) > 0) == (kernels == grpo::MatmulKernels::kOneDnn));
+    auto ben = on_base(*ann, 22), cleo = on_base(*ann, 23);
+    torch::NoGradGuard no_grad;
+    auto gen = at::make_generator<at::CPUGeneratorImpl>(29);
+    auto ids = at::randint(3, 120, {4, 9}, gen, at::TensorOptions().dtype(at::kLong));
+    auto mask = at::ones({4, 9}, at::kLong);
+    mask[0].slice(0, 6).fill_(0);
+    mask[2].slice(0, 3).fill_(0);
+    const auto hidden = ann->hidden_below(ids, mask, first);
+    const auto p_ann = ann->deberta->encoder->relative_projections(first);
+    const auto p_ben = ben->deberta->encoder->relative_projections(first);
+    // ann rows 0-1, ben row 2 (3 tokens: its own batch is cut to them), cleo row 3 without cached projections.
+    const auto got = grpo::policy::logits_across({{ann.get(), &p_ann, 0, 2}, {ben.get(), &p_ben, 2, 1}, {cleo.get(), nullptr, 3, 1}},
+                                                 hidden, mask, first);
+    REQUIRE(got.size() == 3);
+    const auto own = [&](grpo::policy::EmotionPolicy& p, std::int64_t begin, std::int64_t count) {
+      return p->logits_from(hidden.narrow(0, begin, count), mask.narrow(0, begin, count), first);
+    };
+    CHECK(max_abs_diff(got[0], own(ann, 0, 2)) <= 1e-5);
+    CHECK(max_abs_diff(got[1], own(ben, 2, 1)) <= 1e-5);
+    CHECK(max_abs_diff(got[2], own(cleo, 3, 1)) <= 1e-5);
+    CHECK(max_abs_diff(got[1], own(ann, 2, 1)) > 1e-4);  // ben's adapters, not ann's
+
+    auto stranger = adapted_policy(24);  // a base of its own
+    CHECK_THROWS_AS(grpo::policy::logits_across({{ann.get(), &p_ann, 0, 3}, {stranger.get(), nullptr, 3, 1}}, hidden, mask, first),
+                    std::invalid_argument);
+    CHECK_THROWS_AS(grpo::policy::logits_across({{ann.get(), &p_ann, 0, 3}}, hidden, mask, first), std::invalid_argument);
+    CHECK_THROWS_AS(grpo::policy::logits_across({{ann.get(), &p_ann, 1, 3}}, hidden, mask, first), std::invalid_argument);
+    {
+      torch::AutoGradMode grad(true);
+      CHECK_THROWS_AS(grpo::policy::logits_across({{ann.get(), &p_ann, 0, 4}}, hidden, mask, first), std::logic_error);
+    }
+  }
+}

@@ -77,6 +77,25 @@ struct AttentionContext {
   std::vector<RelativeProjections> projections;
 };
 
+/// The real tokens of a padded batch as one stack: a packed forward runs its row-wise products
+/// (every projection, the feed-forward layers, the LayerNorms) on [T, F], T the batch's real tokens,
+/// instead of [B, L, F], and skips the padding's share of the work; the attention scores unpack to
+/// [B, L, F]. Tokens keep their order (row by row), so a row's tokens are one run of the stack.
+struct TokenPacking {
+  torch::Tensor index;  ///< [T] int64: b * L + i of every real token (mask[b, i] != 0), in order
+  std::int64_t batch = 0, length = 0;
+  std::int64_t tokens() const { return index.defined() ? index.size(0) : 0; }
+  /// Whether packing leaves rows out (some padding), i.e. is worth its two copies.
+  bool saves_rows() const { return tokens() < batch * length; }
+  /// [B, L, F] -> [T, F]: the real tokens' rows.
+  torch::Tensor pack(const torch::Tensor& padded) const;
+  /// [T, F] -> [B, L, F], zeros on the padding.
+  torch::Tensor unpack(const torch::Tensor& packed) const;
+};
+
+/// The packing of a batch with mask [B, L] (0/1, any pattern).
+TokenPacking pack_tokens(const torch::Tensor& mask);
+
 // ---------------------------------------------------------------------------------------------
 // Modules
 
@@ -111,6 +130,14 @@ class DebertaSelfAttentionImpl : public torch::nn::Module {
   /// [B, nh, L, L] are stored there. `cached`: this layer's precomputed relative projections.
   torch::Tensor forward(const torch::Tensor& x, const AttentionContext& ctx, torch::Tensor* probs = nullptr,
                         const RelativeProjections* cached = nullptr);
+  /// forward() on the packed rows x [T, H] of a batch `packing` describes -> context [T, nh*d].
+  torch::Tensor forward_packed(const torch::Tensor& x, const TokenPacking& packing, const AttentionContext& ctx,
+                               const RelativeProjections* cached = nullptr);
+  /// The attention itself from the projected q, k, v [B, L, nh*d] -> context [B, L, nh*d]: what
+  /// forward() does after the three projections (for callers that compute those another way).
+  torch::Tensor attend(const torch::Tensor& query, const torch::Tensor& key, const torch::Tensor& value,
+                       const AttentionContext& ctx, torch::Tensor* probs = nullptr,
+                       const RelativeProjections* cached = nullptr);
   /// This layer's projections of the relative embeddings R [2S, H] (what forward computes when not cached).
   RelativeProjections relative_projections(const torch::Tensor& rel_embeddings);
   /// The same from `frozen`, this layer's projections of R without adapters: only the adapters'
@@ -158,6 +185,8 @@ class DebertaIntermediateImpl : public torch::nn::Module {
   explicit DebertaIntermediateImpl(const DebertaConfig& config);
   /// [B, L, H] -> [B, L, I]
   torch::Tensor forward(const torch::Tensor& x);
+  /// The activation alone: forward(x) == activate(dense(x)).
+  torch::Tensor activate(const torch::Tensor& h) const;
 
   grpo::nn::LoraLinear dense{nullptr};
 
@@ -173,6 +202,10 @@ class DebertaLayerImpl : public torch::nn::Module {
   /// x [B, L, H] -> [B, L, H]
   torch::Tensor forward(const torch::Tensor& x, const AttentionContext& ctx, torch::Tensor* probs = nullptr,
                         const RelativeProjections* cached = nullptr);
+  /// forward() on the packed rows x [T, H] of a batch `packing` describes -> [T, H]: the same
+  /// values on the real tokens (to float32 rounding), without the padded rows' products.
+  torch::Tensor forward_packed(const torch::Tensor& x, const TokenPacking& packing, const AttentionContext& ctx,
+                               const RelativeProjections* cached = nullptr);
 
   DebertaAttention attention{nullptr};
   DebertaIntermediate intermediate{nullptr};
@@ -204,6 +237,9 @@ class DebertaEncoderImpl : public torch::nn::Module {
   /// Runs layers [first, last) on x [B, L, H]; appends each layer's output to `all` when given.
   torch::Tensor forward_layers(torch::Tensor x, const AttentionContext& ctx, std::int64_t first, std::int64_t last,
                                std::vector<torch::Tensor>* all = nullptr);
+  /// The same on the packed rows x [T, H] of the batch `packing` describes (ctx from its mask) -> [T, H].
+  torch::Tensor forward_layers_packed(torch::Tensor x, const AttentionContext& ctx, const TokenPacking& packing,
+                                      std::int64_t first, std::int64_t last);
   std::int64_t num_layers() const { return static_cast<std::int64_t>(layer->size()); }
   DebertaLayer layer_at(std::int64_t i) const;
 
@@ -219,6 +255,9 @@ class DebertaEncoderImpl : public torch::nn::Module {
   torch::Tensor normalized_rel_embeddings();
 };
 TORCH_MODULE(DebertaEncoder);
+
+/// Layer `layer`'s precomputed relative projections in `ctx`, or nullptr when the layer computes its own.
+const RelativeProjections* cached_projections(const AttentionContext& ctx, std::int64_t layer);
 
 /// Outputs of DebertaModel::forward.
 struct DebertaOutput {

@@ -137,6 +137,9 @@ class LoraLinearImpl : public torch::nn::Module {
   bool dense_weight_released() const { return dense_released_; }
   /// Uses `other`'s packed weight (the same frozen weight, shared storage) instead of packing again.
   void share_pack(const LoraLinearImpl& other);
+  /// Whether base_forward computes the same product as `other`'s: the same packed copy, or the same
+  /// weight and bias storage; neither merged. Their adapters may differ.
+  bool shares_base_with(const LoraLinearImpl& other) const;
 
   std::int64_t in_features() const { return in_features_; }
   std::int64_t out_features() const { return out_features_; }

@@ -364,9 +364,11 @@ class EmotionManager {
 
 /// Decides the pending turns of several managers (several users of grpo serve) together: the
 /// managers that share one SharedBase (and adapt the same top layers) run all their turns through
-/// the frozen layers in one pass, right-padded to the longest, so those layers' weights are
-/// streamed once for everybody; each manager's rows then go through its own adapted layers and
-/// head, are sampled with its own generator and logged in its own log. Each decision equals what
+/// the frozen layers in one pass, on the real tokens only (no padding), so those layers' weights
+/// are streamed once for everybody; the adapted layers too run once for all of them
+/// (policy::logits_across: their frozen products over every row, each manager's adapters and
+/// attention over its own rows), then each manager's head, sampled with its own generator and
+/// logged in its own log. Each decision equals what
 /// decide_batch() of its manager's turns would give (probabilities to float32 rounding, 1e-5; the
 /// candidates are drawn from the manager's generator exactly as decide_batch() draws them), and its
 /// pass_turns (and its log record's "batch") counts every turn of the pass. A manager with its own

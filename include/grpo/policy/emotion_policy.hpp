@@ -43,10 +43,12 @@ class EmotionPolicyImpl : public torch::nn::Module {
   /// adapters only in layers >= `layer`, this is the same for the policy and its reference and
   /// can be computed once per input (GRPO caches it). `projections`: precomputed relative
   /// projections per layer (model::DebertaEncoderImpl::relative_projections), valid while the
-  /// weights they came from are unchanged; empty = computed in every layer.
+  /// weights they came from are unchanged; empty = computed in every layer. A batch with padding
+  /// runs the layers on its real tokens only (model::TokenPacking); its padded rows are then 0.
   torch::Tensor hidden_below(const torch::Tensor& input_ids, const torch::Tensor& attention_mask, std::int64_t layer,
                              const std::vector<model::RelativeProjections>& projections = {});
-  /// The rest of the policy from hidden_below's output: layers [layer, N), pooling, head -> logits [B, K].
+  /// The rest of the policy from hidden_below's output: layers [layer, N), pooling, head -> logits [B, K]
+  /// (with padding, also on the real tokens only; forward and backward).
   torch::Tensor logits_from(const torch::Tensor& hidden, const torch::Tensor& attention_mask, std::int64_t layer,
                             const std::vector<model::RelativeProjections>& projections = {});
 
@@ -74,6 +76,26 @@ class EmotionPolicyImpl : public torch::nn::Module {
   bool adapters_enabled_ = true;
 };
 TORCH_MODULE(EmotionPolicy);
+
+/// One policy's rows of a batch decided across policies (logits_across).
+struct PolicyRows {
+  EmotionPolicyImpl* policy = nullptr;
+  /// Its relative projections per layer (as logits_from takes them); nullptr = none.
+  const std::vector<model::RelativeProjections>* projections = nullptr;
+  std::int64_t begin = 0;  ///< its first row of the batch
+  std::int64_t count = 0;  ///< its rows
+};
+
+/// logits_from for several policies on one base (every frozen weight the same storage, adapters and
+/// head copies of their own), each over its own rows of hidden [B, L, H] and mask [B, L] (in order,
+/// together every row once): layers [layer, N) run once across all of them
+/// (model::forward_layer_across) on the real tokens only, then each policy's pooling and head on
+/// its rows. Returns each policy's logits [count, K]: those of its own logits_from on its rows (to
+/// float32 rounding). No gradient (std::logic_error while gradients are enabled);
+/// std::invalid_argument when the rows do not cover the batch or the policies' layers from `layer`
+/// up do not share their frozen weights.
+std::vector<torch::Tensor> logits_across(const std::vector<PolicyRows>& rows, const torch::Tensor& hidden,
+                                         const torch::Tensor& mask, std::int64_t layer);
 
 /// Switches a policy's adapters off for its lifetime and restores the previous state, also when an
 /// exception leaves the scope: `{ AdaptersOff reference(*policy); auto ref = policy->log_probs(ids, mask); }`.
