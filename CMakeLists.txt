@@ -157,7 +157,12 @@ grpo_set_warnings(grpo_reports)
 
 # ---------------------------------------------------------------------------------------------
 # grpo (grpo::grpo): the torch-level library (modules, tensors) and the torch-free facade.
-add_library(grpo STATIC
+# In unity batches of GRPO_UNITY_BATCH_LIBRARY sources (8; 0 = one unit per source, for a tree that
+# is edited in: cmake/UnityBatches.cmake).
+if(NOT GRPO_UNITY_BATCH_LIBRARY MATCHES "^[0-9]+$")
+  message(FATAL_ERROR "GRPO_UNITY_BATCH_LIBRARY=${GRPO_UNITY_BATCH_LIBRARY}: expected a number of sources (0: no batches)")
+endif()
+set(GRPO_LIBRARY_SOURCES
   src/io/tensor_io.cpp
   src/nn/lora.cpp
   src/nn/linear.cpp
@@ -185,7 +190,13 @@ file(GLOB GRPO_TORCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/p
                                                 ${CMAKE_CURRENT_SOURCE_DIR}/src/train/*.cpp
                                                 ${CMAKE_CURRENT_SOURCE_DIR}/src/rl/*.cpp)
 list(FILTER GRPO_TORCH_SOURCES EXCLUDE REGEX "src/rl/choices\\.cpp$")  # torch-free: in grpo_core
-target_sources(grpo PRIVATE ${GRPO_TORCH_SOURCES})
+# Only the files that include the hooks see the switch (the other objects stay the same, cached;
+# set before the batches, which leave such files a unit of their own).
+set_source_files_properties(src/online/manager_updates.cpp src/online/update_step.cpp PROPERTIES
+  COMPILE_DEFINITIONS "GRPO_FAULT_POINTS=$<BOOL:${GRPO_FAULT_POINTS}>")
+add_library(grpo STATIC)
+grpo_unity_batches(grpo ${CMAKE_CURRENT_SOURCE_DIR}/src BATCH ${GRPO_UNITY_BATCH_LIBRARY}
+                   ${GRPO_LIBRARY_SOURCES} ${GRPO_TORCH_SOURCES})
 add_library(grpo::grpo ALIAS grpo)
 target_compile_features(grpo PUBLIC cxx_std_17)
 target_include_directories(grpo
@@ -211,9 +222,6 @@ grpo_link_system_library(grpo GLOO gloo/algorithm.h gloo libgloo-dev)
 target_link_libraries(grpo PUBLIC grpo_core ${TORCH_LIBRARIES} Threads::Threads
                            PRIVATE nlohmann_json::nlohmann_json)
 set_target_properties(grpo PROPERTIES POSITION_INDEPENDENT_CODE ON EXPORT_NAME grpo)
-# Only the files that include the hooks see the switch (the other objects stay the same, cached).
-set_source_files_properties(src/online/manager_updates.cpp src/online/update_step.cpp PROPERTIES
-  COMPILE_DEFINITIONS "GRPO_FAULT_POINTS=$<BOOL:${GRPO_FAULT_POINTS}>")
 grpo_set_warnings(grpo)
 grpo_precompile_headers(grpo TORCH)
 

@@ -1,8 +1,8 @@
 # Unity batches (GRPO_UNITY_BATCH, 8 by default; 0 compiles every source on its own).
 #
-# grpo_unity_batches(TARGET BASE_DIR SOURCES...) compiles SOURCES (paths under BASE_DIR) as
-# generated translation units of up to GRPO_UNITY_BATCH sources each, in the order given, instead
-# of one unit per source. Most of a test's or a subcommand's compile time is shared work that every
+# grpo_unity_batches(TARGET BASE_DIR [BATCH N] SOURCES...) compiles SOURCES (paths under BASE_DIR)
+# as generated translation units of up to N sources each (GRPO_UNITY_BATCH when BATCH is not
+# given), in the order given, instead of one unit per source. Most of a test's or a subcommand's compile time is shared work that every
 # unit repeats (the precompiled header's load, instantiating the same libtorch, doctest, CLI11 and
 # nlohmann/json templates, then optimising and emitting them again): one unit of eight pays it once
 # (docs/reliability.md, CI section, has the measurements).
@@ -18,16 +18,29 @@
 # A source with compile definitions, options or include directories of its own (set before this
 # call) stays a unit of its own. An edit to a source recompiles its batch (the compiler's dependency
 # file lists it).
+#
+# grpo::grpo's libtorch sources have a size of their own, GRPO_UNITY_BATCH_LIBRARY (8 by default):
+# batched, a cold build of the library takes half the compile time (release, measured in
+# docs/reliability.md), but an edit recompiles its whole batch (about 30 s at -O3 instead of 5-15
+# s for one file). A build tree that is edited in can set it to 0.
 set(GRPO_UNITY_BATCH 8 CACHE STRING "Sources per generated translation unit of grpo::core, the tests and the subcommands (0: one unit per source)")
+set(GRPO_UNITY_BATCH_LIBRARY 8 CACHE STRING "Sources per generated translation unit of grpo::grpo's libtorch sources (0: one unit per source, for a tree that is edited in)")
 
 function(grpo_unity_batches target base_dir)
-  if(NOT GRPO_UNITY_BATCH MATCHES "^[0-9]+$")
-    message(FATAL_ERROR "GRPO_UNITY_BATCH=${GRPO_UNITY_BATCH}: expected a number of sources (0: no batches)")
+  cmake_parse_arguments(PARSE_ARGV 2 arg "" "BATCH" "")
+  set(size ${GRPO_UNITY_BATCH})
+  set(size_name GRPO_UNITY_BATCH)
+  if(DEFINED arg_BATCH)
+    set(size ${arg_BATCH})
+    set(size_name "BATCH of grpo_unity_batches(${target})")
+  endif()
+  if(NOT size MATCHES "^[0-9]+$")
+    message(FATAL_ERROR "${size_name}=${size}: expected a number of sources (0: no batches)")
   endif()
   # The same include path with batches or without, so that no include comes to depend on them.
   target_include_directories(${target} PRIVATE ${base_dir})
   set(batched)
-  set(given_sources ${ARGN})
+  set(given_sources ${arg_UNPARSED_ARGUMENTS})
   list(REMOVE_DUPLICATES given_sources)
   foreach(given IN LISTS given_sources)
     get_filename_component(source ${given} ABSOLUTE BASE_DIR ${CMAKE_CURRENT_SOURCE_DIR})
@@ -38,7 +51,7 @@ function(grpo_unity_batches target base_dir)
         set(own_flags ON)
       endif()
     endforeach()
-    if(own_flags OR GRPO_UNITY_BATCH LESS 2)
+    if(own_flags OR size LESS 2)
       target_sources(${target} PRIVATE ${source})
     else()
       list(APPEND batched ${source})
@@ -48,8 +61,8 @@ function(grpo_unity_batches target base_dir)
   if(n EQUAL 0)
     return()
   endif()
-  # As few batches as GRPO_UNITY_BATCH allows, of even sizes (11 sources in batches of up to 8: 5 + 6).
-  math(EXPR batches "(${n} + ${GRPO_UNITY_BATCH} - 1) / ${GRPO_UNITY_BATCH}")
+  # As few batches as the size allows, of even sizes (11 sources in batches of up to 8: 5 + 6).
+  math(EXPR batches "(${n} + ${size} - 1) / ${size}")
   set(batch_sources)
   math(EXPR last "${batches} - 1")
   foreach(index RANGE ${last})
