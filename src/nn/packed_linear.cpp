@@ -11,6 +11,16 @@
 #include <vector>
 
 namespace grpo::nn::detail {
+
+// A primitive with the scratchpad layout its execution needs. Outside the anonymous namespace:
+// PackedLinear::State holds these, and in a unity batch this file is not the main file, where gcc
+// warns about a named class with members of an anonymous namespace's types (-Wsubobject-linkage).
+template <class Primitive>
+struct Prepared {
+  Primitive primitive;
+  dnnl::memory::desc scratchpad;
+};
+
 namespace {
 
 using tag = dnnl::memory::format_tag;
@@ -30,13 +40,6 @@ dnnl::primitive_attr user_scratchpad() {
   attr.set_scratchpad_mode(dnnl::scratchpad_mode::user);
   return attr;
 }
-
-// A primitive with the scratchpad layout its execution needs.
-template <class Primitive>
-struct Prepared {
-  Primitive primitive;
-  dnnl::memory::desc scratchpad;
-};
 
 // Runs `p` with a scratchpad of its own (a fresh buffer per call, usually empty or small).
 template <class Primitive>
