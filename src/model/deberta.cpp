@@ -1,5 +1,7 @@
 #include "grpo/model/deberta.hpp"
 
+#include "detail/shape_string.hpp"
+
 #include <ATen/ATen.h>
 #include <cmath>
 #include <limits>
@@ -63,13 +65,14 @@ TokenPacking pack_tokens(const torch::Tensor& mask) {
 torch::Tensor TokenPacking::pack(const torch::Tensor& padded) const {
   if (padded.dim() != 3 || padded.size(0) != batch || padded.size(1) != length)
     throw std::invalid_argument("TokenPacking::pack: expected [" + std::to_string(batch) + ", " + std::to_string(length) +
-                                ", F], got " + std::to_string(padded.dim()) + " dimensions");
+                                ", F], got " + grpo::detail::shape_string(padded.sizes()));
   return padded.reshape({batch * length, padded.size(2)}).index_select(0, index.to(padded.device()));
 }
 
 torch::Tensor TokenPacking::unpack(const torch::Tensor& packed) const {
   if (packed.dim() != 2 || packed.size(0) != tokens())
-    throw std::invalid_argument("TokenPacking::unpack: expected [" + std::to_string(tokens()) + ", F] rows");
+    throw std::invalid_argument("TokenPacking::unpack: expected [" + std::to_string(tokens()) + ", F], got " +
+                                grpo::detail::shape_string(packed.sizes()));
   const auto F = packed.size(1);
   return torch::zeros({batch * length, F}, packed.options())
       .index_copy(0, index.to(packed.device()), packed)
@@ -371,6 +374,13 @@ torch::Tensor DebertaEncoderImpl::forward_layers(torch::Tensor x, const Attentio
     if (all != nullptr) all->push_back(x);
   }
   return x;
+}
+
+torch::Tensor DebertaEncoderImpl::forward_layers_unpadded(const torch::Tensor& x, const AttentionContext& ctx,
+                                                          const torch::Tensor& mask, std::int64_t first, std::int64_t last) {
+  const auto packing = pack_tokens(mask);
+  if (!packing.saves_rows()) return forward_layers(x, ctx, first, last);
+  return packing.unpack(forward_layers_packed(packing.pack(x), ctx, packing, first, last));
 }
 
 torch::Tensor DebertaEncoderImpl::forward_layers_packed(torch::Tensor x, const AttentionContext& ctx,

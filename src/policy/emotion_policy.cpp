@@ -45,10 +45,7 @@ torch::Tensor EmotionPolicyImpl::hidden_below(const torch::Tensor& input_ids, co
   auto x = deberta->embeddings->forward(input_ids, attention_mask);
   auto ctx = deberta->encoder->make_context(attention_mask);
   ctx.projections = projections;
-  // A batch of turns of different lengths: the layers' products only on the real tokens.
-  const auto packing = model::pack_tokens(attention_mask);
-  if (!packing.saves_rows()) return deberta->encoder->forward_layers(x, ctx, 0, layer);
-  return packing.unpack(deberta->encoder->forward_layers_packed(packing.pack(x), ctx, packing, 0, layer));
+  return deberta->encoder->forward_layers_unpadded(x, ctx, attention_mask, 0, layer);
 }
 
 torch::Tensor EmotionPolicyImpl::logits_from(const torch::Tensor& hidden, const torch::Tensor& attention_mask,
@@ -57,10 +54,7 @@ torch::Tensor EmotionPolicyImpl::logits_from(const torch::Tensor& hidden, const 
   auto& encoder = *deberta->encoder;
   auto ctx = encoder.make_context(attention_mask);
   ctx.projections = projections;
-  const auto packing = model::pack_tokens(attention_mask);
-  const auto x = packing.saves_rows()
-                     ? packing.unpack(encoder.forward_layers_packed(packing.pack(hidden), ctx, packing, layer, encoder.num_layers()))
-                     : encoder.forward_layers(hidden, ctx, layer, encoder.num_layers());
+  const auto x = encoder.forward_layers_unpadded(hidden, ctx, attention_mask, layer, encoder.num_layers());
   return head(model::mean_pool(x, attention_mask));
 }
 

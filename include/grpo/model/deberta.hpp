@@ -237,6 +237,10 @@ class DebertaEncoderImpl : public torch::nn::Module {
   /// Runs layers [first, last) on x [B, L, H]; appends each layer's output to `all` when given.
   torch::Tensor forward_layers(torch::Tensor x, const AttentionContext& ctx, std::int64_t first, std::int64_t last,
                                std::vector<torch::Tensor>* all = nullptr);
+  /// forward_layers on x [B, L, H] of a batch with mask [B, L] (ctx from it): with padding, on the
+  /// real tokens only (forward_layers_packed), the padded rows of the result 0.
+  torch::Tensor forward_layers_unpadded(const torch::Tensor& x, const AttentionContext& ctx, const torch::Tensor& mask,
+                                        std::int64_t first, std::int64_t last);
   /// The same on the packed rows x [T, H] of the batch `packing` describes (ctx from its mask) -> [T, H].
   torch::Tensor forward_layers_packed(torch::Tensor x, const AttentionContext& ctx, const TokenPacking& packing,
                                       std::int64_t first, std::int64_t last);
