@@ -21,8 +21,8 @@
 #
 # grpo::grpo's libtorch sources have a size of their own, GRPO_UNITY_BATCH_LIBRARY (8 by default):
 # batched, a cold build of the library takes half the compile time (release, measured in
-# docs/reliability.md), but an edit recompiles its whole batch (about 30 s at -O3 instead of 5-15
-# s for one file). A build tree that is edited in can set it to 0.
+# docs/reliability.md), but an edit recompiles its whole batch (about 38 s of CPU at -O3: 188 s for
+# the 5 batches, against 5-15 s for one file). A build tree that is edited in can set it to 0.
 set(GRPO_UNITY_BATCH 8 CACHE STRING "Sources per generated translation unit of grpo::core, the tests and the subcommands (0: one unit per source)")
 set(GRPO_UNITY_BATCH_LIBRARY 8 CACHE STRING "Sources per generated translation unit of grpo::grpo's libtorch sources (0: one unit per source, for a tree that is edited in)")
 

@@ -51,23 +51,24 @@ bool shares_frozen_weights(DebertaLayerImpl& a, DebertaLayerImpl& b) {
 
 torch::Tensor forward_layer_across(const std::vector<DebertaLayer>& copies, std::int64_t layer_index,
                                    const torch::Tensor& x, const std::vector<LayerSegment>& segments) {
-  const std::string where = "forward_layer_across (layer " + std::to_string(layer_index) + "): ";
-  if (at::GradMode::is_enabled()) throw std::logic_error(where + "for decisions only: gradients are enabled");
+  // The message's prefix, built only for an error (this runs for every layer of every pass).
+  const auto where = [layer_index] { return "forward_layer_across (layer " + std::to_string(layer_index) + "): "; };
+  if (at::GradMode::is_enabled()) throw std::logic_error(where() + "for decisions only: gradients are enabled");
   if (copies.empty() || copies.size() != segments.size())
-    throw std::invalid_argument(where + std::to_string(copies.size()) + " copies of the layer for " +
+    throw std::invalid_argument(where() + std::to_string(copies.size()) + " copies of the layer for " +
                                 std::to_string(segments.size()) + " segments");
-  if (x.dim() != 2) throw std::invalid_argument(where + "x must be packed rows [T, H]");
+  if (x.dim() != 2) throw std::invalid_argument(where() + "x must be packed rows [T, H]");
   std::int64_t next = 0;
   for (std::size_t u = 0; u < copies.size(); ++u) {
     const auto& s = segments[u];
     if (s.packing == nullptr || s.ctx == nullptr || s.begin != next || s.count != s.packing->tokens())
-      throw std::invalid_argument(where + "segment " + std::to_string(u) + " is not the next run of rows with its packing and context");
+      throw std::invalid_argument(where() + "segment " + std::to_string(u) + " is not the next run of rows with its packing and context");
     if (u > 0 && !shares_frozen_weights(*copies.front().ptr(), *copies[u].ptr()))
-      throw std::invalid_argument(where + "copy " + std::to_string(u) + " does not share the first copy's frozen weights");
+      throw std::invalid_argument(where() + "copy " + std::to_string(u) + " does not share the first copy's frozen weights");
     next += s.count;
   }
   if (next != x.size(0))
-    throw std::invalid_argument(where + "the segments cover " + std::to_string(next) + " of " + std::to_string(x.size(0)) + " rows");
+    throw std::invalid_argument(where() + "the segments cover " + std::to_string(next) + " of " + std::to_string(x.size(0)) + " rows");
 
   auto& first = *copies.front().ptr();
   const auto q = project(copies, query_of, x, segments);
