@@ -3,6 +3,7 @@
 
 #include "commands.hpp"
 #include "progress.hpp"
+#include "tree_paths.hpp"
 
 #include <grpo/runtime.hpp>
 #include <grpo/train/default_model.hpp>
@@ -64,7 +65,7 @@ void add_default_model_command(CLI::App& app) {
       ->capture_default_str()
       ->check(CLI::Range(0.0, 1.0));
   cmd->add_option("--preset", a->options.preset, "Encoder preset")->capture_default_str();
-  a->options.base_model = GRPO_DEFAULT_ENCODER;
+  a->options.base_model = default_encoder_dir();
   auto* base = cmd->add_option("--base-model", a->options.base_model,
                                "Pretrained encoder to fine-tune (grpo pretrain's snapshot, or a Hugging Face DeBERTa-v3 one); the default is of the tiny preset, other presets start from scratch without this")
                    ->check(CLI::ExistingDirectory)

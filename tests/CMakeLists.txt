@@ -2,9 +2,10 @@ find_package(doctest REQUIRED)
 include(HeaderCheck)
 
 # Fixtures live in the repository (tests/fixtures) so that a fresh clone's tests have them. The
-# tree's path is compiled into test_paths.cpp alone (grpo::test::source_dir()), so that every other
-# test file compiles to the same object in any clone (cmake/CompilerCache.cmake).
-set_source_files_properties(test_paths.cpp PROPERTIES COMPILE_DEFINITIONS "GRPO_SOURCE_DIR=\"${PROJECT_SOURCE_DIR}\"")
+# tree's path is compiled into test_paths.cpp alone (grpo::test::source_dir()), without the
+# precompiled header, so that every other test file compiles to the same object in any clone
+# (cmake/CompilerCache.cmake) and the one that cannot takes a fraction of a second.
+set_source_files_properties(test_paths.cpp PROPERTIES COMPILE_DEFINITIONS "GRPO_SOURCE_DIR=\"${PROJECT_SOURCE_DIR}\"" SKIP_PRECOMPILE_HEADERS ON)
 set(GRPO_FIXTURES_DIR ${CMAKE_CURRENT_SOURCE_DIR}/fixtures)  # for the test scripts' command lines
 
 # One process per test binary (not one per doctest case): every process linked to libtorch pays

@@ -11,6 +11,7 @@
 #include "../choice_option.hpp"
 #include "../durability_option.hpp"
 #include "../stop_signals.hpp"
+#include "../tree_paths.hpp"
 
 #include <grpo/data/labels.hpp>
 #include <grpo/online/emotion_manager.hpp>
@@ -43,7 +44,7 @@ struct Args {
   int asr_silence_ms = 1500;  // an utterance without COMMITs ends after this long without a frame
   std::string responder = "toddler", reply_command, reply_connect;
   int reply_timeout_ms = 10000;
-  std::string behaviors = GRPO_DEFAULT_BEHAVIORS;
+  std::string behaviors = apps::default_behaviors_file();
   std::string gred_command, gred_request_bind, gred_connect, gred_topic = "gred";
   int gred_timeout_ms = 2000;
   std::string executor = "dry-run", robot_bind = "tcp://*:5557", robot_topic = "cozmo", speech = "espeak", voice = "en-us";
