@@ -126,8 +126,8 @@ struct EmotionManager::Impl {
   void worker_loop();
   void run_job();  // the queued job: update, callback, the next job if one is due
   UpdateReport run_update(std::vector<detail::Turn> batch);        // never throws
-  void train_step(const std::vector<detail::Turn>& batch, UpdateReport& rep);  // train_mutex held
-  std::vector<const detail::Turn*> replay_sample();  // train_mutex held; deterministic given the optimizer step
+  void train_step(std::vector<detail::Turn>& batch, UpdateReport& rep);  // train_mutex held
+  std::vector<detail::Turn*> replay_sample();  // train_mutex held; deterministic given the optimizer step
   void remember(std::vector<detail::Turn>& batch);   // train_mutex held: applied turns into the replay memory
   void write_checkpoint_locked();  // train_mutex held
   void wait_idle();

@@ -221,7 +221,7 @@ UpdateReport EmotionManager::Impl::run_update(std::vector<Turn> batch) {
   return rep;
 }
 
-std::vector<const Turn*> EmotionManager::Impl::replay_sample() {
+std::vector<Turn*> EmotionManager::Impl::replay_sample() {
   const auto n = replay.size();
   const auto k = std::min(n, static_cast<std::size_t>(options.replay_turns));
   if (k == 0) return {};
@@ -230,7 +230,7 @@ std::vector<const Turn*> EmotionManager::Impl::replay_sample() {
   std::vector<std::size_t> idx(n);
   std::iota(idx.begin(), idx.end(), std::size_t{0});
   std::uint64_t rng = options.seed * 0x9e3779b97f4a7c15ULL + static_cast<std::uint64_t>(optimizer_step);
-  std::vector<const Turn*> out;
+  std::vector<Turn*> out;
   for (std::size_t i = 0; i < k; ++i) {
     std::swap(idx[i], idx[i + data::detail::splitmix64(rng) % (n - i)]);
     out.push_back(&replay[idx[i]]);
@@ -244,11 +244,11 @@ void EmotionManager::Impl::remember(std::vector<Turn>& batch) {
   while (replay.size() > static_cast<std::size_t>(options.replay_memory)) replay.pop_front();
 }
 
-void EmotionManager::Impl::train_step(const std::vector<Turn>& new_turns, UpdateReport& rep) {
+void EmotionManager::Impl::train_step(std::vector<Turn>& new_turns, UpdateReport& rep) {
   detail::slow_update_hook();
   // The new turns, then the replayed ones.
-  std::vector<const Turn*> batch;
-  for (const auto& t : new_turns) batch.push_back(&t);
+  std::vector<Turn*> batch;
+  for (auto& t : new_turns) batch.push_back(&t);
   const auto replayed = replay_sample();
   batch.insert(batch.end(), replayed.begin(), replayed.end());
   rep.replayed = static_cast<std::int64_t>(replayed.size());

@@ -48,6 +48,7 @@ struct Turn {
   std::int64_t session = 0, seq = 0;
   at::Tensor hidden;    ///< [L, H] output of the frozen layers
   at::Tensor logp_old;  ///< [K] sampling distribution at decision time (log)
+  at::Tensor logp_ref;  ///< [K] the frozen reference's (log, at the sampling temperature), once an update computed it
   std::vector<std::int64_t> candidates;
   int shown = 0;
   bool approved = false;

@@ -17,7 +17,7 @@ namespace grpo::online::detail {
 
 void update_on_turns(policy::EmotionPolicyImpl& policy, torch::optim::AdamW& optimizer, std::int64_t first,
                      const OnlineOptions& options, const rl::SimilarityRewardConfig& similar,
-                     const std::vector<const Turn*>& batch, std::int64_t B_new, UpdateReport& rep) {
+                     const std::vector<Turn*>& batch, std::int64_t B_new, UpdateReport& rep) {
   using Clock = std::chrono::steady_clock;
   auto phase_start = Clock::now();
   auto phase_ms = [&phase_start] {  // since the previous call
@@ -59,20 +59,27 @@ void update_on_turns(policy::EmotionPolicyImpl& policy, torch::optim::AdamW& opt
   const bool all_classes = options.objective == rl::GrpoObjective::kAllClasses;
   const auto rewards_all = all_classes ? rl::similarity_rewards_all(shown_t, approved_t, similar) : at::Tensor();
   rep.times.prepare = phase_ms();
-  at::Tensor logp_ref;
-  {
+  // The frozen reference never changes: each turn's log-probabilities under it are computed by the
+  // first update that trains on the turn and kept with it, so a replayed turn costs no reference pass.
+  std::vector<std::int64_t> unreferenced;
+  for (std::int64_t b = 0; b < B; ++b)
+    if (!batch[static_cast<std::size_t>(b)]->logp_ref.defined()) unreferenced.push_back(b);
+  if (!unreferenced.empty()) {
     at::NoGradGuard no_grad;
     policy::AdaptersOff reference(policy);
-    logp_ref = at::log_softmax(policy.logits_from(hidden, mask, first) / options.temperature, -1);
-    // The all-classes objective is an exact expectation over the classes: a replayed turn is scored
-    // under the policy as it is now (its ratios start at 1), not under the one that decided it.
-    // (A forward without autograd of its own: the first pass's probabilities, computed for the
-    // backward, round differently, and reproducible runs would change.)
-    if (all_classes && B > B_new) {
-      const auto now = at::log_softmax(policy.logits_from(hidden, mask, first) / options.temperature, -1);
-      logp_old_all.slice(0, B_new, B).copy_(now.slice(0, B_new, B));
+    auto rows_hidden = hidden, rows_mask = mask;
+    if (static_cast<std::int64_t>(unreferenced.size()) < B) {
+      const auto rows = at::tensor(unreferenced, at::kLong).to(device);
+      rows_hidden = hidden.index_select(0, rows);
+      rows_mask = mask.index_select(0, rows);
     }
+    const auto ref = at::log_softmax(policy.logits_from(rows_hidden, rows_mask, first) / options.temperature, -1);
+    for (std::size_t i = 0; i < unreferenced.size(); ++i)
+      batch[static_cast<std::size_t>(unreferenced[i])]->logp_ref = ref[static_cast<std::int64_t>(i)].clone();
   }
+  std::vector<at::Tensor> logp_ref_rows;
+  for (const auto* t : batch) logp_ref_rows.push_back(t->logp_ref);
+  const auto logp_ref = at::stack(logp_ref_rows);
   rep.times.reference = phase_ms();
 
   rep.reward_mean = rewards.slice(0, 0, B_new).mean().item<double>();
@@ -101,8 +108,15 @@ void update_on_turns(policy::EmotionPolicyImpl& policy, torch::optim::AdamW& opt
   };
   const auto result = train::grpo_step(
       optimizer, policy::adapter_parameters(policy), policy::adapter_state(policy), step,
-      [&](int) -> std::optional<rl::LossTerms> {
+      [&](int pass) -> std::optional<rl::LossTerms> {
         const auto logp = at::log_softmax(policy.logits_from(hidden, mask, first) / options.temperature, -1);
+        if (pass == 0 && all_classes && B > B_new) {
+          // The all-classes objective is an exact expectation over the classes: a replayed turn is
+          // scored under the policy as it is now, the first pass's own probabilities (its ratios
+          // start at exactly 1), not under the one that decided it.
+          at::NoGradGuard no_grad;
+          logp_old_all.slice(0, B_new, B).copy_(logp.slice(0, B_new, B));
+        }
         auto terms = train::grpo_objective_loss(objective, logp.slice(0, 0, B_new), targets.rows(0, B_new), loss);
         if (B > B_new) {  // the replayed turns' own mean: they add to the new turns, never dilute them
           const auto old = train::grpo_objective_loss(objective, logp.slice(0, B_new, B), targets.rows(B_new, B), loss);

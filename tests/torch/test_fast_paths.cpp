@@ -2,6 +2,7 @@
 // relative rows (what decisions do) against every projection over all 2S rows; oneDNN kernels
 // against BLAS, forward and backward; loading a checkpoint without a second copy.
 
+#include "small_policy.hpp"
 #include "torch_test_util.hpp"
 
 #include <grpo/io/safetensors.hpp>
@@ -16,39 +17,11 @@
 
 #include <filesystem>
 
+using grpo::test::adapted_policy;
 using grpo::test::max_abs_diff;
+using grpo::test::small_config;
 
 namespace {
-
-grpo::model::DebertaConfig small_config() {
-  grpo::model::DebertaConfig c;
-  c.vocab_size = 120;
-  c.hidden_size = 32;
-  c.num_hidden_layers = 3;
-  c.num_attention_heads = 4;
-  c.intermediate_size = 64;
-  c.relative_attention = true;
-  c.position_biased_input = false;
-  c.c2p = c.p2c = true;
-  c.share_att_key = true;
-  c.norm_rel_ebd_layer_norm = true;
-  c.position_buckets = 16;  // 2S = 32 relative rows; L = 5 uses 9 of them, L = 40 all (log buckets)
-  c.max_position_embeddings = 128;
-  return c;
-}
-
-// A policy whose adapters are not zero, so the policy and its reference differ.
-grpo::policy::EmotionPolicy adapted_policy(std::uint64_t seed) {
-  grpo::policy::EmotionPolicy p(small_config(), 6);
-  grpo::policy::init_weights(*p, seed);
-  grpo::policy::AdapterOptions a;
-  grpo::policy::inject_adapters(*p, a);
-  torch::NoGradGuard no_grad;
-  auto gen = at::make_generator<at::CPUGeneratorImpl>(seed + 1);
-  for (auto& [name, t] : grpo::policy::adapter_state(*p)) t.normal_(0.0, 0.05, gen);
-  p->eval();
-  return p;
-}
 
 struct KernelsGuard {
   explicit KernelsGuard(grpo::MatmulKernels k) { grpo::set_matmul_kernels(k); }

@@ -214,7 +214,8 @@ struct UpdateReport {
   bool discarded = false;    ///< the loss or a gradient was not finite: nothing was published or saved
   std::string error;         ///< why it was discarded, or why its checkpoint failed
   /// Where `ms` went (milliseconds): the batch put together (frozen outputs, rewards, advantages),
-  /// the reference's pass (adapters off), each optimizer pass (forward, loss, backward, clipping,
+  /// the reference's pass (adapters off, over the turns that have no reference yet: each turn's is
+  /// computed by the first update that trains on it and kept, so replayed turns need none), each optimizer pass (forward, loss, backward, clipping,
   /// AdamW), the new adapters copied into the deciding policy, the checkpoint written (its fsyncs
   /// included). grpo bench reports them (docs/performance.md). The parts include the time the
   /// update waited for decisions (OnlineOptions::yield_to_decisions): `paused`, in `pauses` waits.
