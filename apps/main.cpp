@@ -1,10 +1,12 @@
 // grpo: the command line of the grpo-emotion library.
 
 #include "commands.hpp"
+#include "process_memory.hpp"
 
 #include <iostream>
 
 int main(int argc, char** argv) {
+  grpo::apps::set_up_process_memory();
   CLI::App app{"grpo: a DeBERTa-v3 emotion manager that learns online with GRPO"};
   app.require_subcommand(1);
   grpo::apps::add_encode_command(app);

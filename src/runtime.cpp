@@ -7,6 +7,10 @@
 #include <c10/core/Device.h>
 #include <torch/cuda.h>
 
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
+
 #include <atomic>
 #include <cstdlib>
 #include <stdexcept>
@@ -24,6 +28,16 @@ int omp_num_threads_env() {
   return *end == '\0' && n > 0 && n <= 4096 ? static_cast<int>(n) : 0;
 }
 }  // namespace
+
+bool keep_freed_memory() {
+#if defined(__GLIBC__)
+  constexpr int kLargestFromHeaps = 32 << 20;  // glibc's own ceiling for M_MMAP_THRESHOLD on 64-bit
+  constexpr int kTrimAbove = 1 << 30;
+  return ::mallopt(M_MMAP_THRESHOLD, kLargestFromHeaps) == 1 && ::mallopt(M_TRIM_THRESHOLD, kTrimAbove) == 1;
+#else
+  return false;
+#endif
+}
 
 void set_num_threads(int n) {
   if (n <= 0) n = omp_num_threads_env();

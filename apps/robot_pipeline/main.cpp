@@ -10,6 +10,7 @@
 #include "zmq_links.hpp"
 #include "../choice_option.hpp"
 #include "../durability_option.hpp"
+#include "../process_memory.hpp"
 #include "../stop_signals.hpp"
 #include "../tree_paths.hpp"
 
@@ -349,6 +350,7 @@ int run(Args& a) {
 }  // namespace grpo::robot_app
 
 int main(int argc, char** argv) {
+  grpo::apps::set_up_process_memory();
   using grpo::robot_app::Args;
   Args a;
   auto& o = a.online;

@@ -51,6 +51,18 @@ EmbeddingStorage parse_embedding_storage(const std::string& name);
 std::string embedding_storage_name(EmbeddingStorage storage);
 std::vector<std::string> embedding_storage_names();
 
+/// Keeps the memory that tensors free inside the process for the next tensors, instead of handing it
+/// back to the kernel after each large free (glibc's malloc: allocations up to 32 MiB from its heaps,
+/// not from mmap of their own, and no trimming of a heap's free top until 1 GiB of it is free; both
+/// fixed, where glibc otherwise moves them with what the process has freed so far). An update's four
+/// passes allocate and free the same activations over and over; returned pages come back as page
+/// faults, which on a virtual machine are expensive: at base size the default learner's update
+/// takes 14-23% less, its memory peak no higher (docs/performance.md). Process-wide, so it is the application's
+/// choice: grpo's command line and grpo-robot call it at start. The online learner still hands its
+/// free pages back once per update (malloc_trim), so the resident size stays flat over a session.
+/// Returns false where the C library has no such settings (then nothing changed).
+bool keep_freed_memory();
+
 /// Whether libtorch sees a CUDA device.
 bool cuda_available();
 /// Checks a device string ("cpu", "cuda", "cuda:1") and that it is usable here; throws
