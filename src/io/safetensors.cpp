@@ -1,5 +1,6 @@
 #include "grpo/io/safetensors.hpp"
 
+#include "detail/text_util.hpp"
 #include "io/file_util.hpp"
 
 #include <algorithm>
@@ -60,11 +61,11 @@ std::optional<std::uint64_t> byte_count(const std::vector<std::int64_t>& shape, 
 
 TensorInfo parse_entry(const std::string& source, const std::string& name, const json& e,
                        std::uint64_t buffer_size) {
-  const std::string where = "tensor '" + name + "'";
+  const std::string where = "tensor '" + grpo::detail::printable(name) + "'";
   if (!e.is_object()) fail(source, where + " is not a JSON object");
   for (const auto& [key, _] : e.items())
     if (key != "dtype" && key != "shape" && key != "data_offsets")
-      fail(source, where + " has an unknown field '" + key + "'");
+      fail(source, where + " has an unknown field '" + grpo::detail::printable(key) + "'");
   if (!e.contains("dtype") || !e["dtype"].is_string()) fail(source, where + " has no string 'dtype'");
   if (!e.contains("shape") || !e["shape"].is_array()) fail(source, where + " has no 'shape' array");
   if (!e.contains("data_offsets") || !e["data_offsets"].is_array() || e["data_offsets"].size() != 2)
@@ -74,7 +75,7 @@ TensorInfo parse_entry(const std::string& source, const std::string& name, const
   info.name = name;
   const auto dtype_str = e["dtype"].get<std::string>();
   const auto dtype = parse_dtype(dtype_str);
-  if (!dtype) fail(source, where + " has unknown dtype '" + dtype_str + "'");
+  if (!dtype) fail(source, where + " has unknown dtype '" + grpo::detail::printable(dtype_str) + "'");
   info.dtype = *dtype;
   for (const auto& d : e["shape"]) {
     if (!d.is_number_unsigned())
@@ -156,13 +157,13 @@ SafetensorsHeader parse_safetensors(const std::uint8_t* bytes, std::size_t size,
   json root = json::parse(text, text + n, on_event, /*allow_exceptions=*/false);
   if (root.is_discarded()) fail(source, "header is not valid JSON");
   if (!root.is_object()) fail(source, "header is not a JSON object");
-  if (!duplicate.empty()) fail(source, "tensor '" + duplicate + "' appears twice in the header");
+  if (!duplicate.empty()) fail(source, "tensor '" + grpo::detail::printable(duplicate) + "' appears twice in the header");
 
   for (const auto& [name, entry] : root.items()) {
     if (name == "__metadata__") {
       if (!entry.is_object()) fail(source, "__metadata__ is not a JSON object");
       for (const auto& [key, value] : entry.items()) {
-        if (!value.is_string()) fail(source, "__metadata__ value of '" + key + "' is not a string");
+        if (!value.is_string()) fail(source, "__metadata__ value of '" + grpo::detail::printable(key) + "' is not a string");
         header.metadata[key] = value.get<std::string>();
       }
       continue;
@@ -178,11 +179,11 @@ SafetensorsHeader parse_safetensors(const std::uint8_t* bytes, std::size_t size,
   std::uint64_t cursor = 0;
   for (const auto& t : header.tensors) {
     if (t.begin < cursor)
-      fail(source, "tensor '" + t.name + "' at bytes [" + std::to_string(t.begin) + ", " + std::to_string(t.end) +
+      fail(source, "tensor '" + grpo::detail::printable(t.name) + "' at bytes [" + std::to_string(t.begin) + ", " + std::to_string(t.end) +
                        ") overlaps the previous tensor, which ends at " + std::to_string(cursor));
     if (t.begin > cursor)
       fail(source, "hole in the data buffer: bytes [" + std::to_string(cursor) + ", " + std::to_string(t.begin) +
-                       ") before tensor '" + t.name + "' belong to no tensor");
+                       ") before tensor '" + grpo::detail::printable(t.name) + "' belong to no tensor");
     cursor = t.end;
   }
   if (cursor != buffer_size)

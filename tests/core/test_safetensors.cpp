@@ -130,6 +130,14 @@ TEST_CASE("corrupt files are rejected with a message naming the file and the pro
     const auto h = R"({"x":{"dtype":"F32","shape":[1],"data_offsets":[0,4]},"x":{"dtype":"F32","shape":[1],"data_offsets":[4,8]}})";
     CHECK(error_of(make_file(h, 8)).find("appears twice") != std::string::npos);
   }
+  SUBCASE("names with control characters stay on one line (libFuzzer's find)") {
+    const auto e = error_of(make_file(R"({"%":{"dtype":"F16","shape":[0,3],"da_\ntffsets":[0,5]}})", 8));
+    CHECK(e.find('\n') == std::string::npos);
+    CHECK(e.find("unknown field 'da_\\ntffsets'") != std::string::npos);
+    const auto t = error_of(make_file(R"({"a\tb":{"dtype":"F32","shape":[1],"data_offsets":[4,8]}})", 8));
+    CHECK(t.find('\t') == std::string::npos);
+    CHECK(t.find("tensor 'a\\tb'") != std::string::npos);
+  }
   SUBCASE("negative shape") {
     CHECK(error_of(make_file(R"({"x":{"dtype":"F32","shape":[-2],"data_offsets":[0,8]}})", 8)).find("shape entry") !=
           std::string::npos);
