@@ -33,6 +33,8 @@ bool keep_freed_memory() {
 #if defined(__GLIBC__)
   constexpr int kLargestFromHeaps = 32 << 20;  // glibc's own ceiling for M_MMAP_THRESHOLD on 64-bit
   constexpr int kTrimAbove = 1 << 30;
+  // In this order, and the second only after the first took: setting M_TRIM_THRESHOLD alone also
+  // stops glibc from raising its mmap threshold, every large block then an mmap of its own.
   return ::mallopt(M_MMAP_THRESHOLD, kLargestFromHeaps) == 1 && ::mallopt(M_TRIM_THRESHOLD, kTrimAbove) == 1;
 #else
   return false;

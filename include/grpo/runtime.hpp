@@ -60,7 +60,9 @@ std::vector<std::string> embedding_storage_names();
 /// takes 14-23% less, its memory peak no higher (docs/performance.md). Process-wide, so it is the application's
 /// choice: grpo's command line and grpo-robot call it at start. The online learner still hands its
 /// free pages back once per update (malloc_trim), so the resident size stays flat over a session.
-/// Returns false where the C library has no such settings (then nothing changed).
+/// Returns false where the C library has no such settings or refuses one of them (the trim setting
+/// is made only once the mmap one took: alone it would pin glibc's mmap threshold at 128 KiB, which
+/// measured five times slower).
 bool keep_freed_memory();
 
 /// Whether libtorch sees a CUDA device.
