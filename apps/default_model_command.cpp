@@ -64,6 +64,10 @@ void add_default_model_command(CLI::App& app) {
                   "Share of synthetic interactions from the situation grammar (grpo synth --situation-rate)")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 1.0));
+  cmd->add_option("--paraphrase-rate", a->options.synth.paraphrase_rate,
+                  "Share of human utterances given surface paraphrases (grpo synth --paraphrase-rate)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1.0));
   cmd->add_option("--preset", a->options.preset, "Encoder preset")->capture_default_str();
   a->options.base_model = default_encoder_dir();
   auto* base = cmd->add_option("--base-model", a->options.base_model,

@@ -48,7 +48,7 @@ void add_synth_command(CLI::App& app) {
       ->capture_default_str()
       ->check(CLI::Range(0.0, 1.0));
   cmd->add_option("--paraphrase-rate", args->options.paraphrase_rate,
-                  "Share of human utterances given one or two surface paraphrases (contractions, fillers, punctuation, lower case, a typo)")
+                  "Share of human utterances given one or two paraphrases (word order, question forms, politeness, contractions, fillers, punctuation, lower case, a typo)")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 1.0));
   cmd->add_option("--situation-rate", args->options.situation_rate,

@@ -87,10 +87,79 @@ std::string typo(std::string s, detail::Rng& rng) {
   return s;
 }
 
+// The final punctuation run ("!!", "?", "") and what comes before it.
+std::pair<std::string, std::string> split_end(const std::string& s) {
+  std::size_t end = s.size();
+  while (end > 0 && (s[end - 1] == '!' || s[end - 1] == '?' || s[end - 1] == '.')) --end;
+  return {s.substr(0, end), s.substr(end)};
+}
+
+std::string decapitalized(std::string s) {
+  if (s.size() > 1 && std::isupper(static_cast<unsigned char>(s[0])) && std::islower(static_cast<unsigned char>(s[1])))
+    s[0] = static_cast<char>(std::tolower(static_cast<unsigned char>(s[0])));
+  return s;
+}
+
+std::string capitalized_first(std::string s) {
+  if (!s.empty()) s[0] = static_cast<char>(std::toupper(static_cast<unsigned char>(s[0])));
+  return s;
+}
+
+// Word order: two clauses around the first ", " swap places ("It's not fair, he gets more" ->
+// "He gets more, it's not fair"), or a final time phrase moves to the front ("I saw a frog
+// today" -> "Today I saw a frog"). Nothing else is reordered.
+std::string reorder(std::string s) {
+  auto [body, end] = split_end(s);
+  const auto comma = body.find(", ");
+  if (comma != std::string::npos && comma > 0 && comma + 2 < body.size()) {
+    const std::string first = body.substr(0, comma), second = body.substr(comma + 2);
+    return capitalized_first(second) + ", " + decapitalized(first) + end;
+  }
+  static const char* times[] = {" today", " tomorrow", " yesterday", " this morning", " last night",
+                                " next week", " last week", " this weekend", " at recess", " after school"};
+  for (const char* t : times) {
+    const std::string phrase(t);
+    if (body.size() > phrase.size() + 2 && body.compare(body.size() - phrase.size(), phrase.size(), phrase) == 0) {
+      const std::string rest = body.substr(0, body.size() - phrase.size());
+      return capitalized_first(phrase.substr(1)) + " " + decapitalized(rest) + end;
+    }
+  }
+  return s;
+}
+
+// A statement asks for agreement ("We won!" -> "We won, you know?"); a question is asked
+// round the houses ("How far is the moon?" -> "I wonder, how far is the moon?").
+std::string question_form(std::string s, detail::Rng& rng) {
+  auto [body, end] = split_end(s);
+  if (body.empty()) return s;
+  if (end.find('?') != std::string::npos) {
+    static const char* openers[] = {"I wonder, ", "can I ask you something? ", "do you know "};
+    return openers[rng.below(std::size(openers))] + decapitalized(body) + "?";
+  }
+  static const char* tags[] = {", right?", ", you know?", ", did you know?", ", okay?"};
+  return body + tags[rng.below(std::size(tags))];
+}
+
+// Politeness: a request gets "please" ("Can we go?" -> "Can we please go?", "Could you ..."),
+// anything else a polite opener ("Excuse me, ...", "Robot, ...").
+std::string polite(std::string s, detail::Rng& rng) {
+  for (const char* request : {"Can we ", "Can you ", "Can I ", "Will you ", "Could you "}) {
+    const std::string r(request);
+    if (s.compare(0, r.size(), r) == 0) {
+      std::string out = s.insert(r.size(), "please ");
+      if (r == "Can you " && rng.chance(0.5)) out.replace(0, 3, "Could");
+      return out;
+    }
+  }
+  static const char* openers[] = {"Excuse me, ", "Robot, ", "Um, excuse me, "};
+  return openers[rng.below(std::size(openers))] + decapitalized(s);
+}
+
 }  // namespace
 
 const std::vector<std::string>& paraphrase_operators() {
-  static const std::vector<std::string> names = {"contract", "filler", "punctuation", "lower", "typo"};
+  static const std::vector<std::string> names = {"order", "question", "polite", "contract", "filler",
+                                                 "punctuation", "lower", "typo"};
   return names;
 }
 
@@ -98,10 +167,14 @@ std::string apply_paraphrases(std::string_view text, const std::vector<std::stri
   const auto& names = paraphrase_operators();
   for (const auto& op : operators)
     if (std::find(names.begin(), names.end(), op) == names.end())
-      throw std::invalid_argument("unknown paraphrase operator '" + op + "' (contract, filler, punctuation, lower, typo)");
+      throw std::invalid_argument("unknown paraphrase operator '" + op +
+                                  "' (order, question, polite, contract, filler, punctuation, lower, typo)");
   detail::Rng rng(seed);
   std::string s(text);
   const auto wanted = [&](const char* name) { return std::find(operators.begin(), operators.end(), name) != operators.end(); };
+  if (wanted("order")) s = reorder(std::move(s));
+  if (wanted("question")) s = question_form(std::move(s), rng);
+  if (wanted("polite")) s = polite(std::move(s), rng);
   if (wanted("contract")) s = contract(std::move(s));
   if (wanted("filler")) s = filler(std::move(s), rng);
   if (wanted("punctuation")) s = vary_punctuation(std::move(s), rng);

@@ -28,7 +28,7 @@ struct LexiconEntry {
 
 const std::vector<Situation>& situations();
 const std::vector<LexiconEntry>& situation_lexicon();
-// Companion replies: openers and cores (no closers).
+// Companion replies: openers, cores and closers.
 const RobotGrammar& companion_grammar();
 
 }  // namespace grpo::data::synth_detail

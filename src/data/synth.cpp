@@ -41,6 +41,7 @@ constexpr std::size_t kMaxWords = 10;
 // The situation grammar: a child's sentence runs longer than the first grammar's ten words.
 constexpr double kCompanionOpenerRate = 0.5;
 constexpr double kCompanionSecondCoreRate = 0.15;
+constexpr double kCompanionCloserRate = 0.3;
 constexpr std::size_t kMaxSituationWords = 16;
 constexpr int kMaxAttempts = 2000;
 
@@ -202,8 +203,8 @@ std::string fill_situation(const std::string& tmpl, int emotion, detail::Rng& rn
 
 // The companion's replies have no slots but {!}.
 std::string make_companion_reply(int emotion, double specific_rate, detail::Rng& rng) {
-  return compose_reply(companion_grammar(), {kCompanionOpenerRate, kCompanionSecondCoreRate, 0.0}, Slots{}, emotion,
-                       specific_rate, rng);
+  return compose_reply(companion_grammar(), {kCompanionOpenerRate, kCompanionSecondCoreRate, kCompanionCloserRate},
+                       Slots{}, emotion, specific_rate, rng);
 }
 
 std::string make_id(std::size_t index, std::size_t count) {
@@ -351,7 +352,8 @@ SyntheticSet generate_synthetic(const SynthOptions& options) {
       const std::uint64_t seed = para_rng.next();
       if (!chosen) continue;
       auto human = paraphrase_utterance(r.human, seed);
-      if (human != r.human && word_count(human) <= kMaxWords && seen.insert(human + '\n' + r.robot).second)
+      const std::size_t limit = r.style == "situation" ? kMaxSituationWords : kMaxWords;
+      if (human != r.human && word_count(human) <= limit && seen.insert(human + '\n' + r.robot).second)
         r.human = std::move(human);
     }
   }

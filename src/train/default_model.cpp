@@ -1,6 +1,7 @@
 #include "grpo/train/default_model.hpp"
 
 #include "grpo/data/naive_bayes.hpp"
+#include "grpo/data/synth.hpp"
 #include "grpo/train/grpo_run.hpp"
 #include "grpo/model/config.hpp"
 #include "grpo/model/model_dir.hpp"
@@ -30,10 +31,21 @@ std::string base_model_hash(const std::string& dir) {
   return hash.hex();
 }
 
+// What the synthetic set is, by content: the same options give another set when the grammar
+// changes, and a model built from the old one must not be taken for the new one's.
+std::string synthetic_set_hash(const data::SynthOptions& options) {
+  grpo::detail::Fnv1a hash;
+  for (const auto& r : data::generate_synthetic(options).records)
+    hash.add(r.id + '\n' + r.human + '\n' + r.robot + '\n' + std::to_string(r.emotion) + '\n' + r.topic + '\n' + r.style +
+             '\n');
+  return hash.hex();
+}
+
 json build_key(const DefaultModelOptions& o, const SftOptions& sft) {
   return {{"version", 2},
           {"base_model", base_model_hash(o.base_model)},
           {"synth", data::detail::synth_options_json(o.synth)},
+          {"synthetic_set", synthetic_set_hash(o.synth)},
           {"preset", o.preset},
           {"grpo_steps", o.grpo_steps},
           {"sft", {{"learning_rate", sft.learning_rate}, {"epochs", sft.epochs}, {"batch_size", sft.batch_size},

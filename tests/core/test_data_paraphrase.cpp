@@ -21,6 +21,38 @@ TEST_CASE("paraphrase operators: contractions, punctuation and lower case by han
   CHECK(apply_paraphrases("Can We GO?", {"lower"}, 3) == "can we go?");
 }
 
+TEST_CASE("paraphrase operators: word order, question forms and politeness by hand") {
+  // Two clauses around the first comma swap; else a final time phrase moves to the front.
+  CHECK(apply_paraphrases("It's not fair, my sister gets more!", {"order"}, 1) == "My sister gets more, it's not fair!");
+  CHECK(apply_paraphrases("I saw a frog today", {"order"}, 1) == "Today I saw a frog");
+  CHECK(apply_paraphrases("We had pizza last night.", {"order"}, 1) == "Last night we had pizza.");
+  CHECK(apply_paraphrases("My tower fell down again", {"order"}, 1) == "My tower fell down again");  // "again" stays
+  CHECK(apply_paraphrases("I like it", {"order"}, 1) == "I like it");
+  // A statement asks for agreement; a question is asked round the houses.
+  std::set<std::string> tags, asks;
+  for (std::uint64_t seed = 0; seed < 30; ++seed) {
+    const auto t = apply_paraphrases("We won the game!", {"question"}, seed);
+    CHECK(t.compare(0, 16, "We won the game,") == 0);
+    CHECK(t.back() == '?');
+    tags.insert(t);
+    const auto q = apply_paraphrases("How far is the moon??", {"question"}, seed);
+    CHECK(q.size() > std::string("how far is the moon?").size());
+    CHECK(q.substr(q.size() - 20) == "how far is the moon?");
+    asks.insert(q);
+  }
+  CHECK(tags.size() == 4);
+  CHECK(asks.size() == 3);
+  // A request gets "please"; anything else a polite opener, its first word losing its capital.
+  CHECK(apply_paraphrases("Can we go to the zoo?", {"polite"}, 1) == "Can we please go to the zoo?");
+  std::set<std::string> requests;
+  for (std::uint64_t seed = 0; seed < 20; ++seed) requests.insert(apply_paraphrases("Can you help me?", {"polite"}, seed));
+  CHECK(requests == std::set<std::string>{"Can you please help me?", "Could you please help me?"});
+  const auto opener = apply_paraphrases("Mom is sick", {"polite"}, 2);
+  CHECK(opener.substr(opener.size() - 11) == "mom is sick");
+  CHECK(opener.size() > 11);
+  CHECK(apply_paraphrases("I am late", {"polite"}, 2).find("I am late") != std::string::npos);  // "I" keeps it
+}
+
 TEST_CASE("paraphrase operators: a filler in front, one typo in a long word, seeded") {
   const auto f = apply_paraphrases("Mommy made soup.", {"filler"}, 5);
   CHECK(f.size() > std::string("Mommy made soup.").size());

@@ -7,6 +7,7 @@
 #include <grpo/data/labels.hpp>
 #include <grpo/data/synth.hpp>
 #include <grpo/online/tutor.hpp>
+#include <grpo/train/default_model_data.hpp>
 
 #include <doctest/doctest.h>
 
@@ -25,9 +26,20 @@ std::vector<grpo::data::DialogueRecord> read(const std::string& split) {
   return grpo::data::read_dialogues(natural(split + ".jsonl").string(), kLabels);
 }
 
-std::string lower(std::string s) {
-  for (auto& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return s;
+// Lower case, only letters, digits and apostrophes, words separated by one space: "Why do cats
+// purr??" and "why do cats purr!" are the same sentence.
+std::string words_only(const std::string& text) {
+  std::string out;
+  for (const char ch : text) {
+    const auto c = static_cast<unsigned char>(ch);
+    if (std::isalnum(c) || c == '\'') {
+      out += static_cast<char>(std::tolower(c));
+    } else if (!out.empty() && out.back() != ' ') {
+      out += ' ';
+    }
+  }
+  if (!out.empty() && out.back() == ' ') out.pop_back();
+  return out;
 }
 
 const std::vector<std::string> kTutors = {"gentle", "worried", "curious"};
@@ -44,7 +56,7 @@ TEST_CASE("natural kit: at least 300 turns, at least 40 per class, ids and utter
   for (const auto& r : all) {
     ++per_class[r.emotion];
     CHECK_MESSAGE(ids.insert(r.id).second, r.id);
-    CHECK_MESSAGE(humans.insert(lower(r.human)).second, r.human);
+    CHECK_MESSAGE(humans.insert(words_only(r.human)).second, r.human);
     CHECK_FALSE(r.topic.empty());
   }
   for (const auto& r : test) ++test_per_class[r.emotion];
@@ -56,19 +68,21 @@ TEST_CASE("natural kit: at least 300 turns, at least 40 per class, ids and utter
 }
 
 TEST_CASE("natural kit: no turn is the synthetic generator's") {
-  // The default set (10,000 interactions, seed 1), and as many from the situation grammar alone.
+  // The default set (10,000 interactions, seed 1), the built-in default model's, and 20,000 from
+  // the situation grammar alone; compared by their words (case and punctuation aside).
   std::set<std::string> humans, robots;
   grpo::data::SynthOptions situations;
+  situations.count = 20000;
   situations.situation_rate = 1.0;
-  for (const auto& options : {grpo::data::SynthOptions{}, situations})
+  for (const auto& options : {grpo::data::SynthOptions{}, grpo::train::default_model_synth_options(), situations})
     for (const auto& r : grpo::data::generate_synthetic(options).records) {
-      humans.insert(lower(r.human));
-      robots.insert(lower(r.robot));
+      humans.insert(words_only(r.human));
+      robots.insert(words_only(r.robot));
     }
   for (const auto& split : {"dev", "test"})
     for (const auto& r : read(split)) {
-      CHECK_MESSAGE(humans.count(lower(r.human)) == 0, r.id);
-      CHECK_MESSAGE(robots.count(lower(r.robot)) == 0, r.id);
+      CHECK_MESSAGE(humans.count(words_only(r.human)) == 0, r.id);
+      CHECK_MESSAGE(robots.count(words_only(r.robot)) == 0, r.id);
     }
 }
 

@@ -3,6 +3,12 @@
 /// Surface paraphrases of a child's utterance, the way natural speech departs from the synthetic
 /// grammar's clean sentences (torch-free). Each operator keeps the meaning:
 ///
+///   order        two clauses around the first ", " swap, or a final time phrase moves to the front
+///                ("I saw a frog today" -> "Today I saw a frog")
+///   question     a statement asks for agreement ("We won, right?"), a question is asked round the
+///                houses ("I wonder, how far is the moon?")
+///   polite       "please" in a request ("Can we please go?", "Could you please ..."), else a polite
+///                opener ("Excuse me, ...")
 ///   contract     "I am" -> "I'm", "do not" -> "don't", "going to" -> "gonna", ... (whole words)
 ///   filler       "um, ", "so ", "hey robot, ", "oh ", "you know what? " in front
 ///   punctuation  the final "!" or "?" doubled or tripled, or a final "." dropped

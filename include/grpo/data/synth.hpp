@@ -49,8 +49,9 @@ struct SynthOptions {
   double label_noise = 0.0;        ///< fraction in [0, 1) relabelled to a uniformly drawn other class
   double specific_cue_rate = 0.4;  ///< chance that an emotional phrase is specific to its class rather
                                    ///< than shared with a similar one; higher makes the set easier
-  /// Share of human utterances rewritten by one or two surface paraphrases (contractions, fillers,
-  /// punctuation, lower case, a typo: grpo/data/paraphrase.hpp), drawn from a stream of their own
+  /// Share of human utterances rewritten by one or two paraphrases (word order, question forms,
+  /// politeness, contractions, fillers, punctuation, lower case, a typo: grpo/data/paraphrase.hpp;
+  /// within each grammar's word limit), drawn from a stream of their own
   /// (0, the default, gives the set byte for byte as without it).
   double paraphrase_rate = 0.0;
   /// Share of the interactions drawn from the situation grammar instead: everyday things that

@@ -1,7 +1,7 @@
 #pragma once
 /// \file
 /// The built-in default model: synthetic data set, a pretrained tiny encoder (or one from scratch),
-/// SFT, offline GRPO (torch-free header).
+/// SFT, offline GRPO.
 ///
 ///     OUT/data/      sft.jsonl, grpo.jsonl, test.jsonl, manifest.json   (grpo synth)
 ///     OUT/policy/    the policy directory and metrics.json                (grpo sft --base-model BASE,
@@ -15,21 +15,12 @@
 ///     auto built = grpo::train::build_default_model({"models/default"});
 ///     // built.policy_dir == "models/default/policy", built.cached on the second call
 
-#include "grpo/data/synth.hpp"
+#include "grpo/train/default_model_data.hpp"
 #include "grpo/train/sft_run.hpp"
 
 #include <string>
 
 namespace grpo::train {
-
-/// The default model's synthetic set: 15,000 interactions, 40% of them from the situation grammar
-/// (chosen on the natural kit's dev split, docs/training.md), seed 1, no label noise.
-inline data::SynthOptions default_model_synth_options() {
-  data::SynthOptions o;
-  o.count = 15000;
-  o.situation_rate = 0.4;
-  return o;
-}
 
 struct DefaultModelOptions {
   std::string out_dir = "models/default";

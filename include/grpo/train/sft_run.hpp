@@ -1,6 +1,6 @@
 #pragma once
 /// \file
-/// The whole SFT job behind `grpo sft` and the built-in default model (torch-free header).
+/// The whole SFT job behind `grpo sft` and the built-in default model.
 ///
 /// From a data directory (sft.jsonl, grpo.jsonl, test.jsonl as `grpo synth` writes them), either
 /// fine-tunes a Hugging Face DeBERTa-v3 snapshot (`base_model`) or builds a from-scratch encoder
