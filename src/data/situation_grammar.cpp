@@ -50,6 +50,15 @@ const std::vector<Situation>& situations() {
       {"{Person} won't stop teasing me about my glasses", A, "school"},
       {"It's MY {toy}, give it back{!}", A, "play"},
       {"I'm never playing with {person} again, they always cheat", A, "play"},
+      // Frustration: things and tasks that will not work.
+      {"I tried ten times and I still can't get it right{!}", A, "play"},
+      {"The glue won't stick and my {project} keeps falling apart", A, "school"},
+      {"My pencil broke again in the middle of the test", A, "school"},
+      {"The tablet died right before I got to the last level", A, "play"},
+      {"I can't reach the top shelf and nobody will help me", A, "home"},
+      {"This knot won't come undone no matter what I do", A, "home"},
+      {"Every time I build it, {person} knocks it over", A, "play"},
+      {"The page ripped when I was erasing, now it's ruined", A, "school"},
       // Confusion/Sorrow/Boredom.
       {"{Person} is moving away and I won't see them anymore", S, "friends"},
       {"My {pet} is sick and has to stay at the animal doctor", S, "pets"},
@@ -235,6 +244,19 @@ const std::vector<Situation>& situations() {
       {"Thanks for telling me the truth", T, "feelings"},
       {"{Person} made me soup when I was sick, that was sweet", T, "family"},
       {"Oh right, we have to be quiet in the library", T, "school"},
+      // Relief (the cluster's third part): a worry that ended well.
+      {"Phew, I found my {toy}, it was under the bed the whole time", T, "home"},
+      {"Phew, the spider on my pillow was just a piece of fluff", T, "bedtime"},
+      {"My {pet} came back home all by itself{!}", T, "pets"},
+      {"I thought I lost my homework but it was in my backpack", T, "school"},
+      {"{Person} isn't mad at me anymore, phew", T, "family"},
+      {"The storm is over and the power is back on", T, "weather"},
+      {"I was so scared of the shot but it didn't even hurt", T, "body"},
+      {"We got to the bus just in time, phew", T, "school"},
+      {"Oh good, {person} is okay, it was only a small bump", T, "family"},
+      {"The test was way easier than I thought it would be", T, "school"},
+      {"I'm so glad the {place} wasn't closed after all", T, "outings"},
+      {"Phew, it was only the wind making that noise", T, "home"},
       // Shared between similar clusters.
       {"{Person} didn't invite me to the party", A | S, "friends"},
       {"My {toy} broke{!}", A | S, "play"},
@@ -330,6 +352,8 @@ const RobotGrammar& companion_grammar() {
           {"That's really annoying{!}", A}, {"I'd be fuming{!}", A}, {"That's just mean{!}", A},
           {"You have every right to be angry{!}", A}, {"That's so irritating{!}", A},
           {"Nobody likes being treated like that{!}", A}, {"That's totally unfair to you{!}", A},
+          {"That would drive me crazy{!}", A}, {"No wonder you're fed up{!}", A},
+          {"Argh, it's so annoying when things won't work{!}", A},
           // Confusion/Sorrow/Boredom only.
           {"That's really sad{!}", S}, {"I'm so sorry{!}", S}, {"I'd miss them too{!}", S},
           {"That sounds lonely{!}", S}, {"I'm confused too{!}", S}, {"That sounds so boring{!}", S},
@@ -370,6 +394,8 @@ const RobotGrammar& companion_grammar() {
           {"I see what you mean{!}", T}, {"That's alright{!}", T}, {"Thank you so much{!}", T},
           {"That's really sweet of you{!}", T}, {"You're so kind{!}", T}, {"Got it, that's clear now{!}", T},
           {"No problem at all{!}", T},
+          {"What a relief{!}", T}, {"Phew, I'm so glad{!}", T}, {"That's a load off your mind{!}", T},
+          {"I'm relieved too{!}", T}, {"Good, it all worked out{!}", T},
           // Shared between similar clusters.
           {"That's not nice at all{!}", A | S}, {"Oh, what a shame{!}", A | S}, {"Not again{!}", A | S},
           {"Stay away from it{!}", A | F}, {"That's too much{!}", A | F},
