@@ -41,11 +41,17 @@ std::string contract(std::string s) {
   return s;
 }
 
+// The first letter in lower case when it starts a capitalised word ("Mommy" -> "mommy"); "I",
+// "I'm" and words in capitals ("NO") keep theirs.
+std::string decapitalized(std::string s) {
+  if (s.size() > 1 && std::isupper(static_cast<unsigned char>(s[0])) && std::islower(static_cast<unsigned char>(s[1])))
+    s[0] = static_cast<char>(std::tolower(static_cast<unsigned char>(s[0])));
+  return s;
+}
+
 std::string filler(std::string s, detail::Rng& rng) {
   static const char* fillers[] = {"um, ", "so ", "hey robot, ", "oh ", "you know what? ", "and ", "look, "};
-  if (s.size() > 1 && std::isupper(static_cast<unsigned char>(s[0])) && !(s[0] == 'I' && !is_letter(s[1])))
-    s[0] = static_cast<char>(std::tolower(static_cast<unsigned char>(s[0])));
-  return fillers[rng.below(std::size(fillers))] + s;
+  return fillers[rng.below(std::size(fillers))] + decapitalized(std::move(s));
 }
 
 std::string vary_punctuation(std::string s, detail::Rng& rng) {
@@ -92,12 +98,6 @@ std::pair<std::string, std::string> split_end(const std::string& s) {
   std::size_t end = s.size();
   while (end > 0 && (s[end - 1] == '!' || s[end - 1] == '?' || s[end - 1] == '.')) --end;
   return {s.substr(0, end), s.substr(end)};
-}
-
-std::string decapitalized(std::string s) {
-  if (s.size() > 1 && std::isupper(static_cast<unsigned char>(s[0])) && std::islower(static_cast<unsigned char>(s[1])))
-    s[0] = static_cast<char>(std::tolower(static_cast<unsigned char>(s[0])));
-  return s;
 }
 
 std::string capitalized_first(std::string s) {

@@ -58,6 +58,7 @@ TEST_CASE("paraphrase operators: a filler in front, one typo in a long word, see
   CHECK(f.size() > std::string("Mommy made soup.").size());
   CHECK(f.find("mommy made soup.") != std::string::npos);  // the old first word loses its capital
   CHECK(apply_paraphrases("I like it", {"filler"}, 5).find("I like it") != std::string::npos);  // "I" keeps it
+  CHECK(apply_paraphrases("NO way", {"filler"}, 5).find("NO way") != std::string::npos);        // so does a shout
   std::set<std::string> typos;
   for (std::uint64_t seed = 0; seed < 40; ++seed) {
     const auto t = apply_paraphrases("my big puppy", {"typo"}, seed);
