@@ -1,6 +1,7 @@
 #include "grpo/data/paraphrase.hpp"
 
 #include "data/random.hpp"
+#include "detail/text_util.hpp"
 
 #include <algorithm>
 #include <cctype>
@@ -62,11 +63,6 @@ std::string vary_punctuation(std::string s, detail::Rng& rng) {
   return s;
 }
 
-std::string lower(std::string s) {
-  for (auto& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return s;
-}
-
 std::string typo(std::string s, detail::Rng& rng) {
   std::vector<std::pair<std::size_t, std::size_t>> words;  // [begin, end) of words of >= 4 letters
   for (std::size_t i = 0; i < s.size();) {
@@ -100,11 +96,6 @@ std::pair<std::string, std::string> split_end(const std::string& s) {
   return {s.substr(0, end), s.substr(end)};
 }
 
-std::string capitalized_first(std::string s) {
-  if (!s.empty()) s[0] = static_cast<char>(std::toupper(static_cast<unsigned char>(s[0])));
-  return s;
-}
-
 // Word order: two clauses around the first ", " swap places ("It's not fair, he gets more" ->
 // "He gets more, it's not fair"), or a final time phrase moves to the front ("I saw a frog
 // today" -> "Today I saw a frog"). Nothing else is reordered.
@@ -113,7 +104,7 @@ std::string reorder(std::string s) {
   const auto comma = body.find(", ");
   if (comma != std::string::npos && comma > 0 && comma + 2 < body.size()) {
     const std::string first = body.substr(0, comma), second = body.substr(comma + 2);
-    return capitalized_first(second) + ", " + decapitalized(first) + end;
+    return grpo::detail::capitalized(second) + ", " + decapitalized(first) + end;
   }
   static const char* times[] = {" today", " tomorrow", " yesterday", " this morning", " last night",
                                 " next week", " last week", " this weekend", " at recess", " after school"};
@@ -121,7 +112,7 @@ std::string reorder(std::string s) {
     const std::string phrase(t);
     if (body.size() > phrase.size() + 2 && body.compare(body.size() - phrase.size(), phrase.size(), phrase) == 0) {
       const std::string rest = body.substr(0, body.size() - phrase.size());
-      return capitalized_first(phrase.substr(1)) + " " + decapitalized(rest) + end;
+      return grpo::detail::capitalized(phrase.substr(1)) + " " + decapitalized(rest) + end;
     }
   }
   return s;
@@ -178,7 +169,7 @@ std::string apply_paraphrases(std::string_view text, const std::vector<std::stri
   if (wanted("contract")) s = contract(std::move(s));
   if (wanted("filler")) s = filler(std::move(s), rng);
   if (wanted("punctuation")) s = vary_punctuation(std::move(s), rng);
-  if (wanted("lower")) s = lower(std::move(s));
+  if (wanted("lower")) s = grpo::detail::lower(s);
   if (wanted("typo")) s = typo(std::move(s), rng);
   return s;
 }

@@ -6,6 +6,7 @@
 #include "data/situation_grammar.hpp"
 #include "data/synth_grammar.hpp"
 #include "data/synth_options_json.hpp"
+#include "detail/text_util.hpp"
 #include "io/file_util.hpp"
 
 #include <algorithm>
@@ -21,6 +22,8 @@
 
 namespace grpo::data {
 namespace {
+
+using grpo::detail::capitalized;
 
 using namespace synth_detail;
 using nlohmann::ordered_json;
@@ -60,11 +63,6 @@ std::size_t word_count(const std::string& s) {
     in_word = !space;
   }
   return n;
-}
-
-std::string capitalized(std::string s) {
-  if (!s.empty()) s[0] = static_cast<char>(std::toupper(static_cast<unsigned char>(s[0])));
-  return s;
 }
 
 template <typename T>

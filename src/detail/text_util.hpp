@@ -29,6 +29,12 @@ inline std::string first_line(std::string_view s) { return std::string(s.substr(
 /// trim() as a string of its own.
 inline std::string copy_trimmed(std::string_view s) { return std::string(trim(s)); }
 
+/// `s` with its first letter in upper case ("my brother" -> "My brother"; ASCII only).
+inline std::string capitalized(std::string s) {
+  if (!s.empty()) s[0] = static_cast<char>(std::toupper(static_cast<unsigned char>(s[0])));
+  return s;
+}
+
 inline std::string lower(std::string_view s) {
   std::string out(s);
   std::transform(out.begin(), out.end(), out.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });

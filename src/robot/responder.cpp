@@ -2,6 +2,8 @@
 
 #include "grpo/robot/command.hpp"
 
+#include "detail/text_util.hpp"
+
 #include <array>
 #include <cctype>
 #include <set>
@@ -10,6 +12,8 @@
 
 namespace grpo::robot {
 namespace {
+
+using grpo::detail::capitalized;
 
 const std::set<std::string> kStop = {
     "the", "and", "you", "your", "are", "can", "what", "this", "that", "with", "have", "for", "was", "were", "will",
@@ -21,11 +25,6 @@ const std::set<std::string> kSad = {"sad", "lost", "hurt", "cry", "crying", "bro
                                     "miss", "angry", "mad", "fell", "ouch", "tired", "bored"};
 const std::set<std::string> kPlay = {"play", "game", "ball", "draw", "color", "colour", "paint", "build", "blocks",
                                      "dance", "sing", "run", "jump", "together", "fun", "toy", "toys"};
-
-std::string capitalized(std::string w) {
-  if (!w.empty() && static_cast<unsigned char>(w[0]) < 0x80) w[0] = static_cast<char>(std::toupper(static_cast<unsigned char>(w[0])));
-  return w;
-}
 
 std::string fill(const std::string& pattern, const std::string& noun) {
   std::string out;

@@ -5,6 +5,7 @@
 
 #include <grpo/data/dialogue.hpp>
 #include <grpo/data/labels.hpp>
+#include <grpo/data/naive_bayes.hpp>
 #include <grpo/data/synth.hpp>
 #include <grpo/online/tutor.hpp>
 #include <grpo/train/default_model_data.hpp>
@@ -12,7 +13,6 @@
 #include <doctest/doctest.h>
 
 #include <algorithm>
-#include <cctype>
 #include <map>
 #include <set>
 
@@ -26,19 +26,11 @@ std::vector<grpo::data::DialogueRecord> read(const std::string& split) {
   return grpo::data::read_dialogues(natural(split + ".jsonl").string(), kLabels);
 }
 
-// Lower case, only letters, digits and apostrophes, words separated by one space: "Why do cats
-// purr??" and "why do cats purr!" are the same sentence.
+// The words, lower case, one space apart (naive Bayes's tokens): "Why do cats purr??" and "why do
+// cats purr!" are the same sentence.
 std::string words_only(const std::string& text) {
   std::string out;
-  for (const char ch : text) {
-    const auto c = static_cast<unsigned char>(ch);
-    if (std::isalnum(c) || c == '\'') {
-      out += static_cast<char>(std::tolower(c));
-    } else if (!out.empty() && out.back() != ' ') {
-      out += ' ';
-    }
-  }
-  if (!out.empty() && out.back() == ' ') out.pop_back();
+  for (const auto& w : grpo::data::bag_of_words_tokens(text)) out += (out.empty() ? "" : " ") + w;
   return out;
 }
 
