@@ -117,6 +117,7 @@ void apply_settings(grpo::online::OnlineOptions& o, const std::vector<std::pair<
   for (const auto& [k, v] : set) {
     if (k == "lr") o.learning_rate = std::stod(v);
     else if (k == "kl-coef") o.kl_coef = std::stod(v);
+    else if (k == "scale-rewards") o.scale_rewards = grpo::rl::parse_advantage_scaling(v);
     else if (k == "batch") o.batch_turns = std::stoi(v);
     else if (k == "update-epochs") o.update_epochs = std::stoi(v);
     else if (k == "objective") o.objective = grpo::rl::parse_objective(v);
@@ -377,13 +378,7 @@ int main(int argc, char** argv) {
             sim.online.seed = seed;
             sim.online.sync_updates = mode != "learner-async";
             if (mode == "learner" || mode == "learner-async") apply_settings(sim.online, a.set);
-            if (mode == "paper") {  // Experiment 2: G = 4 sampled candidates, one shown uniformly, no replay
-              sim.online.objective = grpo::rl::GrpoObjective::kSampledGroups;
-              sim.online.candidates = grpo::rl::CandidateDraw::kSampled;
-              sim.online.display = grpo::rl::DisplayRule::kUniform;
-              sim.online.replay_turns = 0;
-              sim.online.group_size = 4;
-            }
+            if (mode == "paper") grpo::online::use_paper_learner(sim.online);  // Experiment 2
             sim.online.no_update = mode == "no-update";
             if (sim.online.no_update) {
               fs::create_directories(dir);

@@ -62,6 +62,17 @@ const char* answer_durability_name(AnswerDurability durability) {
 
 std::vector<std::string> answer_durability_names() { return grpo::detail::names_of(durabilities_table()); }
 
+void use_paper_learner(OnlineOptions& o) {
+  o.group_size = 4;
+  o.candidates = rl::CandidateDraw::kSampled;
+  o.display = rl::DisplayRule::kUniform;
+  o.objective = rl::GrpoObjective::kSampledGroups;
+  o.scale_rewards = rl::AdvantageScaling::kGroup;
+  o.replay_turns = 0;
+  o.kl_coef = 0.04;
+  o.learning_rate = 5e-3;
+}
+
 std::uint64_t user_seed(std::uint64_t seed, const std::string& user) {
   grpo::detail::Fnv1a name;
   name.add(user);

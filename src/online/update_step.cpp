@@ -117,9 +117,10 @@ void update_on_turns(policy::EmotionPolicyImpl& policy, torch::optim::AdamW& opt
           at::NoGradGuard no_grad;
           logp_old_all.slice(0, B_new, B).copy_(logp.slice(0, B_new, B));
         }
-        auto terms = train::grpo_objective_loss(objective, logp.slice(0, 0, B_new), targets.rows(0, B_new), loss);
+        auto terms = train::grpo_objective_loss(objective, logp.slice(0, 0, B_new), targets.rows(0, B_new), loss, options.scale_rewards);
         if (B > B_new) {  // the replayed turns' own mean: they add to the new turns, never dilute them
-          const auto old = train::grpo_objective_loss(objective, logp.slice(0, B_new, B), targets.rows(B_new, B), loss);
+          const auto old = train::grpo_objective_loss(objective, logp.slice(0, B_new, B), targets.rows(B_new, B), loss,
+                                                        options.scale_rewards);
           terms.loss = terms.loss + old.loss;
           terms.kl_max = std::max(terms.kl_max, old.kl_max);
         }

@@ -95,7 +95,7 @@ LossTerms grpo_loss(const at::Tensor& logp, const at::Tensor& logp_old, const at
 }
 
 LossTerms grpo_loss_all_classes(const at::Tensor& logp, const at::Tensor& logp_old_all, const at::Tensor& rewards_all,
-                                const at::Tensor& logp_ref, const LossOptions& o, double eps) {
+                                const at::Tensor& logp_ref, const LossOptions& o, AdvantageScaling scaling, double eps) {
   check_2d(logp, "logp");
   check_same(logp_old_all, "logp_old_all", logp, "logp");
   check_same(rewards_all, "rewards_all", logp, "logp");
@@ -103,8 +103,13 @@ LossTerms grpo_loss_all_classes(const at::Tensor& logp, const at::Tensor& logp_o
   auto p_old = logp_old_all.detach().exp();
   auto R = rewards_all.to(at::kFloat);
   auto mean = (p_old * R).sum(1, true);
-  auto std = ((p_old * (R - mean).pow(2)).sum(1, true)).sqrt();
-  auto adv = (R - mean) / (std + eps);
+  const auto var = (p_old * (R - mean).pow(2)).sum(1, true);
+  at::Tensor adv;
+  switch (scaling) {
+    case AdvantageScaling::kGroup: adv = (R - mean) / (var.sqrt() + eps); break;
+    case AdvantageScaling::kBatch: adv = (R - mean) / (var.mean().sqrt() + eps); break;
+    case AdvantageScaling::kNone: adv = R - mean; break;
+  }
   auto ratio = (logp - logp_old_all.detach()).exp();
   auto [objective, is_clipped] = clipped(ratio, adv, o.clip_epsilon);
   LossTerms t;

@@ -188,6 +188,9 @@ GrpoOfflineResult train_grpo_offline(policy::EmotionPolicyImpl& policy, const te
   ProcessGroup* group = o.process_group;
   const int rank = group != nullptr ? group->rank() : 0;
   const int world = group != nullptr ? group->world_size() : 1;
+  if (world > 1 && o.objective == rl::GrpoObjective::kAllClasses && o.scaling == rl::AdvantageScaling::kBatch)
+    throw std::invalid_argument("GRPO: the all-classes objective's batch scaling pools the batch inside each rank's loss: "
+                                "across " + std::to_string(world) + " ranks use scaling group or none");
   const auto device = policy.classifier->weight.device();
   torch::optim::AdamW optimizer(params, torch::optim::AdamWOptions(o.learning_rate).weight_decay(o.weight_decay));
 
@@ -298,7 +301,7 @@ GrpoOfflineResult train_grpo_offline(policy::EmotionPolicyImpl& policy, const te
       }
       if (local.empty()) return std::nullopt;
       const auto logp = at::log_softmax(logits / o.sampler.temperature, -1);  // [B_local, K]
-      return grpo_objective_loss(o.objective, logp, targets, o.loss);
+      return grpo_objective_loss(o.objective, logp, targets, o.loss, o.scaling);
     }, hooks);
     stats.discarded = outcome.discarded;
     stats.discard_reason = outcome.reason;

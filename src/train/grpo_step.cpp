@@ -60,9 +60,9 @@ GrpoTargets GrpoTargets::rows(std::int64_t begin, std::int64_t end) const {
 }
 
 rl::LossTerms grpo_objective_loss(rl::GrpoObjective objective, const at::Tensor& logp, const GrpoTargets& t,
-                                  const rl::LossOptions& options) {
+                                  const rl::LossOptions& options, rl::AdvantageScaling scaling) {
   return objective == rl::GrpoObjective::kAllClasses
-             ? rl::grpo_loss_all_classes(logp, t.logp_old_all, t.rewards_all, t.logp_ref, options)
+             ? rl::grpo_loss_all_classes(logp, t.logp_old_all, t.rewards_all, t.logp_ref, options, scaling)
              : rl::grpo_loss(logp, t.logp_old, t.candidates, t.advantages, t.logp_ref, options);
 }
 

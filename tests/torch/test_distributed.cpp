@@ -391,7 +391,9 @@ TEST_CASE("offline GRPO on 2 ranks: the samples, rewards and weights of 1 proces
     o.update_epochs = 2;
     o.eval_every = 0;
     o.objective = objective;
-    o.scaling = rl::AdvantageScaling::kBatch;  // advantages that need the whole global batch
+    // Sampled: advantages that need the whole global batch. All classes: batch scaling would pool
+    // inside each rank's loss and is refused across ranks (below); unscaled advantages here.
+    o.scaling = objective == rl::GrpoObjective::kSampledGroups ? rl::AdvantageScaling::kBatch : rl::AdvantageScaling::kNone;
     auto alone = copy_of_trained();
     const auto single = train::train_grpo_offline(*alone, set.tokenizer, set.train, set.test, labels, o);
 
@@ -404,6 +406,16 @@ TEST_CASE("offline GRPO on 2 ranks: the samples, rewards and weights of 1 proces
           *ranked[static_cast<std::size_t>(g.rank())], set.tokenizer, set.train, set.test, labels, ro);
     }, 30, summing);
     for (const auto& e : errors) REQUIRE(e == "");
+    if (objective == rl::GrpoObjective::kAllClasses) {
+      std::vector<policy::EmotionPolicy> refused{copy_of_trained(), copy_of_trained()};
+      const auto batch_errors = on_ranks(2, [&](train::ProcessGroup& g) {
+        auto ro = o;
+        ro.scaling = rl::AdvantageScaling::kBatch;
+        ro.process_group = &g;
+        train::train_grpo_offline(*refused[static_cast<std::size_t>(g.rank())], set.tokenizer, set.train, set.test, labels, ro);
+      }, 30, summing);
+      for (const auto& e : batch_errors) CHECK(e.find("batch scaling pools the batch inside each rank's loss") != std::string::npos);
+    }
     const auto adapters = [](policy::EmotionPolicyImpl& p) {
       std::vector<at::Tensor> out;
       for (const auto& t : policy::adapter_parameters(p)) out.push_back(t.detach().clone());

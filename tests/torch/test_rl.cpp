@@ -144,6 +144,34 @@ TEST_CASE("all-classes surrogate by hand") {
   CHECK(t.kl.item<double>() == doctest::Approx(0.0).epsilon(1e-7));  // reference == policy here
 }
 
+TEST_CASE("all-classes surrogate by hand: batch and no advantage scaling") {
+  // Two inputs: the batch scaling divides both by one pooled std, none by nothing.
+  auto logp = at::log(floats({0.7f, 0.1f, 0.2f, 0.2f, 0.5f, 0.3f}, {2, 3}));
+  auto logp_old = at::log(floats({0.5f, 0.2f, 0.3f, 0.25f, 0.45f, 0.3f}, {2, 3}));
+  auto R = floats({3, 0, 2, 1, 3, 0}, {2, 3});
+  const double p[2][3] = {{0.5, 0.2, 0.3}, {0.25, 0.45, 0.3}}, q[2][3] = {{0.7, 0.1, 0.2}, {0.2, 0.5, 0.3}};
+  const double r[2][3] = {{3, 0, 2}, {1, 3, 0}};
+  double mean[2] = {0, 0}, var[2] = {0, 0};
+  for (int b = 0; b < 2; ++b) {
+    for (int c = 0; c < 3; ++c) mean[b] += p[b][c] * r[b][c];
+    for (int c = 0; c < 3; ++c) var[b] += p[b][c] * (r[b][c] - mean[b]) * (r[b][c] - mean[b]);
+  }
+  const double pooled = std::sqrt((var[0] + var[1]) / 2);
+  for (const auto scaling : {AdvantageScaling::kBatch, AdvantageScaling::kNone}) {
+    CAPTURE(static_cast<int>(scaling));
+    double expect = 0;
+    for (int b = 0; b < 2; ++b)
+      for (int c = 0; c < 3; ++c) {
+        const double centred = r[b][c] - mean[b];
+        const double a = scaling == AdvantageScaling::kNone ? centred : centred / (pooled + 1e-4);
+        const double ratio = q[b][c] / p[b][c];
+        expect += p[b][c] * std::min(ratio * a, std::clamp(ratio, 0.8, 1.2) * a) / 2;
+      }
+    const auto t = grpo_loss_all_classes(logp, logp_old, R, logp, LossOptions{}, scaling);
+    CHECK(t.surrogate.item<double>() == doctest::Approx(expect).epsilon(1e-5));
+  }
+}
+
 TEST_CASE("the loss gradient moves probability toward the positive-advantage candidate") {
   auto logits = floats({0.2f, -0.1f, 0.3f, 0.0f}, {1, 4}).requires_grad_(true);
   auto logp0 = at::log_softmax(logits, -1).detach();

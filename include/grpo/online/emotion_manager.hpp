@@ -63,10 +63,9 @@ std::vector<std::string> answer_durability_names();
 
 /// Settings of an online run. The defaults are those that measured best on the natural kit's dev
 /// split (docs/online.md "Learning from every answer"): G = 4 distinct candidates, the most probable
-/// shown, the all-classes objective, 32 replayed turns per update; KL coefficient 0.04, LoRA on the
-/// top two layers, an update batch of 8 turns and a learning rate chosen for the built-in model. The
-/// paper's Experiment 2 is objective kSampledGroups, candidates kSampled, display kUniform,
-/// replay_turns = 0 (grpo online --paper-learner).
+/// shown, the all-classes objective with unscaled advantages, 32 replayed turns per update, KL
+/// coefficient 0.04, learning rate 5e-3; LoRA on the top two layers, an update batch of 8 turns. The
+/// paper's Experiment 2 is use_paper_learner() (grpo online --paper-learner).
 struct OnlineOptions {
   std::string policy_dir;       ///< the SFT policy directory (also the frozen reference)
   std::string init_adapters;    ///< adapters to start from (e.g. offline GRPO's); "" = fresh ones
@@ -92,8 +91,10 @@ struct OnlineOptions {
   double weight_decay = 0.0;
   double max_grad_norm = 1.0;         ///< <= 0: no clipping
   double clip_epsilon = 0.2;
-  double kl_coef = 0.04;              ///< beta
-  rl::AdvantageScaling scale_rewards = rl::AdvantageScaling::kGroup;  ///< see grpo/rl/loss.hpp
+  double kl_coef = 0.04;              ///< beta (the paper's online value)
+  /// How advantages are scaled (grpo/rl/loss.hpp): none (the default: a confident policy gets small
+  /// advantages, not ever larger ones; docs/online.md "Advantage scaling"), group (the paper) or batch.
+  rl::AdvantageScaling scale_rewards = rl::AdvantageScaling::kNone;
   /// sampled: the paper's loss over the G sampled candidates; all-classes: the answer about the
   /// shown class scores every class, and the update maximises the exact expectation over classes
   /// under the decision-time policy (grpo/rl/loss.hpp grpo_loss_all_classes).
@@ -152,6 +153,11 @@ struct OnlineOptions {
   /// precision. null = load its own.
   std::shared_ptr<const SharedBase> shared_base;
 };
+
+/// The paper's Experiment 2 learner in `o`: G = 4 candidates sampled independently, one shown
+/// uniformly, the sampled objective with group-scaled advantages, no replay, KL coefficient 0.04 and
+/// learning rate 5e-3 (grpo online --paper-learner); every other field is left as it is.
+void use_paper_learner(OnlineOptions& o);
 
 /// What decide() returns.
 struct Decision {

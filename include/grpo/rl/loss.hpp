@@ -65,9 +65,13 @@ LossTerms grpo_loss(const at::Tensor& logp, const at::Tensor& logp_old, const at
 /// scored (one answer scores them all):
 ///     sum_c p_old(c) min(r_c A_c, clip(r_c) A_c),  r_c = p(c) / p_old(c),
 ///     A_c = (R_c - sum_c' p_old(c') R_c') / (std_{p_old}(R) + eps)
-/// logp and logp_old_all are [B, K]; rewards_all [B, K]. Same reporting and KL as grpo_loss.
+/// with `scaling` kGroup; kBatch divides by sqrt(mean over the inputs of var_{p_old}(R)) + eps
+/// instead, kNone by nothing (then a confident policy gets small advantages, not ever larger
+/// ones: docs/online.md "Advantage scaling"). logp and logp_old_all are [B, K]; rewards_all
+/// [B, K]. Same reporting and KL as grpo_loss.
 LossTerms grpo_loss_all_classes(const at::Tensor& logp, const at::Tensor& logp_old_all, const at::Tensor& rewards_all,
-                                const at::Tensor& logp_ref, const LossOptions& options, double eps = 1e-4);
+                                const at::Tensor& logp_ref, const LossOptions& options,
+                                AdvantageScaling scaling = AdvantageScaling::kGroup, double eps = 1e-4);
 
 /// Exact KL(p || q) per row of log-probabilities [B, K] -> [B].
 at::Tensor categorical_kl(const at::Tensor& logp, const at::Tensor& logq);

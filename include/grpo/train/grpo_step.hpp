@@ -51,9 +51,11 @@ struct GrpoTargets {
 };
 
 /// The loss of log-probabilities `logp` [B, K] under `objective`: rl::grpo_loss over the sampled
-/// candidates, or rl::grpo_loss_all_classes over every class.
+/// candidates (whose advantages the targets carry), or rl::grpo_loss_all_classes over every class
+/// with its advantages scaled by `scaling`.
 rl::LossTerms grpo_objective_loss(rl::GrpoObjective objective, const at::Tensor& logp, const GrpoTargets& targets,
-                                  const rl::LossOptions& options);
+                                  const rl::LossOptions& options,
+                                  rl::AdvantageScaling scaling = rl::AdvantageScaling::kGroup);
 
 struct GrpoStepOptions {
   int passes = 1;              ///< optimizer passes over the batch (>= 1)
