@@ -20,6 +20,7 @@ namespace {
 struct DefaultArgs {
   train::DefaultModelOptions options;
   std::optional<int> epochs;
+  std::optional<bool> average_weights;
   bool from_scratch = false;
   int threads = 0;
 };
@@ -32,9 +33,10 @@ void run_default(DefaultArgs& a, bool base_given) {
   if (!base_given && !a.options.base_model.empty() && !std::filesystem::is_directory(a.options.base_model))
     throw std::runtime_error("the committed pretrained encoder is not at " + a.options.base_model +
                              " (a grpo installed without its source tree?): pass --base-model DIR or --from-scratch");
-  if (a.epochs) {
+  if (a.epochs || a.average_weights) {
     auto sft = train::default_model_sft_options(a.options);
-    sft.epochs = *a.epochs;
+    if (a.epochs) sft.epochs = *a.epochs;
+    if (a.average_weights) sft.average_weights = *a.average_weights;
     a.options.sft = sft;
   }
   SftProgressPrinter progress;
@@ -76,6 +78,10 @@ void add_default_model_command(CLI::App& app) {
                    ->capture_default_str();
   cmd->add_flag("--from-scratch", a->from_scratch, "Train the preset's encoder from random weights instead")->excludes(base);
   cmd->add_option("--epochs", a->epochs, "SFT epochs (default: the preset's)");
+  // Callbacks, not a flag bound to the optional: an absent flag must leave the preset's choice.
+  cmd->add_flag_callback("--sft-average", [a] { a->average_weights = true; },
+                         "SFT ends on the average of its weights (polynomial-decay averaging; the tiny preset's default)");
+  cmd->add_flag_callback("--no-sft-average", [a] { a->average_weights = false; }, "SFT ends on its last step's weights");
   cmd->add_option("--grpo-steps", a->options.grpo_steps, "Offline GRPO updates after SFT (0 skips)")->capture_default_str();
   cmd->add_flag("--force", a->options.force, "Rebuild even if a matching build exists");
   cmd->add_option("--threads", a->threads, "libtorch threads (0 = OMP_NUM_THREADS, else one per core)")->check(non_negative_integer())->capture_default_str();

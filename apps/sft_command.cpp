@@ -21,6 +21,7 @@ struct SftArgs {
   std::optional<double> lr;
   std::optional<int> epochs, batch_size;
   std::optional<double> weight_decay, warmup;
+  std::optional<bool> average_weights;
   std::optional<std::uint64_t> seed;
   std::string train_splits;
   int threads = 0;
@@ -35,6 +36,7 @@ void run_sft_command(SftArgs& a) {
   if (a.batch_size) sft.batch_size = *a.batch_size;
   if (a.weight_decay) sft.weight_decay = *a.weight_decay;
   if (a.warmup) sft.warmup_fraction = *a.warmup;
+  if (a.average_weights) sft.average_weights = *a.average_weights;
   if (a.seed) {
     sft.seed = *a.seed;
     a.run.seed = *a.seed;
@@ -89,6 +91,9 @@ void add_sft_command(CLI::App& app) {
   t->add_option("--batch-size", a->batch_size, "Batch size")->check(CLI::PositiveNumber);
   t->add_option("--weight-decay", a->weight_decay, "AdamW weight decay");
   t->add_option("--warmup", a->warmup, "Linear warm-up fraction of the steps, in [0, 1]")->check(CLI::Range(0.0, 1.0));
+  t->add_flag_callback("--average-weights", [a] { a->average_weights = true; },
+                       "End on the average of the weights over the run (polynomial-decay averaging)");
+  t->add_flag_callback("--no-average-weights", [a] { a->average_weights = false; }, "End on the last step's weights");
   t->add_option("--seed", a->seed, "Seed of the batch order, dropout and initialisation");
   t->add_option("--train-splits", a->train_splits, "Comma-separated splits to train on (sft, grpo)");
   t->add_option("--max-length", a->run.max_length, "Tokenizer truncation length");

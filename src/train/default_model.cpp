@@ -42,7 +42,7 @@ std::string synthetic_set_hash(const data::SynthOptions& options) {
 }
 
 json build_key(const DefaultModelOptions& o, const SftOptions& sft) {
-  return {{"version", 2},
+  json key = {{"version", 2},
           {"base_model", base_model_hash(o.base_model)},
           {"synth", data::detail::synth_options_json(o.synth)},
           {"synthetic_set", synthetic_set_hash(o.synth)},
@@ -51,6 +51,8 @@ json build_key(const DefaultModelOptions& o, const SftOptions& sft) {
           {"sft", {{"learning_rate", sft.learning_rate}, {"epochs", sft.epochs}, {"batch_size", sft.batch_size},
                    {"weight_decay", sft.weight_decay}, {"warmup_fraction", sft.warmup_fraction},
                    {"max_grad_norm", sft.max_grad_norm}, {"seed", sft.seed}}}};
+  if (sft.average_weights) key["sft"]["average_weights"] = true;  // absent when off: older builds keep their key
+  return key;
 }
 
 }  // namespace

@@ -45,6 +45,7 @@ Preset preset(const std::string& name) {
     p.tokenizer_vocab = 1000;
     p.sft = scratch_options(2e-3, 3);
     p.finetune = scratch_options(2e-4, 3);  // measured on the natural dev split (docs/training.md)
+    p.finetune.average_weights = true;      // the same: +1.8 points of dev mean over five seeds
   } else if (name == "small") {
     p.encoder = v3_encoder(6, 256, 4, 1024, 64);
     p.tokenizer_vocab = 4000;

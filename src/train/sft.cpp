@@ -25,7 +25,8 @@ std::string describe(const SftOptions& o) {
   std::ostringstream s;
   s.precision(17);
   s << "lr " << o.learning_rate << ", epochs " << o.epochs << ", batch " << o.batch_size << ", weight decay "
-    << o.weight_decay << ", warm-up " << o.warmup_fraction << ", clipping " << o.max_grad_norm << ", seed " << o.seed;
+    << o.weight_decay << ", warm-up " << o.warmup_fraction << ", clipping " << o.max_grad_norm << ", averaged "
+    << o.average_weights << ", seed " << o.seed;
   return s.str();
 }
 
@@ -78,6 +79,37 @@ data::ClassificationReport evaluate_on_ranks(policy::EmotionPolicyImpl& policy, 
   return data::compute_report(truth, pred, labels);
 }
 
+// The polynomial-decay average of the trainable weights (SftOptions::average_weights); off, every
+// call does nothing.
+class WeightAverage {
+ public:
+  WeightAverage(const std::vector<at::Tensor>& params, bool on) : params_(params) {
+    if (!on) return;
+    at::NoGradGuard no_grad;
+    for (const auto& p : params_) average_.push_back(p.detach().clone());
+  }
+  void update(std::int64_t step) {
+    if (average_.empty()) return;
+    const double t = static_cast<double>(step);
+    const double r = (1 + t) / (10 + t);
+    at::NoGradGuard no_grad;
+    for (std::size_t i = 0; i < params_.size(); ++i) average_[i].mul_(r).add_(params_[i].detach(), 1 - r);
+  }
+  // Exchanges the live weights and the average (twice: back as they were).
+  void swap() {
+    at::NoGradGuard no_grad;
+    for (std::size_t i = 0; i < average_.size(); ++i) {
+      auto live = params_[i].detach().clone();
+      params_[i].detach().copy_(average_[i]);
+      average_[i] = std::move(live);
+    }
+  }
+
+ private:
+  std::vector<at::Tensor> params_;
+  std::vector<at::Tensor> average_;
+};
+
 }  // namespace
 
 std::vector<EpochStats> train_sft(policy::EmotionPolicyImpl& policy, const text::DebertaTokenizer& tokenizer,
@@ -124,6 +156,8 @@ std::vector<EpochStats> train_sft(policy::EmotionPolicyImpl& policy, const text:
   std::vector<std::size_t> order(rows.size());
   std::iota(order.begin(), order.end(), 0);
 
+  WeightAverage average(params, options.average_weights);
+
   std::vector<EpochStats> history;
   const auto run_start = Clock::now();
   std::int64_t global_step = 0;
@@ -166,6 +200,7 @@ std::vector<EpochStats> train_sft(policy::EmotionPolicyImpl& policy, const text:
       }
       if (options.max_grad_norm > 0) torch::nn::utils::clip_grad_norm_(params, options.max_grad_norm);
       optimizer.step();
+      average.update(global_step);
       ++global_step;
 
       loss_sum += loss.item<double>() * static_cast<double>(n);
@@ -190,7 +225,9 @@ std::vector<EpochStats> train_sft(policy::EmotionPolicyImpl& policy, const text:
     stats.train_loss = loss_sum / static_cast<double>(seen);
     stats.seconds = std::chrono::duration<double>(Clock::now() - epoch_start).count();
     stats.examples_per_second = static_cast<double>(seen) / std::max(1e-9, stats.seconds);
+    average.swap();  // the averaged weights are the ones scored, and kept after the last epoch
     if (eval != nullptr && !eval->empty()) stats.eval = evaluate_on_ranks(policy, tokenizer, *eval, labels, group);
+    if (epoch < options.epochs) average.swap();
     history.push_back(std::move(stats));
   }
   policy.eval();

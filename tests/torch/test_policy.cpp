@@ -207,6 +207,40 @@ TEST_CASE("SFT on a tiny model and a small set reduces the loss and beats chance
   CHECK(history.back().eval->accuracy > 0.45);  // chance is 1/6
 }
 
+TEST_CASE("SFT with weight averaging ends on the polynomial-decay average of the steps' weights") {
+  TempDir dir;
+  auto set = data::generate_synthetic({120, 5}).records;
+  std::vector<data::DialogueRecord> train(set.begin(), set.begin() + 100), test(set.begin() + 100, set.end());
+  const auto tokenizer = text::DebertaTokenizer::load(small_tokenizer(dir, set));
+  auto c = four_layer_config();
+  c.num_hidden_layers = 1;
+  policy::EmotionPolicy p(c, 6, 0.0);
+  policy::init_weights(*p, 2);
+  train::SftOptions options;
+  options.learning_rate = 1e-2;
+  options.epochs = 2;
+  options.batch_size = 16;
+  options.average_weights = true;
+  // The average by hand from the live weights after every step (on_progress sees them).
+  const auto head = p->classifier->weight;
+  auto expect = head.detach().clone();
+  at::Tensor last_live;
+  std::int64_t t = 0;
+  const auto history = train::train_sft(*p, tokenizer, train, &test, data::LabelSet::paper_default(), options,
+                                        [&](const train::SftProgress&) {
+                                          const double r = (1.0 + static_cast<double>(t)) / (10.0 + static_cast<double>(t));
+                                          expect = expect * r + head.detach() * (1 - r);
+                                          last_live = head.detach().clone();
+                                          ++t;
+                                        });
+  REQUIRE(t == 14);  // 7 steps x 2 epochs
+  CHECK(at::allclose(p->classifier->weight, expect, 1e-6, 1e-7));
+  // The live weights of the last step are not what it holds.
+  CHECK(!at::allclose(p->classifier->weight, last_live, 1e-4, 1e-6));
+  REQUIRE(history.size() == 2);
+  CHECK(history.back().eval.has_value());
+}
+
 TEST_CASE("a short offline GRPO run keeps the KL bounded and does not lower test accuracy") {
   TempDir dir;
   auto set = data::generate_synthetic({900, 4}).records;
