@@ -79,9 +79,11 @@ void add_default_model_command(CLI::App& app) {
   cmd->add_flag("--from-scratch", a->from_scratch, "Train the preset's encoder from random weights instead")->excludes(base);
   cmd->add_option("--epochs", a->epochs, "SFT epochs (default: the preset's)");
   // Callbacks, not a flag bound to the optional: an absent flag must leave the preset's choice.
-  cmd->add_flag_callback("--sft-average", [a] { a->average_weights = true; },
-                         "SFT ends on the average of its weights (polynomial-decay averaging; the tiny preset's default)");
-  cmd->add_flag_callback("--no-sft-average", [a] { a->average_weights = false; }, "SFT ends on its last step's weights");
+  auto* average_on = cmd->add_flag_callback(
+      "--sft-average", [a] { a->average_weights = true; },
+      "SFT ends on the average of its weights (polynomial-decay averaging; the tiny preset's default)");
+  cmd->add_flag_callback("--no-sft-average", [a] { a->average_weights = false; }, "SFT ends on its last step's weights")
+      ->excludes(average_on);
   cmd->add_option("--grpo-steps", a->options.grpo_steps, "Offline GRPO updates after SFT (0 skips)")->capture_default_str();
   cmd->add_flag("--force", a->options.force, "Rebuild even if a matching build exists");
   cmd->add_option("--threads", a->threads, "libtorch threads (0 = OMP_NUM_THREADS, else one per core)")->check(non_negative_integer())->capture_default_str();

@@ -317,7 +317,7 @@ void add_learner_options(CLI::App* cmd, online::OnlineOptions& o) {
   // First, so that the flags below, given with it, override it (CLI11 runs callbacks in this order).
   cmd->add_flag_callback("--paper-learner", [&o] { online::use_paper_learner(o); },
       "The paper's Experiment 2 learner: 4 sampled candidates, one shown uniformly, the sampled objective with "
-      "group-scaled advantages, no replay, KL 0.04, lr 5e-3");
+      "group-scaled advantages, no replay, KL 0.04 (and lr 5e-3: the paper gives none online)");
   cmd->add_option("--group-size", o.group_size, "Candidates per turn (G)")->check(CLI::Range(2, 1000))->capture_default_str();
   add_choice_option(cmd, "--display", o.display, rl::display_rule_names(), rl::parse_display_rule, rl::display_rule_name,
                     "Which candidate is shown");

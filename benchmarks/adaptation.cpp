@@ -5,7 +5,8 @@
 //   learner       the online loop with the library's default settings (plus any --set), --sync-updates
 //   learner-async the same with updates in the background, one turn every 1/--pace seconds
 //                 (a person's pace; only with --pace > 0)
-//   paper         the paper's setting: G = 4 sampled candidates, one shown uniformly, no replay
+//   paper         the paper's Experiment 2 learner (grpo::online::use_paper_learner: G = 4 sampled
+//                 candidates, one shown uniformly, the sampled objective, group scaling, no replay)
 //   no-update     the starting policy, never updated (the same turns and answers)
 //   linucb        LinUCB on the starting policy's frozen mean-pooled features, its probabilities as
 //                 offsets (grpo/online/bandits.hpp)

@@ -26,7 +26,7 @@ std::string describe(const SftOptions& o) {
   s.precision(17);
   s << "lr " << o.learning_rate << ", epochs " << o.epochs << ", batch " << o.batch_size << ", weight decay "
     << o.weight_decay << ", warm-up " << o.warmup_fraction << ", clipping " << o.max_grad_norm << ", averaged "
-    << o.average_weights << ", seed " << o.seed;
+    << std::boolalpha << o.average_weights << ", seed " << o.seed;
   return s.str();
 }
 
@@ -225,9 +225,11 @@ std::vector<EpochStats> train_sft(policy::EmotionPolicyImpl& policy, const text:
     stats.train_loss = loss_sum / static_cast<double>(seen);
     stats.seconds = std::chrono::duration<double>(Clock::now() - epoch_start).count();
     stats.examples_per_second = static_cast<double>(seen) / std::max(1e-9, stats.seconds);
-    average.swap();  // the averaged weights are the ones scored, and kept after the last epoch
-    if (eval != nullptr && !eval->empty()) stats.eval = evaluate_on_ranks(policy, tokenizer, *eval, labels, group);
-    if (epoch < options.epochs) average.swap();
+    // The averaged weights are the ones scored, and kept after the last epoch.
+    const bool scored = eval != nullptr && !eval->empty();
+    if (scored || epoch == options.epochs) average.swap();
+    if (scored) stats.eval = evaluate_on_ranks(policy, tokenizer, *eval, labels, group);
+    if (scored && epoch < options.epochs) average.swap();
     history.push_back(std::move(stats));
   }
   policy.eval();

@@ -159,6 +159,7 @@ SftRunResult run_sft(const SftRunOptions& options, const std::function<void(cons
   metrics["options"] = {{"learning_rate", sft.learning_rate}, {"epochs", sft.epochs}, {"batch_size", sft.batch_size},
                         {"weight_decay", sft.weight_decay},     {"warmup_fraction", sft.warmup_fraction},
                         {"max_grad_norm", sft.max_grad_norm},   {"seed", sft.seed},
+                        {"average_weights", sft.average_weights},
                         {"max_length", max_length},             {"head_dropout", options.head_dropout}};
   metrics["epochs"] = json::array();
   for (const auto& e : result.epochs) metrics["epochs"].push_back(epoch_json(e));

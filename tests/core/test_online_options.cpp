@@ -23,6 +23,8 @@ TEST_CASE("online options: the default learner, and the paper's one flag away") 
   o.batch_turns = 5;
   o.group_size = 6;
   o.replay_turns = 7;
+  o.kl_coef = 0.1;
+  o.learning_rate = 1e-3;
   online::use_paper_learner(o);
   CHECK(o.group_size == 4);
   CHECK(o.candidates == rl::CandidateDraw::kSampled);

@@ -15,6 +15,8 @@
 #include <torch/csrc/autograd/grad_mode.h>
 #include <torch/optim/adamw.h>
 
+#include <algorithm>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -135,4 +137,22 @@ TEST_CASE("an update with kept references is the update that computes them") {
       CHECK(max_abs_diff(w, wb.at(name)) < 1e-5);
     }
   }
+}
+
+TEST_CASE("the learner's advantage scaling reaches the all-classes update: none and group train differently") {
+  // The same turns and the same start; only --scale-rewards differs, so the adapters must too.
+  std::vector<std::map<std::string, at::Tensor>> after;
+  for (const auto scaling : {grpo::rl::AdvantageScaling::kNone, grpo::rl::AdvantageScaling::kGroup}) {
+    Learner learner;
+    learner.options.objective = grpo::rl::GrpoObjective::kAllClasses;
+    learner.options.scale_rewards = scaling;
+    auto turns = decided_turns(*learner.policy, learner.first, {6, 4, 8, 5}, 31);
+    learner.update(turns, 4);
+    std::map<std::string, at::Tensor> w;
+    for (const auto& [name, t] : grpo::policy::adapter_state(*learner.policy)) w[name] = t.detach().clone();
+    after.push_back(std::move(w));
+  }
+  double largest = 0;
+  for (const auto& [name, w] : after[0]) largest = std::max(largest, max_abs_diff(w, after[1].at(name)));
+  CHECK(largest > 1e-4);
 }

@@ -412,9 +412,14 @@ TEST_CASE("offline GRPO on 2 ranks: the samples, rewards and weights of 1 proces
         auto ro = o;
         ro.scaling = rl::AdvantageScaling::kBatch;
         ro.process_group = &g;
+        // Both ranks past the group's handshake first: a rank that refuses at once must not close
+        // its connection while the other is still joining (that rank would report the closed
+        // connection instead of the refusal).
+        g.allreduce_max(0.0);
         train::train_grpo_offline(*refused[static_cast<std::size_t>(g.rank())], set.tokenizer, set.train, set.test, labels, ro);
       }, 30, summing);
-      for (const auto& e : batch_errors) CHECK(e.find("batch scaling pools the batch inside each rank's loss") != std::string::npos);
+      for (const auto& e : batch_errors)
+        CHECK_MESSAGE(e.find("batch scaling pools the batch inside each rank's loss") != std::string::npos, e);
     }
     const auto adapters = [](policy::EmotionPolicyImpl& p) {
       std::vector<at::Tensor> out;

@@ -40,7 +40,8 @@ struct Toy {
   }
   std::map<std::string, at::Tensor> named() const { return {{"w", w}}; }
   rl::LossTerms terms(rl::GrpoObjective objective = rl::GrpoObjective::kSampledGroups) const {
-    return train::grpo_objective_loss(objective, at::log_softmax(at::matmul(x, w.t()), -1), targets, loss);
+    return train::grpo_objective_loss(objective, at::log_softmax(at::matmul(x, w.t()), -1), targets, loss,
+                                      rl::AdvantageScaling::kGroup);
   }
 };
 
@@ -64,10 +65,10 @@ TEST_CASE("grpo_objective_loss: the objective picks the loss; rows cut every tar
   Toy toy;
   const auto logp = at::log_softmax(at::matmul(toy.x, toy.w.t()), -1);
   const auto t = toy.targets;
-  const auto sampled = train::grpo_objective_loss(rl::GrpoObjective::kSampledGroups, logp, t, toy.loss);
+  const auto sampled = train::grpo_objective_loss(rl::GrpoObjective::kSampledGroups, logp, t, toy.loss, rl::AdvantageScaling::kGroup);
   const auto expect = rl::grpo_loss(logp, t.logp_old, t.candidates, t.advantages, t.logp_ref, toy.loss);
   CHECK(sampled.loss.item<double>() == expect.loss.item<double>());
-  const auto all = train::grpo_objective_loss(rl::GrpoObjective::kAllClasses, logp, t, toy.loss);
+  const auto all = train::grpo_objective_loss(rl::GrpoObjective::kAllClasses, logp, t, toy.loss, rl::AdvantageScaling::kGroup);
   const auto expect_all = rl::grpo_loss_all_classes(logp, t.logp_old_all, t.rewards_all, t.logp_ref, toy.loss);
   CHECK(all.loss.item<double>() == expect_all.loss.item<double>());
   const auto second = t.rows(1, 2);

@@ -155,8 +155,9 @@ struct OnlineOptions {
 };
 
 /// The paper's Experiment 2 learner in `o`: G = 4 candidates sampled independently, one shown
-/// uniformly, the sampled objective with group-scaled advantages, no replay, KL coefficient 0.04 and
-/// learning rate 5e-3 (grpo online --paper-learner); every other field is left as it is.
+/// uniformly, the sampled objective with group-scaled advantages, no replay, the paper's KL
+/// coefficient 0.04, and learning rate 5e-3 (the paper gives none online: the library's rate before;
+/// grpo online --paper-learner); every other field is left as it is.
 void use_paper_learner(OnlineOptions& o);
 
 /// What decide() returns.

@@ -24,7 +24,9 @@ enum class DisplayRule {
   kSampled,       ///< one candidate drawn with probability proportional to its probability
 };
 
-/// How rewards are normalised within a group ("group", "batch", "none").
+/// How rewards are normalised within a group ("group", "batch", "none"); the all-classes objective
+/// takes the same choice with the policy's expectation and deviation over the classes
+/// (grpo/rl/loss.hpp grpo_loss_all_classes).
 enum class AdvantageScaling {
   kGroup,  ///< (R - mean_group) / (std_group + eps)       (GRPO, TRL's "group")
   kBatch,  ///< (R - mean_group) / (std_batch + eps)       (TRL's "batch")

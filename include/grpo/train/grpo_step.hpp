@@ -17,7 +17,8 @@
 ///     step.passes = 4;
 ///     auto result = grpo::train::grpo_step(optimizer, params, named, step, [&](int) {
 ///       auto logp = at::log_softmax(policy.logits_from(hidden, mask, first) / temperature, -1);
-///       return grpo::train::grpo_objective_loss(rl::GrpoObjective::kAllClasses, logp, targets, loss_options);
+///       return grpo::train::grpo_objective_loss(rl::GrpoObjective::kAllClasses, logp, targets, loss_options,
+///                                               rl::AdvantageScaling::kNone);
 ///     });
 ///     if (result.discarded) std::cerr << result.reason << "\n";
 
@@ -54,8 +55,7 @@ struct GrpoTargets {
 /// candidates (whose advantages the targets carry), or rl::grpo_loss_all_classes over every class
 /// with its advantages scaled by `scaling`.
 rl::LossTerms grpo_objective_loss(rl::GrpoObjective objective, const at::Tensor& logp, const GrpoTargets& targets,
-                                  const rl::LossOptions& options,
-                                  rl::AdvantageScaling scaling = rl::AdvantageScaling::kGroup);
+                                  const rl::LossOptions& options, rl::AdvantageScaling scaling);
 
 struct GrpoStepOptions {
   int passes = 1;              ///< optimizer passes over the batch (>= 1)

@@ -28,7 +28,8 @@ struct Preset {
   std::int64_t tokenizer_vocab = 1000;     ///< SentencePiece vocabulary to train
   SftOptions sft;                          ///< training defaults (from scratch)
   /// Fine-tuning defaults for an encoder of this shape that `grpo pretrain` pretrained: a lower
-  /// learning rate, so that SFT on the synthetic set keeps what pretraining learnt (docs/training.md).
+  /// learning rate, so that SFT on the synthetic set keeps what pretraining learnt, and (tiny, as
+  /// measured) the weights' average kept at the end (docs/training.md).
   SftOptions finetune;
   std::vector<std::string> train_splits;   ///< "sft", "grpo"
   std::int64_t max_length = 64;            ///< tokenizer truncation

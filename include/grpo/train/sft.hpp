@@ -32,9 +32,9 @@ struct SftOptions {
   double warmup_fraction = 0.0;  ///< linear warm-up over this fraction of the steps, then constant
   double max_grad_norm = 1.0;    ///< gradient clipping (<= 0: none)
   /// Weight averaging (polynomial-decay averaging, Shamir and Zhang 2013, eta = 8): after step t
-  /// (from 0) avg = r avg + (1 - r) w with r = (1 + t) / (10 + t), a mean of the weights that leans on
-  /// the last part of the run; it is what each epoch's evaluation scores and what the policy holds
-  /// at the end. Off: the last step's weights.
+  /// (from 0) avg = r avg + (1 - r) w with r = (1 + t) / (10 + t), the starting weights counting as
+  /// the first iterate: a mean of the weights that leans on the last part of the run; it is what
+  /// each epoch's evaluation scores and what the policy holds at the end. Off: the last step's weights.
   bool average_weights = false;
   std::uint64_t seed = 1;        ///< batch order and dropout
   /// Data-parallel ranks (not owned; null: this process alone). Every rank takes its shard of each
