@@ -3,6 +3,7 @@
 
 #include "commands.hpp"
 #include "progress.hpp"
+#include "switch_flags.hpp"
 #include "tree_paths.hpp"
 
 #include <grpo/runtime.hpp>
@@ -78,12 +79,9 @@ void add_default_model_command(CLI::App& app) {
                    ->capture_default_str();
   cmd->add_flag("--from-scratch", a->from_scratch, "Train the preset's encoder from random weights instead")->excludes(base);
   cmd->add_option("--epochs", a->epochs, "SFT epochs (default: the preset's)");
-  // Callbacks, not a flag bound to the optional: an absent flag must leave the preset's choice.
-  auto* average_on = cmd->add_flag_callback(
-      "--sft-average", [a] { a->average_weights = true; },
-      "SFT ends on the average of its weights (polynomial-decay averaging; the tiny preset's default)");
-  cmd->add_flag_callback("--no-sft-average", [a] { a->average_weights = false; }, "SFT ends on its last step's weights")
-      ->excludes(average_on);
+  add_switch_flags(cmd, "--sft-average", "--no-sft-average", a->average_weights,
+                   "SFT ends on the average of its weights (polynomial-decay averaging; the tiny preset's default)",
+                   "SFT ends on its last step's weights");
   cmd->add_option("--grpo-steps", a->options.grpo_steps, "Offline GRPO updates after SFT (0 skips)")->capture_default_str();
   cmd->add_flag("--force", a->options.force, "Rebuild even if a matching build exists");
   cmd->add_option("--threads", a->threads, "libtorch threads (0 = OMP_NUM_THREADS, else one per core)")->check(non_negative_integer())->capture_default_str();

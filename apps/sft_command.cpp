@@ -3,6 +3,7 @@
 #include "commands.hpp"
 #include "distributed_options.hpp"
 #include "progress.hpp"
+#include "switch_flags.hpp"
 
 #include <grpo/runtime.hpp>
 #include <grpo/train/presets.hpp>
@@ -91,10 +92,9 @@ void add_sft_command(CLI::App& app) {
   t->add_option("--batch-size", a->batch_size, "Batch size")->check(CLI::PositiveNumber);
   t->add_option("--weight-decay", a->weight_decay, "AdamW weight decay");
   t->add_option("--warmup", a->warmup, "Linear warm-up fraction of the steps, in [0, 1]")->check(CLI::Range(0.0, 1.0));
-  auto* average_on = t->add_flag_callback("--average-weights", [a] { a->average_weights = true; },
-                                          "End on the average of the weights over the run (polynomial-decay averaging)");
-  t->add_flag_callback("--no-average-weights", [a] { a->average_weights = false; }, "End on the last step's weights")
-      ->excludes(average_on);
+  add_switch_flags(t, "--average-weights", "--no-average-weights", a->average_weights,
+                   "End on the average of the weights over the run (polynomial-decay averaging)",
+                   "End on the last step's weights");
   t->add_option("--seed", a->seed, "Seed of the batch order, dropout and initialisation");
   t->add_option("--train-splits", a->train_splits, "Comma-separated splits to train on (sft, grpo)");
   t->add_option("--max-length", a->run.max_length, "Tokenizer truncation length");

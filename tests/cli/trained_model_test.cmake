@@ -54,6 +54,8 @@ run_fails("cannot train on the 'test' split" ${GRPO_CLI} sft --data ${MODEL_DIR}
 run_fails("at least 200" ${GRPO_CLI} default-model --out ${WORK_DIR}/too-small --count 5)
 run_fails("grpo: error: --data is required" ${GRPO_CLI} eval --policy ${MODEL_DIR}/policy)
 run_fails("grpo: error: --group-size" ${GRPO_CLI} train --policy ${MODEL_DIR}/policy --data ${MODEL_DIR}/data --out ${WORK_DIR}/g1 --group-size 1)
+run_fails("--average-weights excludes --no-average-weights" ${GRPO_CLI} sft --data ${MODEL_DIR}/data --out ${WORK_DIR}/s1 --average-weights --no-average-weights)
+run_fails("--sft-average excludes --no-sft-average" ${GRPO_CLI} default-model --out ${WORK_DIR}/d1 --sft-average --no-sft-average)
 
 # synth + sft from the command line (one short epoch on a small set).
 run_ok(out ${GRPO_CLI} synth --out ${WORK_DIR}/data --count 600 --seed 9)
